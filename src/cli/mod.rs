@@ -1,0 +1,28 @@
+//! Subcommands of the `smg` binary, each a function from parsed arguments to
+//! an exit code. Argument parsing (clap) and output formatting live here;
+//! the work is done by the library modules they call.
+
+pub mod track;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "smg", version, about = "Sonomyography (SMG) control study session runner")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Offline tracking of a source with calibration frames given by index.
+    Track(track::TrackArgs),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Track(a) => track::run(a),
+    }
+}

@@ -1,0 +1,154 @@
+//! `smg track SOURCE --neutral F --up F (--down F | --right F) [--roi ...]
+//! [--out FILE.csv]`: offline tracking as DESIGN.md specifies. Rows
+//! `frame,t_s,cursor_y[,cursor_x],points_ok` go to the file (never an
+//! existing one) or to stdout; the last line of stdout is always
+//! `frames=N seconds=S fps=F`, tracking time with decoding excluded.
+
+use std::fs::OpenOptions;
+use std::io::{self, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::frames::{self, parse_size, Roi, SourceUri};
+use crate::tracking::offline::{track_source, CalibrationFrames, Row, SecondPose, TrackOutput};
+use crate::tracking::{TrackerConfig, TrackingParams};
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("second").required(true).args(["down", "right"])))]
+pub struct TrackArgs {
+    /// Source URI: synthetic[:k=v,...], video:PATH, capture:N.
+    #[arg(value_parser = parse_uri)]
+    pub source: SourceUri,
+    /// Frame index (from 0) of the neutral pose.
+    #[arg(long, value_name = "F")]
+    pub neutral: u64,
+    /// Frame index of the up pose.
+    #[arg(long, value_name = "F")]
+    pub up: u64,
+    /// Frame index of the down pose (1-DOF).
+    #[arg(long, value_name = "F")]
+    pub down: Option<u64>,
+    /// Frame index of the right pose (2-DOF).
+    #[arg(long, value_name = "F")]
+    pub right: Option<u64>,
+    /// Region of interest in source pixels, cropped before resizing.
+    #[arg(long, value_name = "X,Y,W,H", value_parser = Roi::parse)]
+    pub roi: Option<Roi>,
+    /// Working image size.
+    #[arg(long, value_name = "WxH", default_value = "512x512", value_parser = parse_size)]
+    pub size: (i32, i32),
+    /// Write the rows to this CSV file (refused if it exists) instead of stdout.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Tracker configuration.
+    #[arg(long, value_enum, default_value_t = TrackerConfig::Paper)]
+    pub tracker: TrackerConfig,
+    /// Stop after this many frames.
+    #[arg(long, value_name = "N")]
+    pub frames: Option<u64>,
+}
+
+fn parse_uri(s: &str) -> Result<SourceUri, String> {
+    SourceUri::parse(s).map_err(|e| e.why)
+}
+
+pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
+    let second = match (a.down, a.right) {
+        (Some(d), None) => SecondPose::Down(d),
+        (None, Some(r)) => SecondPose::Right(r),
+        _ => anyhow::bail!("give exactly one of --down (1-DOF) or --right (2-DOF)"),
+    };
+    let cal = CalibrationFrames {
+        neutral: a.neutral,
+        up: a.up,
+        second,
+    };
+    // Open the output first: a name that exists is refused before any work.
+    let mut out: Box<dyn Write> = match &a.out {
+        Some(path) => Box::new(io::BufWriter::new(
+            OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(path)
+                .with_context(|| {
+                    if path.exists() {
+                        format!("{}: exists; smg never overwrites data, choose another name", path.display())
+                    } else {
+                        format!("{}: cannot create", path.display())
+                    }
+                })?,
+        )),
+        None => Box::new(io::BufWriter::new(io::stdout().lock())),
+    };
+    let params = TrackingParams {
+        config: a.tracker,
+        ..TrackingParams::default()
+    };
+    let mut source = frames::open_working(&a.source, a.roi, a.size.0, a.size.1)?;
+    let result = track_source(&mut source, cal, &params, a.frames);
+    let output = match result {
+        Ok(o) => o,
+        Err(e) => {
+            drop(out);
+            if let Some(path) = &a.out {
+                // Nothing was written to the file we just created: leave no
+                // empty file behind to be mistaken for data.
+                let _ = std::fs::remove_file(path);
+            }
+            return Err(e.into());
+        }
+    };
+    write_rows(&mut out, &output).context("writing rows")?;
+    out.flush().context("writing rows")?;
+    drop(out);
+    for (i, why) in &output.bad_frames {
+        eprintln!("smg: skipped frame {i}: {why}");
+    }
+    eprintln!(
+        "smg: {} points selected ({} corners, {} away from the border), {} calibrated, mean up-neutral distance {:.2} px",
+        output.selection.points.len(),
+        output.selection.corners_found,
+        output.selection.corners_inside,
+        output.calibrated_points,
+        output.mean_span_px
+    );
+    println!(
+        "frames={} seconds={:.4} fps={:.1}",
+        output.frames(),
+        output.tracking_time.as_secs_f64(),
+        output.fps()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the CSV: header, then one row per frame; empty cursor cells where
+/// no point was usable.
+pub fn write_rows(out: &mut dyn Write, o: &TrackOutput) -> csv::Result<()> {
+    let mut w = csv::Writer::from_writer(out);
+    if o.dof == 2 {
+        w.write_record(["frame", "t_s", "cursor_y", "cursor_x", "points_ok"])?;
+    } else {
+        w.write_record(["frame", "t_s", "cursor_y", "points_ok"])?;
+    }
+    let f = |v: Option<f64>| v.map(|v| format!("{v:.6}")).unwrap_or_default();
+    for Row {
+        frame,
+        t_s,
+        cursor_y,
+        cursor_x,
+        points_ok,
+    } in &o.rows
+    {
+        let mut rec = vec![frame.to_string(), format!("{t_s:.4}"), f(*cursor_y)];
+        if o.dof == 2 {
+            rec.push(f(*cursor_x));
+        }
+        rec.push(points_ok.to_string());
+        w.write_record(&rec)?;
+    }
+    w.flush()?;
+    Ok(())
+}

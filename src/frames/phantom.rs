@@ -1,0 +1,373 @@
+//! The built-in ultrasound phantom: B-mode-like speckle tissue with bright
+//! fascia and faint fascicles, deforming smoothly with a pose `p` in [-1, 1]
+//! (the 1-DOF motion: the muscle thickens and bulges, mostly vertically) and a
+//! second, roughly orthogonal pose `q` (a lateral shear, for 2-DOF).
+//!
+//! Pure Rust and deterministic from a seed, the same on every machine, so a
+//! test's numbers do not depend on the OpenCV build. The deformation is a
+//! known displacement field, linear in the pose, so the true position of any
+//! tissue point at any pose is known exactly (`forward` / `inverse`): tests
+//! compare a tracker with the cursor an ideal tracker would give. Rendering a
+//! frame at a pose, adding per-frame noise like a scanner's, is all this
+//! module does; which pose when is the pose script's business (`synthetic`).
+
+/// A pose of the simulated participant: `p` drives the 1-DOF deformation
+/// (up at -1, down at +1), `q` the orthogonal one (right at +1).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose {
+    pub p: f64,
+    pub q: f64,
+}
+
+/// SplitMix64: a small, well-mixed, seedable generator. Enough for noise;
+/// not for anything that needs to be unpredictable.
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// The phantom's fixed properties.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhantomParams {
+    pub width: usize,
+    pub height: usize,
+    pub seed: u64,
+    /// Largest tissue displacement at |p| = 1 (or |q| = 1), px.
+    pub amp_px: f64,
+    /// Standard deviation of the per-frame additive noise, grey levels.
+    pub noise: f64,
+}
+
+/// Margin of tissue generated outside the image, px, so that displaced
+/// tissue never runs out of texture.
+const MARGIN: usize = 96;
+/// The deformation's inverse is computed on a grid this coarse and
+/// interpolated: the field is smooth, so the error is far below 0.01 px.
+const GRID: usize = 8;
+/// Per-frame noise is drawn from a fixed table of standard normal values
+/// indexed by random bits: as good as fresh draws for an image, and cheap.
+const NOISE_TABLE: usize = 1 << NOISE_BITS;
+const NOISE_BITS: u32 = 16;
+
+/// The phantom: its tissue texture (in tissue coordinates) and deformation.
+pub struct Phantom {
+    params: PhantomParams,
+    /// Tissue texture, (width + 2 MARGIN) x (height + 2 MARGIN), 0..255.
+    tissue: Vec<f32>,
+    tw: usize,
+    th: usize,
+    normals: Vec<f32>,
+}
+
+impl Phantom {
+    pub fn new(params: PhantomParams) -> Self {
+        let (tw, th) = (params.width + 2 * MARGIN, params.height + 2 * MARGIN);
+        let tissue = make_tissue(tw, th, params.width, params.height, params.seed);
+        let mut rng = Rng::new(params.seed ^ 0xA5A5_0000_0000_0001);
+        let normals = (0..NOISE_TABLE).map(|_| rng.normal() as f32).collect();
+        Self {
+            params,
+            tissue,
+            tw,
+            th,
+            normals,
+        }
+    }
+
+    pub fn params(&self) -> &PhantomParams {
+        &self.params
+    }
+
+    /// Displacement of tissue point `x0` at `pose`, px (image coordinates).
+    pub fn displacement(&self, x0: (f64, f64), pose: Pose) -> (f64, f64) {
+        let (w, h) = (self.params.width as f64, self.params.height as f64);
+        let a = self.params.amp_px;
+        let (u, v) = (x0.0 / w, x0.1 / h); // 0..1 across the image
+        // p: the muscle thickens downwards with depth and bulges sideways.
+        let depth = 0.35 + 0.65 * v;
+        let lateral = 0.8 + 0.2 * (std::f64::consts::TAU * (u - 0.5)).cos();
+        let py = a * depth * lateral;
+        let px = 0.25 * a * (std::f64::consts::PI * v).sin() * 2.0 * (u - 0.5);
+        // q: a lateral shear, stronger with depth.
+        let qx = a * (0.4 + 0.6 * v) * (0.85 + 0.15 * (std::f64::consts::TAU * v).sin());
+        let qy = 0.1 * a * 2.0 * (u - 0.5);
+        (pose.p * px + pose.q * qx, pose.p * py + pose.q * qy)
+    }
+
+    /// Where tissue point `x0` (its image position at the rest pose) is at
+    /// `pose`.
+    pub fn forward(&self, x0: (f64, f64), pose: Pose) -> (f64, f64) {
+        let d = self.displacement(x0, pose);
+        (x0.0 + d.0, x0.1 + d.1)
+    }
+
+    /// Which tissue point is at image position `x` at `pose` (fixed point of
+    /// x0 = x - D(x0); the field's gradient is small, so it converges fast).
+    pub fn inverse(&self, x: (f64, f64), pose: Pose, iterations: usize) -> (f64, f64) {
+        let mut x0 = x;
+        for _ in 0..iterations {
+            let d = self.displacement(x0, pose);
+            x0 = (x.0 - d.0, x.1 - d.1);
+        }
+        x0
+    }
+
+    /// Renders the image at `pose`, with per-frame noise drawn from
+    /// `noise_seed` (pass the frame index mixed with the seed).
+    pub fn render(&self, pose: Pose, noise_seed: u64, out: &mut Vec<u8>) {
+        let (w, h) = (self.params.width, self.params.height);
+        let (gw, gh) = (w.div_ceil(GRID) + 1, h.div_ceil(GRID) + 1);
+        let mut grid = Vec::with_capacity(gw * gh);
+        for gy in 0..gh {
+            for gx in 0..gw {
+                let (x, y) = self.inverse(((gx * GRID) as f64, (gy * GRID) as f64), pose, 8);
+                grid.push(((x + MARGIN as f64) as f32, (y + MARGIN as f64) as f32));
+            }
+        }
+        out.clear();
+        out.resize(w * h, 0);
+        let mut rng = Rng::new(self.params.seed.wrapping_mul(0x100_0000_01B3) ^ noise_seed);
+        let noise = self.params.noise as f32;
+        let inv = 1.0 / GRID as f32;
+        let mut row = vec![(0f32, 0f32); gw];
+        let mut bits = 0u64;
+        let mut nbits = 0;
+        for y in 0..h {
+            let (gy, fy) = (y / GRID, (y % GRID) as f32 * inv);
+            // The map interpolated to this row at every grid column...
+            for (gx, r) in row.iter_mut().enumerate() {
+                let (a, c) = (grid[gy * gw + gx], grid[(gy + 1) * gw + gx]);
+                *r = (a.0 + (c.0 - a.0) * fy, a.1 + (c.1 - a.1) * fy);
+            }
+            let line = &mut out[y * w..(y + 1) * w];
+            for (x, px) in line.iter_mut().enumerate() {
+                // ...then along the row.
+                let (gx, fx) = (x / GRID, (x % GRID) as f32 * inv);
+                let (a, b) = (row[gx], row[gx + 1]);
+                let mut v = self.sample(a.0 + (b.0 - a.0) * fx, a.1 + (b.1 - a.1) * fx);
+                if noise > 0.0 {
+                    if nbits < NOISE_BITS {
+                        bits = rng.next_u64();
+                        nbits = 64;
+                    }
+                    v += noise * self.normals[(bits as usize) & (NOISE_TABLE - 1)];
+                    bits >>= NOISE_BITS;
+                    nbits -= NOISE_BITS;
+                }
+                *px = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+
+    fn sample(&self, x: f32, y: f32) -> f32 {
+        let x = x.clamp(0.0, (self.tw - 2) as f32);
+        let y = y.clamp(0.0, (self.th - 2) as f32);
+        let (x0, y0) = (x as usize, y as usize);
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let i = y0 * self.tw + x0;
+        let t = &self.tissue;
+        (t[i] * (1.0 - fx) + t[i + 1] * fx) * (1.0 - fy)
+            + (t[i + self.tw] * (1.0 - fx) + t[i + self.tw + 1] * fx) * fy
+    }
+}
+
+/// Tissue texture: echogenicity (muscle, bright fascia, faint oblique
+/// fascicles) times complex Gaussian scatterers, blurred by an anisotropic
+/// point-spread function (wider laterally than axially, as a linear probe's),
+/// envelope-detected and log-compressed to 8 bits like a B-mode image.
+fn make_tissue(tw: usize, th: usize, w: usize, h: usize, seed: u64) -> Vec<f32> {
+    let mut rng = Rng::new(seed);
+    let (wf, hf) = (w as f64, h as f64);
+    // Fascia: three gently curved bright bands across the image.
+    let fascia: Vec<(f64, f64, f64, f64, f64)> = [0.14, 0.52, 0.86]
+        .iter()
+        .map(|&y| {
+            (
+                y * hf + (rng.uniform() - 0.5) * 0.04 * hf,
+                (0.01 + 0.02 * rng.uniform()) * hf,
+                (0.8 + rng.uniform()) * wf,
+                rng.uniform() * std::f64::consts::TAU,
+                2.0 + 2.5 * rng.uniform(),
+            )
+        })
+        .collect();
+    let pennation = (12.0 + 16.0 * rng.uniform()).to_radians();
+    let mut re = vec![0f32; tw * th];
+    let mut im = vec![0f32; tw * th];
+    for j in 0..th {
+        let y = j as f64 - MARGIN as f64;
+        for i in 0..tw {
+            let x = i as f64 - MARGIN as f64;
+            let mut e = 0.35;
+            for &(y0, amp, lambda, phase, thick) in &fascia {
+                let yc = y0 + amp * (std::f64::consts::TAU * x / lambda + phase).sin();
+                let d = (y - yc) / thick;
+                e += 6.0 * (-0.5 * d * d).exp();
+            }
+            // Fascicles: faint oblique striations every ~22 px.
+            let s = x * pennation.sin() + y * pennation.cos();
+            e *= 0.75 + 0.25 * (std::f64::consts::TAU * s / 22.0).cos().powi(2);
+            let amp = e.sqrt();
+            re[j * tw + i] = (amp * rng.normal()) as f32;
+            im[j * tw + i] = (amp * rng.normal()) as f32;
+        }
+    }
+    for buf in [&mut re, &mut im] {
+        blur_separable(buf, tw, th, 2.2, 1.1);
+    }
+    let env: Vec<f32> = re
+        .iter()
+        .zip(&im)
+        .map(|(a, b)| 20.0 * (a * a + b * b).sqrt().max(1e-6).log10())
+        .collect();
+    // Log compression: map [p99.5 - 40 dB, p99.5] to [0, 255].
+    let mut sorted = env.clone();
+    let k = (sorted.len() as f64 * 0.995) as usize;
+    let (_, top, _) = sorted.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    let top = *top;
+    env.iter()
+        .map(|v| ((v - (top - 40.0)) / 40.0 * 255.0).clamp(0.0, 255.0))
+        .collect()
+}
+
+fn gaussian_kernel(sigma: f64) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as isize;
+    let k: Vec<f64> = (-r..=r)
+        .map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp())
+        .collect();
+    let s: f64 = k.iter().sum();
+    k.iter().map(|v| (v / s) as f32).collect()
+}
+
+fn blur_separable(buf: &mut [f32], w: usize, h: usize, sigma_x: f64, sigma_y: f64) {
+    let kx = gaussian_kernel(sigma_x);
+    let ky = gaussian_kernel(sigma_y);
+    let (rx, ry) = (kx.len() / 2, ky.len() / 2);
+    let mut tmp = vec![0f32; w * h];
+    for j in 0..h {
+        for i in 0..w {
+            let mut s = 0.0;
+            for (t, kv) in kx.iter().enumerate() {
+                let ii = (i + t).saturating_sub(rx).min(w - 1);
+                s += kv * buf[j * w + ii];
+            }
+            tmp[j * w + i] = s;
+        }
+    }
+    for j in 0..h {
+        for i in 0..w {
+            let mut s = 0.0;
+            for (t, kv) in ky.iter().enumerate() {
+                let jj = (j + t).saturating_sub(ry).min(h - 1);
+                s += kv * tmp[jj * w + i];
+            }
+            buf[j * w + i] = s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small(noise: f64) -> Phantom {
+        Phantom::new(PhantomParams {
+            width: 128,
+            height: 128,
+            seed: 5,
+            amp_px: 10.0,
+            noise,
+        })
+    }
+
+    #[test]
+    fn same_seed_same_frames_and_noise_varies_by_frame() {
+        let (a, b) = (small(4.0), small(4.0));
+        let (mut fa, mut fb, mut fc) = (vec![], vec![], vec![]);
+        a.render(Pose::default(), 1, &mut fa);
+        b.render(Pose::default(), 1, &mut fb);
+        a.render(Pose::default(), 2, &mut fc);
+        assert_eq!(fa, fb);
+        assert_ne!(fa, fc);
+    }
+
+    #[test]
+    fn inverse_undoes_forward() {
+        let ph = small(0.0);
+        let pose = Pose { p: -0.8, q: 0.6 };
+        for &(x, y) in &[(10.0, 10.0), (64.0, 64.0), (120.0, 30.0)] {
+            let f = ph.forward((x, y), pose);
+            let back = ph.inverse(f, pose, 30);
+            assert!((back.0 - x).abs() < 1e-6 && (back.1 - y).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn rendered_tissue_moves_with_the_pose() {
+        // A patch at a known tissue point, rendered at pose p = 1, is found
+        // where `forward` says (block matching, noise free).
+        let ph = small(0.0);
+        let (mut rest, mut moved) = (vec![], vec![]);
+        ph.render(Pose::default(), 0, &mut rest);
+        let pose = Pose { p: 1.0, q: 0.0 };
+        ph.render(pose, 0, &mut moved);
+        let (cx, cy) = (64usize, 50usize);
+        let (fx, fy) = ph.forward((cx as f64, cy as f64), pose);
+        let sad = |dx: i64, dy: i64| -> u64 {
+            let mut s = 0u64;
+            for j in -6i64..=6 {
+                for i in -6i64..=6 {
+                    let a = rest[((cy as i64 + j) * 128 + cx as i64 + i) as usize] as i64;
+                    let b = moved[((cy as i64 + j + dy) * 128 + cx as i64 + i + dx) as usize] as i64;
+                    s += (a - b).unsigned_abs();
+                }
+            }
+            s
+        };
+        let mut best = (0, 0, u64::MAX);
+        for dy in -14..=14 {
+            for dx in -14..=14 {
+                let s = sad(dx, dy);
+                if s < best.2 {
+                    best = (dx, dy, s);
+                }
+            }
+        }
+        assert!((best.0 as f64 - (fx - cx as f64)).abs() <= 1.0, "{best:?} vs {fx},{fy}");
+        assert!((best.1 as f64 - (fy - cy as f64)).abs() <= 1.0, "{best:?} vs {fx},{fy}");
+        assert!(fy - cy as f64 > 3.0, "p moves tissue down: {fy}");
+    }
+
+    #[test]
+    fn p_is_mostly_vertical_and_q_mostly_horizontal() {
+        let ph = small(0.0);
+        for &(x, y) in &[(20.0, 30.0), (64.0, 64.0), (100.0, 110.0)] {
+            let dp = ph.displacement((x, y), Pose { p: 1.0, q: 0.0 });
+            let dq = ph.displacement((x, y), Pose { p: 0.0, q: 1.0 });
+            let cos = (dp.0 * dq.0 + dp.1 * dq.1)
+                / ((dp.0.hypot(dp.1)) * (dq.0.hypot(dq.1)));
+            assert!(cos.abs() < 0.5, "not orthogonal enough at {x},{y}: cos {cos}");
+        }
+    }
+}

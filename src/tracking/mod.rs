@@ -1,0 +1,18 @@
+//! The tracking core of the seed paper (§III): point selection (`select`),
+//! frame-to-frame pyramidal Lucas–Kanade (`lk`), the 1- and 2-DOF mappings
+//! from point positions to cursor coordinates (`mapping`, pure geometry), the
+//! parameters of all three (`params`), and offline tracking of a whole
+//! source with calibration frames given by index (`offline`, what
+//! `smg track` runs).
+//!
+//! Frames come from `crate::frames`; what a session does with the cursor is
+//! `crate::session`'s business.
+
+pub mod lk;
+pub mod mapping;
+pub mod offline;
+pub mod params;
+pub mod select;
+
+pub use mapping::{Mapping1, Mapping2, MappingParams, Point};
+pub use params::{LkParams, SelectParams, TrackerConfig, TrackingParams};

@@ -1,0 +1,253 @@
+//! Offline tracking of a whole source (`smg track`): points are selected on
+//! the first frame and tracked through every frame; the calibration poses
+//! are the tracked positions at the frame indices given; then every frame's
+//! cursor is computed with eq. (1) (1-DOF) or its 2-DOF form.
+//!
+//! Two passes because the calibration frames may come after frames whose
+//! cursor is wanted; positions are kept per frame (30 points x a few
+//! thousand frames is small). Only selection and tracking are timed:
+//! decoding and preprocessing are not, so `fps` is the tracker's own rate.
+
+use std::time::{Duration, Instant};
+
+use opencv::prelude::*;
+
+use super::lk::LkTracker;
+use super::mapping::{CalibrationError, Mapping1, Mapping2, Point};
+use super::params::TrackingParams;
+use super::select::{select_points, SelectError, Selection};
+use crate::frames::{Fault, FaultKind, FrameSource, SourceEvent};
+
+/// The frames at which the calibration poses are held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CalibrationFrames {
+    pub neutral: u64,
+    pub up: u64,
+    pub second: SecondPose,
+}
+
+/// 1-DOF takes a down pose, 2-DOF a right pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SecondPose {
+    Down(u64),
+    Right(u64),
+}
+
+/// One output row: a frame's cursor (`None` where no point is usable).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    pub frame: u64,
+    pub t_s: f64,
+    pub cursor_y: Option<f64>,
+    /// 2-DOF only.
+    pub cursor_x: Option<f64>,
+    pub points_ok: usize,
+}
+
+#[derive(Debug)]
+pub struct TrackOutput {
+    pub rows: Vec<Row>,
+    pub selection: Selection,
+    /// Time spent selecting and tracking (decode excluded).
+    pub tracking_time: Duration,
+    /// Frames the source could not deliver (skipped, counted).
+    pub bad_frames: Vec<(u64, String)>,
+    /// Points with a calibration, out of those selected.
+    pub calibrated_points: usize,
+    /// Mean neutral-to-up distance of the calibrated points, px.
+    pub mean_span_px: f64,
+    pub dof: u8,
+    /// Per frame, per point: positions (kept for tests and replays).
+    pub positions: Vec<Vec<Point>>,
+    pub ok: Vec<Vec<bool>>,
+}
+
+impl TrackOutput {
+    pub fn frames(&self) -> usize {
+        self.rows.len()
+    }
+    pub fn fps(&self) -> f64 {
+        self.rows.len() as f64 / self.tracking_time.as_secs_f64().max(1e-9)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrackError {
+    #[error("source: {0}")]
+    Source(Fault),
+    #[error("the source delivered no frames")]
+    Empty,
+    #[error("{0}")]
+    Select(#[from] SelectError),
+    #[error("--{flag} {frame} is past the end of the source ({frames} frames, 0 to {last})", last = frames.saturating_sub(1))]
+    PastEnd {
+        flag: &'static str,
+        frame: u64,
+        frames: u64,
+    },
+    #[error("--{flag} {frame}: that frame could not be read ({why})")]
+    UnreadableCalibrationFrame {
+        flag: &'static str,
+        frame: u64,
+        why: String,
+    },
+    #[error("calibration (neutral {neutral}, up {up}, {second_name} {second}): {err}")]
+    Calibration {
+        neutral: u64,
+        up: u64,
+        second_name: &'static str,
+        second: u64,
+        err: CalibrationError,
+    },
+    #[error("tracking failed at frame {frame}: {err}")]
+    OpenCv { frame: u64, err: opencv::Error },
+}
+
+/// Tracks `source` to its end and maps every frame to the cursor.
+pub fn track_source(
+    source: &mut dyn FrameSource,
+    cal: CalibrationFrames,
+    params: &TrackingParams,
+    max_frames: Option<u64>,
+) -> Result<TrackOutput, TrackError> {
+    let mut bad_frames = Vec::new();
+    let mut frame_ids: Vec<(u64, f64)> = Vec::new();
+    let mut positions: Vec<Vec<Point>> = Vec::new();
+    let mut oks: Vec<Vec<bool>> = Vec::new();
+    let mut tracker: Option<LkTracker> = None;
+    let mut selection = None;
+    let mut busy = Duration::ZERO;
+    let mut last_index = None;
+    loop {
+        if max_frames.is_some_and(|m| frame_ids.len() as u64 >= m) {
+            break;
+        }
+        let frame = match source.next_event() {
+            SourceEvent::Frame(f) => f,
+            SourceEvent::End => break,
+            SourceEvent::Fault(f) if f.kind == FaultKind::BadFrame => {
+                let index = last_index.map_or(0, |i: u64| i + 1);
+                last_index = Some(index);
+                bad_frames.push((index, f.message));
+                continue;
+            }
+            SourceEvent::Fault(f) => return Err(TrackError::Source(f)),
+        };
+        last_index = Some(frame.index);
+        let t0 = Instant::now();
+        match tracker.as_mut() {
+            None => {
+                let (w, h) = (frame.image.cols(), frame.image.rows());
+                let sel = select_points(&frame.image, w, h, &params.select)?;
+                let t = LkTracker::new(&frame.image, &sel.points, &params.lk).map_err(|err| {
+                    TrackError::OpenCv {
+                        frame: frame.index,
+                        err,
+                    }
+                })?;
+                positions.push(sel.points.clone());
+                oks.push(vec![true; sel.points.len()]);
+                selection = Some(sel);
+                tracker = Some(t);
+            }
+            Some(t) => {
+                let p = t.track(&frame.image).map_err(|err| TrackError::OpenCv {
+                    frame: frame.index,
+                    err,
+                })?;
+                positions.push(p.to_vec());
+                oks.push(t.ok().to_vec());
+            }
+        }
+        busy += t0.elapsed();
+        frame_ids.push((frame.index, frame.t_s));
+    }
+    let selection = selection.ok_or(TrackError::Empty)?;
+    let total = last_index.map_or(0, |i| i + 1);
+    let find = |flag: &'static str, frame: u64| -> Result<usize, TrackError> {
+        if let Ok(k) = frame_ids.binary_search_by_key(&frame, |(i, _)| *i) {
+            return Ok(k);
+        }
+        if frame >= total {
+            return Err(TrackError::PastEnd {
+                flag,
+                frame,
+                frames: total,
+            });
+        }
+        let why = bad_frames
+            .iter()
+            .find(|(i, _)| *i == frame)
+            .map_or_else(|| "not delivered by the source".to_string(), |(_, w)| w.clone());
+        Err(TrackError::UnreadableCalibrationFrame { flag, frame, why })
+    };
+    let kn = find("neutral", cal.neutral)?;
+    let ku = find("up", cal.up)?;
+    let (second_name, second) = match cal.second {
+        SecondPose::Down(f) => ("down", f),
+        SecondPose::Right(f) => ("right", f),
+    };
+    let ks = find(second_name, second)?;
+    let n = selection.points.len();
+    let valid: Vec<bool> = (0..n).map(|i| oks[kn][i] && oks[ku][i] && oks[ks][i]).collect();
+    let cal_err = |err| TrackError::Calibration {
+        neutral: cal.neutral,
+        up: cal.up,
+        second_name,
+        second,
+        err,
+    };
+    let mut rows = Vec::with_capacity(frame_ids.len());
+    let (calibrated_points, mean_span_px, dof);
+    match cal.second {
+        SecondPose::Down(_) => {
+            let m = Mapping1::calibrate(&positions[kn], &positions[ku], &positions[ks], &valid, &params.mapping)
+                .map_err(cal_err)?;
+            calibrated_points = m.calibrated_points();
+            mean_span_px = m.mean_span_px();
+            dof = 1;
+            for (k, &(frame, t_s)) in frame_ids.iter().enumerate() {
+                let s = m.cursor(&positions[k], &oks[k]);
+                rows.push(Row {
+                    frame,
+                    t_s,
+                    cursor_y: s.map(|s| s.cursor_y),
+                    cursor_x: None,
+                    points_ok: s.map_or(0, |s| s.points_ok),
+                });
+            }
+        }
+        SecondPose::Right(_) => {
+            let m = Mapping2::calibrate(&positions[kn], &positions[ku], &positions[ks], &valid, &params.mapping)
+                .map_err(cal_err)?;
+            calibrated_points = m.qualifying().0;
+            mean_span_px = (0..n)
+                .filter(|i| valid[*i])
+                .map(|i| (positions[ku][i] - positions[kn][i]).norm())
+                .sum::<f64>()
+                / valid.iter().filter(|v| **v).count().max(1) as f64;
+            dof = 2;
+            for (k, &(frame, t_s)) in frame_ids.iter().enumerate() {
+                let s = m.cursor(&positions[k], &oks[k]);
+                rows.push(Row {
+                    frame,
+                    t_s,
+                    cursor_y: s.map(|s| s.cursor_y),
+                    cursor_x: s.map(|s| s.cursor_x),
+                    points_ok: s.map_or(0, |s| s.points_ok),
+                });
+            }
+        }
+    }
+    Ok(TrackOutput {
+        rows,
+        selection,
+        tracking_time: busy,
+        bad_frames,
+        calibrated_points,
+        mean_span_px,
+        dof,
+        positions,
+        ok: oks,
+    })
+}

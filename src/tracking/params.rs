@@ -1,0 +1,118 @@
+//! Every tunable number of the tracking core, with its default, in one
+//! serialisable struct so that a session logs exactly what it ran with.
+//!
+//! The defaults reproduce the seed paper's pipeline (§III-B, §III-C) where the
+//! paper gives a number (60 corners, 20 % border, up to 30 points, 30°, 50 %)
+//! and OpenCV's own defaults for Lucas–Kanade (21x21 window, 3 pyramid
+//! levels above the image, 30 iterations or 0.01 px), which is what a Python
+//! implementation calling `calcOpticalFlowPyrLK` without arguments gets. The
+//! thresholds the paper leaves to its code release are ours, named here.
+
+use serde::{Deserialize, Serialize};
+
+use super::mapping::MappingParams;
+
+/// Point selection (§III-B).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SelectParams {
+    /// Corners asked of `goodFeaturesToTrack` (paper: 60).
+    pub max_corners: i32,
+    /// Shi–Tomasi quality level: corners weaker than this fraction of the
+    /// strongest are rejected (OpenCV's tutorials use 0.01).
+    pub quality_level: f64,
+    /// Minimum distance between corners, px at the working size.
+    pub min_distance_px: f64,
+    /// Shi–Tomasi block size (OpenCV default 3).
+    pub block_size: i32,
+    /// Points closer than this fraction of the width (height) to the left or
+    /// right (top or bottom) edge are removed (paper: 20 %).
+    pub border_frac: f64,
+    /// Points kept after PCA sampling (paper: up to 30).
+    pub max_points: usize,
+    /// Each sampling region is a band around one principal component vector:
+    /// half as wide as this many standard deviations of the cloud along the
+    /// other component...
+    pub band_sd: f64,
+    /// ...but never narrower than this, px (a cloud flat along one axis would
+    /// otherwise leave an empty band).
+    pub band_min_px: f64,
+    /// ...and as long as this many standard deviations along its own
+    /// component, either side of the mean.
+    pub extent_sd: f64,
+    /// Fewest points selection may return; fewer is an error ("too few
+    /// trackable points"). Independent of `MappingParams::min_points`.
+    pub min_points: usize,
+}
+
+impl Default for SelectParams {
+    fn default() -> Self {
+        Self {
+            max_corners: 60,
+            quality_level: 0.01,
+            min_distance_px: 7.0,
+            block_size: 3,
+            border_frac: 0.20,
+            max_points: 30,
+            band_sd: 1.0,
+            band_min_px: 12.0,
+            extent_sd: 2.0,
+            min_points: 4,
+        }
+    }
+}
+
+/// Pyramidal Lucas–Kanade (§III-B, OpenCV `calcOpticalFlowPyrLK`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LkParams {
+    /// Search window, px (square; OpenCV default 21).
+    pub win_size: i32,
+    /// Pyramid levels above the image (OpenCV default 3: four images).
+    pub max_level: i32,
+    /// Iterations per level (OpenCV default 30)...
+    pub max_iterations: i32,
+    /// ...or until the update is below this, px (OpenCV default 0.01).
+    pub epsilon: f64,
+    /// Points whose spatial gradient matrix has a smaller minimum eigenvalue
+    /// (normalised per pixel, OpenCV default 1e-4) are reported lost.
+    pub min_eig_threshold: f64,
+}
+
+impl Default for LkParams {
+    fn default() -> Self {
+        Self {
+            win_size: 21,
+            max_level: 3,
+            max_iterations: 30,
+            epsilon: 0.01,
+            min_eig_threshold: 1e-4,
+        }
+    }
+}
+
+/// The named tracker configurations. `paper` is the seed paper's pipeline,
+/// unchanged: frame-to-frame LK and eq. (1) on its raw output.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackerConfig {
+    #[default]
+    Paper,
+}
+
+impl std::fmt::Display for TrackerConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TrackerConfig::Paper => "paper",
+        })
+    }
+}
+
+/// All tracking parameters together, as logged.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TrackingParams {
+    pub config: TrackerConfig,
+    pub select: SelectParams,
+    pub lk: LkParams,
+    pub mapping: MappingParams,
+}
