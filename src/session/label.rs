@@ -1,0 +1,175 @@
+//! BIDS-style labels: the participant, placement, motion, task and segment
+//! names that end up inside file and column names of the session data.
+//!
+//! A [`Label`] can only hold 1–32 ASCII letters and digits, so a label can
+//! never carry a path separator, `..`, whitespace or anything a spreadsheet
+//! or a shell would read differently; this is what keeps every path the store
+//! builds inside the sessions root. This module only validates; it does not
+//! decide which labels a study uses (that is the protocol's job).
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// Longest label accepted, in characters.
+pub const MAX_LABEL_LEN: usize = 32;
+
+/// A validated label: 1–32 ASCII letters and digits (`[A-Za-z0-9]{1,32}`).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Label(String);
+
+/// Why a string is not a valid [`Label`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LabelError {
+    /// The string is empty.
+    #[error("label is empty: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9)")]
+    Empty,
+    /// The string is longer than [`MAX_LABEL_LEN`] characters.
+    #[error(
+        "label {label:?} is {len} characters long: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9)"
+    )]
+    TooLong { label: String, len: usize },
+    /// The string holds a character other than an ASCII letter or digit.
+    #[error(
+        "label {label:?} has {found:?} at position {position}: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9), with no spaces, punctuation, path separators or accents"
+    )]
+    BadChar {
+        label: String,
+        found: char,
+        /// 0-based character position.
+        position: usize,
+    },
+}
+
+impl Label {
+    /// Validate `s` as a label.
+    pub fn new(s: &str) -> Result<Label, LabelError> {
+        if s.is_empty() {
+            return Err(LabelError::Empty);
+        }
+        if let Some((position, found)) = s
+            .chars()
+            .enumerate()
+            .find(|(_, c)| !c.is_ascii_alphanumeric())
+        {
+            return Err(LabelError::BadChar {
+                label: s.to_owned(),
+                found,
+                position,
+            });
+        }
+        // Only ASCII is left, so bytes are characters.
+        if s.len() > MAX_LABEL_LEN {
+            return Err(LabelError::TooLong {
+                label: s.to_owned(),
+                len: s.len(),
+            });
+        }
+        Ok(Label(s.to_owned()))
+    }
+
+    /// The label text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl fmt::Display for Label {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::str::FromStr for Label {
+    type Err = LabelError;
+    fn from_str(s: &str) -> Result<Label, LabelError> {
+        Label::new(s)
+    }
+}
+
+impl TryFrom<String> for Label {
+    type Error = LabelError;
+    fn try_from(s: String) -> Result<Label, LabelError> {
+        Label::new(&s)
+    }
+}
+
+impl From<Label> for String {
+    fn from(l: Label) -> String {
+        l.0
+    }
+}
+
+impl AsRef<str> for Label {
+    fn as_ref(&self) -> &str {
+        &self.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn accepts_letters_and_digits() {
+        for ok in ["P03", "p", "7", "BIC", "selfselected", &"a".repeat(32)] {
+            assert_eq!(Label::new(ok).unwrap().as_str(), ok);
+        }
+    }
+
+    #[test]
+    fn rejects_empty() {
+        assert_eq!(Label::new(""), Err(LabelError::Empty));
+    }
+
+    #[test]
+    fn rejects_path_tricks_naming_the_character() {
+        let e = Label::new("../x").unwrap_err();
+        assert_eq!(
+            e,
+            LabelError::BadChar {
+                label: "../x".into(),
+                found: '.',
+                position: 0
+            }
+        );
+        let msg = e.to_string();
+        assert!(msg.contains("\"../x\""), "{msg}");
+        assert!(msg.contains("letters and digits"), "{msg}");
+        for bad in ["a/b", "a\\b", "P 03", " P03", "P03\n", "P-03", "P_03", "Pé", "P03\0"] {
+            assert!(
+                matches!(Label::new(bad), Err(LabelError::BadChar { .. })),
+                "{bad:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn rejects_unicode_digits_and_letters() {
+        // char::is_alphanumeric would let these through.
+        for bad in ["P٣", "Ｐ03", "Pß"] {
+            assert!(Label::new(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn rejects_too_long_with_length() {
+        let long = "a".repeat(33);
+        assert_eq!(
+            Label::new(&long),
+            Err(LabelError::TooLong {
+                label: long.clone(),
+                len: 33
+            })
+        );
+    }
+
+    #[test]
+    fn serde_validates() {
+        let ok: Label = serde_json::from_str("\"P03\"").unwrap();
+        assert_eq!(ok.as_str(), "P03");
+        assert!(serde_json::from_str::<Label>("\"../etc\"").is_err());
+        assert_eq!(serde_json::to_string(&ok).unwrap(), "\"P03\"");
+    }
+}
