@@ -1,0 +1,173 @@
+//! Protocol scripts: reading a study script (`protocols/*.toml`) into a
+//! validated [`Protocol`], checking scripts for `smg protocol check`, and
+//! the pure pieces the engine derives from it: target trajectories
+//! ([`Trajectory1d`], [`Task2d::target_2d`]) and the flattened step list
+//! ([`Protocol::plan`]).
+//!
+//! Parsing is two-stage (`raw` → `validate`): the raw serde form rejects
+//! unknown keys and wrong types, validation rejects inconsistent studies;
+//! both report `FILE:LINE:COLUMN: message`. This module does no IO beyond
+//! reading the script, and knows nothing of sessions, the tracker or the UI.
+//! The format is documented for authors in `docs/protocol.md`.
+
+mod error;
+mod model;
+mod plan;
+mod raw;
+mod trajectory;
+mod validate;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+
+pub use error::{ErrorKind, Position, ProtocolError};
+pub use model::*;
+pub use plan::{PlanKind, PlanStep, Prompts};
+pub use trajectory::Trajectory1d;
+
+/// A validated study script. It cannot hold an inconsistent study: the only
+/// way to get one is [`Protocol::from_str`] or [`Protocol::from_file`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Protocol {
+    name: String,
+    sha256_hex: String,
+    meta: Meta,
+    seed: u64,
+    consent_text: String,
+    intake: Vec<IntakeField>,
+    instruments: Vec<Instrument>,
+    placements: Vec<Placement>,
+    one_dof: OneDof,
+    two_dof: Option<TwoDof>,
+    steps: Vec<Step>,
+    prompts: Prompts,
+}
+
+impl Protocol {
+    /// Reads and validates the script at `path`; errors name the path as
+    /// given.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Protocol, ProtocolError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ProtocolError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Protocol::from_str(&text, &path.display().to_string())
+    }
+
+    /// Validates script `text`; `name` (usually the file path) is used in
+    /// error messages and kept as [`Protocol::name`].
+    pub fn from_str(text: &str, name: &str) -> Result<Protocol, ProtocolError> {
+        let raw: raw::RawProtocol =
+            toml::from_str(text).map_err(|e| error::from_toml(&e, name, text))?;
+        let v = validate::validate(raw, text).map_err(|e| e.locate(name, text))?;
+        Ok(Protocol {
+            name: name.to_string(),
+            sha256_hex: hex(&Sha256::digest(text.as_bytes())),
+            meta: v.meta,
+            seed: v.seed,
+            consent_text: v.consent_text,
+            intake: v.intake,
+            instruments: v.instruments,
+            placements: v.placements,
+            one_dof: v.one_dof,
+            two_dof: v.two_dof,
+            steps: v.steps,
+            prompts: v.prompts,
+        })
+    }
+
+    /// The file name (or name given to `from_str`).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Lower-case hex sha256 of the exact source text, for provenance in
+    /// `session.json`.
+    pub fn sha256_hex(&self) -> &str {
+        &self.sha256_hex
+    }
+
+    pub fn meta(&self) -> &Meta {
+        &self.meta
+    }
+
+    /// The script's default trajectory seed (0 when it gives none); a
+    /// session may override it, and logs whichever it used.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn consent_text(&self) -> &str {
+        &self.consent_text
+    }
+
+    pub fn intake(&self) -> &[IntakeField] {
+        &self.intake
+    }
+
+    pub fn instruments(&self) -> &[Instrument] {
+        &self.instruments
+    }
+
+    pub fn instrument(&self, id: &str) -> Option<&Instrument> {
+        self.instruments.iter().find(|i| i.id == id)
+    }
+
+    /// Placements in the order they are run.
+    pub fn placements(&self) -> &[Placement] {
+        &self.placements
+    }
+
+    pub fn placement(&self, id: &str) -> Option<&Placement> {
+        self.placements.iter().find(|p| p.id == id)
+    }
+
+    pub fn one_dof(&self) -> &OneDof {
+        &self.one_dof
+    }
+
+    pub fn two_dof(&self) -> Option<&TwoDof> {
+        self.two_dof.as_ref()
+    }
+
+    /// The top-level steps in order; [`Protocol::plan`] unrolls them.
+    pub fn steps(&self) -> &[Step] {
+        &self.steps
+    }
+
+    pub fn prompts(&self) -> &Prompts {
+        &self.prompts
+    }
+
+    /// The 1-D trial trajectory for `seed` (see [`OneDof::trajectory`]).
+    pub fn trajectory_1d(&self, seed: u64) -> Trajectory1d {
+        self.one_dof.trajectory(seed)
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Validates each script, printing `PATH: ok` or its one-line error, and
+/// returns whether all were valid. Write errors on `out` are ignored: the
+/// return value is the verdict, and a closed pipe must not turn an invalid
+/// script into a panic.
+pub fn check(paths: &[PathBuf], out: &mut impl Write) -> bool {
+    let mut all_ok = true;
+    for path in paths {
+        match Protocol::from_file(path) {
+            Ok(_) => {
+                let _ = writeln!(out, "{}: ok", path.display());
+            }
+            Err(e) => {
+                all_ok = false;
+                let _ = writeln!(out, "{e}");
+            }
+        }
+    }
+    all_ok
+}
