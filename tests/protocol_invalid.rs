@@ -31,7 +31,11 @@ fn load(path: &Path) -> Result<Protocol, ProtocolError> {
 #[test]
 fn every_invalid_script_gives_its_expected_error_with_a_line_number() {
     let scripts = invalid_scripts();
-    assert!(scripts.len() >= 10, "only {} invalid scripts", scripts.len());
+    assert!(
+        scripts.len() >= 10,
+        "only {} invalid scripts",
+        scripts.len()
+    );
     let mut failures = Vec::new();
     for path in &scripts {
         let expected_path = path.with_extension("expected");
@@ -43,7 +47,11 @@ fn every_invalid_script_gives_its_expected_error_with_a_line_number() {
             }
         };
         assert!(
-            expected.contains(':') && expected.split(':').nth(1).is_some_and(|l| l.parse::<usize>().is_ok()),
+            expected.contains(':')
+                && expected
+                    .split(':')
+                    .nth(1)
+                    .is_some_and(|l| l.parse::<usize>().is_ok()),
             "{}: the expected text must start with :LINE:",
             expected_path.display()
         );
@@ -52,13 +60,19 @@ fn every_invalid_script_gives_its_expected_error_with_a_line_number() {
             Err(e) => {
                 let msg = e.to_string();
                 if !msg.contains(&expected) {
-                    failures.push(format!("{}:\n   got: {msg}\n  want: {expected}", path.display()));
+                    failures.push(format!(
+                        "{}:\n   got: {msg}\n  want: {expected}",
+                        path.display()
+                    ));
                 }
                 // One line, starting with the file name and a position.
                 assert!(!msg.contains('\n'), "{msg}");
                 let prefix = format!("{}:", path.display());
                 assert!(msg.starts_with(&prefix), "{msg}");
-                assert!(e.position().is_some_and(|p| p.line >= 1 && p.column >= 1), "{msg}");
+                assert!(
+                    e.position().is_some_and(|p| p.line >= 1 && p.column >= 1),
+                    "{msg}"
+                );
             }
         }
     }
@@ -109,6 +123,9 @@ fn errors_say_which_stage_rejected_the_script() {
     assert_eq!(kind("syntax_error.toml"), Some(ErrorKind::Syntax));
     assert_eq!(kind("unknown_key.toml"), Some(ErrorKind::Schema));
     assert_eq!(kind("wrong_type.toml"), Some(ErrorKind::Schema));
-    assert_eq!(kind("duplicate_placement_id.toml"), Some(ErrorKind::Semantic));
+    assert_eq!(
+        kind("duplicate_placement_id.toml"),
+        Some(ErrorKind::Semantic)
+    );
     assert_eq!(kind("overlapping_segments.toml"), Some(ErrorKind::Semantic));
 }

@@ -51,7 +51,9 @@ fn paper_has_the_six_placements_of_table_one_in_order() {
     let bic = p.placement("BIC").unwrap();
     assert_eq!(bic.location, "biceps");
     assert_eq!(bic.prescribed, "elbow flexion / extension");
-    assert!(bic.self_selected.contains(&"shoulder internal / external rotation".to_string()));
+    assert!(bic
+        .self_selected
+        .contains(&"shoulder internal / external rotation".to_string()));
     assert!(p.placements().iter().all(|pl| pl.allow_other));
     assert_eq!(p.placement("TRA").unwrap().self_selected.len(), 3);
 }
@@ -60,7 +62,10 @@ fn paper_has_the_six_placements_of_table_one_in_order() {
 fn paper_runs_two_motions_by_two_trials_of_two_minutes_with_three_recalibrations() {
     let p = paper();
     let o = p.one_dof();
-    assert_eq!(o.motions, [MotionKind::Prescribed, MotionKind::SelfSelected]);
+    assert_eq!(
+        o.motions,
+        [MotionKind::Prescribed, MotionKind::SelfSelected]
+    );
     assert_eq!(o.trials_per_motion, 2);
     assert_eq!(o.trial_length_s, 120.0);
     assert_eq!(o.recalibration_limit, Limit::AtMost(3));
@@ -105,7 +110,12 @@ fn paper_trial_has_the_four_segments_in_order() {
 fn paper_surveys_are_the_ones_the_paper_names() {
     let p = paper();
     let sam = p.instrument("sam").unwrap();
-    assert_eq!(sam.kind, InstrumentKind::Sam { scale: sam.kind.scale().unwrap() });
+    assert_eq!(
+        sam.kind,
+        InstrumentKind::Sam {
+            scale: sam.kind.scale().unwrap()
+        }
+    );
     assert_eq!(sam.kind.scale().map(|s| (s.min, s.max)), Some((1, 9)));
     let dims: Vec<&str> = sam.items.iter().map(|i| i.id.as_str()).collect();
     assert_eq!(dims, ["valence", "arousal", "dominance"]);
@@ -116,7 +126,11 @@ fn paper_surveys_are_the_ones_the_paper_names() {
     assert_eq!(items, ["comfort", "control", "fatigue"]);
 
     match &p.instrument("placement_ranking").unwrap().kind {
-        InstrumentKind::Ranking { options, allow_never, .. } => {
+        InstrumentKind::Ranking {
+            options,
+            allow_never,
+            ..
+        } => {
             assert!(allow_never);
             let ids: Vec<&str> = options.iter().map(|o| o.id.as_str()).collect();
             assert_eq!(ids, ["BIC", "SCM", "TRA", "DEL", "EXT", "FLE"]);
@@ -124,20 +138,31 @@ fn paper_surveys_are_the_ones_the_paper_names() {
         k => panic!("ranking expected, got {k:?}"),
     }
     let useful = p.instrument("usefulness").unwrap();
-    assert!(matches!(useful.kind, InstrumentKind::Rating { scale } if (scale.min, scale.max) == (1, 5)));
+    assert!(
+        matches!(useful.kind, InstrumentKind::Rating { scale } if (scale.min, scale.max) == (1, 5))
+    );
 
     let after = &p.one_dof().after_placement;
     assert_eq!(after[0], "sam");
     assert!(after.contains(&"placement_likert".to_string()));
     assert!(after.contains(&"motion_preference".to_string()));
-    assert!(after.iter().any(|id| matches!(p.instrument(id).unwrap().kind, InstrumentKind::FreeText)));
+    assert!(after
+        .iter()
+        .any(|id| matches!(p.instrument(id).unwrap().kind, InstrumentKind::FreeText)));
 }
 
 #[test]
 fn paper_intake_asks_injury_details_only_of_sci_survivors_and_no_names() {
     let p = paper();
     let ids: Vec<&str> = p.intake().iter().map(|f| f.id.as_str()).collect();
-    for needed in ["cohort", "age", "sex", "handedness", "injury_level", "years_since_injury"] {
+    for needed in [
+        "cohort",
+        "age",
+        "sex",
+        "handedness",
+        "injury_level",
+        "years_since_injury",
+    ] {
         assert!(ids.contains(&needed), "{needed}");
     }
     assert!(!ids.iter().any(|id| id.contains("name")));
@@ -151,7 +176,10 @@ fn paper_intake_asks_injury_details_only_of_sci_survivors_and_no_names() {
     }
     for f in p.intake().iter().filter(|f| f.id.contains("injury")) {
         let cond = f.only_if.as_ref().expect("injury fields are conditional");
-        assert_eq!((cond.field.as_str(), cond.equals.as_str()), ("cohort", "sci"));
+        assert_eq!(
+            (cond.field.as_str(), cond.equals.as_str()),
+            ("cohort", "sci")
+        );
     }
     assert!(!p.consent_text().trim().is_empty());
 }
@@ -182,7 +210,9 @@ fn paper_plan_walks_consent_intake_placements_two_dof_final_in_order() {
     let ids: HashSet<&str> = plan.iter().map(|s| s.id.as_str()).collect();
     assert_eq!(ids.len(), plan.len(), "plan step ids are unique");
     assert!(plan.iter().enumerate().all(|(i, s)| s.index == i));
-    assert!(plan.iter().all(|s| !s.prompt.trim().is_empty() && !s.prompt.contains('{')));
+    assert!(plan
+        .iter()
+        .all(|s| !s.prompt.trim().is_empty() && !s.prompt.contains('{')));
 
     let kinds: Vec<&str> = plan.iter().map(|s| s.kind.name()).collect();
     assert_eq!(&kinds[..3], ["consent", "intake", "survey"]);
@@ -237,17 +267,33 @@ fn paper_plan_walks_consent_intake_placements_two_dof_final_in_order() {
         .iter()
         .find(|s| s.placement.as_deref() == Some("SCM") && s.kind.name() == "trial")
         .unwrap();
-    assert!(scm_trial.prompt.contains("not to talk"), "{}", scm_trial.prompt);
+    assert!(
+        scm_trial.prompt.contains("not to talk"),
+        "{}",
+        scm_trial.prompt
+    );
 
     // 2-DOF after all placements, final ranking last but one or later.
-    let first_2d = kinds.iter().position(|k| *k == "choose_placement_2d").unwrap();
+    let first_2d = kinds
+        .iter()
+        .position(|k| *k == "choose_placement_2d")
+        .unwrap();
     let last_1d = kinds.iter().rposition(|k| *k == "trial").unwrap();
     assert!(first_2d > last_1d);
     assert_eq!(
         &kinds[first_2d..first_2d + 5],
-        ["choose_placement_2d", "calibrate_2d", "practice_2d", "task_2d", "task_2d"]
+        [
+            "choose_placement_2d",
+            "calibrate_2d",
+            "practice_2d",
+            "task_2d",
+            "task_2d"
+        ]
     );
-    let ranking = plan.iter().position(|s| s.id == "final.placement_ranking").unwrap();
+    let ranking = plan
+        .iter()
+        .position(|s| s.id == "final.placement_ranking")
+        .unwrap();
     assert!(ranking > first_2d);
 
     // 6 placements x 2 motions x 2 trials.
@@ -284,10 +330,26 @@ fn quick_is_short_but_has_every_phase() {
     assert!(q.one_dof().trial_length_s <= 15.0);
     assert!(q.two_dof().is_some());
     let kinds: HashSet<&str> = q.plan().iter().map(|s| s.kind.name()).collect();
-    for k in ["consent", "intake", "survey", "attach", "calibrate", "practice", "trial", "calibrate_2d", "task_2d"] {
+    for k in [
+        "consent",
+        "intake",
+        "survey",
+        "attach",
+        "calibrate",
+        "practice",
+        "trial",
+        "calibrate_2d",
+        "task_2d",
+    ] {
         assert!(kinds.contains(k), "{k}");
     }
-    let total_2d: f64 = q.two_dof().unwrap().tasks.iter().map(|t| t.duration_s()).sum();
+    let total_2d: f64 = q
+        .two_dof()
+        .unwrap()
+        .tasks
+        .iter()
+        .map(|t| t.duration_s())
+        .sum();
     assert!(total_2d < 30.0, "{total_2d}");
 }
 
@@ -299,7 +361,10 @@ fn sha256_is_of_the_exact_source_text() {
     let b = Protocol::from_str(&text, "x").unwrap();
     assert_eq!(a.sha256_hex(), b.sha256_hex());
     assert_eq!(a.sha256_hex().len(), 64);
-    assert!(a.sha256_hex().chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+    assert!(a
+        .sha256_hex()
+        .chars()
+        .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
     // One added comment changes the hash: it is over the text, not the model.
     let c = Protocol::from_str(&format!("{text}\n# edited\n"), "x").unwrap();
     assert_ne!(a.sha256_hex(), c.sha256_hex());

@@ -92,10 +92,17 @@ pub struct Instrument {
 pub enum InstrumentKind {
     /// Self-Assessment Manikin: exactly the items valence, arousal and
     /// dominance, each with its two anchor words (§IV-B).
-    Sam { scale: Scale },
-    Likert { scale: Scale },
+    Sam {
+        scale: Scale,
+    },
+    Likert {
+        scale: Scale,
+    },
     FreeText,
-    Choice { choices: Vec<Choice>, allow_other: bool },
+    Choice {
+        choices: Vec<Choice>,
+        allow_other: bool,
+    },
     /// Rank the options 1..=N (1 most preferred), each option possibly
     /// marked "never" instead (the placement ranking of Fig. 7).
     Ranking {
@@ -103,7 +110,9 @@ pub enum InstrumentKind {
         allow_never: bool,
         never_label: String,
     },
-    Rating { scale: Scale },
+    Rating {
+        scale: Scale,
+    },
 }
 
 impl InstrumentKind {
@@ -389,7 +398,9 @@ pub struct Step {
 pub enum StepKind {
     Consent,
     Intake,
-    Survey { instruments: Vec<String> },
+    Survey {
+        instruments: Vec<String>,
+    },
     /// Every placement in order, with its motions, trials and surveys.
     OneDof,
     TwoDof,

@@ -42,7 +42,9 @@ pub enum PlanKind {
     Consent,
     Intake,
     /// Administer one instrument.
-    Survey { instrument: String },
+    Survey {
+        instrument: String,
+    },
     /// Attach the probe at the step's placement.
     Attach,
     /// The participant names the self-selected motion (choices from table
@@ -59,11 +61,17 @@ pub enum PlanKind {
         max_attempts: Limit,
     },
     /// Free practice; `limit_s: None` means until the participant is ready.
-    Practice { limit_s: Option<f64> },
+    Practice {
+        limit_s: Option<f64>,
+    },
     /// A timed target-following trial.
-    Trial { length_s: f64 },
+    Trial {
+        length_s: f64,
+    },
     /// The participant elects the 2-DOF placement (and its two motions).
-    ChoosePlacement2d { choices: Vec<String> },
+    ChoosePlacement2d {
+        choices: Vec<String>,
+    },
     /// 2-DOF calibration with the guided right pose (§III-D).
     Calibrate2d {
         poses: [Pose; 3],
@@ -72,9 +80,14 @@ pub enum PlanKind {
         orthogonality_tolerance_deg: f64,
         min_qualifying_fraction: f64,
     },
-    Practice2d { limit_s: Option<f64> },
+    Practice2d {
+        limit_s: Option<f64>,
+    },
     /// A 2-D task, repeated up to `attempts` times.
-    Task2d { task: String, attempts: Limit },
+    Task2d {
+        task: String,
+        attempts: Limit,
+    },
 }
 
 impl PlanKind {
@@ -364,7 +377,9 @@ impl Builder<'_> {
             }
             StepKind::Survey { instruments } => {
                 for id in instruments {
-                    let prompt = custom.clone().unwrap_or_else(|| self.survey_prompt(id, None));
+                    let prompt = custom
+                        .clone()
+                        .unwrap_or_else(|| self.survey_prompt(id, None));
                     self.push(
                         &ctx,
                         format!("{}.{id}", step.id),
@@ -415,7 +430,12 @@ impl Builder<'_> {
                 trial: None,
             };
             let pv = Self::placement_vars(pl);
-            self.push(&ctx, format!("{base}.attach"), PlanKind::Attach, render(&prompts.attach, &pv));
+            self.push(
+                &ctx,
+                format!("{base}.attach"),
+                PlanKind::Attach,
+                render(&prompts.attach, &pv),
+            );
             for &m in &o.motions {
                 let mbase = format!("{base}.{}", m.id());
                 let mut ctx = Ctx {
@@ -446,7 +466,8 @@ impl Builder<'_> {
                         ("attempts", attempts(o.recalibration_limit).to_string()),
                         (
                             "limit",
-                            o.practice_limit_s.map_or("unbounded".into(), |s| format!("{} s", fmt_num(s))),
+                            o.practice_limit_s
+                                .map_or("unbounded".into(), |s| format!("{} s", fmt_num(s))),
                         ),
                         ("length_s", fmt_num(o.trial_length_s)),
                     ]);
@@ -511,7 +532,9 @@ impl Builder<'_> {
 
     fn two_dof(&mut self, phase: &str) {
         let p = self.p;
-        let t = p.two_dof().expect("validated: a two_dof step has a [two_dof] table");
+        let t = p
+            .two_dof()
+            .expect("validated: a two_dof step has a [two_dof] table");
         let prompts = p.prompts();
         let ctx = Ctx {
             phase,
@@ -525,7 +548,10 @@ impl Builder<'_> {
             PlanKind::ChoosePlacement2d {
                 choices: t.placements.clone(),
             },
-            render(&prompts.choose_placement_2d, &[("choices", t.placements.join(", "))]),
+            render(
+                &prompts.choose_placement_2d,
+                &[("choices", t.placements.join(", "))],
+            ),
         );
         let limit = t
             .practice_limit_s
@@ -621,7 +647,10 @@ mod tests {
 
     #[test]
     fn render_fills_and_trims_an_empty_trailing_note() {
-        let s = render("At {placement}. {note}", &[("placement", "BIC".into()), ("note", String::new())]);
+        let s = render(
+            "At {placement}. {note}",
+            &[("placement", "BIC".into()), ("note", String::new())],
+        );
         assert_eq!(s, "At BIC.");
     }
 }

@@ -25,9 +25,14 @@ pub struct Trajectory1d {
 enum Plan {
     /// `entry`: where the previous segment left the target (or the first
     /// level), the start of the first step's ease.
-    Stair { entry: f64 },
+    Stair {
+        entry: f64,
+    },
     Sine,
-    Rapid { entry: f64, moves: Vec<Move> },
+    Rapid {
+        entry: f64,
+        moves: Vec<Move>,
+    },
 }
 
 /// One rapid transition: from `t0` the target eases from `from` to `to`.
@@ -168,7 +173,13 @@ fn eval(seg: &Segment, plan: &Plan, t: f64) -> f64 {
 }
 
 /// `center + amplitude * sin(2π t / period + phase)`, `t` from segment start.
-pub(crate) fn sine_at(center: f64, amplitude: f64, period_s: f64, phase_deg: f64, t_rel: f64) -> f64 {
+pub(crate) fn sine_at(
+    center: f64,
+    amplitude: f64,
+    period_s: f64,
+    phase_deg: f64,
+    t_rel: f64,
+) -> f64 {
     center + amplitude * (std::f64::consts::TAU * t_rel / period_s + phase_deg.to_radians()).sin()
 }
 
@@ -284,11 +295,24 @@ pub(crate) fn workspace_points(directions_deg: &[f64]) -> Vec<(f64, f64)> {
         let reach_x = if c > 1e-12 { 1.0 / c } else { f64::INFINITY };
         let reach_y = if s > 1e-12 { 1.0 / s } else { f64::INFINITY };
         let r = reach_x.min(reach_y);
-        let edge = ((r * c).clamp(0.0, 1.0), (1.0 - r * s).clamp(0.0, 1.0));
+        let edge = (snap(r * c), snap(1.0 - r * s));
         points.push(edge);
         points.push(origin);
     }
     points
+}
+
+/// Clamps to the screen and removes rounding dust (`2e-16` → `0`) so that
+/// logged paths read as the corners they are.
+fn snap(v: f64) -> f64 {
+    let v = v.clamp(0.0, 1.0);
+    if v < 1e-12 {
+        0.0
+    } else if v > 1.0 - 1e-12 {
+        1.0
+    } else {
+        v
+    }
 }
 
 /// The stylized block U of Fig. 9: down the left side, across the bottom,
@@ -343,7 +367,10 @@ mod tests {
         ];
         assert_eq!(p.len(), expect.len());
         for (a, b) in p.iter().zip(expect) {
-            assert!((a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-9, "{a:?} vs {b:?}");
+            assert!(
+                (a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-9,
+                "{a:?} vs {b:?}"
+            );
         }
     }
 

@@ -377,7 +377,10 @@ impl Validator<'_> {
             ));
         }
         if max - min > 100 {
-            return Err(err(s, format!("scale [{min}, {max}] has more than 101 points")));
+            return Err(err(
+                s,
+                format!("scale [{min}, {max}] has more than 101 points"),
+            ));
         }
         Ok(Scale { min, max })
     }
@@ -495,7 +498,10 @@ impl Validator<'_> {
                         (Some(of), None) => {
                             return Err(err(
                                 of,
-                                format!("cannot rank \"{}\": expected of = \"placements\"", of.get_ref()),
+                                format!(
+                                    "cannot rank \"{}\": expected of = \"placements\"",
+                                    of.get_ref()
+                                ),
                             ))
                         }
                         (None, Some(o)) => self.choices(o, "ranking options")?,
@@ -555,7 +561,9 @@ impl Validator<'_> {
         if ins.item.is_empty() {
             return Err(err(
                 &ins.id,
-                format!("instrument \"{id}\" has no items: expected at least one [[instrument.item]]"),
+                format!(
+                    "instrument \"{id}\" has no items: expected at least one [[instrument.item]]"
+                ),
             ));
         }
         let mut seen = HashMap::new();
@@ -568,7 +576,10 @@ impl Validator<'_> {
                 (None, Some(a)) => {
                     return Err(err(
                         a,
-                        format!("anchors do not apply to items of a {} instrument", kind.name()),
+                        format!(
+                            "anchors do not apply to items of a {} instrument",
+                            kind.name()
+                        ),
                     ))
                 }
                 (None, None) => Vec::new(),
@@ -578,7 +589,9 @@ impl Validator<'_> {
                     None => {
                         return Err(err(
                             &it.id,
-                            format!("item \"{item_id}\" needs anchors (on the item or the instrument)"),
+                            format!(
+                                "item \"{item_id}\" needs anchors (on the item or the instrument)"
+                            ),
                         ))
                     }
                 },
@@ -665,7 +678,10 @@ impl Validator<'_> {
     fn positive(&self, s: &S<f64>, what: &str) -> R<f64> {
         let x = *s.get_ref();
         if !(x > 0.0 && x.is_finite()) {
-            return Err(err(s, format!("{what} must be greater than 0, found {}", num(x))));
+            return Err(err(
+                s,
+                format!("{what} must be greater than 0, found {}", num(x)),
+            ));
         }
         Ok(x)
     }
@@ -683,7 +699,10 @@ impl Validator<'_> {
         if !(0.0..=1.0).contains(&x) {
             return Err(err(
                 s,
-                format!("{what} must be a screen fraction in [0, 1], found {}", num(x)),
+                format!(
+                    "{what} must be a screen fraction in [0, 1], found {}",
+                    num(x)
+                ),
             ));
         }
         Ok(x)
@@ -692,7 +711,10 @@ impl Validator<'_> {
     fn one_dof(&self, s: &S<RawOneDof>, instruments: &[Instrument]) -> R<OneDof> {
         let o = s.get_ref();
         if o.motions.get_ref().is_empty() {
-            return Err(err(&o.motions, "motions must name at least one of prescribed, self_selected"));
+            return Err(err(
+                &o.motions,
+                "motions must name at least one of prescribed, self_selected",
+            ));
         }
         let mut motions = Vec::new();
         for m in o.motions.get_ref() {
@@ -736,7 +758,10 @@ impl Validator<'_> {
         trial_span: &S<f64>,
     ) -> R<Vec<Segment>> {
         if list.get_ref().is_empty() {
-            return Err(err(list, "the trial has no segments: expected at least one [[one_dof.segment]]"));
+            return Err(err(
+                list,
+                "the trial has no segments: expected at least one [[one_dof.segment]]",
+            ));
         }
         let mut seen = HashMap::new();
         let mut out: Vec<Segment> = Vec::new();
@@ -878,7 +903,10 @@ impl Validator<'_> {
         let stair = *raw.kind.get_ref() == SegmentKindName::Stair;
         if !stair {
             if let Some(l) = &raw.levels {
-                return Err(err(l, format!("key `levels` does not apply to a {kind_name} segment")));
+                return Err(err(
+                    l,
+                    format!("key `levels` does not apply to a {kind_name} segment"),
+                ));
             }
         }
         match raw.kind.get_ref() {
@@ -897,7 +925,10 @@ impl Validator<'_> {
                     forbid(o, k)?;
                 }
                 let Some(levels) = &raw.levels else {
-                    return Err(err(&raw.kind, format!("segment \"{id}\" of kind stair needs `levels`")));
+                    return Err(err(
+                        &raw.kind,
+                        format!("segment \"{id}\" of kind stair needs `levels`"),
+                    ));
                 };
                 if levels.get_ref().is_empty() {
                     return Err(err(levels, "levels must list at least one level"));
@@ -920,7 +951,10 @@ impl Validator<'_> {
                         ),
                     ));
                 }
-                Ok(SegmentKind::Stair { levels: out, move_s })
+                Ok(SegmentKind::Stair {
+                    levels: out,
+                    move_s,
+                })
             }
             SegmentKindName::Sine => {
                 for (o, k) in [
@@ -977,7 +1011,8 @@ impl Validator<'_> {
                         format!("max {} must be above min {}", num(max), num(min)),
                     ));
                 }
-                let dwell_min_s = self.positive(&need(&raw.dwell_min_s, "dwell_min_s")?, "dwell_min_s")?;
+                let dwell_min_s =
+                    self.positive(&need(&raw.dwell_min_s, "dwell_min_s")?, "dwell_min_s")?;
                 let dmax_span = need(&raw.dwell_max_s, "dwell_max_s")?;
                 let dwell_max_s = self.positive(&dmax_span, "dwell_max_s")?;
                 if dwell_max_s < dwell_min_s {
@@ -1034,7 +1069,10 @@ impl Validator<'_> {
             None => placements.iter().map(|p| p.id.clone()).collect(),
             Some(list) => {
                 if list.get_ref().is_empty() {
-                    return Err(err(list, "two_dof.placements must list at least one placement"));
+                    return Err(err(
+                        list,
+                        "two_dof.placements must list at least one placement",
+                    ));
                 }
                 let mut seen = HashMap::new();
                 let mut out = Vec::new();
@@ -1060,18 +1098,27 @@ impl Validator<'_> {
         if !(tol > 0.0 && tol < 90.0) {
             return Err(err(
                 &t.orthogonality_tolerance_deg,
-                format!("orthogonality_tolerance_deg must be between 0 and 90, found {}", num(tol)),
+                format!(
+                    "orthogonality_tolerance_deg must be between 0 and 90, found {}",
+                    num(tol)
+                ),
             ));
         }
         let frac = *t.min_qualifying_fraction.get_ref();
         if !(frac > 0.0 && frac <= 1.0) {
             return Err(err(
                 &t.min_qualifying_fraction,
-                format!("min_qualifying_fraction must be in (0, 1], found {}", num(frac)),
+                format!(
+                    "min_qualifying_fraction must be in (0, 1], found {}",
+                    num(frac)
+                ),
             ));
         }
         if t.task.get_ref().is_empty() {
-            return Err(err(&t.task, "the 2-DOF phase has no tasks: expected at least one [[two_dof.task]]"));
+            return Err(err(
+                &t.task,
+                "the 2-DOF phase has no tasks: expected at least one [[two_dof.task]]",
+            ));
         }
         let mut seen = HashMap::new();
         let mut tasks = Vec::new();
@@ -1106,7 +1153,12 @@ impl Validator<'_> {
         let directions = t.directions_deg.as_ref().map(|s| s.span());
         let margin = t.margin.as_ref().map(|s| s.span());
         let points_span = t.points.as_ref().map(|s| s.span());
-        let missing = |key: &str| err(&t.kind, format!("task \"{id}\" of kind {kind_name} needs `{key}`"));
+        let missing = |key: &str| {
+            err(
+                &t.kind,
+                format!("task \"{id}\" of kind {kind_name} needs `{key}`"),
+            )
+        };
         let (kind, points) = match t.kind.get_ref() {
             TaskKindName::Workspace => {
                 forbid(margin, "margin")?;
@@ -1132,7 +1184,12 @@ impl Validator<'_> {
                     out.push(x);
                 }
                 let points = super::trajectory::workspace_points(&out);
-                (TaskKind::Workspace { directions_deg: out }, points)
+                (
+                    TaskKind::Workspace {
+                        directions_deg: out,
+                    },
+                    points,
+                )
             }
             TaskKindName::LetterU => {
                 forbid(directions, "directions_deg")?;
@@ -1141,10 +1198,16 @@ impl Validator<'_> {
                     return Err(missing("margin"));
                 };
                 let x = *m.get_ref();
-                if !(x >= 0.0 && x < 0.5) {
-                    return Err(err(m, format!("margin must be in [0, 0.5), found {}", num(x))));
+                if !(0.0..0.5).contains(&x) {
+                    return Err(err(
+                        m,
+                        format!("margin must be in [0, 0.5), found {}", num(x)),
+                    ));
                 }
-                (TaskKind::LetterU { margin: x }, super::trajectory::letter_u_points(x))
+                (
+                    TaskKind::LetterU { margin: x },
+                    super::trajectory::letter_u_points(x),
+                )
             }
             TaskKindName::Path => {
                 forbid(directions, "directions_deg")?;
@@ -1159,7 +1222,10 @@ impl Validator<'_> {
                 for p in ps.get_ref() {
                     let v = p.get_ref();
                     if v.len() != 2 || v.iter().any(|c| !(0.0..=1.0).contains(c)) {
-                        return Err(err(p, "expected a point [x, y] with both coordinates in [0, 1]"));
+                        return Err(err(
+                            p,
+                            "expected a point [x, y] with both coordinates in [0, 1]",
+                        ));
                     }
                     out.push((v[0], v[1]));
                 }
@@ -1167,11 +1233,17 @@ impl Validator<'_> {
             }
         };
         if super::trajectory::path_length(&points) <= EPS {
-            return Err(err(&t.kind, format!("task \"{id}\" has a path of zero length")));
+            return Err(err(
+                &t.kind,
+                format!("task \"{id}\" has a path of zero length"),
+            ));
         }
         let attempts = self.count(&t.attempts, "attempts")?;
         if attempts == Limit::AtMost(0) {
-            return Err(err(&t.attempts, "attempts must be at least 1 or \"unbounded\""));
+            return Err(err(
+                &t.attempts,
+                "attempts must be at least 1 or \"unbounded\"",
+            ));
         }
         let hold = |o: &Option<S<f64>>, key: &str, default: f64| -> R<f64> {
             match o {
@@ -1199,7 +1271,10 @@ impl Validator<'_> {
     ) -> R<Vec<Step>> {
         let steps = list.get_ref();
         let Some(first) = steps.first() else {
-            return Err(err(list, "the protocol has no steps: expected [[step]] entries, the first of kind consent"));
+            return Err(err(
+                list,
+                "the protocol has no steps: expected [[step]] entries, the first of kind consent",
+            ));
         };
         if *first.kind.get_ref() != StepKindName::Consent {
             return Err(err(
@@ -1230,14 +1305,20 @@ impl Validator<'_> {
                 }
                 kinds_seen.insert(k, s.kind.span());
                 if let Some(i) = &s.instruments {
-                    return Err(err(i, format!("key `instruments` does not apply to a {} step", k.name())));
+                    return Err(err(
+                        i,
+                        format!("key `instruments` does not apply to a {} step", k.name()),
+                    ));
                 }
             }
             let kind = match k {
                 StepKindName::Consent => StepKind::Consent,
                 StepKindName::Intake => {
                     if !has_intake_fields {
-                        return Err(err(&s.kind, "an intake step needs [[intake_field]] entries"));
+                        return Err(err(
+                            &s.kind,
+                            "an intake step needs [[intake_field]] entries",
+                        ));
                     }
                     StepKind::Intake
                 }
@@ -1250,7 +1331,10 @@ impl Validator<'_> {
                 }
                 StepKindName::Survey => {
                     let Some(list) = &s.instruments else {
-                        return Err(err(&s.kind, format!("survey step \"{id}\" needs `instruments`")));
+                        return Err(err(
+                            &s.kind,
+                            format!("survey step \"{id}\" needs `instruments`"),
+                        ));
                     };
                     if list.get_ref().is_empty() {
                         return Err(err(list, "instruments must name at least one instrument"));
@@ -1268,14 +1352,23 @@ impl Validator<'_> {
         }
         // Sections that no step runs would be silently ignored: refuse them.
         if !kinds_seen.contains_key(&StepKindName::OneDof) {
-            return Err(err(&raw.one_dof, "[one_dof] is defined but no step of kind one_dof runs it"));
+            return Err(err(
+                &raw.one_dof,
+                "[one_dof] is defined but no step of kind one_dof runs it",
+            ));
         }
         if let (Some(t), false) = (&raw.two_dof, kinds_seen.contains_key(&StepKindName::TwoDof)) {
-            return Err(err(t, "[two_dof] is defined but no step of kind two_dof runs it"));
+            return Err(err(
+                t,
+                "[two_dof] is defined but no step of kind two_dof runs it",
+            ));
         }
         if has_intake_fields && !kinds_seen.contains_key(&StepKindName::Intake) {
             let f = raw.intake_field.first().expect("has intake fields");
-            return Err(err(&f.id, "intake fields are defined but no step of kind intake asks them"));
+            return Err(err(
+                &f.id,
+                "intake fields are defined but no step of kind intake asks them",
+            ));
         }
         Ok(out)
     }
