@@ -29,7 +29,9 @@ fn mae_and_rmse_1d_by_hand() {
 #[test]
 fn the_papers_rmse_is_the_mae_not_the_rmse() {
     // One large error among small ones: the two differ clearly.
-    let s = error_stats_1d(&[0.0; 4], &[0.0, 0.0, 0.0, 0.8]).unwrap().unwrap();
+    let s = error_stats_1d(&[0.0; 4], &[0.0, 0.0, 0.0, 0.8])
+        .unwrap()
+        .unwrap();
     assert!(close(s.mae, 0.2));
     assert!(close(s.rmse, 0.4));
 }
@@ -107,7 +109,13 @@ fn per_segment_errors_2d() {
             cursor: v(0.5, 0.5),
         },
     ];
-    let e = trial_errors(&frames, &[Segment::new("out", 0.0, 5.0), Segment::new("back", 5.0, 10.0)]);
+    let e = trial_errors(
+        &frames,
+        &[
+            Segment::new("out", 0.0, 5.0),
+            Segment::new("back", 5.0, 10.0),
+        ],
+    );
     assert!(close(e.overall.unwrap().mae, 0.5));
     assert!(close(e.segments[0].stats.unwrap().mae, 1.0));
     assert!(close(e.segments[1].stats.unwrap().rmse, 0.0));
@@ -121,7 +129,11 @@ fn mean_up_down_distance_by_hand() {
     assert_eq!(mean_point_distance_px(&[], &[]).unwrap(), None);
     assert!(matches!(
         mean_point_distance_px(&up, &down[..1]),
-        Err(MetricsError::LengthMismatch { left: 2, right: 1, .. })
+        Err(MetricsError::LengthMismatch {
+            left: 2,
+            right: 1,
+            ..
+        })
     ));
 }
 
@@ -136,7 +148,12 @@ fn coverage_counts_cells_once_and_edges_belong_to_the_last_cell() {
     ];
     assert_eq!(workspace_coverage(&pts, 2).unwrap(), 0.75);
     // outside the unit square, or not a number: no cell
-    let outside = [v(-0.1, 0.5), v(0.5, 1.1), v(f64::NAN, 0.5), v(0.5, f64::INFINITY)];
+    let outside = [
+        v(-0.1, 0.5),
+        v(0.5, 1.1),
+        v(f64::NAN, 0.5),
+        v(0.5, f64::INFINITY),
+    ];
     assert_eq!(workspace_coverage(&outside, 2).unwrap(), 0.0);
 }
 
@@ -144,8 +161,13 @@ fn coverage_counts_cells_once_and_edges_belong_to_the_last_cell() {
 fn coverage_on_the_default_grid() {
     assert_eq!(DEFAULT_COVERAGE_GRID_N, 10);
     // the diagonal visits 10 of 100 cells
-    let diag: Vec<_> = (0..10).map(|i| v(i as f64 / 10.0 + 0.05, i as f64 / 10.0 + 0.05)).collect();
-    assert!(close(workspace_coverage(&diag, DEFAULT_COVERAGE_GRID_N).unwrap(), 0.1));
+    let diag: Vec<_> = (0..10)
+        .map(|i| v(i as f64 / 10.0 + 0.05, i as f64 / 10.0 + 0.05))
+        .collect();
+    assert!(close(
+        workspace_coverage(&diag, DEFAULT_COVERAGE_GRID_N).unwrap(),
+        0.1
+    ));
     let mut g = CoverageGrid::new(DEFAULT_COVERAGE_GRID_N).unwrap();
     for i in 0..10 {
         for j in 0..10 {

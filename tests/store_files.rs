@@ -7,7 +7,9 @@ mod support;
 use std::fs;
 
 use smg::session::metrics::{trial_errors, Segment};
-use smg::session::records::{trials_header, CALIBRATIONS_HEADER, EVENTS_HEADER, FRAMES_HEADER, SURVEYS_HEADER};
+use smg::session::records::{
+    trials_header, CALIBRATIONS_HEADER, EVENTS_HEADER, FRAMES_HEADER, SURVEYS_HEADER,
+};
 use smg::session::store::{frames_file_name, Manifest};
 use smg::session::{
     CalibrationRow, EventKind, EventRow, Label, Pose, SessionStatus, StepRef, Store, StoreError,
@@ -51,7 +53,10 @@ fn create_lays_out_the_session_folder_with_headers_and_manifest() {
     assert_eq!(m.started_at, t0());
 
     let events = csv_rows(&dir.join("events.csv"));
-    assert_eq!(events[1], ["0.0", "2025-03-04T10:00:00.000Z", "session_start", "", ""]);
+    assert_eq!(
+        events[1],
+        ["0.0", "2025-03-04T10:00:00.000Z", "session_start", "", ""]
+    );
 }
 
 #[test]
@@ -66,7 +71,10 @@ fn sessions_get_the_next_number_and_never_reuse_a_folder() {
     fs::create_dir(root.path().join("sub-P03/ses-07")).unwrap();
     let c = Store::create(root.path(), new_session("P03")).unwrap();
     assert!(c.dir().ends_with("sub-P03/ses-08"));
-    assert!(fs::read_dir(root.path().join("sub-P03/ses-07")).unwrap().next().is_none());
+    assert!(fs::read_dir(root.path().join("sub-P03/ses-07"))
+        .unwrap()
+        .next()
+        .is_none());
     // Another participant starts at 1.
     let d = Store::create(root.path(), new_session("P04")).unwrap();
     assert!(d.dir().ends_with("sub-P04/ses-01"));
@@ -78,7 +86,10 @@ fn a_repeated_trial_gets_the_next_run_and_leaves_the_first_untouched() {
     let mut store = Store::create(root.path(), new_session("P03")).unwrap();
     let mut t1 = store.begin_trial(bic(), at(10.0)).unwrap();
     assert_eq!(t1.run(), 1);
-    assert_eq!(t1.file_name(), "sub-P03_ses-01_place-BIC_motion-prescribed_run-01_frames.csv");
+    assert_eq!(
+        t1.file_name(),
+        "sub-P03_ses-01_place-BIC_motion-prescribed_run-01_frames.csv"
+    );
     for i in 0..5 {
         t1.write_frame(&frame(i)).unwrap();
     }
@@ -113,7 +124,11 @@ fn a_frames_file_already_on_disk_is_never_overwritten() {
     let p = Label::new("P03").unwrap();
     // e.g. copied back by a data manager; run 1 and 3 exist
     for run in [1, 3] {
-        fs::write(store.dir().join(frames_file_name(&p, 1, &bic(), run)), "precious\n").unwrap();
+        fs::write(
+            store.dir().join(frames_file_name(&p, 1, &bic(), run)),
+            "precious\n",
+        )
+        .unwrap();
     }
     let t = store.begin_trial(bic(), at(1.0)).unwrap();
     assert_eq!(t.run(), 4);
@@ -125,11 +140,23 @@ fn a_frames_file_already_on_disk_is_never_overwritten() {
 
 #[test]
 fn labels_that_could_leave_the_sessions_root_are_refused_with_the_rule() {
-    for bad in ["../x", "", "P 03", "P03/..", "Pé", "..", "a.b", &"x".repeat(33)] {
+    for bad in [
+        "../x",
+        "",
+        "P 03",
+        "P03/..",
+        "Pé",
+        "..",
+        "a.b",
+        &"x".repeat(33),
+    ] {
         let e = Label::new(bad).unwrap_err().to_string();
         assert!(e.contains("ASCII letters and digits"), "{bad:?}: {e}");
         if !bad.is_empty() {
-            assert!(e.contains(&format!("{bad:?}")), "the message names the label: {e}");
+            assert!(
+                e.contains(&format!("{bad:?}")),
+                "the message names the label: {e}"
+            );
         }
         assert!(TrialKey::new(bad, "prescribed").is_err());
         assert!(TrialKey::new("BIC", bad).is_err());
@@ -153,7 +180,12 @@ fn every_row_is_on_disk_as_soon_as_it_is_written() {
         assert_eq!(rows[1 + i as usize][0], i.to_string());
     }
     store
-        .log_event(&EventRow::new(at(2.0), EventKind::Note, "bic", "participant sneezed"))
+        .log_event(&EventRow::new(
+            at(2.0),
+            EventKind::Note,
+            "bic",
+            "participant sneezed",
+        ))
         .unwrap();
     let ev = csv_rows(&store.dir().join("events.csv"));
     assert_eq!(ev.last().unwrap()[4], "participant sneezed");
@@ -164,14 +196,23 @@ fn finish_trial_writes_its_row_with_metrics_per_segment() {
     let root = TempRoot::new("trialrow");
     let mut store = Store::create(root.path(), new_session("P03")).unwrap();
     store
-        .enter_step(at(5.0), StepRef { index: 4, id: "BIC.prescribed.trial1".into() })
+        .enter_step(
+            at(5.0),
+            StepRef {
+                index: 4,
+                id: "BIC.prescribed.trial1".into(),
+            },
+        )
         .unwrap();
     let mut t = store.begin_trial(bic(), at(10.0)).unwrap();
     let frames: Vec<_> = (0..60).map(frame).collect();
     for f in &frames {
         t.write_frame(f).unwrap();
     }
-    let segs = [Segment::new("stair", 0.0, 1.0), Segment::new("slowsine", 1.0, 2.0)];
+    let segs = [
+        Segment::new("stair", 0.0, 1.0),
+        Segment::new("slowsine", 1.0, 2.0),
+    ];
     let errors = trial_errors(&frames, &segs);
     let mut outcome = TrialOutcome::new(TrialStatus::Complete, at(12.0));
     outcome.errors = Some(errors.clone());
@@ -210,8 +251,14 @@ fn finish_trial_writes_its_row_with_metrics_per_segment() {
 
     let ev = csv_rows(&store.dir().join("events.csv"));
     let kinds: Vec<&str> = ev.iter().map(|r| r[2].as_str()).collect();
-    assert_eq!(kinds, ["kind", "session_start", "step", "trial_start", "trial_end"]);
-    assert_eq!(ev[3][3], "BIC.prescribed.trial1", "events carry the current step");
+    assert_eq!(
+        kinds,
+        ["kind", "session_start", "step", "trial_start", "trial_end"]
+    );
+    assert_eq!(
+        ev[3][3], "BIC.prescribed.trial1",
+        "events carry the current step"
+    );
     assert_eq!(ev[3][4], rec.frames_file);
 }
 
@@ -221,10 +268,16 @@ fn metrics_for_a_segment_the_session_lacks_are_an_error_naming_it() {
     let mut store = Store::create(root.path(), new_session("P03")).unwrap();
     let t = store.begin_trial(bic(), at(1.0)).unwrap();
     let mut o = TrialOutcome::new(TrialStatus::Complete, at(2.0));
-    o.errors = Some(trial_errors::<smg::session::FrameRow>(&[], &[Segment::new("zigzag", 0.0, 1.0)]));
+    o.errors = Some(trial_errors::<smg::session::FrameRow>(
+        &[],
+        &[Segment::new("zigzag", 0.0, 1.0)],
+    ));
     let e = store.finish_trial(t, o).unwrap_err();
     assert!(matches!(&e, StoreError::UnknownSegment { name, .. } if name == "zigzag"));
-    assert!(e.to_string().contains("stair, slowsine, fastsine, rapid"), "{e}");
+    assert!(
+        e.to_string().contains("stair, slowsine, fastsine, rapid"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -237,12 +290,17 @@ fn not_viable_and_session_end_are_recorded() {
         .unwrap();
     assert_eq!(rec.status, TrialStatus::NotViable);
     assert_eq!(rec.run, None);
-    store.finish_session(SessionStatus::Completed, at(200.0)).unwrap();
+    store
+        .finish_session(SessionStatus::Completed, at(200.0))
+        .unwrap();
 
     let rows = csv_rows(&store.dir().join("trials.csv"));
     assert_eq!(rows[1][6], "not_viable");
     assert_eq!(rows[1][5], "", "no run for a combination never run");
-    assert_eq!(rows[1].last().unwrap(), "3 recalibrations without adequate control");
+    assert_eq!(
+        rows[1].last().unwrap(),
+        "3 recalibrations without adequate control"
+    );
     let ev = csv_rows(&store.dir().join("events.csv"));
     assert_eq!(ev[2][2], "not_viable");
     assert!(ev[2][4].starts_with("place-SCM motion-prescribed: 3 recal"));
@@ -256,7 +314,12 @@ fn not_viable_and_session_end_are_recorded() {
 fn rows_read_back_exactly_including_awkward_text() {
     let root = TempRoot::new("roundtrip");
     let mut store = Store::create(root.path(), new_session("P03")).unwrap();
-    let note = EventRow::new(at(1.5), EventKind::Note, "intake", "said \"super fun\", then:\nlaughed");
+    let note = EventRow::new(
+        at(1.5),
+        EventKind::Note,
+        "intake",
+        "said \"super fun\", then:\nlaughed",
+    );
     store.log_event(&note).unwrap();
     let survey = SurveyRow {
         t_s: 2.25,
@@ -301,11 +364,19 @@ fn a_file_with_another_header_is_refused_not_appended_to() {
     let dir = store.dir().to_path_buf();
     drop(store);
     let path = dir.join("surveys.csv");
-    fs::write(&path, "t_s,wall_time,step,instrument,item,response\n1,x,s,sam,valence,5\n").unwrap();
+    fs::write(
+        &path,
+        "t_s,wall_time,step,instrument,item,response\n1,x,s,sam,valence,5\n",
+    )
+    .unwrap();
     let before = fs::read(&path).unwrap();
     let e = Store::open_existing(&dir).err().unwrap();
     match &e {
-        StoreError::HeaderMismatch { path: p, found, expected } => {
+        StoreError::HeaderMismatch {
+            path: p,
+            found,
+            expected,
+        } => {
             assert_eq!(p, &path);
             assert!(!found.contains("placement"));
             assert!(expected.contains("placement"));
@@ -328,7 +399,10 @@ fn trials_header_must_match_the_sessions_segments() {
     m.trial_segments.pop();
     fs::write(&mpath, serde_json::to_vec(&m).unwrap()).unwrap();
     let e = Store::open_existing(&dir).err().unwrap();
-    assert!(matches!(&e, StoreError::HeaderMismatch { path, .. } if path.ends_with("trials.csv")), "{e}");
+    assert!(
+        matches!(&e, StoreError::HeaderMismatch { path, .. } if path.ends_with("trials.csv")),
+        "{e}"
+    );
 }
 
 #[test]
@@ -344,7 +418,10 @@ fn manifest_updates_are_atomic_for_a_concurrent_reader() {
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                 let bytes = fs::read(&path).expect("session.json always exists");
                 let m: Manifest = serde_json::from_slice(&bytes).unwrap_or_else(|e| {
-                    panic!("partial manifest ({e}): {}", String::from_utf8_lossy(&bytes))
+                    panic!(
+                        "partial manifest ({e}): {}",
+                        String::from_utf8_lossy(&bytes)
+                    )
                 });
                 let idx = m.current_step.map(|s| s.index);
                 assert!(idx >= last, "steps only move forward");
@@ -356,7 +433,13 @@ fn manifest_updates_are_atomic_for_a_concurrent_reader() {
     };
     for i in 0..300 {
         store
-            .enter_step(at(i as f64), StepRef { index: i, id: format!("step{i}") })
+            .enter_step(
+                at(i as f64),
+                StepRef {
+                    index: i,
+                    id: format!("step{i}"),
+                },
+            )
             .unwrap();
     }
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
@@ -371,13 +454,23 @@ fn a_leftover_temporary_manifest_does_not_matter() {
     let root = TempRoot::new("tmpleft");
     let mut store = Store::create(root.path(), new_session("P03")).unwrap();
     // what a crash in the middle of writing the temporary file leaves
-    fs::write(store.dir().join(".session.json.tmp"), "{\"format\": \"smg-ses").unwrap();
+    fs::write(
+        store.dir().join(".session.json.tmp"),
+        "{\"format\": \"smg-ses",
+    )
+    .unwrap();
     let dir = store.dir().to_path_buf();
     let r = Store::open_existing(&dir).unwrap();
     assert_eq!(r.current_step, None);
     store = r.store;
     store
-        .enter_step(at(1.0), StepRef { index: 1, id: "consent".into() })
+        .enter_step(
+            at(1.0),
+            StepRef {
+                index: 1,
+                id: "consent".into(),
+            },
+        )
         .unwrap();
     let m: Manifest = serde_json::from_slice(&fs::read(dir.join("session.json")).unwrap()).unwrap();
     assert_eq!(m.current_step.unwrap().id, "consent");
@@ -397,9 +490,30 @@ fn frames_header_is_the_documented_one() {
     assert_eq!(rows[0], FRAMES_HEADER);
     assert_eq!(
         rows[0],
-        ["frame", "t_s", "target_y", "cursor_y", "target_x", "cursor_x", "points_ok", "segment"]
+        [
+            "frame",
+            "t_s",
+            "target_y",
+            "cursor_y",
+            "target_x",
+            "cursor_x",
+            "points_ok",
+            "segment"
+        ]
     );
     // 1-D: empty x cells
-    assert_eq!(rows[1], ["1", &(1.0f64 / 30.0).to_string(), "0.01", "0.02", "", "", "29", "stair"]);
+    assert_eq!(
+        rows[1],
+        [
+            "1",
+            &(1.0f64 / 30.0).to_string(),
+            "0.01",
+            "0.02",
+            "",
+            "",
+            "29",
+            "stair"
+        ]
+    );
     assert_eq!(rows[2][4..6], ["0.5", "0.25"]);
 }

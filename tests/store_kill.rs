@@ -42,7 +42,13 @@ fn child_writer() {
     match mode {
         "frames" => {
             store
-                .enter_step(at(1.0), StepRef { index: 5, id: "TRA.prescribed.trial1".into() })
+                .enter_step(
+                    at(1.0),
+                    StepRef {
+                        index: 5,
+                        id: "TRA.prescribed.trial1".into(),
+                    },
+                )
                 .unwrap();
             let mut t = store.begin_trial(tra(), at(2.0)).unwrap();
             for i in 0.. {
@@ -54,7 +60,13 @@ fn child_writer() {
         "manifest" => {
             for i in 0.. {
                 store
-                    .enter_step(at(i as f64), StepRef { index: i, id: format!("step{i}") })
+                    .enter_step(
+                        at(i as f64),
+                        StepRef {
+                            index: i,
+                            id: format!("step{i}"),
+                        },
+                    )
                     .unwrap();
                 println!("ACK {i}");
             }
@@ -67,7 +79,13 @@ fn child_writer() {
 /// `acks` rows, and return its session folder and the last acknowledged row.
 fn run_and_kill(mode: &str, root: &Path, acks: u64) -> (PathBuf, u64) {
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["child_writer", "--exact", "--ignored", "--nocapture", "--test-threads=1"])
+        .args([
+            "child_writer",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(CHILD_ENV, format!("{mode}:{}", root.display()))
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -92,12 +110,21 @@ fn run_and_kill(mode: &str, root: &Path, acks: u64) -> (PathBuf, u64) {
     // Command::kill sends SIGKILL on Unix: no destructor, no flush runs.
     child.kill().unwrap();
     let status = child.wait().unwrap();
-    assert_eq!(status.signal(), Some(9), "the child died of SIGKILL: {status:?}");
-    (dir.expect("child printed its folder"), last.expect("child acknowledged rows"))
+    assert_eq!(
+        status.signal(),
+        Some(9),
+        "the child died of SIGKILL: {status:?}"
+    );
+    (
+        dir.expect("child printed its folder"),
+        last.expect("child acknowledged rows"),
+    )
 }
 
 fn csv_line(row: &FrameRow) -> String {
-    let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
     w.serialize(row).unwrap();
     String::from_utf8(w.into_inner().unwrap()).unwrap()
 }
@@ -113,7 +140,10 @@ fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
     // cut row (if the kill landed inside a write) can only be the last.
     let (complete, rest) = text.split_at(text.rfind('\n').unwrap() + 1);
     let mut lines = complete.lines();
-    assert_eq!(lines.next().unwrap(), smg::session::records::FRAMES_HEADER.join(","));
+    assert_eq!(
+        lines.next().unwrap(),
+        smg::session::records::FRAMES_HEADER.join(",")
+    );
     let mut n = 0u64;
     for (i, line) in lines.enumerate() {
         assert_eq!(format!("{line}\n"), csv_line(&frame(i as u64)), "row {i}");
@@ -130,7 +160,10 @@ fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
     assert_eq!(r.interrupted.len(), 1);
     let it = &r.interrupted[0];
     assert_eq!(it.status, TrialStatus::Interrupted);
-    assert_eq!((it.frames_file.as_str(), it.run, it.frames), (name, Some(1), n));
+    assert_eq!(
+        (it.frames_file.as_str(), it.run, it.frames),
+        (name, Some(1), n)
+    );
     assert_eq!(it.start_t_s, Some(2.0));
     assert_eq!(r.damaged.len(), usize::from(!rest.is_empty()));
     // The interrupted trial is in trials.csv; the redo gets run 2.
@@ -140,7 +173,11 @@ fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
     let mut store = r.store;
     let redo = store.begin_trial(tra(), at(1000.0)).unwrap();
     assert_eq!(redo.run(), 2);
-    assert_eq!(fs::read_to_string(dir.join(name)).unwrap(), text, "kept as it was");
+    assert_eq!(
+        fs::read_to_string(dir.join(name)).unwrap(),
+        text,
+        "kept as it was"
+    );
 }
 
 #[test]
@@ -150,11 +187,18 @@ fn sigkill_during_manifest_updates_leaves_a_whole_manifest() {
         let (dir, last_ack) = run_and_kill("manifest", root.path(), acks);
         assert!(dir.ends_with(format!("ses-{:02}", k + 1)));
         let bytes = fs::read(dir.join("session.json")).unwrap();
-        let m: Manifest = serde_json::from_slice(&bytes)
-            .unwrap_or_else(|e| panic!("manifest not whole ({e}): {}", String::from_utf8_lossy(&bytes)));
+        let m: Manifest = serde_json::from_slice(&bytes).unwrap_or_else(|e| {
+            panic!(
+                "manifest not whole ({e}): {}",
+                String::from_utf8_lossy(&bytes)
+            )
+        });
         let step = m.current_step.unwrap().index as u64;
         // The update acknowledged last is there; at most the one after it too.
-        assert!(step == last_ack || step == last_ack + 1, "step {step}, last ack {last_ack}");
+        assert!(
+            step == last_ack || step == last_ack + 1,
+            "step {step}, last ack {last_ack}"
+        );
         let r = Store::open_existing(&dir).unwrap();
         assert_eq!(r.current_step.unwrap().index as u64, step);
     }

@@ -34,10 +34,9 @@ pub(crate) fn sync_dir(dir: &Path) -> Result<(), StoreError> {
 /// file beside it, fsync it, rename it over `path`, fsync the directory.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
     let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path.file_name().map_or_else(
-        || "file".into(),
-        |n| n.to_string_lossy().into_owned(),
-    );
+    let name = path
+        .file_name()
+        .map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
     // A scratch file, never data: a leftover from a crash is simply reused.
     let tmp = dir.join(format!(".{name}.tmp"));
     let mut f = OpenOptions::new()
@@ -128,7 +127,11 @@ impl Appender {
         self.commit(w, r)
     }
 
-    fn commit(&mut self, w: csv::Writer<Vec<u8>>, encoded: csv::Result<()>) -> Result<(), StoreError> {
+    fn commit(
+        &mut self,
+        w: csv::Writer<Vec<u8>>,
+        encoded: csv::Result<()>,
+    ) -> Result<(), StoreError> {
         let encode_error = |source| StoreError::Encode {
             path: self.path.clone(),
             source,
@@ -159,9 +162,7 @@ impl Appender {
 
     /// fsync the file.
     pub(crate) fn sync(&self) -> Result<(), StoreError> {
-        self.file
-            .sync_all()
-            .map_err(io_error("fsync", &self.path))
+        self.file.sync_all().map_err(io_error("fsync", &self.path))
     }
 }
 

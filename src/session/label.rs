@@ -23,7 +23,9 @@ pub struct Label(String);
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum LabelError {
     /// The string is empty.
-    #[error("label is empty: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9)")]
+    #[error(
+        "label is empty: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9)"
+    )]
     Empty,
     /// The string is longer than [`MAX_LABEL_LEN`] characters.
     #[error(
@@ -137,7 +139,9 @@ mod tests {
         let msg = e.to_string();
         assert!(msg.contains("\"../x\""), "{msg}");
         assert!(msg.contains("letters and digits"), "{msg}");
-        for bad in ["a/b", "a\\b", "P 03", " P03", "P03\n", "P-03", "P_03", "Pé", "P03\0"] {
+        for bad in [
+            "a/b", "a\\b", "P 03", " P03", "P03\n", "P-03", "P_03", "Pé", "P03\0",
+        ] {
             assert!(
                 matches!(Label::new(bad), Err(LabelError::BadChar { .. })),
                 "{bad:?}"

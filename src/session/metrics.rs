@@ -22,7 +22,9 @@ pub const DEFAULT_COVERAGE_GRID_N: usize = 10;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MetricsError {
     /// Two slices that must pair up element by element have different lengths.
-    #[error("{what}: {left} values on one side but {right} on the other; they must pair up one to one")]
+    #[error(
+        "{what}: {left} values on one side but {right} on the other; they must pair up one to one"
+    )]
     LengthMismatch {
         what: &'static str,
         left: usize,

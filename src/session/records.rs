@@ -215,7 +215,14 @@ pub struct FrameRow {
 }
 
 pub const FRAMES_HEADER: &[&str] = &[
-    "frame", "t_s", "target_y", "cursor_y", "target_x", "cursor_x", "points_ok", "segment",
+    "frame",
+    "t_s",
+    "target_y",
+    "cursor_y",
+    "target_x",
+    "cursor_x",
+    "points_ok",
+    "segment",
 ];
 
 impl TrackingSample for FrameRow {
@@ -411,7 +418,10 @@ impl TrialRecord {
             ));
         }
         let get = |col: &str| -> &str {
-            let i = header.iter().position(|h| h == col).expect("header checked");
+            let i = header
+                .iter()
+                .position(|h| h == col)
+                .expect("header checked");
             cells[i]
         };
         fn num<T: std::str::FromStr>(col: &str, s: &str) -> Result<Option<T>, String> {
@@ -487,7 +497,12 @@ mod tests {
         let mut w = csv::Writer::from_writer(Vec::new());
         w.serialize(row).unwrap();
         let out = String::from_utf8(w.into_inner().unwrap()).unwrap();
-        out.lines().next().unwrap().split(',').map(String::from).collect()
+        out.lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect()
     }
 
     fn stamp() -> Stamp {

@@ -33,9 +33,8 @@ use super::csvfile::{io_error, read_csv, sync_dir, write_atomic, Appender, ReadB
 use super::label::{Label, LabelError};
 use super::metrics::TrialErrors;
 use super::records::{
-    trials_header, CalibrationRow, EventKind, EventRow, FrameRow, SegmentMetric, Stamp,
-    SurveyRow, TrialRecord, TrialStatus, CALIBRATIONS_HEADER, EVENTS_HEADER, FRAMES_HEADER,
-    SURVEYS_HEADER,
+    trials_header, CalibrationRow, EventKind, EventRow, FrameRow, SegmentMetric, Stamp, SurveyRow,
+    TrialRecord, TrialStatus, CALIBRATIONS_HEADER, EVENTS_HEADER, FRAMES_HEADER, SURVEYS_HEADER,
 };
 
 pub const MANIFEST_FILE: &str = "session.json";
@@ -456,10 +455,7 @@ impl Store {
         let events = Appender::create(&dir.join(EVENTS_FILE), EVENTS_HEADER)?;
         let surveys = Appender::create(&dir.join(SURVEYS_FILE), SURVEYS_HEADER)?;
         let calibrations = Appender::create(&dir.join(CALIBRATIONS_FILE), CALIBRATIONS_HEADER)?;
-        let trials = Appender::create(
-            &dir.join(TRIALS_FILE),
-            &trials_header(&new.trial_segments),
-        )?;
+        let trials = Appender::create(&dir.join(TRIALS_FILE), &trials_header(&new.trial_segments))?;
         let manifest = Manifest {
             format: MANIFEST_FORMAT.into(),
             participant: new.participant,
@@ -508,12 +504,11 @@ impl Store {
 
     fn write_manifest(&self) -> Result<(), StoreError> {
         let path = self.dir.join(MANIFEST_FILE);
-        let mut json = serde_json::to_vec_pretty(&self.manifest).map_err(|e| {
-            StoreError::BadManifest {
+        let mut json =
+            serde_json::to_vec_pretty(&self.manifest).map_err(|e| StoreError::BadManifest {
                 path: path.clone(),
                 message: format!("cannot encode: {e}"),
-            }
-        })?;
+            })?;
         json.push(b'\n');
         write_atomic(&path, &json)
     }
@@ -525,7 +520,12 @@ impl Store {
             .map_or_else(String::new, |s| s.id.clone())
     }
 
-    fn store_event(&mut self, at: Stamp, kind: EventKind, detail: String) -> Result<(), StoreError> {
+    fn store_event(
+        &mut self,
+        at: Stamp,
+        kind: EventKind,
+        detail: String,
+    ) -> Result<(), StoreError> {
         let step = self.current_step_id();
         self.events
             .serialize(&EventRow::new(at, kind, &step, detail))
@@ -555,7 +555,12 @@ impl Store {
     /// fsync every session file (rows are already with the OS; this makes
     /// them survive power loss too).
     pub fn sync(&self) -> Result<(), StoreError> {
-        for a in [&self.events, &self.surveys, &self.calibrations, &self.trials] {
+        for a in [
+            &self.events,
+            &self.surveys,
+            &self.calibrations,
+            &self.trials,
+        ] {
             a.sync()?;
         }
         Ok(())
@@ -566,7 +571,8 @@ impl Store {
     pub fn begin_trial(&mut self, key: TrialKey, at: Stamp) -> Result<TrialWriter, StoreError> {
         let (frames, run, file_name) = loop {
             let run = self.highest_run(&key)? + 1;
-            let name = frames_file_name(&self.manifest.participant, self.manifest.session, &key, run);
+            let name =
+                frames_file_name(&self.manifest.participant, self.manifest.session, &key, run);
             match Appender::create(&self.dir.join(&name), FRAMES_HEADER) {
                 Ok(a) => break (a, run, name),
                 Err(StoreError::Io { source, .. })
@@ -606,7 +612,8 @@ impl Store {
             let entry = entry.map_err(io_error("list folder", &self.dir))?;
             let name = entry.file_name().to_string_lossy().into_owned();
             if let Some(f) = parse_frames_file_name(&name) {
-                if f.participant == self.manifest.participant && f.session == self.manifest.session {
+                if f.participant == self.manifest.participant && f.session == self.manifest.session
+                {
                     out.push((name, f));
                 }
             }
@@ -644,7 +651,11 @@ impl Store {
             session: self.manifest.session,
             placement: trial.key.placement.to_string(),
             motion: trial.key.motion.to_string(),
-            task: trial.key.task.as_ref().map_or_else(String::new, Label::to_string),
+            task: trial
+                .key
+                .task
+                .as_ref()
+                .map_or_else(String::new, Label::to_string),
             run: Some(trial.run),
             status: outcome.status,
             started_at: Some(trial.started.wall),
@@ -886,13 +897,17 @@ impl Store {
                 session: f.session,
                 placement: f.key.placement.to_string(),
                 motion: f.key.motion.to_string(),
-                task: f.key.task.as_ref().map_or_else(String::new, Label::to_string),
+                task: f
+                    .key
+                    .task
+                    .as_ref()
+                    .map_or_else(String::new, Label::to_string),
                 run: Some(f.run),
                 status: TrialStatus::Interrupted,
                 started_at: start.map(|e| e.wall_time),
-                ended_at: start.zip(last_frame_t).map(|(e, t)| {
-                    e.wall_time + chrono::Duration::microseconds((t * 1e6) as i64)
-                }),
+                ended_at: start
+                    .zip(last_frame_t)
+                    .map(|(e, t)| e.wall_time + chrono::Duration::microseconds((t * 1e6) as i64)),
                 start_t_s: start.map(|e| e.t_s),
                 end_t_s: start.zip(last_frame_t).map(|(e, t)| e.t_s + t),
                 frames: back.records.len() as u64,
@@ -1050,9 +1065,15 @@ mod tests {
         let p = Label::new("P03").unwrap();
         let k = TrialKey::new("BIC", "prescribed").unwrap();
         let name = frames_file_name(&p, 1, &k, 1);
-        assert_eq!(name, "sub-P03_ses-01_place-BIC_motion-prescribed_run-01_frames.csv");
+        assert_eq!(
+            name,
+            "sub-P03_ses-01_place-BIC_motion-prescribed_run-01_frames.csv"
+        );
         let back = parse_frames_file_name(&name).unwrap();
-        assert_eq!((back.participant, back.session, &back.key, back.run), (p.clone(), 1, &k, 1));
+        assert_eq!(
+            (back.participant, back.session, &back.key, back.run),
+            (p.clone(), 1, &k, 1)
+        );
         let k2 = TrialKey::new("SCM", "selfselected")
             .unwrap()
             .with_task("letterU")
