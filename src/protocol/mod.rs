@@ -171,3 +171,119 @@ pub fn check(paths: &[PathBuf], out: &mut impl Write) -> bool {
     }
     all_ok
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const QUICK: &str = include_str!("../../protocols/quick.toml");
+
+    /// quick.toml with one exact replacement, so each test states only what
+    /// it changes.
+    fn quick_with(old: &str, new: &str) -> String {
+        assert_eq!(QUICK.matches(old).count(), 1, "{old}");
+        QUICK.replace(old, new)
+    }
+
+    #[test]
+    fn one_calibration_per_motion_when_not_per_trial() {
+        let text = quick_with(
+            "trials_per_motion = 1\n",
+            "trials_per_motion = 2\ncalibrate_each_trial = false\n",
+        );
+        let p = Protocol::from_str(&text, "t").unwrap();
+        let bic: Vec<&str> = p
+            .plan()
+            .iter()
+            .filter(|s| s.placement.as_deref() == Some("BIC"))
+            .map(|s| s.kind.name())
+            .collect();
+        assert_eq!(
+            bic,
+            [
+                "attach",
+                "calibrate",
+                "practice",
+                "trial",
+                "trial",
+                "survey"
+            ]
+        );
+        let ids: Vec<String> = p.plan().into_iter().map(|s| s.id).collect();
+        assert!(ids.contains(&"one_dof.BIC.prescribed.calibrate".to_string()));
+        assert!(ids.contains(&"one_dof.BIC.prescribed.trial2.trial".to_string()));
+    }
+
+    #[test]
+    fn prompt_templates_are_filled_in() {
+        let text = quick_with(
+            "[[step]]\nid = \"consent\"",
+            "[prompts]\ntrial = \"Run {trial}/{trials} on the {location} ({placement}), {length_s} s\"\n\n[[step]]\nid = \"consent\"",
+        );
+        let p = Protocol::from_str(&text, "t").unwrap();
+        let trial = p
+            .plan()
+            .into_iter()
+            .find(|s| s.kind.name() == "trial")
+            .unwrap();
+        assert_eq!(trial.prompt, "Run 1/1 on the biceps (BIC), 10 s");
+    }
+
+    #[test]
+    fn recalibration_limit_becomes_attempts_including_the_first() {
+        let p = Protocol::from_str(QUICK, "t").unwrap();
+        let cal = p
+            .plan()
+            .into_iter()
+            .find(|s| s.kind.name() == "calibrate")
+            .unwrap();
+        assert_eq!(
+            cal.kind,
+            PlanKind::Calibrate {
+                poses: POSES_1D,
+                max_attempts: Limit::AtMost(2)
+            }
+        );
+        assert!(Limit::AtMost(3).allows(3) && !Limit::AtMost(3).allows(4));
+        assert!(Limit::Unbounded.allows(u32::MAX));
+    }
+
+    #[test]
+    fn a_survey_step_with_a_custom_prompt_uses_it() {
+        let text = quick_with(
+            "instruments = [\"sam\"]\n",
+            "instruments = [\"sam\"]\nprompt = \"Baseline SAM, please.\"\n",
+        );
+        let p = Protocol::from_str(&text, "t").unwrap();
+        let s = p
+            .plan()
+            .into_iter()
+            .find(|s| s.id == "intake_sam.sam")
+            .unwrap();
+        assert_eq!(s.prompt, "Baseline SAM, please.");
+    }
+
+    #[test]
+    fn a_two_dof_table_without_its_step_is_refused() {
+        let text = quick_with("[[step]]\nid = \"two_dof\"\nkind = \"two_dof\"\n", "");
+        let e = Protocol::from_str(&text, "t.toml").unwrap_err().to_string();
+        assert!(e.contains("no step of kind two_dof"), "{e}");
+        assert!(e.starts_with("t.toml:"), "{e}");
+    }
+
+    #[test]
+    fn a_sine_after_a_rapid_segment_is_refused() {
+        // Swap the rapid segment ahead of the fast sine.
+        let text = quick_with(
+            "id = \"fast_sine\"\nkind = \"sine\"",
+            "id = \"fast_sine\"\nkind = \"rapid\"\nmin = 0.1\nmax = 0.9\ndwell_min_s = 0.3\ndwell_max_s = 0.6\nmove_s = 0.1",
+        );
+        let text = text.replace("center = 0.5\namplitude = 0.3\nperiod_s = 0.5\n", "");
+        let text = text.replace(
+            "id = \"rapid\"\nkind = \"rapid\"\nstart_s = 7\nend_s = 10\nmin = 0.1\nmax = 0.9\ndwell_min_s = 0.3\ndwell_max_s = 0.6\nmove_s = 0.1\nmin_jump = 0.2",
+            "id = \"last\"\nkind = \"sine\"\nstart_s = 7\nend_s = 10\ncenter = 0.5\namplitude = 0.3\nperiod_s = 1",
+        );
+        let e = Protocol::from_str(&text, "t").unwrap_err().to_string();
+        assert!(e.contains("cannot follow the rapid segment"), "{e}");
+    }
+}
