@@ -36,7 +36,7 @@ fn create_lays_out_the_session_folder_with_headers_and_manifest() {
     }
     let trials = csv_rows(&dir.join("trials.csv"));
     assert_eq!(trials, vec![trials_header(&SEGMENTS)]);
-    assert!(trials[0].contains(&"mae_fastsine".to_string()));
+    assert!(trials[0].contains(&"mae_fast_sine".to_string()));
     assert!(trials[0].contains(&"rmse_rapid".to_string()));
 
     let m: Manifest = serde_json::from_slice(&fs::read(dir.join("session.json")).unwrap()).unwrap();
@@ -211,7 +211,7 @@ fn finish_trial_writes_its_row_with_metrics_per_segment() {
     }
     let segs = [
         Segment::new("stair", 0.0, 1.0),
-        Segment::new("slowsine", 1.0, 2.0),
+        Segment::new("slow_sine", 1.0, 2.0),
     ];
     let errors = trial_errors(&frames, &segs);
     let mut outcome = TrialOutcome::new(TrialStatus::Complete, at(12.0));
@@ -240,7 +240,7 @@ fn finish_trial_writes_its_row_with_metrics_per_segment() {
     assert_eq!(cell("mae").parse::<f64>().unwrap(), overall.mae);
     assert_eq!(cell("rmse").parse::<f64>().unwrap(), overall.rmse);
     assert_eq!(
-        cell("mae_slowsine").parse::<f64>().unwrap(),
+        cell("mae_slow_sine").parse::<f64>().unwrap(),
         errors.segments[1].stats.unwrap().mae
     );
     // segments of the session the trial did not report stay empty
@@ -275,7 +275,7 @@ fn metrics_for_a_segment_the_session_lacks_are_an_error_naming_it() {
     let e = store.finish_trial(t, o).unwrap_err();
     assert!(matches!(&e, StoreError::UnknownSegment { name, .. } if name == "zigzag"));
     assert!(
-        e.to_string().contains("stair, slowsine, fastsine, rapid"),
+        e.to_string().contains("stair, slow_sine, fast_sine, rapid"),
         "{e}"
     );
 }
@@ -402,6 +402,38 @@ fn trials_header_must_match_the_sessions_segments() {
     assert!(
         matches!(&e, StoreError::HeaderMismatch { path, .. } if path.ends_with("trials.csv")),
         "{e}"
+    );
+}
+
+#[test]
+fn segment_ids_that_cannot_name_a_column_are_refused() {
+    let root = TempRoot::new("segid");
+    for bad in ["", "mae,x", "a b", "s\"q", "dup"] {
+        let mut s = new_session("P03");
+        s.trial_segments = vec!["dup".into(), bad.into()];
+        let e = Store::create(root.path(), s).err().unwrap();
+        assert!(
+            matches!(&e, StoreError::BadSegmentId { name, .. } if name == bad),
+            "{e}"
+        );
+        assert!(e.to_string().contains("letters, digits and '_'"), "{e}");
+    }
+    assert!(!root.path().join("sub-P03").exists(), "nothing created");
+}
+
+#[test]
+fn protocol_ids_name_files_in_camel_case() {
+    let root = TempRoot::new("camel");
+    let mut store = Store::create(root.path(), new_session("P03")).unwrap();
+    let key = TrialKey {
+        placement: Label::from_id("SCM").unwrap(),
+        motion: Label::from_id("self_selected").unwrap(),
+        task: Some(Label::from_id("letter_u").unwrap()),
+    };
+    let t = store.begin_trial(key, at(1.0)).unwrap();
+    assert_eq!(
+        t.file_name(),
+        "sub-P03_ses-01_place-SCM_motion-selfSelected_task-letterU_run-01_frames.csv"
     );
 }
 

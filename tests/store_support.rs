@@ -57,7 +57,7 @@ pub fn at(t_s: f64) -> Stamp {
     }
 }
 
-pub const SEGMENTS: [&str; 4] = ["stair", "slowsine", "fastsine", "rapid"];
+pub const SEGMENTS: [&str; 4] = ["stair", "slow_sine", "fast_sine", "rapid"];
 
 pub fn new_session(participant: &str) -> NewSession {
     NewSession {
@@ -79,7 +79,7 @@ pub fn new_session(participant: &str) -> NewSession {
         },
         tracking: serde_json::json!({"select": {"max_corners": 60}, "lk": {"win": 21}}),
         seeds: BTreeMap::from([("trajectory".to_string(), 7u64)]),
-        trial_segments: SEGMENTS.iter().map(|s| Label::new(s).unwrap()).collect(),
+        trial_segments: SEGMENTS.iter().map(|s| s.to_string()).collect(),
         started_at: t0(),
     }
 }

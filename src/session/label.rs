@@ -71,6 +71,48 @@ impl Label {
         Ok(Label(s.to_owned()))
     }
 
+    /// The label of a protocol id such as `self_selected` or `letter_u`:
+    /// `_` and `-` separate words, which are joined in camelCase
+    /// (`selfSelected`, `letterU`), the BIDS habit; the result is validated
+    /// like any label. Ids that are already labels are returned unchanged.
+    pub fn from_id(id: &str) -> Result<Label, LabelError> {
+        if id.is_empty() {
+            return Err(LabelError::Empty);
+        }
+        let mut out = String::with_capacity(id.len());
+        for (k, word) in id.split(['_', '-']).enumerate() {
+            let mut chars = word.chars();
+            match chars.next() {
+                Some(c) if k > 0 => {
+                    out.push(c.to_ascii_uppercase());
+                    out.extend(chars);
+                }
+                Some(_) => out.push_str(word),
+                // `a__b`, a leading or trailing separator: not an id.
+                None => {
+                    return Err(LabelError::BadChar {
+                        label: id.to_owned(),
+                        found: id.chars().find(|c| *c == '_' || *c == '-').unwrap_or('_'),
+                        position: id.find(['_', '-']).unwrap_or(0),
+                    })
+                }
+            }
+        }
+        Label::new(&out).map_err(|e| match e {
+            // Report the id the caller gave, not the camelCase form.
+            LabelError::BadChar { found, .. } => LabelError::BadChar {
+                label: id.to_owned(),
+                found,
+                position: id.chars().position(|c| c == found).unwrap_or(0),
+            },
+            LabelError::TooLong { len, .. } => LabelError::TooLong {
+                label: id.to_owned(),
+                len,
+            },
+            other => other,
+        })
+    }
+
     /// The label text.
     pub fn as_str(&self) -> &str {
         &self.0
@@ -167,6 +209,25 @@ mod tests {
                 len: 33
             })
         );
+    }
+
+    #[test]
+    fn protocol_ids_become_camel_case_labels() {
+        for (id, label) in [
+            ("self_selected", "selfSelected"),
+            ("letter_u", "letterU"),
+            ("slow_sine", "slowSine"),
+            ("BIC", "BIC"),
+            ("prescribed", "prescribed"),
+            ("two-dof", "twoDof"),
+        ] {
+            assert_eq!(Label::from_id(id).unwrap().as_str(), label);
+        }
+        assert_eq!(Label::from_id(""), Err(LabelError::Empty));
+        for bad in ["_x", "x_", "a__b", "a.b", "../x", "a b"] {
+            let e = Label::from_id(bad).unwrap_err();
+            assert!(e.to_string().contains(&format!("{bad:?}")), "{e}");
+        }
     }
 
     #[test]

@@ -88,8 +88,26 @@ pub enum StoreError {
         known: String,
         path: PathBuf,
     },
-    #[error("{}: {source}", path.display())]
-    Label { path: PathBuf, source: LabelError },
+    #[error(
+        "segment id {name:?} cannot name columns of {}: segment ids are 1-32 ASCII letters, digits and '_', each used once",
+        path.display()
+    )]
+    BadSegmentId { name: String, path: PathBuf },
+}
+
+fn check_segment_ids(ids: &[String], path: &Path) -> Result<(), StoreError> {
+    for (k, id) in ids.iter().enumerate() {
+        let ok = (1..=32).contains(&id.len())
+            && id.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_')
+            && !ids[..k].contains(id);
+        if !ok {
+            return Err(StoreError::BadSegmentId {
+                name: id.clone(),
+                path: path.to_path_buf(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Where the session stands.
@@ -221,8 +239,9 @@ pub struct Manifest {
     pub tracking: serde_json::Value,
     /// Every random seed used (trajectories, simulated participant…).
     pub seeds: BTreeMap<String, u64>,
-    /// Trajectory segment names: the per-segment columns of `trials.csv`.
-    pub trial_segments: Vec<Label>,
+    /// Trajectory segment ids: the per-segment columns of `trials.csv`
+    /// (`mae_<id>`, `rmse_<id>`).
+    pub trial_segments: Vec<String>,
     /// The step the session is at, for resume.
     pub current_step: Option<StepRef>,
     /// Wall-clock time of every reopening after the session's process ended.
@@ -241,7 +260,9 @@ pub struct NewSession {
     pub source: SourceRef,
     pub tracking: serde_json::Value,
     pub seeds: BTreeMap<String, u64>,
-    pub trial_segments: Vec<Label>,
+    /// Segment ids of the 1-D trajectory, as the protocol names them
+    /// (ASCII letters, digits and `_`, 1–32 characters).
+    pub trial_segments: Vec<String>,
     pub started_at: DateTime<Utc>,
 }
 
@@ -437,6 +458,7 @@ impl Store {
     /// `session_start` event at `t_s = 0`.
     pub fn create(root: &Path, new: NewSession) -> Result<Store, StoreError> {
         let sub = root.join(format!("sub-{}", new.participant));
+        check_segment_ids(&new.trial_segments, &sub.join("ses-NN").join(TRIALS_FILE))?;
         fs::create_dir_all(&sub).map_err(io_error("create folder", &sub))?;
         let (dir, session) = loop {
             let n = highest_numbered(&sub, "ses-")? + 1;
@@ -686,18 +708,11 @@ impl Store {
 
     fn check_segments(&self, segments: &[SegmentMetric]) -> Result<(), StoreError> {
         let known = &self.manifest.trial_segments;
-        match segments
-            .iter()
-            .find(|s| !known.iter().any(|k| k.as_str() == s.name))
-        {
+        match segments.iter().find(|s| !known.contains(&s.name)) {
             None => Ok(()),
             Some(s) => Err(StoreError::UnknownSegment {
                 name: s.name.clone(),
-                known: known
-                    .iter()
-                    .map(Label::as_str)
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                known: known.join(", "),
                 path: self.trials.path().to_path_buf(),
             }),
         }
