@@ -9,7 +9,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
-#[command(name = "smg", version, about = "Sonomyography (SMG) control study session runner")]
+#[command(
+    name = "smg",
+    version,
+    about = "Sonomyography (SMG) control study session runner"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,

@@ -75,7 +75,10 @@ pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
                 .open(path)
                 .with_context(|| {
                     if path.exists() {
-                        format!("{}: exists; smg never overwrites data, choose another name", path.display())
+                        format!(
+                            "{}: exists; smg never overwrites data, choose another name",
+                            path.display()
+                        )
                     } else {
                         format!("{}: cannot create", path.display())
                     }

@@ -95,9 +95,7 @@ impl Roi {
             .map_err(|_| format!("ROI {s:?}: expected x,y,w,h as four whole numbers"))?;
         match v[..] {
             [x, y, w, h] if x >= 0 && y >= 0 && w > 0 && h > 0 => Ok(Roi { x, y, w, h }),
-            [_, _, _, _] => Err(format!(
-                "ROI {s:?}: x and y must be >= 0 and w, h > 0"
-            )),
+            [_, _, _, _] => Err(format!("ROI {s:?}: x and y must be >= 0 and w, h > 0")),
             _ => Err(format!("ROI {s:?}: expected x,y,w,h as four whole numbers")),
         }
     }
@@ -276,7 +274,10 @@ pub fn open_working(
     width: i32,
     height: i32,
 ) -> Result<WorkingSource, OpenError> {
-    Ok(WorkingSource::new(open(uri)?, Preprocess::new(roi, width, height)))
+    Ok(WorkingSource::new(
+        open(uri)?,
+        Preprocess::new(roi, width, height),
+    ))
 }
 
 /// Wraps the phantom as a `FrameSource` of OpenCV images.
@@ -318,7 +319,15 @@ mod tests {
     #[test]
     fn roi_parse_and_check() {
         let r = Roi::parse("210,43,727,578").unwrap();
-        assert_eq!(r, Roi { x: 210, y: 43, w: 727, h: 578 });
+        assert_eq!(
+            r,
+            Roi {
+                x: 210,
+                y: 43,
+                w: 727,
+                h: 578
+            }
+        );
         assert!(r.check_inside(1148, 624).is_ok());
         let e = r.check_inside(640, 480).unwrap_err();
         assert!(e.contains("outside the 640x480"), "{e}");
@@ -336,12 +345,33 @@ mod tests {
             opencv::core::Scalar::new(10.0, 20.0, 30.0, 0.0),
         )
         .unwrap();
-        let pre = Preprocess::new(Some(Roi { x: 10, y: 10, w: 50, h: 40 }), 64, 64);
+        let pre = Preprocess::new(
+            Some(Roi {
+                x: 10,
+                y: 10,
+                w: 50,
+                h: 40,
+            }),
+            64,
+            64,
+        );
         let out = pre.apply(&raw).unwrap();
         assert_eq!((out.cols(), out.rows(), out.channels()), (64, 64, 1));
-        let bad = Preprocess::new(Some(Roi { x: 190, y: 0, w: 50, h: 40 }), 64, 64);
+        let bad = Preprocess::new(
+            Some(Roi {
+                x: 190,
+                y: 0,
+                w: 50,
+                h: 40,
+            }),
+            64,
+            64,
+        );
         assert_eq!(bad.apply(&raw).unwrap_err().kind, FaultKind::Config);
-        assert_eq!(pre.apply(&Mat::default()).unwrap_err().kind, FaultKind::BadFrame);
+        assert_eq!(
+            pre.apply(&Mat::default()).unwrap_err().kind,
+            FaultKind::BadFrame
+        );
     }
 
     #[test]

@@ -68,7 +68,7 @@ const GRID: usize = 8;
 /// Per-frame noise is drawn from a fixed table of standard normal values
 /// indexed by random bits: as good as fresh draws for an image, and cheap.
 const NOISE_TABLE: usize = 1 << NOISE_BITS;
-const NOISE_BITS: u32 = 16;
+const NOISE_BITS: u32 = 12;
 
 /// The phantom: its tissue texture (in tissue coordinates) and deformation.
 pub struct Phantom {
@@ -78,6 +78,37 @@ pub struct Phantom {
     tw: usize,
     th: usize,
     normals: Vec<f32>,
+    field: Field,
+}
+
+/// The deformation's trigonometric profiles, tabulated once per pixel over
+/// the tissue (with margin) and linearly interpolated: libm's sin and cos
+/// per grid node per frame cost more than drawing the image.
+struct Field {
+    cos_u: Table,
+    sin_half_v: Table,
+    sin_v: Table,
+}
+
+struct Table {
+    origin: f64,
+    values: Vec<f64>,
+}
+
+impl Table {
+    fn new(from: f64, to: f64, f: impl Fn(f64) -> f64) -> Self {
+        let n = (to - from).ceil() as usize + 2;
+        Self {
+            origin: from,
+            values: (0..n).map(|i| f(from + i as f64)).collect(),
+        }
+    }
+    fn at(&self, x: f64) -> f64 {
+        let t = (x - self.origin).clamp(0.0, (self.values.len() - 2) as f64);
+        let i = t as usize;
+        let fr = t - i as f64;
+        self.values[i] * (1.0 - fr) + self.values[i + 1] * fr
+    }
 }
 
 impl Phantom {
@@ -86,7 +117,15 @@ impl Phantom {
         let tissue = make_tissue(tw, th, params.width, params.height, params.seed);
         let mut rng = Rng::new(params.seed ^ 0xA5A5_0000_0000_0001);
         let normals = (0..NOISE_TABLE).map(|_| rng.normal() as f32).collect();
+        let (w, h, m) = (params.width as f64, params.height as f64, MARGIN as f64);
+        use std::f64::consts::{PI, TAU};
+        let field = Field {
+            cos_u: Table::new(-2.0 * m, w + 2.0 * m, |x| (TAU * (x / w - 0.5)).cos()),
+            sin_half_v: Table::new(-2.0 * m, h + 2.0 * m, |y| (PI * y / h).sin()),
+            sin_v: Table::new(-2.0 * m, h + 2.0 * m, |y| (TAU * y / h).sin()),
+        };
         Self {
+            field,
             params,
             tissue,
             tw,
@@ -100,17 +139,20 @@ impl Phantom {
     }
 
     /// Displacement of tissue point `x0` at `pose`, px (image coordinates).
+    /// This one function defines the deformation: rendering and the ground
+    /// truth both use it.
     pub fn displacement(&self, x0: (f64, f64), pose: Pose) -> (f64, f64) {
         let (w, h) = (self.params.width as f64, self.params.height as f64);
         let a = self.params.amp_px;
         let (u, v) = (x0.0 / w, x0.1 / h); // 0..1 across the image
+        let f = &self.field;
         // p: the muscle thickens downwards with depth and bulges sideways.
         let depth = 0.35 + 0.65 * v;
-        let lateral = 0.8 + 0.2 * (std::f64::consts::TAU * (u - 0.5)).cos();
+        let lateral = 0.8 + 0.2 * f.cos_u.at(x0.0);
         let py = a * depth * lateral;
-        let px = 0.25 * a * (std::f64::consts::PI * v).sin() * 2.0 * (u - 0.5);
+        let px = 0.25 * a * f.sin_half_v.at(x0.1) * 2.0 * (u - 0.5);
         // q: a lateral shear, stronger with depth.
-        let qx = a * (0.4 + 0.6 * v) * (0.85 + 0.15 * (std::f64::consts::TAU * v).sin());
+        let qx = a * (0.4 + 0.6 * v) * (0.85 + 0.15 * f.sin_v.at(x0.1));
         let qy = 0.1 * a * 2.0 * (u - 0.5);
         (pose.p * px + pose.q * qx, pose.p * py + pose.q * qy)
     }
@@ -141,41 +183,57 @@ impl Phantom {
         let mut grid = Vec::with_capacity(gw * gh);
         for gy in 0..gh {
             for gx in 0..gw {
-                let (x, y) = self.inverse(((gx * GRID) as f64, (gy * GRID) as f64), pose, 8);
+                let (x, y) = self.inverse(((gx * GRID) as f64, (gy * GRID) as f64), pose, 5);
                 grid.push(((x + MARGIN as f64) as f32, (y + MARGIN as f64) as f32));
             }
         }
         out.clear();
         out.resize(w * h, 0);
-        let mut rng = Rng::new(self.params.seed.wrapping_mul(0x100_0000_01B3) ^ noise_seed);
+        // Two halves on two threads; noise is seeded per row, so the image
+        // does not depend on how the rows are shared out.
+        let seed = self.params.seed.wrapping_mul(0x100_0000_01B3) ^ noise_seed;
+        let half = h.div_ceil(2) * w;
+        let (top, bottom) = out.split_at_mut(half);
+        std::thread::scope(|s| {
+            s.spawn(|| self.render_rows(&grid, gw, 0, top, seed));
+            self.render_rows(&grid, gw, h.div_ceil(2), bottom, seed);
+        });
+    }
+
+    fn render_rows(&self, grid: &[(f32, f32)], gw: usize, y0: usize, out: &mut [u8], seed: u64) {
+        let w = self.params.width;
         let noise = self.params.noise as f32;
         let inv = 1.0 / GRID as f32;
         let mut row = vec![(0f32, 0f32); gw];
-        let mut bits = 0u64;
-        let mut nbits = 0;
-        for y in 0..h {
+        for (dy, line) in out.chunks_mut(w).enumerate() {
+            let y = y0 + dy;
+            let mut rng = Rng::new(seed ^ (y as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+            let (mut bits, mut nbits) = (0u64, 0u32);
             let (gy, fy) = (y / GRID, (y % GRID) as f32 * inv);
             // The map interpolated to this row at every grid column...
             for (gx, r) in row.iter_mut().enumerate() {
                 let (a, c) = (grid[gy * gw + gx], grid[(gy + 1) * gw + gx]);
                 *r = (a.0 + (c.0 - a.0) * fy, a.1 + (c.1 - a.1) * fy);
             }
-            let line = &mut out[y * w..(y + 1) * w];
-            for (x, px) in line.iter_mut().enumerate() {
-                // ...then along the row.
-                let (gx, fx) = (x / GRID, (x % GRID) as f32 * inv);
+            for (gx, cell) in line.chunks_mut(GRID).enumerate() {
+                // ...then along the row, one grid cell at a time.
                 let (a, b) = (row[gx], row[gx + 1]);
-                let mut v = self.sample(a.0 + (b.0 - a.0) * fx, a.1 + (b.1 - a.1) * fx);
-                if noise > 0.0 {
-                    if nbits < NOISE_BITS {
-                        bits = rng.next_u64();
-                        nbits = 64;
+                let (dx, dy) = ((b.0 - a.0) * inv, (b.1 - a.1) * inv);
+                for (k, px) in cell.iter_mut().enumerate() {
+                    let kf = k as f32;
+                    let mut v = self.sample(a.0 + dx * kf, a.1 + dy * kf);
+                    if noise > 0.0 {
+                        if nbits < NOISE_BITS {
+                            bits = rng.next_u64();
+                            nbits = 64;
+                        }
+                        v += noise * self.normals[(bits as usize) & (NOISE_TABLE - 1)];
+                        bits >>= NOISE_BITS;
+                        nbits -= NOISE_BITS;
                     }
-                    v += noise * self.normals[(bits as usize) & (NOISE_TABLE - 1)];
-                    bits >>= NOISE_BITS;
-                    nbits -= NOISE_BITS;
+                    // `as u8` saturates: round-and-clamp without a libm call.
+                    *px = (v + 0.5) as u8;
                 }
-                *px = v.round().clamp(0.0, 255.0) as u8;
             }
         }
     }
@@ -339,7 +397,8 @@ mod tests {
             for j in -6i64..=6 {
                 for i in -6i64..=6 {
                     let a = rest[((cy as i64 + j) * 128 + cx as i64 + i) as usize] as i64;
-                    let b = moved[((cy as i64 + j + dy) * 128 + cx as i64 + i + dx) as usize] as i64;
+                    let b =
+                        moved[((cy as i64 + j + dy) * 128 + cx as i64 + i + dx) as usize] as i64;
                     s += (a - b).unsigned_abs();
                 }
             }
@@ -354,8 +413,14 @@ mod tests {
                 }
             }
         }
-        assert!((best.0 as f64 - (fx - cx as f64)).abs() <= 1.0, "{best:?} vs {fx},{fy}");
-        assert!((best.1 as f64 - (fy - cy as f64)).abs() <= 1.0, "{best:?} vs {fx},{fy}");
+        assert!(
+            (best.0 as f64 - (fx - cx as f64)).abs() <= 1.0,
+            "{best:?} vs {fx},{fy}"
+        );
+        assert!(
+            (best.1 as f64 - (fy - cy as f64)).abs() <= 1.0,
+            "{best:?} vs {fx},{fy}"
+        );
         assert!(fy - cy as f64 > 3.0, "p moves tissue down: {fy}");
     }
 
@@ -365,9 +430,11 @@ mod tests {
         for &(x, y) in &[(20.0, 30.0), (64.0, 64.0), (100.0, 110.0)] {
             let dp = ph.displacement((x, y), Pose { p: 1.0, q: 0.0 });
             let dq = ph.displacement((x, y), Pose { p: 0.0, q: 1.0 });
-            let cos = (dp.0 * dq.0 + dp.1 * dq.1)
-                / ((dp.0.hypot(dp.1)) * (dq.0.hypot(dq.1)));
-            assert!(cos.abs() < 0.5, "not orthogonal enough at {x},{y}: cos {cos}");
+            let cos = (dp.0 * dq.0 + dp.1 * dq.1) / ((dp.0.hypot(dp.1)) * (dq.0.hypot(dq.1)));
+            assert!(
+                cos.abs() < 0.5,
+                "not orthogonal enough at {x},{y}: cos {cos}"
+            );
         }
     }
 }

@@ -67,7 +67,9 @@ impl SyntheticParams {
                     let (w, h) = v
                         .split_once('x')
                         .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-                        .filter(|(w, h): &(usize, usize)| (32..=4096).contains(w) && (32..=4096).contains(h))
+                        .filter(|(w, h): &(usize, usize)| {
+                            (32..=4096).contains(w) && (32..=4096).contains(h)
+                        })
                         .ok_or_else(|| bad("WxH, each from 32 to 4096"))?;
                     (p.width, p.height) = (w, h);
                 }
@@ -106,7 +108,14 @@ impl SyntheticParams {
     pub fn to_query(&self) -> String {
         format!(
             "seed={},fps={},frames={},size={}x{},amp={},noise={},dof={}",
-            self.seed, self.fps, self.frames, self.width, self.height, self.amp, self.noise, self.dof
+            self.seed,
+            self.fps,
+            self.frames,
+            self.width,
+            self.height,
+            self.amp,
+            self.noise,
+            self.dof
         )
     }
 
@@ -185,7 +194,11 @@ pub fn default_script(seed: u64, dof: u8, duration_s: f64) -> PoseFn {
     let right = Pose { p: 0.0, q: 1.0 };
     let mv = 0.3;
     let [_, t_up, t_down, t_right] = CALIBRATION_HOLDS_S;
-    let mut moves = vec![(t_up, mv, up), (t_down, mv, down), (t_down + 2.0, mv, neutral)];
+    let mut moves = vec![
+        (t_up, mv, up),
+        (t_down, mv, down),
+        (t_down + 2.0, mv, neutral),
+    ];
     if dof == 2 {
         moves.push((t_right, mv, right));
         moves.push((t_right + 2.0 - mv, mv, neutral));
@@ -194,7 +207,7 @@ pub fn default_script(seed: u64, dof: u8, duration_s: f64) -> PoseFn {
         start: neutral,
         moves,
     };
-    let mut rng = Rng::new(seed ^ 0x5EED_0F_5C21);
+    let mut rng = Rng::new(seed ^ 0x005E_ED0F_5C21);
     // Free motion: alternating blocks of move-and-hold and sine sweeps.
     let mut holds = vec![];
     let mut sines = vec![];
@@ -204,17 +217,21 @@ pub fn default_script(seed: u64, dof: u8, duration_s: f64) -> PoseFn {
     } else {
         ((-1.0, 1.0), (0.0, 0.0))
     };
+    let mut last = neutral;
     let draw = |rng: &mut Rng, (lo, hi): (f64, f64)| lo + (hi - lo) * rng.uniform();
     while t < duration_s + 10.0 {
-        // 8 s of moves and holds: moves of 0.2–0.6 s, holds of 0.3–1.2 s.
+        // 8 s of moves and holds: moves of 0.2–0.9 s, holds of 0.3–1.2 s.
         let block_end = t + 8.0;
         while t < block_end {
             let to = Pose {
                 p: draw(&mut rng, prange),
                 q: draw(&mut rng, qrange),
             };
-            let dur = 0.2 + 0.4 * rng.uniform();
+            // Longer moves take longer, as a person's do (a few hundred ms).
+            let dist = (to.p - last.p).abs().max((to.q - last.q).abs());
+            let dur = 0.2 + 0.25 * dist + 0.2 * rng.uniform();
             holds.push((t, dur, to));
+            last = to;
             t += dur + 0.3 + 0.9 * rng.uniform();
         }
         // 6 s of sines about the middle of the range, 0.15–0.6 Hz.
@@ -223,6 +240,7 @@ pub fn default_script(seed: u64, dof: u8, duration_s: f64) -> PoseFn {
             q: (qrange.0 + qrange.1) / 2.0,
         };
         holds.push((t, 0.4, mid));
+        last = mid;
         t += 0.4;
         let f = 0.15 + 0.45 * rng.uniform();
         let fq = 0.1 + 0.3 * rng.uniform();
@@ -242,11 +260,13 @@ pub fn default_script(seed: u64, dof: u8, duration_s: f64) -> PoseFn {
         for &(t0, t1, f, fq) in &sines {
             if t >= t0 && t < t1 {
                 let ph = std::f64::consts::TAU * (t - t0);
+                // Fade in and out over 0.5 s: no jump at either end.
+                let env = min_jerk((t - t0) / 0.5) * min_jerk((t1 - t) / 0.5);
                 let half_p = (prange.1 - prange.0) / 2.0;
                 let half_q = (qrange.1 - qrange.0) / 2.0;
                 return Pose {
-                    p: base.p + 0.9 * half_p * (ph * f).sin(),
-                    q: base.q + 0.9 * half_q * (ph * fq).sin(),
+                    p: base.p + env * 0.9 * half_p * (ph * f).sin(),
+                    q: base.q + env * 0.9 * half_q * (ph * fq).sin(),
                 };
             }
         }
@@ -318,11 +338,20 @@ mod tests {
     fn parse_and_query_round_trip() {
         let p = SyntheticParams::parse("seed=4,fps=60,frames=10,size=64x48,amp=3.5,noise=0,dof=2")
             .unwrap();
-        assert_eq!((p.seed, p.fps, p.frames, p.width, p.height), (4, 60.0, 10, 64, 48));
+        assert_eq!(
+            (p.seed, p.fps, p.frames, p.width, p.height),
+            (4, 60.0, 10, 64, 48)
+        );
         assert_eq!(SyntheticParams::parse(&p.to_query()).unwrap(), p);
-        assert!(SyntheticParams::parse("size=10x10").unwrap_err().contains("size"));
-        assert!(SyntheticParams::parse("dof=3").unwrap_err().contains("1 or 2"));
-        assert!(SyntheticParams::parse("fps=0").unwrap_err().contains("positive"));
+        assert!(SyntheticParams::parse("size=10x10")
+            .unwrap_err()
+            .contains("size"));
+        assert!(SyntheticParams::parse("dof=3")
+            .unwrap_err()
+            .contains("1 or 2"));
+        assert!(SyntheticParams::parse("fps=0")
+            .unwrap_err()
+            .contains("positive"));
     }
 
     #[test]
@@ -347,7 +376,10 @@ mod tests {
                 t += 1.0 / 30.0;
                 let pose = s(t);
                 let (plo, qhi) = if dof == 2 { (-1.0, 1.0) } else { (-1.0, 0.0) };
-                assert!(pose.p >= plo - 1e-9 && pose.p <= 1.0 + 1e-9, "{t}: {pose:?}");
+                assert!(
+                    pose.p >= plo - 1e-9 && pose.p <= 1.0 + 1e-9,
+                    "{t}: {pose:?}"
+                );
                 assert!(pose.q >= -1e-9 && pose.q <= qhi + 1e-9, "{t}: {pose:?}");
                 // At most ~ a full range in 0.2 s: no jumps between frames.
                 assert!((pose.p - prev.p).abs() < 0.35, "{t}: {prev:?} -> {pose:?}");
@@ -359,6 +391,6 @@ mod tests {
     #[test]
     fn seeds_differ() {
         let (a, b) = (default_script(1, 1, 60.0), default_script(2, 1, 60.0));
-        assert!((20..40).any(|t| (a(t as f64) .p - b(t as f64).p).abs() > 0.1));
+        assert!((20..40).any(|t| (a(t as f64).p - b(t as f64).p).abs() > 0.1));
     }
 }

@@ -95,7 +95,10 @@ mod tests {
             SourceUri::parse("video:clip.mp4").unwrap(),
             SourceUri::Video("clip.mp4".into())
         );
-        assert_eq!(SourceUri::parse("capture:2").unwrap(), SourceUri::Capture(2));
+        assert_eq!(
+            SourceUri::parse("capture:2").unwrap(),
+            SourceUri::Capture(2)
+        );
         assert_eq!(
             SourceUri::parse("igtl://scanner").unwrap(),
             SourceUri::Igtl {

@@ -46,12 +46,14 @@ impl VideoSource {
         let what = format!("video:{}", path.display());
         if path.is_dir() {
             let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-                .map_err(|e| OpenError::Open(format!("{}: cannot list the folder: {e}", path.display())))?
+                .map_err(|e| {
+                    OpenError::Open(format!("{}: cannot list the folder: {e}", path.display()))
+                })?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| {
-                    p.extension()
-                        .and_then(|e| e.to_str())
-                        .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+                    p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                        IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
+                    })
                 })
                 .collect();
             files.sort();
@@ -77,11 +79,21 @@ impl VideoSource {
             match std::fs::File::open(path) {
                 Ok(_) => {}
                 Err(e) => {
-                    return Err(OpenError::Open(format!("{}: cannot read: {e}", path.display())))
+                    return Err(OpenError::Open(format!(
+                        "{}: cannot read: {e}",
+                        path.display()
+                    )))
                 }
             }
         }
-        let cap = VideoCapture::from_file(path.as_os_str(), videoio::CAP_ANY)
+        // FFmpeg for files (as OpenCV's Python wheels use), OpenCV's own
+        // reader for printf-style image sequences.
+        let api = if is_pattern {
+            videoio::CAP_IMAGES
+        } else {
+            videoio::CAP_FFMPEG
+        };
+        let cap = VideoCapture::from_file(path.as_os_str(), api)
             .map_err(|e| OpenError::Open(format!("{}: {e}", path.display())))?;
         if !cap.is_opened().unwrap_or(false) {
             return Err(OpenError::Open(format!(
@@ -90,7 +102,11 @@ impl VideoSource {
             )));
         }
         let fps = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
-        let fps = if fps.is_finite() && fps > 0.0 { fps } else { DEFAULT_FPS };
+        let fps = if fps.is_finite() && fps > 0.0 {
+            fps
+        } else {
+            DEFAULT_FPS
+        };
         Ok(Self {
             cap: Some(cap),
             kind: Kind::File { fps },
@@ -137,7 +153,10 @@ impl FrameSource for VideoSource {
                     }),
                     Ok(_) | Err(_) => SourceEvent::Fault(Fault {
                         kind: FaultKind::BadFrame,
-                        message: format!("frame {index}: {} is not a readable image", path.display()),
+                        message: format!(
+                            "frame {index}: {} is not a readable image",
+                            path.display()
+                        ),
                     }),
                 }
             }

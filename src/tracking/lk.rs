@@ -8,7 +8,10 @@
 //! that leaves the image, stays lost: frame-to-frame flow has no way to find
 //! it again. This module neither chooses the points nor maps them to a cursor.
 
-use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector, BORDER_CONSTANT, BORDER_REFLECT_101};
+use opencv::core::{
+    Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector, BORDER_CONSTANT,
+    BORDER_REFLECT_101,
+};
 use opencv::prelude::*;
 use opencv::video;
 
@@ -64,7 +67,12 @@ impl LkTracker {
     /// Tracks the points into `next` and returns their positions; see `ok`
     /// for which are still tracked.
     pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
-        build_pyramid(next, &mut self.next_pyramid, self.win, self.params.max_level)?;
+        build_pyramid(
+            next,
+            &mut self.next_pyramid,
+            self.win,
+            self.params.max_level,
+        )?;
         if !self.prev_pts.is_empty() {
             video::calc_optical_flow_pyr_lk(
                 &self.prev_pyramid,
@@ -92,7 +100,8 @@ impl LkTracker {
                     // A lost point stays where it was last seen; LK keeps
                     // being asked about it, harmlessly, so indices stay put.
                     let last = self.positions[i];
-                    self.next_pts.set(i, Point2f::new(last.x as f32, last.y as f32))?;
+                    self.next_pts
+                        .set(i, Point2f::new(last.x as f32, last.y as f32))?;
                 }
             }
             std::mem::swap(&mut self.prev_pts, &mut self.next_pts);
@@ -118,7 +127,12 @@ impl LkTracker {
     }
 }
 
-fn build_pyramid(img: &Mat, pyr: &mut Vector<Mat>, win: Size, max_level: i32) -> opencv::Result<()> {
+fn build_pyramid(
+    img: &Mat,
+    pyr: &mut Vector<Mat>,
+    win: Size,
+    max_level: i32,
+) -> opencv::Result<()> {
     video::build_optical_flow_pyramid(
         img,
         pyr,

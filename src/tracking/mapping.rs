@@ -162,7 +162,11 @@ impl Mapping1 {
                 span,
             }));
         }
-        let mean_span_px = if n_valid > 0 { sum_nu / n_valid as f64 } else { 0.0 };
+        let mean_span_px = if n_valid > 0 {
+            sum_nu / n_valid as f64
+        } else {
+            0.0
+        };
         if n_valid > 0 && mean_span_px < params.min_mean_span_px {
             return Err(CalibrationError::Degenerate {
                 mean_span_px,
@@ -371,8 +375,14 @@ mod tests {
 
     /// One point: neutral (0,10), up (0,0), down (0,20).
     fn one_point() -> Mapping1 {
-        Mapping1::calibrate(&[p(0., 10.)], &[p(0., 0.)], &[p(0., 20.)], &[true], &params())
-            .unwrap()
+        Mapping1::calibrate(
+            &[p(0., 10.)],
+            &[p(0., 0.)],
+            &[p(0., 20.)],
+            &[true],
+            &params(),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -487,7 +497,13 @@ mod tests {
             &MappingParams::default(),
         )
         .unwrap_err();
-        assert_eq!(e, CalibrationError::TooFewPoints { usable: 1, needed: 3 });
+        assert_eq!(
+            e,
+            CalibrationError::TooFewPoints {
+                usable: 1,
+                needed: 3
+            }
+        );
     }
 
     #[test]
@@ -546,7 +562,14 @@ mod tests {
         let right = [p(10., 10.), p(20., 5.), p(40., 5.), p(60., 5.)];
         let e = Mapping2::calibrate(&neutral, &up, &right, &[true; 4], &pr).unwrap_err();
         assert!(
-            matches!(e, CalibrationError::NotOrthogonal { qualifying: 1, needed: 2, .. }),
+            matches!(
+                e,
+                CalibrationError::NotOrthogonal {
+                    qualifying: 1,
+                    needed: 2,
+                    ..
+                }
+            ),
             "{e}"
         );
     }
@@ -564,7 +587,7 @@ mod tests {
         /// A calibration that is not degenerate: up and down well apart.
         fn arb_cal(n: usize)(
             neutral in proptest::collection::vec(arb_point(), n),
-            up_off in proptest::collection::vec((5.0f64..40.0, -3.14f64..3.14), n),
+            up_off in proptest::collection::vec((5.0f64..40.0, -3.0f64..3.0), n),
             down_t in proptest::collection::vec((0.5f64..2.0, -5.0f64..5.0), n),
             current_t in proptest::collection::vec((-0.5f64..1.5, -5.0f64..5.0), n),
         ) -> (Vec<Point>, Vec<Point>, Vec<Point>, Vec<Point>) {
@@ -588,7 +611,7 @@ mod tests {
         #[test]
         fn one_dof_is_invariant_under_similarity(
             (n, u, d, c) in arb_cal(6),
-            angle in -3.14f64..3.14, scale in 0.2f64..5.0,
+            angle in -3.0f64..3.0, scale in 0.2f64..5.0,
             tx in -500.0f64..500.0, ty in -500.0f64..500.0,
         ) {
             let pr = params();
@@ -624,7 +647,7 @@ mod tests {
         fn two_dof_is_invariant_under_similarity(
             n in proptest::collection::vec(arb_point(), 4),
             cur_s in proptest::collection::vec((-0.5f64..1.5, -0.5f64..1.5), 4),
-            angle in -3.14f64..3.14, scale in 0.2f64..5.0,
+            angle in -3.0f64..3.0, scale in 0.2f64..5.0,
             tx in -500.0f64..500.0, ty in -500.0f64..500.0,
         ) {
             let pr = params();

@@ -175,10 +175,10 @@ pub fn track_source(
                 frames: total,
             });
         }
-        let why = bad_frames
-            .iter()
-            .find(|(i, _)| *i == frame)
-            .map_or_else(|| "not delivered by the source".to_string(), |(_, w)| w.clone());
+        let why = bad_frames.iter().find(|(i, _)| *i == frame).map_or_else(
+            || "not delivered by the source".to_string(),
+            |(_, w)| w.clone(),
+        );
         Err(TrackError::UnreadableCalibrationFrame { flag, frame, why })
     };
     let kn = find("neutral", cal.neutral)?;
@@ -189,7 +189,9 @@ pub fn track_source(
     };
     let ks = find(second_name, second)?;
     let n = selection.points.len();
-    let valid: Vec<bool> = (0..n).map(|i| oks[kn][i] && oks[ku][i] && oks[ks][i]).collect();
+    let valid: Vec<bool> = (0..n)
+        .map(|i| oks[kn][i] && oks[ku][i] && oks[ks][i])
+        .collect();
     let cal_err = |err| TrackError::Calibration {
         neutral: cal.neutral,
         up: cal.up,
@@ -201,8 +203,14 @@ pub fn track_source(
     let (calibrated_points, mean_span_px, dof);
     match cal.second {
         SecondPose::Down(_) => {
-            let m = Mapping1::calibrate(&positions[kn], &positions[ku], &positions[ks], &valid, &params.mapping)
-                .map_err(cal_err)?;
+            let m = Mapping1::calibrate(
+                &positions[kn],
+                &positions[ku],
+                &positions[ks],
+                &valid,
+                &params.mapping,
+            )
+            .map_err(cal_err)?;
             calibrated_points = m.calibrated_points();
             mean_span_px = m.mean_span_px();
             dof = 1;
@@ -218,8 +226,14 @@ pub fn track_source(
             }
         }
         SecondPose::Right(_) => {
-            let m = Mapping2::calibrate(&positions[kn], &positions[ku], &positions[ks], &valid, &params.mapping)
-                .map_err(cal_err)?;
+            let m = Mapping2::calibrate(
+                &positions[kn],
+                &positions[ku],
+                &positions[ks],
+                &valid,
+                &params.mapping,
+            )
+            .map_err(cal_err)?;
             calibrated_points = m.qualifying().0;
             mean_span_px = (0..n)
                 .filter(|i| valid[*i])

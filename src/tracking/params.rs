@@ -91,9 +91,7 @@ impl Default for LkParams {
 
 /// The named tracker configurations. `paper` is the seed paper's pipeline,
 /// unchanged: frame-to-frame LK and eq. (1) on its raw output.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum TrackerConfig {
     #[default]

@@ -211,7 +211,13 @@ mod tests {
 
     #[test]
     fn border_removal_keeps_the_central_sixty_percent() {
-        let pts = [p(10., 250.), p(103., 250.), p(250., 250.), p(409., 250.), p(250., 500.)];
+        let pts = [
+            p(10., 250.),
+            p(103., 250.),
+            p(250., 250.),
+            p(410., 250.),
+            p(250., 500.),
+        ];
         assert_eq!(remove_border(&pts, 512., 512., 0.2), vec![1, 2]);
     }
 
@@ -220,7 +226,11 @@ mod tests {
         let pts: Vec<Point> = (0..10).map(|i| p(100. + 10. * i as f64, 200.)).collect();
         let pc = pca(&pts).unwrap();
         assert!((pc.mean - p(145., 200.)).norm() < 1e-9);
-        assert!((pc.axes[0] - Vector2::new(1., 0.)).norm() < 1e-9, "{:?}", pc.axes);
+        assert!(
+            (pc.axes[0] - Vector2::new(1., 0.)).norm() < 1e-9,
+            "{:?}",
+            pc.axes
+        );
         assert!(pc.sd[1] < 1e-9);
         assert!((pc.sd[0] - (825.0f64).sqrt()).abs() < 1e-9);
     }
@@ -243,7 +253,10 @@ mod tests {
         assert!(pc.axes[0].x.abs() > 0.99, "{pc:?}");
         assert_eq!(sel.points.len(), 24);
         for q in &sel.points {
-            assert!((q.x - 256.).abs() < 1e-9 || (q.y - 256.).abs() < 1e-9, "{q:?}");
+            assert!(
+                (q.x - 256.).abs() < 1e-9 || (q.y - 256.).abs() < 1e-9,
+                "{q:?}"
+            );
         }
     }
 
@@ -260,7 +273,11 @@ mod tests {
         };
         let sel = sample_points(&pts, 512., 512., &params);
         assert_eq!(sel.points.len(), 10);
-        let on_x = sel.points.iter().filter(|q| (q.y - 256.).abs() < 1e-9).count();
+        let on_x = sel
+            .points
+            .iter()
+            .filter(|q| (q.y - 256.).abs() < 1e-9)
+            .count();
         assert!((4..=6).contains(&on_x), "{on_x} of 10 on the x band");
     }
 

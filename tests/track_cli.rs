@@ -1,0 +1,280 @@
+//! `smg track`'s bad arguments: each is one line on stderr naming what was
+//! wrong, a non-zero exit, never a panic, and no file left behind. Also the
+//! rule that `--out` never overwrites.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn smg(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_smg"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("smg-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Asserts a one-line error containing `want` and a failing exit.
+fn fails_with(out: &Output, want: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "succeeded; stderr: {err}");
+    assert_ne!(out.status.code(), Some(101), "panicked: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+    assert!(err.contains(want), "expected {want:?} in: {err}");
+}
+
+const SHORT: &str = "synthetic:frames=200,size=256x256";
+
+#[test]
+fn frame_index_past_the_end() {
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--down",
+        "500",
+    ]);
+    fails_with(
+        &out,
+        "--down 500 is past the end of the source (200 frames, 0 to 199)",
+    );
+}
+
+#[test]
+fn roi_outside_the_frame() {
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--roi",
+        "200,0,100,100",
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--down",
+        "150",
+    ]);
+    fails_with(
+        &out,
+        "ROI 200,0,100,100 reaches outside the 256x256 source frame",
+    );
+}
+
+#[test]
+fn malformed_roi_and_uri() {
+    fails_with(
+        &smg(&[
+            "track",
+            SHORT,
+            "--roi",
+            "1,2,3",
+            "--neutral",
+            "0",
+            "--up",
+            "1",
+            "--down",
+            "2",
+        ]),
+        "x,y,w,h",
+    );
+    fails_with(
+        &smg(&[
+            "track",
+            "webcam",
+            "--neutral",
+            "0",
+            "--up",
+            "1",
+            "--down",
+            "2",
+        ]),
+        "unknown kind of source",
+    );
+    fails_with(
+        &smg(&["track", SHORT, "--neutral", "0", "--up", "1"]),
+        "--down",
+    );
+    fails_with(
+        &smg(&[
+            "track",
+            SHORT,
+            "--neutral",
+            "0",
+            "--up",
+            "1",
+            "--down",
+            "2",
+            "--right",
+            "3",
+        ]),
+        "cannot be used with",
+    );
+}
+
+#[test]
+fn unreadable_files() {
+    fails_with(
+        &smg(&[
+            "track",
+            "video:/nonexistent/clip.mp4",
+            "--neutral",
+            "0",
+            "--up",
+            "1",
+            "--down",
+            "2",
+        ]),
+        "/nonexistent/clip.mp4: cannot read",
+    );
+    let d = tmpdir("garbage");
+    let f = d.join("notes.mp4");
+    std::fs::write(&f, b"this is not a video").unwrap();
+    let uri = format!("video:{}", f.display());
+    fails_with(
+        &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
+        "not a video",
+    );
+    let empty = tmpdir("empty");
+    let uri = format!("video:{}", empty.display());
+    fails_with(
+        &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
+        "holds no images",
+    );
+}
+
+#[test]
+fn too_few_trackable_points() {
+    // Uniform grey frames: no corners at all.
+    let d = tmpdir("blank");
+    for i in 0..5 {
+        let m = opencv::core::Mat::new_rows_cols_with_default(
+            100,
+            100,
+            opencv::core::CV_8UC1,
+            opencv::core::Scalar::all(90.0),
+        )
+        .unwrap();
+        assert!(opencv::imgcodecs::imwrite(
+            d.join(format!("{i:03}.png")).to_str().unwrap(),
+            &m,
+            &Default::default()
+        )
+        .unwrap());
+    }
+    let uri = format!("video:{}", d.display());
+    fails_with(
+        &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
+        "too few trackable points",
+    );
+}
+
+#[test]
+fn degenerate_calibration_up_equals_neutral() {
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--neutral",
+        "30",
+        "--up",
+        "31",
+        "--down",
+        "150",
+    ]);
+    fails_with(&out, "degenerate calibration");
+}
+
+#[test]
+fn two_dof_right_pose_not_orthogonal() {
+    // The 1-DOF script never moves q: its "down" frame as a right pose moves
+    // the points along their up direction, not across it.
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--right",
+        "150",
+    ]);
+    fails_with(&out, "right pose: only");
+}
+
+#[test]
+fn out_never_overwrites_and_failures_leave_no_file() {
+    let d = tmpdir("out");
+    let f = d.join("rows.csv");
+    std::fs::write(&f, "precious\n").unwrap();
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--down",
+        "150",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
+    fails_with(&out, "exists; smg never overwrites data");
+    assert_eq!(std::fs::read_to_string(&f).unwrap(), "precious\n");
+    let g = d.join("new.csv");
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--down",
+        "999",
+        "--out",
+        g.to_str().unwrap(),
+    ]);
+    fails_with(&out, "past the end");
+    assert!(!g.exists(), "a failed run left {g:?}");
+}
+
+#[test]
+fn rows_to_stdout_end_with_the_summary_line() {
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--down",
+        "150",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = s.lines().collect();
+    assert_eq!(lines[0], "frame,t_s,cursor_y,points_ok");
+    assert_eq!(lines.len(), 1 + 200 + 1);
+    assert!(lines[1].starts_with("0,0.0000,"));
+    let last = lines.last().unwrap();
+    let parts: Vec<&str> = last.split(' ').collect();
+    assert_eq!(parts.len(), 3, "{last}");
+    assert_eq!(parts[0], "frames=200");
+    let secs: f64 = parts[1].strip_prefix("seconds=").unwrap().parse().unwrap();
+    let fps: f64 = parts[2].strip_prefix("fps=").unwrap().parse().unwrap();
+    assert!(
+        secs > 0.0 && (fps - 200.0 / secs).abs() / fps < 0.01,
+        "{last}"
+    );
+}
