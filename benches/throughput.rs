@@ -1,0 +1,103 @@
+//! Tracking throughput, like for like with the paper's Python pipeline
+//! (`bench/lk_python.py`): the same frames (written here as PNGs for the
+//! Python side to read), decoded into memory first, then
+//! `goodFeaturesToTrack` (30 corners) and Lucas–Kanade frame to frame at
+//! 512x512 with a 21x21 window, 3 pyramid levels, 30 iterations / 0.01 px.
+//! The Rust side is smg's own `LkTracker`, which builds each frame's pyramid
+//! once and keeps it for the next frame. Prints `rust NAME frames=N
+//! seconds=S fps=F` per data set (median of passes). Run by
+//! `scripts/bench-python`, or alone with `cargo bench --bench throughput`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use opencv::core::{no_array, Mat, Point2f, Vector};
+use opencv::prelude::*;
+use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
+use smg::tracking::lk::LkTracker;
+use smg::tracking::params::LkParams;
+use smg::tracking::Point;
+
+const PASSES: usize = 7;
+
+fn load(uri: &str, roi: Option<Roi>) -> Vec<Mat> {
+    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
+    let mut v = vec![];
+    loop {
+        match src.next_event() {
+            SourceEvent::Frame(f) => v.push(f.image),
+            SourceEvent::End => break,
+            SourceEvent::Fault(f) => panic!("{f}"),
+        }
+    }
+    v
+}
+
+fn write_pngs(frames: &[Mat], dir: &Path) {
+    std::fs::create_dir_all(dir).unwrap();
+    for (i, f) in frames.iter().enumerate() {
+        let p = dir.join(format!("{i:05}.png"));
+        if !p.exists() {
+            opencv::imgcodecs::imwrite(p.to_str().unwrap(), f, &Vector::new()).unwrap();
+        }
+    }
+}
+
+fn one_pass(frames: &[Mat]) -> f64 {
+    let t0 = Instant::now();
+    let mut corners: Vector<Point2f> = Vector::new();
+    opencv::imgproc::good_features_to_track(
+        &frames[0],
+        &mut corners,
+        30,
+        0.01,
+        7.0,
+        &no_array(),
+        3,
+        false,
+        0.04,
+    )
+    .unwrap();
+    let pts: Vec<Point> = corners
+        .iter()
+        .map(|c| Point::new(c.x as f64, c.y as f64))
+        .collect();
+    let mut t = LkTracker::new(&frames[0], &pts, &LkParams::default()).unwrap();
+    for f in &frames[1..] {
+        t.track(f).unwrap();
+    }
+    t0.elapsed().as_secs_f64()
+}
+
+fn main() {
+    // Skip criterion's own flags (`cargo bench` passes --bench).
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let out = root.join("target/bench-frames");
+    let mut sets = vec![("phantom", load("synthetic:frames=600", None))];
+    let clip = std::env::var_os("SMG_ULTRASOUND_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("../shared/data/ultrasound"))
+        .join("drazan2019_mg_isometric_max_01_push_01.mp4");
+    if clip.exists() {
+        let roi = Roi::parse("210,43,727,578").unwrap();
+        sets.push((
+            "isometric",
+            load(&format!("video:{}", clip.display()), Some(roi)),
+        ));
+    } else {
+        eprintln!("SKIPPED isometric: {} not found", clip.display());
+    }
+    for (name, frames) in &sets {
+        write_pngs(frames, &out.join(name));
+        one_pass(frames); // warm up
+        let mut times: Vec<f64> = (0..PASSES).map(|_| one_pass(frames)).collect();
+        times.sort_by(f64::total_cmp);
+        let med = times[PASSES / 2];
+        println!(
+            "rust {name} frames={} seconds={med:.4} fps={:.1}",
+            frames.len(),
+            frames.len() as f64 / med
+        );
+    }
+    println!("frames written to {}", out.display());
+}
