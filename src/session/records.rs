@@ -26,9 +26,7 @@ impl Stamp {
     /// `session_start`. Used when no monotonic clock spans the two (after a
     /// resume, the original process's clock is gone).
     pub fn from_wall(session_start: DateTime<Utc>, wall: DateTime<Utc>) -> Stamp {
-        let t_s = (wall - session_start)
-            .num_microseconds()
-            .map_or(f64::MAX, |us| us as f64 / 1e6);
+        let t_s = (wall - session_start).num_milliseconds() as f64 / 1e3;
         Stamp { t_s, wall }
     }
 }

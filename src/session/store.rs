@@ -525,14 +525,7 @@ impl Store {
     }
 
     fn write_manifest(&self) -> Result<(), StoreError> {
-        let path = self.dir.join(MANIFEST_FILE);
-        let mut json =
-            serde_json::to_vec_pretty(&self.manifest).map_err(|e| StoreError::BadManifest {
-                path: path.clone(),
-                message: format!("cannot encode: {e}"),
-            })?;
-        json.push(b'\n');
-        write_atomic(&path, &json)
+        write_manifest(&self.dir, &self.manifest)
     }
 
     fn current_step_id(&self) -> String {
@@ -978,6 +971,17 @@ impl Store {
     }
 }
 
+/// Replace the manifest of the session folder `dir` atomically.
+fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), StoreError> {
+    let path = dir.join(MANIFEST_FILE);
+    let mut json = serde_json::to_vec_pretty(manifest).map_err(|e| StoreError::BadManifest {
+        path: path.clone(),
+        message: format!("cannot encode: {e}"),
+    })?;
+    json.push(b'\n');
+    write_atomic(&path, &json)
+}
+
 fn strings(h: &[&str]) -> Vec<String> {
     h.iter().map(|s| s.to_string()).collect()
 }
@@ -1039,11 +1043,7 @@ fn reopen_log(
         };
         manifest.damaged.push(d.clone());
         found.push(d);
-        let json = serde_json::to_vec_pretty(&*manifest).map_err(|e| StoreError::BadManifest {
-            path: dir.join(MANIFEST_FILE),
-            message: format!("cannot encode: {e}"),
-        })?;
-        write_atomic(&dir.join(MANIFEST_FILE), &json)?;
+        write_manifest(dir, manifest)?;
     }
     if pending || back.fragment.is_some() {
         appender.terminate_fragment()?;
