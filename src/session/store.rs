@@ -662,17 +662,6 @@ impl Store {
         trial.frames.sync()?;
         let overall = outcome.errors.as_ref().and_then(|e| e.overall);
         let record = TrialRecord {
-            participant: self.manifest.participant.to_string(),
-            session: self.manifest.session,
-            placement: trial.key.placement.to_string(),
-            motion: trial.key.motion.to_string(),
-            task: trial
-                .key
-                .task
-                .as_ref()
-                .map_or_else(String::new, Label::to_string),
-            run: Some(trial.run),
-            status: outcome.status,
             started_at: Some(trial.started.wall),
             ended_at: Some(outcome.at.wall),
             start_t_s: Some(trial.started.t_s),
@@ -688,6 +677,13 @@ impl Store {
             latency_p99_ms: outcome.latency_p99_ms,
             frames_file: trial.file_name.clone(),
             reason: outcome.reason,
+            ..blank_record(
+                &self.manifest.participant,
+                self.manifest.session,
+                &trial.key,
+                Some(trial.run),
+                outcome.status,
+            )
         };
         self.append_trial(&record)?;
         self.store_event(
@@ -727,28 +723,16 @@ impl Store {
         reason: &str,
     ) -> Result<TrialRecord, StoreError> {
         let record = TrialRecord {
-            participant: self.manifest.participant.to_string(),
-            session: self.manifest.session,
-            placement: key.placement.to_string(),
-            motion: key.motion.to_string(),
-            task: key.task.as_ref().map_or_else(String::new, Label::to_string),
-            run: None,
-            status: TrialStatus::NotViable,
-            started_at: None,
             ended_at: Some(at.wall),
-            start_t_s: None,
             end_t_s: Some(at.t_s),
-            frames: 0,
-            dropped_frames: 0,
-            mae: None,
-            rmse: None,
-            segments: Vec::new(),
-            updown_distance_px: None,
-            coverage: None,
-            latency_median_ms: None,
-            latency_p99_ms: None,
-            frames_file: String::new(),
             reason: reason.to_owned(),
+            ..blank_record(
+                &self.manifest.participant,
+                self.manifest.session,
+                key,
+                None,
+                TrialStatus::NotViable,
+            )
         };
         self.append_trial(&record)?;
         let what = match &key.task {
@@ -901,17 +885,6 @@ impl Store {
                 .rev()
                 .find(|e| e.kind == EventKind::TrialStart && e.detail == name);
             let record = TrialRecord {
-                participant: f.participant.to_string(),
-                session: f.session,
-                placement: f.key.placement.to_string(),
-                motion: f.key.motion.to_string(),
-                task: f
-                    .key
-                    .task
-                    .as_ref()
-                    .map_or_else(String::new, Label::to_string),
-                run: Some(f.run),
-                status: TrialStatus::Interrupted,
                 started_at: start.map(|e| e.wall_time),
                 ended_at: start
                     .zip(last_frame_t)
@@ -919,16 +892,15 @@ impl Store {
                 start_t_s: start.map(|e| e.t_s),
                 end_t_s: start.zip(last_frame_t).map(|(e, t)| e.t_s + t),
                 frames: back.records.len() as u64,
-                dropped_frames: 0,
-                mae: None,
-                rmse: None,
-                segments: Vec::new(),
-                updown_distance_px: None,
-                coverage: None,
-                latency_median_ms: None,
-                latency_p99_ms: None,
                 frames_file: name,
                 reason: "the session's process ended during the trial; found on resume".into(),
+                ..blank_record(
+                    &f.participant,
+                    f.session,
+                    &f.key,
+                    Some(f.run),
+                    TrialStatus::Interrupted,
+                )
             };
             interrupted.push(record);
         }
@@ -968,6 +940,40 @@ impl Store {
             calibrations: calibration_rows,
             damaged: found,
         })
+    }
+}
+
+/// A trials.csv row with its ids and status, and nothing measured yet.
+fn blank_record(
+    participant: &Label,
+    session: u32,
+    key: &TrialKey,
+    run: Option<u32>,
+    status: TrialStatus,
+) -> TrialRecord {
+    TrialRecord {
+        participant: participant.to_string(),
+        session,
+        placement: key.placement.to_string(),
+        motion: key.motion.to_string(),
+        task: key.task.as_ref().map_or_else(String::new, Label::to_string),
+        run,
+        status,
+        started_at: None,
+        ended_at: None,
+        start_t_s: None,
+        end_t_s: None,
+        frames: 0,
+        dropped_frames: 0,
+        mae: None,
+        rmse: None,
+        segments: Vec::new(),
+        updown_distance_px: None,
+        coverage: None,
+        latency_median_ms: None,
+        latency_p99_ms: None,
+        frames_file: String::new(),
+        reason: String::new(),
     }
 }
 
