@@ -8,6 +8,7 @@
 //! comes next.
 
 mod csvfile;
+pub mod engine;
 pub mod label;
 pub mod metrics;
 pub mod records;

@@ -1,0 +1,1563 @@
+//! The session engine: a pure state machine that walks a protocol's plan
+//! ([`Protocol::plan`]). Investigator actions, tracker samples and clock
+//! ticks go in ([`Input`]); effects come out ([`Effect`]): rows for the
+//! store, the participant's display state, the investigator's prompt with
+//! the actions allowed now, and the mapping the tracker should use.
+//!
+//! The engine enforces the study's rules (paper §IV): steps in plan order,
+//! consent before anything else, the recalibration limit (after it the
+//! placement–motion combination is recorded not viable and its trials are
+//! skipped), unbounded practice, timed trials that end themselves, the 2-DOF
+//! orthogonality test for the right pose, interrupted trials redone under a
+//! new run number, and skips with a reason. An action that is not allowed
+//! is refused with a reason and changes nothing. There is no IO, no thread
+//! and no wall clock here: time is whatever the caller's ticks and samples
+//! say, so tests run a two-minute trial in microseconds. The runner turns
+//! effects into store calls and screen updates.
+
+mod answers;
+mod types;
+
+use std::collections::HashMap;
+use std::mem;
+
+use nalgebra::Vector2;
+
+pub use types::*;
+
+use crate::protocol::{Limit, PlanKind, PlanStep, Pose, Protocol, Task2d, Trajectory1d};
+use crate::session::label::Label;
+use crate::session::metrics::{self, Segment, DEFAULT_COVERAGE_GRID_N};
+use crate::session::records::{CalibrationRow, EventKind, FrameRow, TrialRecord, TrialStatus};
+use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
+use answers::Answers;
+
+/// Settings of an engine that are not in the protocol.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineOptions {
+    /// Calibration thresholds; the 2-DOF orthogonality tolerance and
+    /// fraction come from the protocol instead.
+    pub mapping: MappingParams,
+    /// Seconds of "get ready" countdown between StartTrial and the trial's
+    /// first frame.
+    pub countdown_s: f64,
+}
+
+impl Default for EngineOptions {
+    fn default() -> Self {
+        EngineOptions {
+            mapping: MappingParams::default(),
+            countdown_s: 3.0,
+        }
+    }
+}
+
+/// The engine's state as a UI shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    /// The current plan step, `None` once the session is over.
+    pub step: Option<PlanStep>,
+    pub display: Display,
+    pub prompt: Prompt,
+    pub outcome: Option<SessionOutcome>,
+    /// The engine's clock: the latest time seen in a tick or sample.
+    pub t_s: f64,
+}
+
+/// Motion label of the 2-DOF phase in trial ids.
+const TWO_DOF_MOTION: &str = "two_dof";
+
+/// The walk through one session.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    protocol: Protocol,
+    plan: Vec<PlanStep>,
+    options: EngineOptions,
+    trajectory: Trajectory1d,
+    /// Index of the current step; `plan.len()` once over.
+    index: usize,
+    state: StepState,
+    outcome: Option<SessionOutcome>,
+    now: f64,
+    /// Highest run begun per trial id.
+    runs: HashMap<TrialId, u32>,
+    /// Calibration attempts finished per calibrate step (index), so that
+    /// coming back from practice keeps counting.
+    attempts_used: HashMap<usize, u32>,
+    /// Attempt numbers of calibration rows per (placement, motion) label.
+    attempt_numbers: HashMap<(String, String), u32>,
+    repositionings: u32,
+    /// Self-selected motion per placement, as chosen.
+    chosen_motion: HashMap<String, String>,
+    placement_2d: Option<String>,
+    /// Mean up–down point distance of the calibration in use (1-DOF).
+    updown_px: Option<f64>,
+    newest_points: Option<Vec<TrackedPoint>>,
+    newest_cursor: (Option<f64>, Option<f64>),
+    shown_display: Option<Display>,
+    shown_prompt: Option<Prompt>,
+    out: Vec<Effect>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum StepState {
+    /// Waiting for Confirm (consent, attach) or Choose.
+    Waiting,
+    Answering(Answers),
+    Calibrating(Cal),
+    Practising {
+        since: f64,
+    },
+    Trial {
+        phase: TrialPhase,
+        completed: u32,
+    },
+    Over,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Cal {
+    captured: Vec<(Pose, Vec<TrackedPoint>)>,
+    /// Once every pose is captured: the mapping, or why there is none.
+    result: Option<Result<Calibrated, String>>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum TrialPhase {
+    Ready,
+    Countdown { until: f64 },
+    Running(Run),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Run {
+    id: TrialId,
+    run: u32,
+    t0: f64,
+    frames: Vec<FrameRow>,
+}
+
+fn label(id: &str) -> String {
+    // Protocol ids are validated to map onto labels; keep the id otherwise.
+    Label::from_id(id).map_or_else(|_| id.to_string(), |l| l.to_string())
+}
+
+fn to_points(p: &[TrackedPoint]) -> Vec<Point> {
+    p.iter().map(|p| Vector2::new(p.x, p.y)).collect()
+}
+
+impl Engine {
+    /// An engine at the first step of `protocol`'s plan. `seed` is the
+    /// trajectory seed the session logs. The first effects (entering the
+    /// first step, display, prompt) are returned by the first
+    /// [`Engine::handle`], or at once by [`Engine::take_effects`].
+    pub fn new(protocol: &Protocol, seed: u64, options: EngineOptions) -> Engine {
+        let mut e = Engine::bare(protocol, seed, options, 0.0);
+        e.enter(0);
+        e.refresh();
+        e
+    }
+
+    /// An engine that continues a session which stopped at plan step
+    /// `step_index` at time `t_s`, given the rows the store read back
+    /// (`trials` for run numbers, `calibrations` for attempt numbers).
+    ///
+    /// What the stopped process held in memory is gone, so a step that
+    /// needs it is redone from the step that builds it: practice and trials
+    /// from their calibration (the tracker has no mapping), 2-DOF steps from
+    /// the placement choice. Recalibration limits count again from that
+    /// calibration step.
+    pub fn resume_at(
+        protocol: &Protocol,
+        seed: u64,
+        options: EngineOptions,
+        step_index: usize,
+        t_s: f64,
+        trials: &[TrialRecord],
+        calibrations: &[CalibrationRow],
+    ) -> Engine {
+        let mut e = Engine::bare(protocol, seed, options, t_s);
+        for t in trials {
+            if let Some(run) = t.run {
+                let id = TrialId {
+                    placement: t.placement.clone(),
+                    motion: t.motion.clone(),
+                    task: (!t.task.is_empty()).then(|| t.task.clone()),
+                };
+                let r = e.runs.entry(id).or_insert(0);
+                *r = (*r).max(run);
+            }
+        }
+        for c in calibrations {
+            let n = e
+                .attempt_numbers
+                .entry((c.placement.clone(), c.motion.clone()))
+                .or_insert(0);
+            *n = (*n).max(c.attempt);
+        }
+        let stopped = step_index.min(e.plan.len());
+        let at = e.restart_point(stopped);
+        if at < e.plan.len() {
+            let detail = if at == stopped {
+                format!("resumed at {}", e.plan[at].id)
+            } else {
+                format!(
+                    "resumed at {} (stopped at {}, which needs it redone)",
+                    e.plan[at].id, e.plan[stopped].id
+                )
+            };
+            e.event(EventKind::Decision, &e.plan[at].id.clone(), detail);
+        }
+        e.enter(at);
+        e.refresh();
+        e
+    }
+
+    fn bare(protocol: &Protocol, seed: u64, options: EngineOptions, t_s: f64) -> Engine {
+        Engine {
+            protocol: protocol.clone(),
+            plan: protocol.plan(),
+            options,
+            trajectory: protocol.trajectory_1d(seed),
+            index: 0,
+            state: StepState::Over,
+            outcome: None,
+            now: t_s,
+            runs: HashMap::new(),
+            attempts_used: HashMap::new(),
+            attempt_numbers: HashMap::new(),
+            repositionings: 0,
+            chosen_motion: HashMap::new(),
+            placement_2d: None,
+            updown_px: None,
+            newest_points: None,
+            newest_cursor: (None, None),
+            shown_display: None,
+            shown_prompt: None,
+            out: Vec::new(),
+        }
+    }
+
+    /// Where a resumed session restarts when it stopped at `index`.
+    fn restart_point(&self, index: usize) -> usize {
+        let Some(step) = self.plan.get(index) else {
+            return index;
+        };
+        let back_to = |pred: &dyn Fn(&PlanStep) -> bool| {
+            self.plan[..=index].iter().rposition(pred).unwrap_or(index)
+        };
+        match step.kind {
+            PlanKind::Practice { .. } | PlanKind::Trial { .. } => back_to(&|s: &PlanStep| {
+                matches!(s.kind, PlanKind::Calibrate { .. })
+                    && s.placement == step.placement
+                    && s.motion == step.motion
+            }),
+            PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => {
+                back_to(&|s: &PlanStep| matches!(s.kind, PlanKind::ChoosePlacement2d { .. }))
+            }
+            _ => index,
+        }
+    }
+
+    /// The plan this engine walks.
+    pub fn plan(&self) -> &[PlanStep] {
+        &self.plan
+    }
+
+    /// Index of the current step (`plan().len()` once the session is over),
+    /// what a runner saves for resume.
+    pub fn step_index(&self) -> usize {
+        self.index
+    }
+
+    pub fn is_over(&self) -> bool {
+        self.outcome.is_some()
+    }
+
+    /// Effects produced since the last call (those of construction, before
+    /// any input).
+    pub fn take_effects(&mut self) -> Vec<Effect> {
+        mem::take(&mut self.out)
+    }
+
+    /// The current state, as a UI draws it.
+    pub fn view(&self) -> View {
+        View {
+            step: self.plan.get(self.index).cloned(),
+            display: self.display(),
+            prompt: self.prompt(),
+            outcome: self.outcome,
+            t_s: self.now,
+        }
+    }
+
+    /// The actions allowed now.
+    pub fn allowed(&self) -> Vec<ActionKind> {
+        let mut v = Vec::new();
+        let Some(step) = self.plan.get(self.index) else {
+            v.push(ActionKind::Note);
+            return v;
+        };
+        match (&step.kind, &self.state) {
+            (PlanKind::Consent, _) => v.push(ActionKind::Confirm),
+            (PlanKind::Intake, StepState::Answering(a)) => {
+                v.push(ActionKind::SurveyAnswer);
+                if answers::missing_intake(self.protocol.intake(), a).is_empty() {
+                    v.push(ActionKind::Confirm);
+                }
+                v.push(ActionKind::Skip);
+            }
+            (PlanKind::Survey { instrument }, StepState::Answering(a)) => {
+                v.push(ActionKind::SurveyAnswer);
+                let ins = self.protocol.instrument(instrument).expect("validated");
+                if answers::missing_survey(ins, a).is_empty() {
+                    v.push(ActionKind::Confirm);
+                }
+                v.push(ActionKind::Skip);
+            }
+            (PlanKind::Attach, _) => v.extend([ActionKind::Confirm, ActionKind::Skip]),
+            (PlanKind::ChooseMotion { .. } | PlanKind::ChoosePlacement2d { .. }, _) => {
+                v.extend([ActionKind::Choose, ActionKind::Skip])
+            }
+            (
+                PlanKind::Calibrate { poses, .. } | PlanKind::Calibrate2d { poses, .. },
+                StepState::Calibrating(cal),
+            ) => {
+                if let Some(next) = poses.get(cal.captured.len()) {
+                    if self.newest_points.is_some() {
+                        v.push(ActionKind::CapturePose(*next));
+                    }
+                }
+                if let Some((last, _)) = cal.captured.last() {
+                    if self.newest_points.is_some() {
+                        v.push(ActionKind::CapturePose(*last));
+                    }
+                }
+                if matches!(cal.result, Some(Ok(_))) {
+                    v.push(ActionKind::AcceptCalibration);
+                }
+                if !cal.captured.is_empty() {
+                    v.push(ActionKind::RejectCalibration);
+                }
+                if self.can_reposition(step) {
+                    v.push(ActionKind::Reposition);
+                }
+                v.push(ActionKind::Skip);
+            }
+            (PlanKind::Practice { .. } | PlanKind::Practice2d { .. }, _) => {
+                v.extend([ActionKind::Confirm, ActionKind::Recalibrate]);
+                if self.can_reposition(step) {
+                    v.push(ActionKind::Reposition);
+                }
+                v.push(ActionKind::Skip);
+            }
+            (
+                PlanKind::Trial { .. } | PlanKind::Task2d { .. },
+                StepState::Trial { phase, completed },
+            ) => match phase {
+                TrialPhase::Ready => {
+                    v.push(ActionKind::StartTrial);
+                    if matches!(step.kind, PlanKind::Task2d { .. }) && *completed > 0 {
+                        v.push(ActionKind::Confirm);
+                    }
+                    if *completed == 0 {
+                        v.push(ActionKind::Recalibrate);
+                        if self.can_reposition(step) {
+                            v.push(ActionKind::Reposition);
+                        }
+                    }
+                    v.push(ActionKind::Skip);
+                }
+                TrialPhase::Countdown { .. } | TrialPhase::Running(_) => {}
+            },
+            _ => {}
+        }
+        v.push(ActionKind::Abort);
+        v.push(ActionKind::Note);
+        v
+    }
+
+    fn can_reposition(&self, step: &PlanStep) -> bool {
+        let max = match self.calibrate_2d_step() {
+            Some(PlanKind::Calibrate2d {
+                max_repositionings, ..
+            }) => *max_repositionings,
+            _ => return false,
+        };
+        matches!(
+            step.kind,
+            PlanKind::Calibrate2d { .. } | PlanKind::Practice2d { .. } | PlanKind::Task2d { .. }
+        ) && max.allows(self.repositionings + 1)
+    }
+
+    fn calibrate_2d_step(&self) -> Option<&PlanKind> {
+        self.plan
+            .iter()
+            .map(|s| &s.kind)
+            .find(|k| matches!(k, PlanKind::Calibrate2d { .. }))
+    }
+
+    /// Feeds one input; returns its effects, or why an action is refused
+    /// (the engine is then unchanged and no effect is produced).
+    pub fn handle(&mut self, input: Input) -> Result<Vec<Effect>, Refused> {
+        match input {
+            Input::Action(a) => {
+                let kind = a.kind();
+                let allowed = self.allowed();
+                if !allowed.contains(&kind) {
+                    return Err(self.refuse(kind, self.why_not(kind)));
+                }
+                // Work on a copy: a payload that turns out invalid must leave
+                // the engine as it was.
+                let mut next = self.clone();
+                next.act(a).map_err(|reason| self.refuse(kind, reason))?;
+                *self = next;
+            }
+            Input::Sample(s) => {
+                self.clock(s.t_s);
+                self.sample(s);
+            }
+            Input::Tick { t_s } => self.clock(t_s),
+            Input::SourceLost { reason } => {
+                let step = self.step_id();
+                self.event(EventKind::Fault, &step, format!("source lost: {reason}"));
+                self.interrupt(&format!("source lost: {reason}"));
+            }
+        }
+        self.refresh();
+        Ok(self.take_effects())
+    }
+
+    fn refuse(&self, action: ActionKind, reason: String) -> Refused {
+        Refused {
+            action,
+            step: self.step_id(),
+            reason,
+            allowed: self.allowed(),
+        }
+    }
+
+    fn why_not(&self, kind: ActionKind) -> String {
+        let Some(step) = self.plan.get(self.index) else {
+            return "the session is over".into();
+        };
+        let name = step.kind.name();
+        match (kind, &self.state) {
+            (_, StepState::Trial { phase, .. }) if !matches!(phase, TrialPhase::Ready) => {
+                "a trial is running; it ends by itself, or abort it".into()
+            }
+            (ActionKind::CapturePose(p), StepState::Calibrating(cal)) => {
+                if self.newest_points.is_none() {
+                    "no point positions from the tracker yet".into()
+                } else {
+                    let poses = match &step.kind {
+                        PlanKind::Calibrate { poses, .. } | PlanKind::Calibrate2d { poses, .. } => {
+                            poses.to_vec()
+                        }
+                        _ => Vec::new(),
+                    };
+                    match poses.get(cal.captured.len()) {
+                        Some(next) => format!(
+                            "poses are captured in order; capture {} next, not {}",
+                            next.id(),
+                            p.id()
+                        ),
+                        None => format!(
+                            "every pose is captured; {} is not the last one to retake",
+                            p.id()
+                        ),
+                    }
+                }
+            }
+            (ActionKind::AcceptCalibration, StepState::Calibrating(cal)) => match &cal.result {
+                None => "capture every pose first".into(),
+                Some(Err(why)) => format!("the calibration cannot be used: {why}"),
+                Some(Ok(_)) => "accepted already".into(),
+            },
+            (ActionKind::RejectCalibration, StepState::Calibrating(_)) => {
+                "nothing is captured yet".into()
+            }
+            (ActionKind::Confirm, StepState::Answering(a)) => {
+                let missing = match &step.kind {
+                    PlanKind::Intake => answers::missing_intake(self.protocol.intake(), a),
+                    PlanKind::Survey { instrument } => answers::missing_survey(
+                        self.protocol.instrument(instrument).expect("validated"),
+                        a,
+                    ),
+                    _ => Vec::new(),
+                };
+                format!(
+                    "required items are not answered yet: {} (or skip with a reason)",
+                    missing.join(", ")
+                )
+            }
+            (ActionKind::Confirm, StepState::Trial { .. }) => {
+                "the trial has not run yet; start it, or skip with a reason".into()
+            }
+            (ActionKind::Skip, _) if matches!(step.kind, PlanKind::Consent) => {
+                "consent comes before anything else; it cannot be skipped".into()
+            }
+            (ActionKind::Reposition, _) => {
+                if matches!(
+                    step.kind,
+                    PlanKind::Calibrate2d { .. }
+                        | PlanKind::Practice2d { .. }
+                        | PlanKind::Task2d { .. }
+                ) {
+                    "the repositioning limit is reached".into()
+                } else {
+                    "repositioning is part of the 2-DOF phase only".into()
+                }
+            }
+            (ActionKind::Recalibrate, StepState::Trial { .. }) => {
+                "this task has run already; recalibrating would change its conditions".into()
+            }
+            _ => format!("not part of a {name} step"),
+        }
+    }
+
+    fn step_id(&self) -> String {
+        self.plan
+            .get(self.index)
+            .map_or_else(String::new, |s| s.id.clone())
+    }
+
+    fn step(&self) -> &PlanStep {
+        &self.plan[self.index]
+    }
+
+    fn event(&mut self, kind: EventKind, step: &str, detail: impl Into<String>) {
+        self.out.push(Effect::Event {
+            t_s: self.now,
+            kind,
+            step: step.to_string(),
+            detail: detail.into(),
+        });
+    }
+
+    // ---------------------------------------------------------- stepping
+
+    fn enter(&mut self, index: usize) {
+        self.index = index;
+        let Some(step) = self.plan.get(index) else {
+            self.state = StepState::Over;
+            if self.outcome.is_none() {
+                self.outcome = Some(SessionOutcome::Completed);
+                self.out.push(Effect::SessionEnd {
+                    t_s: self.now,
+                    outcome: SessionOutcome::Completed,
+                });
+            }
+            return;
+        };
+        self.out.push(Effect::EnterStep {
+            t_s: self.now,
+            index,
+            id: step.id.clone(),
+        });
+        self.state = match step.kind {
+            PlanKind::Intake | PlanKind::Survey { .. } => StepState::Answering(Answers::new()),
+            PlanKind::Calibrate { .. } | PlanKind::Calibrate2d { .. } => {
+                StepState::Calibrating(Cal {
+                    captured: Vec::new(),
+                    result: None,
+                })
+            }
+            PlanKind::Practice { .. } | PlanKind::Practice2d { .. } => {
+                StepState::Practising { since: self.now }
+            }
+            PlanKind::Trial { .. } | PlanKind::Task2d { .. } => StepState::Trial {
+                phase: TrialPhase::Ready,
+                completed: 0,
+            },
+            _ => StepState::Waiting,
+        };
+    }
+
+    fn advance(&mut self) {
+        self.enter(self.index + 1);
+    }
+
+    /// Leaves out the steps `self.index..to`, each with an event saying why,
+    /// and enters `to`.
+    fn skip_to(&mut self, to: usize, why: &str) {
+        for i in self.index..to {
+            let id = self.plan[i].id.clone();
+            self.event(EventKind::Decision, &id, format!("skipped: {why}"));
+        }
+        self.enter(to);
+    }
+
+    /// The end (exclusive) of the run of steps a skip at the current step
+    /// leaves out.
+    fn skip_span(&self) -> usize {
+        let cur = self.step();
+        let same = |s: &PlanStep| -> bool {
+            if s.phase != cur.phase {
+                return false;
+            }
+            match cur.kind {
+                PlanKind::Attach => s.placement == cur.placement,
+                PlanKind::ChooseMotion { .. }
+                | PlanKind::Calibrate { .. }
+                | PlanKind::Practice { .. }
+                | PlanKind::Trial { .. } => {
+                    s.placement == cur.placement
+                        && s.motion == cur.motion
+                        && (cur.trial.is_none() || s.trial == cur.trial)
+                }
+                PlanKind::ChoosePlacement2d { .. }
+                | PlanKind::Calibrate2d { .. }
+                | PlanKind::Practice2d { .. } => !matches!(s.kind, PlanKind::Survey { .. }),
+                _ => false,
+            }
+        };
+        let n = self.plan[self.index + 1..]
+            .iter()
+            .take_while(|s| same(s))
+            .count();
+        self.index + 1 + n
+    }
+
+    /// The placement–motion combination (or the 2-DOF phase) of the current
+    /// step is not viable: record it and go past its remaining steps.
+    fn not_viable(&mut self, reason: String) {
+        let cur = self.step().clone();
+        let (id, end) = if is_2d_kind(&cur.kind) {
+            let end = self.index
+                + self.plan[self.index..]
+                    .iter()
+                    .take_while(|s| {
+                        s.phase == cur.phase && !matches!(s.kind, PlanKind::Survey { .. })
+                    })
+                    .count();
+            (self.trial_id_2d(None), end)
+        } else {
+            let end = self.index
+                + self.plan[self.index..]
+                    .iter()
+                    .take_while(|s| {
+                        s.phase == cur.phase
+                            && s.placement == cur.placement
+                            && s.motion == cur.motion
+                    })
+                    .count();
+            (self.trial_id_1d(&cur), end)
+        };
+        self.out.push(Effect::NotViable {
+            t_s: self.now,
+            id,
+            reason: reason.clone(),
+        });
+        self.skip_to(end, &format!("not viable ({reason})"));
+    }
+
+    fn trial_id_1d(&self, step: &PlanStep) -> TrialId {
+        TrialId {
+            placement: label(step.placement.as_deref().unwrap_or_default()),
+            motion: label(step.motion.map_or("", |m| m.id())),
+            task: None,
+        }
+    }
+
+    fn trial_id_2d(&self, task: Option<&str>) -> TrialId {
+        TrialId {
+            placement: label(self.placement_2d.as_deref().unwrap_or_default()),
+            motion: label(TWO_DOF_MOTION),
+            task: task.map(label),
+        }
+    }
+
+    fn calibration_names(&self) -> (String, String) {
+        let step = self.step();
+        if is_2d_kind(&step.kind) {
+            let id = self.trial_id_2d(None);
+            (id.placement, id.motion)
+        } else {
+            let id = self.trial_id_1d(step);
+            (id.placement, id.motion)
+        }
+    }
+
+    /// The calibrate step that the current practice or trial step goes back
+    /// to on Recalibrate / Reposition.
+    fn calibrate_step_before(&self) -> Option<usize> {
+        let cur = self.step();
+        self.plan[..self.index].iter().rposition(|s| match s.kind {
+            PlanKind::Calibrate { .. } => s.placement == cur.placement && s.motion == cur.motion,
+            PlanKind::Calibrate2d { .. } => s.phase == cur.phase,
+            _ => false,
+        })
+    }
+
+    fn max_attempts(&self, index: usize) -> Limit {
+        match self.plan[index].kind {
+            PlanKind::Calibrate { max_attempts, .. }
+            | PlanKind::Calibrate2d { max_attempts, .. } => max_attempts,
+            _ => Limit::Unbounded,
+        }
+    }
+
+    // ----------------------------------------------------------- actions
+
+    fn act(&mut self, action: Action) -> Result<(), String> {
+        let step = self.plan.get(self.index).cloned();
+        let sid = self.step_id();
+        match action {
+            Action::Note { text } => {
+                self.event(EventKind::Note, &sid, text);
+            }
+            Action::Abort { reason } => {
+                if self.running().is_some() || self.counting_down() {
+                    self.event(EventKind::Decision, &sid, format!("abort trial: {reason}"));
+                    self.interrupt(&format!("aborted: {reason}"));
+                } else {
+                    self.event(
+                        EventKind::Decision,
+                        &sid,
+                        format!("abort session: {reason}"),
+                    );
+                    self.index = self.plan.len();
+                    self.state = StepState::Over;
+                    self.outcome = Some(SessionOutcome::Aborted);
+                    self.out.push(Effect::SessionEnd {
+                        t_s: self.now,
+                        outcome: SessionOutcome::Aborted,
+                    });
+                }
+            }
+            Action::Skip { reason } => {
+                let reason = nonempty(reason, "a skip needs a reason")?;
+                let to = self.skip_span();
+                self.skip_to(to, &reason);
+            }
+            Action::Confirm => {
+                let step = step.expect("allowed only at a step");
+                let detail = match step.kind {
+                    PlanKind::Consent => "consent confirmed".to_string(),
+                    PlanKind::Attach => "probe attached".to_string(),
+                    PlanKind::Practice { .. } | PlanKind::Practice2d { .. } => {
+                        "practice done".to_string()
+                    }
+                    PlanKind::Task2d { .. } => "task done".to_string(),
+                    _ => "confirmed".to_string(),
+                };
+                self.event(EventKind::Decision, &sid, detail);
+                self.advance();
+            }
+            Action::SurveyAnswer { item, value } => self.answer(&sid, item, value)?,
+            Action::Choose { value } => {
+                let step = step.expect("allowed only at a step");
+                let value = value.trim().to_string();
+                match &step.kind {
+                    PlanKind::ChooseMotion {
+                        choices,
+                        allow_other,
+                    } => {
+                        if !(choices.contains(&value) || (*allow_other && !value.is_empty())) {
+                            return Err(format!(
+                                "{value:?} is not one of the listed motions: {}",
+                                choices.join("; ")
+                            ));
+                        }
+                        let pl = step.placement.clone().unwrap_or_default();
+                        self.event(
+                            EventKind::Decision,
+                            &sid,
+                            format!("self-selected motion at {pl}: {value}"),
+                        );
+                        self.chosen_motion.insert(pl, value);
+                    }
+                    PlanKind::ChoosePlacement2d { choices } => {
+                        if !choices.contains(&value) {
+                            return Err(format!(
+                                "{value:?} is not a 2-DOF placement; expected one of {}",
+                                choices.join(", ")
+                            ));
+                        }
+                        self.event(
+                            EventKind::Decision,
+                            &sid,
+                            format!("2-DOF placement: {value}"),
+                        );
+                        self.placement_2d = Some(value);
+                    }
+                    _ => unreachable!("allowed only at choose steps"),
+                }
+                self.advance();
+            }
+            Action::CapturePose(pose) => self.capture(pose)?,
+            Action::AcceptCalibration => self.accept(),
+            Action::RejectCalibration { reason } => {
+                let reason = nonempty(reason, "a rejection needs a reason")?;
+                self.event(
+                    EventKind::Decision,
+                    &sid,
+                    format!("reject calibration: {reason}"),
+                );
+                self.finish_attempt(false, format!("rejected: {reason}"));
+                let used = self.bump_attempts(self.index);
+                let max = self.max_attempts(self.index);
+                if max.allows(used + 1) {
+                    self.enter(self.index);
+                } else {
+                    self.not_viable(format!(
+                        "calibration rejected {used} times, the limit of {max} attempts"
+                    ));
+                }
+            }
+            Action::Recalibrate => {
+                let cal = self
+                    .calibrate_step_before()
+                    .ok_or("no calibration step to go back to")?;
+                let used = self.attempts_used.get(&cal).copied().unwrap_or(0);
+                let max = self.max_attempts(cal);
+                self.event(EventKind::Decision, &sid, "recalibrate");
+                self.clear_mapping();
+                if max.allows(used + 1) {
+                    self.enter(cal);
+                } else {
+                    // The limit is spent and control is not adequate: the
+                    // combination is not viable (§IV-C).
+                    self.not_viable(format!(
+                        "recalibration needed after all {max} calibration attempts"
+                    ));
+                }
+            }
+            Action::Reposition => {
+                self.repositionings += 1;
+                let n = self.repositionings;
+                self.event(EventKind::Decision, &sid, format!("reposition probe ({n})"));
+                if let StepState::Calibrating(cal) = &self.state {
+                    if !cal.captured.is_empty() {
+                        self.finish_attempt(false, "probe repositioned".into());
+                    }
+                }
+                let cal = if matches!(self.step().kind, PlanKind::Calibrate2d { .. }) {
+                    self.index
+                } else {
+                    self.calibrate_step_before().ok_or("no calibration step")?
+                };
+                self.clear_mapping();
+                self.enter(cal);
+            }
+            Action::StartTrial => {
+                let until = self.now + self.options.countdown_s.max(0.0);
+                if let StepState::Trial { phase, .. } = &mut self.state {
+                    *phase = TrialPhase::Countdown { until };
+                }
+                self.event(EventKind::Decision, &sid, "start trial");
+                self.clock(self.now);
+            }
+        }
+        Ok(())
+    }
+
+    fn clear_mapping(&mut self) {
+        self.updown_px = None;
+    }
+
+    fn bump_attempts(&mut self, index: usize) -> u32 {
+        let n = self.attempts_used.entry(index).or_insert(0);
+        *n += 1;
+        *n
+    }
+
+    fn answer(&mut self, sid: &str, item: String, value: String) -> Result<(), String> {
+        let step = self.step().clone();
+        let StepState::Answering(a) = &self.state else {
+            unreachable!("allowed only while answering")
+        };
+        let (instrument, code) = match &step.kind {
+            PlanKind::Intake => (
+                "intake".to_string(),
+                answers::check_intake(self.protocol.intake(), a, &item, &value)?,
+            ),
+            PlanKind::Survey { instrument } => {
+                let ins = self.protocol.instrument(instrument).expect("validated");
+                (
+                    instrument.clone(),
+                    answers::check_survey(ins, a, &item, &value)?,
+                )
+            }
+            _ => unreachable!("answering only in intake and surveys"),
+        };
+        if let StepState::Answering(a) = &mut self.state {
+            a.insert(item.clone(), code.clone());
+        }
+        self.out.push(Effect::Survey {
+            t_s: self.now,
+            step: sid.to_string(),
+            placement: step.placement.clone().unwrap_or_default(),
+            instrument,
+            item,
+            response: code,
+        });
+        Ok(())
+    }
+
+    fn capture(&mut self, pose: Pose) -> Result<(), String> {
+        let points = self.newest_points.clone().ok_or("no point positions yet")?;
+        let step = self.step().clone();
+        let StepState::Calibrating(cal) = &mut self.state else {
+            unreachable!("allowed only while calibrating")
+        };
+        if let Some((_, first)) = cal.captured.first() {
+            if first.len() != points.len() {
+                return Err(format!(
+                    "the tracker now has {} points but {} were captured at {}; reposition or \
+                     reject and start again",
+                    points.len(),
+                    first.len(),
+                    cal.captured[0].0.id()
+                ));
+            }
+        }
+        if cal.captured.last().is_some_and(|(last, _)| *last == pose) {
+            cal.captured.pop();
+        }
+        cal.captured.push((pose, points));
+        let all = match &step.kind {
+            PlanKind::Calibrate { poses, .. } | PlanKind::Calibrate2d { poses, .. } => {
+                cal.captured.len() == poses.len()
+            }
+            _ => false,
+        };
+        cal.result = None;
+        if all {
+            let result = self.compute_mapping(&step);
+            if let StepState::Calibrating(cal) = &mut self.state {
+                cal.result = Some(result);
+            }
+        }
+        let sid = step.id.clone();
+        self.event(
+            EventKind::Decision,
+            &sid,
+            format!("captured {} pose", pose.id()),
+        );
+        Ok(())
+    }
+
+    /// The mapping of the captured poses, or why there is none.
+    fn compute_mapping(&self, step: &PlanStep) -> Result<Calibrated, String> {
+        let StepState::Calibrating(cal) = &self.state else {
+            unreachable!()
+        };
+        let get = |p: Pose| -> &[TrackedPoint] {
+            cal.captured
+                .iter()
+                .find(|(q, _)| *q == p)
+                .map(|(_, pts)| pts.as_slice())
+                .expect("every pose captured")
+        };
+        let valid: Vec<bool> = (0..cal.captured[0].1.len())
+            .map(|i| cal.captured.iter().all(|(_, pts)| pts[i].tracked))
+            .collect();
+        let n = to_points(get(Pose::Neutral));
+        let u = to_points(get(Pose::Up));
+        match &step.kind {
+            PlanKind::Calibrate2d {
+                orthogonality_tolerance_deg,
+                min_qualifying_fraction,
+                ..
+            } => {
+                let params = MappingParams {
+                    ortho_tolerance_deg: *orthogonality_tolerance_deg,
+                    min_ortho_fraction: *min_qualifying_fraction,
+                    ..self.options.mapping.clone()
+                };
+                let r = to_points(get(Pose::Right));
+                Mapping2::calibrate(&n, &u, &r, &valid, &params)
+                    .map(Calibrated::Two)
+                    .map_err(|e| e.to_string())
+            }
+            _ => {
+                let d = to_points(get(Pose::Down));
+                Mapping1::calibrate(&n, &u, &d, &valid, &self.options.mapping)
+                    .map(Calibrated::One)
+                    .map_err(|e| e.to_string())
+            }
+        }
+    }
+
+    fn accept(&mut self) {
+        let StepState::Calibrating(cal) = &self.state else {
+            unreachable!()
+        };
+        let Some(Ok(mapping)) = cal.result.clone() else {
+            unreachable!("allowed only with a mapping")
+        };
+        let why = match &mapping {
+            Calibrated::One(m) => format!("accepted: {} points calibrated", m.calibrated_points()),
+            Calibrated::Two(m) => {
+                let (q, a) = m.qualifying();
+                format!("accepted: {q} of {a} points qualify for the right pose")
+            }
+        };
+        self.updown_px = match &mapping {
+            Calibrated::One(_) => {
+                let get = |p: Pose| cal.captured.iter().find(|(q, _)| *q == p).map(|c| &c.1);
+                match (get(Pose::Up), get(Pose::Down)) {
+                    (Some(up), Some(down)) => {
+                        let (u, d): (Vec<Point>, Vec<Point>) = up
+                            .iter()
+                            .zip(down)
+                            .filter(|(u, d)| u.tracked && d.tracked)
+                            .map(|(u, d)| (Vector2::new(u.x, u.y), Vector2::new(d.x, d.y)))
+                            .unzip();
+                        metrics::mean_point_distance_px(&u, &d).ok().flatten()
+                    }
+                    _ => None,
+                }
+            }
+            Calibrated::Two(_) => None,
+        };
+        let sid = self.step_id();
+        self.event(EventKind::Decision, &sid, "accept calibration");
+        self.finish_attempt(true, why);
+        self.bump_attempts(self.index);
+        self.out.push(Effect::UseMapping(mapping));
+        self.advance();
+    }
+
+    /// Writes the attempt's rows.
+    fn finish_attempt(&mut self, accepted: bool, reason: String) {
+        let StepState::Calibrating(cal) = &self.state else {
+            return;
+        };
+        let (placement, motion) = self.calibration_names();
+        let n = self
+            .attempt_numbers
+            .entry((placement.clone(), motion.clone()))
+            .or_insert(0);
+        *n += 1;
+        let attempt = *n;
+        let points = cal
+            .captured
+            .iter()
+            .flat_map(|(pose, pts)| {
+                pts.iter().enumerate().map(|(i, p)| CalibrationPoint {
+                    pose: *pose,
+                    point: i as u32,
+                    x: p.x,
+                    y: p.y,
+                    tracked: p.tracked,
+                })
+            })
+            .collect();
+        self.out.push(Effect::Calibration(CalibrationAttempt {
+            t_s: self.now,
+            step: self.step_id(),
+            placement,
+            motion,
+            attempt,
+            points,
+            accepted,
+            reason,
+        }));
+    }
+
+    // ------------------------------------------------------- time, samples
+
+    fn running(&self) -> Option<&Run> {
+        match &self.state {
+            StepState::Trial {
+                phase: TrialPhase::Running(r),
+                ..
+            } => Some(r),
+            _ => None,
+        }
+    }
+
+    fn counting_down(&self) -> bool {
+        matches!(
+            self.state,
+            StepState::Trial {
+                phase: TrialPhase::Countdown { .. },
+                ..
+            }
+        )
+    }
+
+    fn length_s(&self) -> f64 {
+        match &self.plan.get(self.index).map(|s| &s.kind) {
+            Some(PlanKind::Trial { length_s }) => *length_s,
+            Some(PlanKind::Task2d { task, .. }) => self.task(task).duration_s(),
+            _ => 0.0,
+        }
+    }
+
+    fn task(&self, id: &str) -> &Task2d {
+        self.protocol
+            .two_dof()
+            .and_then(|t| t.tasks.iter().find(|k| k.id == id))
+            .expect("validated: plan tasks exist")
+    }
+
+    /// Moves the clock to `t_s` (never back) and runs what is due: the end
+    /// of a countdown, of a trial, of a time-limited practice.
+    fn clock(&mut self, t_s: f64) {
+        if t_s.is_finite() && t_s > self.now {
+            self.now = t_s;
+        }
+        loop {
+            match &self.state {
+                StepState::Trial {
+                    phase: TrialPhase::Countdown { until },
+                    ..
+                } if self.now >= *until => {
+                    let t0 = *until;
+                    self.begin_run(t0);
+                }
+                StepState::Trial {
+                    phase: TrialPhase::Running(r),
+                    ..
+                } if self.now >= r.t0 + self.length_s() => {
+                    let end = r.t0 + self.length_s();
+                    self.end_run(TrialStatus::Complete, end, String::new());
+                }
+                StepState::Practising { since } => {
+                    let limit = match self.step().kind {
+                        PlanKind::Practice { limit_s } | PlanKind::Practice2d { limit_s } => {
+                            limit_s
+                        }
+                        _ => None,
+                    };
+                    match limit {
+                        Some(l) if self.now >= since + l => {
+                            let sid = self.step_id();
+                            self.event(
+                                EventKind::Decision,
+                                &sid,
+                                format!("practice time limit of {l} s reached"),
+                            );
+                            self.advance();
+                        }
+                        _ => break,
+                    }
+                }
+                _ => break,
+            }
+        }
+    }
+
+    fn begin_run(&mut self, t0: f64) {
+        let step = self.step().clone();
+        let id = match &step.kind {
+            PlanKind::Task2d { task, .. } => self.trial_id_2d(Some(task)),
+            _ => self.trial_id_1d(&step),
+        };
+        let run = {
+            let r = self.runs.entry(id.clone()).or_insert(0);
+            *r += 1;
+            *r
+        };
+        self.out.push(Effect::BeginTrial {
+            t_s: t0,
+            id: id.clone(),
+            run,
+        });
+        if let StepState::Trial { phase, .. } = &mut self.state {
+            *phase = TrialPhase::Running(Run {
+                id,
+                run,
+                t0,
+                frames: Vec::new(),
+            });
+        }
+    }
+
+    fn end_run(&mut self, status: TrialStatus, end_t_s: f64, reason: String) {
+        let step = self.step().clone();
+        let StepState::Trial { phase, completed } = &mut self.state else {
+            return;
+        };
+        let TrialPhase::Running(run) = mem::replace(phase, TrialPhase::Ready) else {
+            return;
+        };
+        if status == TrialStatus::Complete {
+            *completed += 1;
+        }
+        let completed = *completed;
+        let is_2d = matches!(step.kind, PlanKind::Task2d { .. });
+        let (errors, coverage) = if status != TrialStatus::Complete {
+            (None, None)
+        } else if is_2d {
+            let cursor: Vec<Vector2<f64>> = run
+                .frames
+                .iter()
+                .filter_map(|f| Some(Vector2::new(f.cursor_x?, f.cursor_y?)))
+                .collect();
+            (
+                Some(metrics::trial_errors(&run.frames, &[])),
+                metrics::workspace_coverage(&cursor, DEFAULT_COVERAGE_GRID_N).ok(),
+            )
+        } else {
+            let segments: Vec<Segment> = self
+                .trajectory
+                .segments()
+                .iter()
+                .map(|s| Segment::new(s.id.clone(), s.start_s, s.end_s))
+                .collect();
+            (Some(metrics::trial_errors(&run.frames, &segments)), None)
+        };
+        self.out.push(Effect::FinishTrial(TrialSummary {
+            id: run.id,
+            run: run.run,
+            status,
+            start_t_s: run.t0,
+            end_t_s,
+            frames: run.frames.len() as u64,
+            errors,
+            updown_distance_px: if is_2d { None } else { self.updown_px },
+            coverage,
+            reason,
+        }));
+        if status == TrialStatus::Complete {
+            let done = match step.kind {
+                PlanKind::Task2d { attempts, .. } => !attempts.allows(completed + 1),
+                _ => true,
+            };
+            if done {
+                self.advance();
+            }
+        }
+    }
+
+    /// A running trial ends as interrupted (a countdown is called off); the
+    /// step stays, so the trial can be redone under a new run number.
+    fn interrupt(&mut self, reason: &str) {
+        if self.running().is_some() {
+            self.end_run(TrialStatus::Interrupted, self.now, reason.to_string());
+        } else if let StepState::Trial { phase, .. } = &mut self.state {
+            *phase = TrialPhase::Ready;
+        }
+    }
+
+    fn sample(&mut self, s: Sample) {
+        if let Some(p) = &s.points {
+            self.newest_points = Some(p.clone());
+        }
+        self.newest_cursor = (s.cursor_y, s.cursor_x);
+        let Some(step) = self.plan.get(self.index) else {
+            return;
+        };
+        let is_2d = matches!(step.kind, PlanKind::Task2d { .. });
+        let task = match &step.kind {
+            PlanKind::Task2d { task, .. } => Some(self.task(task).clone()),
+            _ => None,
+        };
+        let StepState::Trial {
+            phase: TrialPhase::Running(run),
+            ..
+        } = &mut self.state
+        else {
+            return;
+        };
+        let t = s.t_s - run.t0;
+        if t < 0.0 {
+            return;
+        }
+        let row = if is_2d {
+            let (tx, ty) = task.expect("2-D task").target_2d(t);
+            FrameRow {
+                frame: run.frames.len() as u64,
+                t_s: t,
+                target_y: Some(ty),
+                cursor_y: s.cursor_y,
+                target_x: Some(tx),
+                cursor_x: s.cursor_x,
+                points_ok: s.points_ok,
+                segment: String::new(),
+            }
+        } else {
+            FrameRow {
+                frame: run.frames.len() as u64,
+                t_s: t,
+                target_y: Some(self.trajectory.target_1d(t)),
+                cursor_y: s.cursor_y,
+                target_x: None,
+                cursor_x: None,
+                points_ok: s.points_ok,
+                segment: self
+                    .trajectory
+                    .segment_at(t)
+                    .map_or_else(String::new, |g| g.id.clone()),
+            }
+        };
+        run.frames.push(row.clone());
+        self.out.push(Effect::Frame(row));
+    }
+
+    // ------------------------------------------------------------- views
+
+    /// Emits the display and prompt when they changed.
+    fn refresh(&mut self) {
+        let d = self.display();
+        if self.shown_display.as_ref() != Some(&d) {
+            self.shown_display = Some(d.clone());
+            self.out.push(Effect::Display(d));
+        }
+        let p = self.prompt();
+        if self.shown_prompt.as_ref() != Some(&p) {
+            self.shown_prompt = Some(p.clone());
+            self.out.push(Effect::Prompt(p));
+        }
+    }
+
+    fn display(&self) -> Display {
+        let rest = || Display::Instruction {
+            text: "Please rest while the investigator prepares the next step.".into(),
+            countdown: None,
+        };
+        let Some(step) = self.plan.get(self.index) else {
+            return Display::Instruction {
+                text: "The session is over. Thank you!".into(),
+                countdown: None,
+            };
+        };
+        let (cy, cx) = self.newest_cursor;
+        match (&step.kind, &self.state) {
+            (PlanKind::Consent, _) => Display::Instruction {
+                text: self.protocol.consent_text().trim().to_string(),
+                countdown: None,
+            },
+            (PlanKind::Survey { instrument }, _) => {
+                let ins = self.protocol.instrument(instrument).expect("validated");
+                Display::Instruction {
+                    text: if ins.prompt.is_empty() {
+                        ins.title.clone()
+                    } else {
+                        format!("{}: {}", ins.title, ins.prompt)
+                    },
+                    countdown: None,
+                }
+            }
+            (PlanKind::Calibrate { poses, .. }, StepState::Calibrating(cal))
+            | (PlanKind::Calibrate2d { poses, .. }, StepState::Calibrating(cal)) => {
+                self.calibration_display(poses, cal)
+            }
+            (PlanKind::Practice { .. }, _) => Display::Task1d {
+                target_y: None,
+                cursor_y: cy,
+            },
+            (PlanKind::Practice2d { .. }, _) => Display::Task2d {
+                target: None,
+                cursor: cx.zip(cy),
+                path: Vec::new(),
+            },
+            (_, StepState::Trial { phase, .. }) => match phase {
+                TrialPhase::Ready => Display::Instruction {
+                    text: "Get ready to follow the target.".into(),
+                    countdown: None,
+                },
+                TrialPhase::Countdown { until } => Display::Instruction {
+                    text: "Get ready to follow the target.".into(),
+                    countdown: Some((until - self.now).ceil().max(0.0) as u32),
+                },
+                TrialPhase::Running(run) => {
+                    let t = (self.now - run.t0).max(0.0);
+                    match &step.kind {
+                        PlanKind::Task2d { task, .. } => {
+                            let task = self.task(task);
+                            Display::Task2d {
+                                target: Some(task.target_2d(t)),
+                                cursor: cx.zip(cy),
+                                path: task.points.clone(),
+                            }
+                        }
+                        _ => Display::Task1d {
+                            target_y: Some(self.trajectory.target_1d(t)),
+                            cursor_y: cy,
+                        },
+                    }
+                }
+            },
+            _ => rest(),
+        }
+    }
+
+    fn calibration_display(&self, poses: &[Pose; 3], cal: &Cal) -> Display {
+        let mut points: Vec<DisplayPoint> = Vec::new();
+        for (pose, pts) in &cal.captured {
+            points.extend(pts.iter().filter(|p| p.tracked).map(|p| DisplayPoint {
+                x: p.x,
+                y: p.y,
+                colour: PointColour::Captured(*pose),
+            }));
+        }
+        let awaiting = poses.get(cal.captured.len()).copied();
+        let mut qualifying = None;
+        if let Some(live) = &self.newest_points {
+            let mask = self.live_qualification(cal, live);
+            if let Some(m) = &mask {
+                let available = live.iter().filter(|p| p.tracked).count();
+                qualifying = Some((m.iter().filter(|q| **q).count(), available));
+            }
+            points.extend(live.iter().enumerate().map(|(i, p)| DisplayPoint {
+                x: p.x,
+                y: p.y,
+                colour: match (&mask, p.tracked) {
+                    (_, false) => PointColour::Lost,
+                    (Some(m), true) if m[i] => PointColour::Qualifying,
+                    (Some(_), true) => PointColour::NotQualifying,
+                    (None, true) => PointColour::Live,
+                },
+            }));
+        }
+        Display::Calibration {
+            awaiting,
+            points,
+            qualifying,
+        }
+    }
+
+    /// 2-DOF, once neutral and up are captured: which live points would
+    /// qualify as the right pose now (§III-D, the magenta points).
+    fn live_qualification(&self, cal: &Cal, live: &[TrackedPoint]) -> Option<Vec<bool>> {
+        let PlanKind::Calibrate2d {
+            orthogonality_tolerance_deg,
+            ..
+        } = self.step().kind
+        else {
+            return None;
+        };
+        let get = |p: Pose| cal.captured.iter().find(|(q, _)| *q == p).map(|c| &c.1);
+        let (n, u) = (get(Pose::Neutral)?, get(Pose::Up)?);
+        if n.len() != live.len() {
+            return None;
+        }
+        let valid: Vec<bool> = (0..n.len())
+            .map(|i| n[i].tracked && u[i].tracked && live[i].tracked)
+            .collect();
+        let params = MappingParams {
+            ortho_tolerance_deg: orthogonality_tolerance_deg,
+            ..self.options.mapping.clone()
+        };
+        Some(orthogonal_mask(
+            &to_points(n),
+            &to_points(u),
+            &to_points(live),
+            &valid,
+            &params,
+        ))
+    }
+
+    fn prompt(&self) -> Prompt {
+        let Some(step) = self.plan.get(self.index) else {
+            return Prompt {
+                step_index: None,
+                step_id: String::new(),
+                text: match self.outcome {
+                    Some(SessionOutcome::Aborted) => "The session was aborted.".into(),
+                    _ => "The session is complete.".into(),
+                },
+                status: String::new(),
+                allowed: self.allowed(),
+            };
+        };
+        Prompt {
+            step_index: Some(self.index),
+            step_id: step.id.clone(),
+            text: step.prompt.clone(),
+            status: self.status(step),
+            allowed: self.allowed(),
+        }
+    }
+
+    fn status(&self, step: &PlanStep) -> String {
+        match &self.state {
+            StepState::Answering(a) => {
+                let missing = match &step.kind {
+                    PlanKind::Intake => answers::missing_intake(self.protocol.intake(), a),
+                    PlanKind::Survey { instrument } => answers::missing_survey(
+                        self.protocol.instrument(instrument).expect("validated"),
+                        a,
+                    ),
+                    _ => Vec::new(),
+                };
+                if missing.is_empty() {
+                    format!("{} answered; confirm to go on", a.len())
+                } else {
+                    format!(
+                        "{} answered; still required: {}",
+                        a.len(),
+                        missing.join(", ")
+                    )
+                }
+            }
+            StepState::Calibrating(cal) => {
+                let used = self.attempts_used.get(&self.index).copied().unwrap_or(0);
+                let captured: Vec<&str> = cal.captured.iter().map(|(p, _)| p.id()).collect();
+                let mut s = format!(
+                    "attempt {} of {}; captured: {}",
+                    used + 1,
+                    self.max_attempts(self.index),
+                    if captured.is_empty() {
+                        "none".to_string()
+                    } else {
+                        captured.join(", ")
+                    }
+                );
+                match &cal.result {
+                    Some(Ok(_)) => s.push_str("; calibration usable"),
+                    Some(Err(e)) => s.push_str(&format!("; cannot be used: {e}")),
+                    None => {}
+                }
+                if let Display::Calibration {
+                    qualifying: Some((q, a)),
+                    ..
+                } = self.display()
+                {
+                    s.push_str(&format!("; {q} of {a} points qualify now"));
+                }
+                s
+            }
+            StepState::Practising { since } => format!("practising for {:.0} s", self.now - since),
+            StepState::Trial { phase, completed } => match phase {
+                TrialPhase::Ready => format!("{completed} complete; ready to start"),
+                TrialPhase::Countdown { until } => {
+                    format!("starting in {:.0} s", (until - self.now).max(0.0))
+                }
+                TrialPhase::Running(r) => format!(
+                    "run {} running: {:.0} of {:.0} s",
+                    r.run,
+                    self.now - r.t0,
+                    self.length_s()
+                ),
+            },
+            StepState::Waiting => match (&step.kind, step.placement.as_ref()) {
+                (PlanKind::ChooseMotion { .. }, Some(p)) => {
+                    format!("placement {p}")
+                }
+                _ => String::new(),
+            },
+            StepState::Over => String::new(),
+        }
+    }
+}
+
+fn is_2d_kind(kind: &PlanKind) -> bool {
+    matches!(
+        kind,
+        PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. }
+    )
+}
+
+fn nonempty(s: String, what: &str) -> Result<String, String> {
+    let t = s.trim();
+    if t.is_empty() {
+        Err(what.to_string())
+    } else {
+        Ok(t.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,122 @@
+//! Unit tests of the engine's pieces that the walk tests reach only
+//! indirectly: answer checking, skip spans and resume points.
+
+use super::answers::{self, Answers};
+use super::*;
+
+const QUICK: &str = include_str!("../../../protocols/quick.toml");
+const PAPER: &str = include_str!("../../../protocols/paper.toml");
+
+fn paper() -> Protocol {
+    Protocol::from_str(PAPER, "paper.toml").unwrap()
+}
+
+#[test]
+fn sam_answers_must_be_on_the_scale() {
+    let p = paper();
+    let sam = p.instrument("sam").unwrap();
+    let a = Answers::new();
+    assert_eq!(
+        answers::check_survey(sam, &a, "valence", " 9 ").unwrap(),
+        "9"
+    );
+    let e = answers::check_survey(sam, &a, "valence", "10").unwrap_err();
+    assert_eq!(e, "10 is outside the scale 1..=9");
+    let e = answers::check_survey(sam, &a, "mood", "5").unwrap_err();
+    assert!(e.contains("valence, arousal, dominance"), "{e}");
+    assert!(answers::check_survey(sam, &a, "arousal", "calm").is_err());
+}
+
+#[test]
+fn a_ranking_takes_each_rank_once_and_never_for_any() {
+    let p = paper();
+    let r = p.instrument("placement_ranking").unwrap();
+    let mut a = Answers::new();
+    a.insert("BIC".into(), "1".into());
+    a.insert("SCM".into(), "never".into());
+    let e = answers::check_survey(r, &a, "TRA", "1").unwrap_err();
+    assert_eq!(e, "rank 1 is already given to BIC");
+    assert_eq!(
+        answers::check_survey(r, &a, "TRA", "NEVER").unwrap(),
+        "never"
+    );
+    assert_eq!(answers::check_survey(r, &a, "BIC", "1").unwrap(), "1");
+    assert!(answers::check_survey(r, &a, "TRA", "7").is_err());
+    assert_eq!(
+        answers::missing_survey(r, &a),
+        ["TRA", "DEL", "EXT", "FLE"].map(String::from)
+    );
+}
+
+#[test]
+fn injury_fields_apply_only_to_sci_survivors() {
+    let p = paper();
+    let f = p.intake();
+    let mut a = Answers::new();
+    a.insert("cohort".into(), "uninjured".into());
+    let e = answers::check_intake(f, &a, "injury_level", "C5").unwrap_err();
+    assert_eq!(e, "injury_level applies only when cohort is sci");
+    assert_eq!(
+        answers::missing_intake(f, &a),
+        ["age", "sex", "handedness"].map(String::from)
+    );
+    a.insert("cohort".into(), "sci".into());
+    assert!(answers::missing_intake(f, &a).contains(&"injury_level".to_string()));
+    assert!(answers::check_intake(f, &a, "age", "17").is_err());
+    assert_eq!(answers::check_intake(f, &a, "age", "18").unwrap(), "18");
+}
+
+fn engine_at(p: &Protocol, id: &str) -> Engine {
+    let i = p.plan().iter().position(|s| s.id == id).unwrap();
+    let mut e = Engine::new(p, 1, EngineOptions::default());
+    e.enter(i);
+    e
+}
+
+#[test]
+fn skipping_at_attach_leaves_out_the_whole_placement() {
+    let p = paper();
+    let e = engine_at(&p, "one_dof.SCM.attach");
+    assert_eq!(e.plan[e.skip_span()].id, "one_dof.TRA.attach");
+}
+
+#[test]
+fn skipping_a_calibration_leaves_out_its_trial_only() {
+    let p = paper();
+    let e = engine_at(&p, "one_dof.BIC.prescribed.trial1.calibrate");
+    assert_eq!(
+        e.plan[e.skip_span()].id,
+        "one_dof.BIC.prescribed.trial2.calibrate"
+    );
+    let e = engine_at(&p, "one_dof.BIC.prescribed.trial2.trial");
+    assert_eq!(e.plan[e.skip_span()].id, "one_dof.BIC.self_selected.choose");
+    let e = engine_at(&p, "one_dof.BIC.self_selected.choose");
+    assert_eq!(e.plan[e.skip_span()].id, "one_dof.BIC.survey.sam");
+}
+
+#[test]
+fn skipping_the_two_dof_choice_keeps_the_final_surveys() {
+    let p = Protocol::from_str(QUICK, "quick.toml").unwrap();
+    let e = engine_at(&p, "two_dof.choose");
+    assert_eq!(e.plan[e.skip_span()].id, "final.placement_ranking");
+}
+
+#[test]
+fn a_resumed_trial_restarts_at_its_calibration() {
+    let p = paper();
+    let plan = p.plan();
+    let e = Engine::new(&p, 1, EngineOptions::default());
+    let at = |id: &str| plan.iter().position(|s| s.id == id).unwrap();
+    assert_eq!(
+        e.restart_point(at("one_dof.DEL.self_selected.trial2.trial")),
+        at("one_dof.DEL.self_selected.trial2.calibrate")
+    );
+    assert_eq!(
+        e.restart_point(at("one_dof.DEL.survey.sam")),
+        at("one_dof.DEL.survey.sam")
+    );
+    assert_eq!(
+        e.restart_point(at("two_dof.task.letter_u")),
+        at("two_dof.choose")
+    );
+}

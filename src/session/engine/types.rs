@@ -1,0 +1,366 @@
+//! The engine's vocabulary: what goes in ([`Input`], [`Action`], [`Sample`]),
+//! what comes out ([`Effect`], [`Display`], [`Prompt`]), and why an action is
+//! refused ([`Refused`]).
+//!
+//! Plain data, no behaviour beyond naming: the rules that connect inputs to
+//! effects live in the engine itself. Effect rows carry the monotonic session
+//! time `t_s` only; the runner adds the wall clock when it hands them to the
+//! store, so the engine never reads a clock.
+
+use std::fmt;
+
+use crate::protocol::Pose;
+use crate::session::metrics::TrialErrors;
+use crate::session::records::{EventKind, FrameRow, TrialStatus};
+use crate::tracking::mapping::{Mapping1, Mapping2};
+
+/// Something that happened, in the order the runner saw it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A decision or entry by the investigator.
+    Action(Action),
+    /// The tracker's newest sample.
+    Sample(Sample),
+    /// The caller's clock: seconds since the session started (monotonic; a
+    /// simulated clock in demos and tests).
+    Tick { t_s: f64 },
+    /// The frame source failed (disconnect, too many bad frames). A running
+    /// trial is interrupted.
+    SourceLost { reason: String },
+}
+
+/// An investigator's action.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Go on: consent signed, probe attached, survey done, practice done.
+    Confirm,
+    /// Keep the current point positions as this pose.
+    CapturePose(Pose),
+    AcceptCalibration,
+    RejectCalibration {
+        reason: String,
+    },
+    StartTrial,
+    /// Start a new calibration attempt (from calibration, practice or a
+    /// trial that has not started).
+    Recalibrate,
+    /// 2-DOF: the probe is moved; the poses are captured again.
+    Reposition,
+    Skip {
+        reason: String,
+    },
+    /// Interrupts a running trial (it can be redone); anywhere else ends the
+    /// session as aborted.
+    Abort {
+        reason: String,
+    },
+    Note {
+        text: String,
+    },
+    /// An answer to a survey item or an intake field (`item` is its id; for
+    /// a ranking, the option id).
+    SurveyAnswer {
+        item: String,
+        value: String,
+    },
+    /// The self-selected motion, or the 2-DOF placement.
+    Choose {
+        value: String,
+    },
+}
+
+/// An action without its payload: what a help bar lists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ActionKind {
+    Confirm,
+    CapturePose(Pose),
+    AcceptCalibration,
+    RejectCalibration,
+    StartTrial,
+    Recalibrate,
+    Reposition,
+    Skip,
+    Abort,
+    Note,
+    SurveyAnswer,
+    Choose,
+}
+
+impl Action {
+    pub fn kind(&self) -> ActionKind {
+        match self {
+            Action::Confirm => ActionKind::Confirm,
+            Action::CapturePose(p) => ActionKind::CapturePose(*p),
+            Action::AcceptCalibration => ActionKind::AcceptCalibration,
+            Action::RejectCalibration { .. } => ActionKind::RejectCalibration,
+            Action::StartTrial => ActionKind::StartTrial,
+            Action::Recalibrate => ActionKind::Recalibrate,
+            Action::Reposition => ActionKind::Reposition,
+            Action::Skip { .. } => ActionKind::Skip,
+            Action::Abort { .. } => ActionKind::Abort,
+            Action::Note { .. } => ActionKind::Note,
+            Action::SurveyAnswer { .. } => ActionKind::SurveyAnswer,
+            Action::Choose { .. } => ActionKind::Choose,
+        }
+    }
+}
+
+impl fmt::Display for ActionKind {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            ActionKind::Confirm => f.write_str("confirm"),
+            ActionKind::CapturePose(p) => write!(f, "capture {}", p.id()),
+            ActionKind::AcceptCalibration => f.write_str("accept calibration"),
+            ActionKind::RejectCalibration => f.write_str("reject calibration"),
+            ActionKind::StartTrial => f.write_str("start trial"),
+            ActionKind::Recalibrate => f.write_str("recalibrate"),
+            ActionKind::Reposition => f.write_str("reposition"),
+            ActionKind::Skip => f.write_str("skip"),
+            ActionKind::Abort => f.write_str("abort"),
+            ActionKind::Note => f.write_str("note"),
+            ActionKind::SurveyAnswer => f.write_str("answer"),
+            ActionKind::Choose => f.write_str("choose"),
+        }
+    }
+}
+
+/// One tracked point in working-image pixels (x right, y down).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackedPoint {
+    pub x: f64,
+    pub y: f64,
+    /// Whether optical flow still tracks it.
+    pub tracked: bool,
+}
+
+/// A tracker sample. The tracker applies the mapping the engine last sent
+/// ([`Effect::UseMapping`]); before any mapping the cursor is `None`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Seconds since the session started, on the same clock as ticks.
+    pub t_s: f64,
+    pub cursor_y: Option<f64>,
+    /// 2-DOF only.
+    pub cursor_x: Option<f64>,
+    pub points_ok: u32,
+    /// The point positions, needed while calibrating (poses are captured
+    /// from the newest sample that has them).
+    pub points: Option<Vec<TrackedPoint>>,
+}
+
+/// Which trial: labels as they appear in file names and `trials.csv`
+/// (`BIC`, `selfSelected`, `letterU`).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct TrialId {
+    pub placement: String,
+    pub motion: String,
+    /// `None` for the 1-D trajectory.
+    pub task: Option<String>,
+}
+
+/// How a trial ended, with its metrics (computed with
+/// [`crate::session::metrics`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialSummary {
+    pub id: TrialId,
+    pub run: u32,
+    pub status: TrialStatus,
+    pub start_t_s: f64,
+    pub end_t_s: f64,
+    pub frames: u64,
+    /// Overall and per segment (1-D) or overall only (2-D); `None` for an
+    /// interrupted trial (its frames are on disk; a partial trial's numbers
+    /// are not comparable with complete ones).
+    pub errors: Option<TrialErrors>,
+    /// 1-D: mean distance between the points at the up and down poses of the
+    /// calibration the trial used.
+    pub updown_distance_px: Option<f64>,
+    /// 2-D: fraction of the workspace grid the cursor visited.
+    pub coverage: Option<f64>,
+    pub reason: String,
+}
+
+/// One point of one pose of a calibration attempt.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationPoint {
+    pub pose: Pose,
+    pub point: u32,
+    pub x: f64,
+    pub y: f64,
+    pub tracked: bool,
+}
+
+/// A finished calibration attempt (accepted or not), one row per point and
+/// pose for `calibrations.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationAttempt {
+    pub t_s: f64,
+    pub step: String,
+    pub placement: String,
+    pub motion: String,
+    /// Counts every attempt of this placement and motion in the session.
+    pub attempt: u32,
+    pub points: Vec<CalibrationPoint>,
+    pub accepted: bool,
+    pub reason: String,
+}
+
+/// A mapping the tracker should apply from now on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Calibrated {
+    One(Mapping1),
+    Two(Mapping2),
+}
+
+/// What a point on the calibration display looks like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointColour {
+    /// Where the point was when a pose was captured.
+    Captured(Pose),
+    /// Tracked now.
+    Live,
+    /// Lost by optical flow.
+    Lost,
+    /// 2-DOF guided right pose: moves orthogonally enough (magenta).
+    Qualifying,
+    /// 2-DOF guided right pose: does not (green).
+    NotQualifying,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisplayPoint {
+    pub x: f64,
+    pub y: f64,
+    pub colour: PointColour,
+}
+
+/// What the participant's screen shows. Coordinates are screen fractions, 0
+/// at the top / left; image points are working-image pixels.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Display {
+    Instruction {
+        text: String,
+        /// Whole seconds left before a trial starts.
+        countdown: Option<u32>,
+    },
+    Calibration {
+        /// The pose to capture next, `None` when all are captured.
+        awaiting: Option<Pose>,
+        points: Vec<DisplayPoint>,
+        /// 2-DOF right pose: (qualifying, available) points now.
+        qualifying: Option<(usize, usize)>,
+    },
+    Task1d {
+        /// `None` in practice: the cursor moves freely.
+        target_y: Option<f64>,
+        cursor_y: Option<f64>,
+    },
+    Task2d {
+        target: Option<(f64, f64)>,
+        cursor: Option<(f64, f64)>,
+        /// The task's path, drawn faintly; empty in practice.
+        path: Vec<(f64, f64)>,
+    },
+}
+
+/// What the investigator reads, and the actions allowed now (a help bar is
+/// built from `allowed`, so the keys shown are the actions accepted).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prompt {
+    /// Index of the plan step, `None` when the session is over.
+    pub step_index: Option<usize>,
+    pub step_id: String,
+    pub text: String,
+    /// Where the step stands, e.g. "attempt 2 of 4; captured neutral, up".
+    pub status: String,
+    pub allowed: Vec<ActionKind>,
+}
+
+/// How the session ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SessionOutcome {
+    Completed,
+    Aborted,
+}
+
+/// What the runner must do, in order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    /// The session is now at this plan step (store: `enter_step`).
+    EnterStep {
+        t_s: f64,
+        index: usize,
+        id: String,
+    },
+    /// A row of `events.csv` (decisions, notes, faults, skips).
+    Event {
+        t_s: f64,
+        kind: EventKind,
+        step: String,
+        detail: String,
+    },
+    /// A row of `surveys.csv`; intake fields use instrument `intake`.
+    Survey {
+        t_s: f64,
+        step: String,
+        placement: String,
+        instrument: String,
+        item: String,
+        response: String,
+    },
+    Calibration(CalibrationAttempt),
+    /// Give the tracker this mapping.
+    UseMapping(Calibrated),
+    /// Open a trial's per-frame file (the store numbers the run; the engine
+    /// numbers it the same way, counting every run begun for the id).
+    BeginTrial {
+        t_s: f64,
+        id: TrialId,
+        run: u32,
+    },
+    /// A row of the running trial's per-frame file.
+    Frame(FrameRow),
+    /// Close the running trial with its `trials.csv` row.
+    FinishTrial(TrialSummary),
+    /// A placement–motion(–task) combination is not viable.
+    NotViable {
+        t_s: f64,
+        id: TrialId,
+        reason: String,
+    },
+    Display(Display),
+    Prompt(Prompt),
+    SessionEnd {
+        t_s: f64,
+        outcome: SessionOutcome,
+    },
+}
+
+/// An action that is not allowed now. The engine is unchanged.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refused {
+    pub action: ActionKind,
+    pub step: String,
+    pub reason: String,
+    pub allowed: Vec<ActionKind>,
+}
+
+impl fmt::Display for Refused {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        let allowed: Vec<String> = self.allowed.iter().map(|a| a.to_string()).collect();
+        write!(
+            f,
+            "{} refused at step {}: {} (allowed now: {})",
+            self.action,
+            if self.step.is_empty() {
+                "(none)"
+            } else {
+                &self.step
+            },
+            self.reason,
+            allowed.join(", ")
+        )
+    }
+}
+
+impl std::error::Error for Refused {}
