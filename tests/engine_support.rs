@@ -4,7 +4,7 @@
 //! so that tests can check the whole walk afterwards.
 #![allow(dead_code)]
 
-use smg::protocol::{InstrumentKind, IntakeKind, PlanStep, Pose, Protocol};
+use smg::protocol::{InstrumentKind, IntakeKind, PlanKind, PlanStep, Pose, Protocol};
 use smg::session::engine::{
     Action, Effect, Engine, EngineOptions, Input, Refused, Sample, TrackedPoint, TrialSummary,
 };
@@ -167,7 +167,7 @@ impl Driver {
     pub fn answer_all(&mut self, p: &Protocol) {
         let step = self.step();
         let answers: Vec<(String, String)> = match &step.kind {
-            smg::protocol::PlanKind::Intake => p
+            PlanKind::Intake => p
                 .intake()
                 .iter()
                 .map(|f| {
@@ -180,7 +180,7 @@ impl Driver {
                     (f.id.clone(), v)
                 })
                 .collect(),
-            smg::protocol::PlanKind::Survey { instrument } => {
+            PlanKind::Survey { instrument } => {
                 let ins = p.instrument(instrument).unwrap();
                 match &ins.kind {
                     InstrumentKind::Ranking { options, .. } => options
@@ -215,6 +215,54 @@ impl Driver {
             self.act(Action::SurveyAnswer { item, value });
         }
         self.act(Action::Confirm);
+    }
+
+    /// Does the current step the plain way: confirm, answer everything,
+    /// choose the first option, calibrate well and accept, run the trial.
+    pub fn default_step(&mut self, p: &Protocol) {
+        let step = self.step();
+        match &step.kind {
+            PlanKind::Consent | PlanKind::Attach | PlanKind::Practice { .. } => {
+                self.act(Action::Confirm);
+            }
+            PlanKind::Practice2d { .. } => {
+                self.act(Action::Confirm);
+            }
+            PlanKind::Intake | PlanKind::Survey { .. } => self.answer_all(p),
+            PlanKind::ChooseMotion { choices, .. } | PlanKind::ChoosePlacement2d { choices } => {
+                self.act(Action::Choose {
+                    value: choices[0].clone(),
+                });
+            }
+            PlanKind::Calibrate { .. } => {
+                self.calibrate_1d();
+                self.act(Action::AcceptCalibration);
+            }
+            PlanKind::Calibrate2d { .. } => {
+                self.capture(Pose::Neutral, points(0.0, 0.0));
+                self.capture(Pose::Up, points(0.0, -10.0));
+                self.capture(Pose::Right, points(10.0, 0.0));
+                self.act(Action::AcceptCalibration);
+            }
+            PlanKind::Trial { .. } => {
+                self.run_trial(|_| (Some(0.5), None));
+            }
+            PlanKind::Task2d { .. } => {
+                self.run_trial(|_| (Some(0.5), Some(0.5)));
+                if self.step_id() == step.id {
+                    self.act(Action::Confirm);
+                }
+            }
+        }
+    }
+
+    /// Walks the plain way until the current step is `id`.
+    pub fn advance_to(&mut self, p: &Protocol, id: &str) {
+        assert!(p.plan().iter().any(|s| s.id == id), "no step {id}");
+        while self.step_id() != id {
+            assert!(!self.engine.is_over(), "passed the end looking for {id}");
+            self.default_step(p);
+        }
     }
 
     pub fn finished_trials(&self) -> Vec<TrialSummary> {
