@@ -11,7 +11,9 @@ use std::fmt;
 
 use crate::protocol::Pose;
 use crate::session::metrics::TrialErrors;
-use crate::session::records::{EventKind, FrameRow, TrialStatus};
+use chrono::{DateTime, Utc};
+
+use crate::session::records::{self, CalibrationRow, EventKind, FrameRow, TrialStatus};
 use crate::tracking::mapping::{Mapping1, Mapping2};
 
 /// Something that happened, in the order the runner saw it.
@@ -203,6 +205,40 @@ pub struct CalibrationAttempt {
     pub points: Vec<CalibrationPoint>,
     pub accepted: bool,
     pub reason: String,
+}
+
+impl CalibrationAttempt {
+    /// The attempt's `calibrations.csv` rows, stamped with the wall-clock
+    /// time the runner read when it received the effect.
+    pub fn rows(&self, wall: DateTime<Utc>) -> Vec<CalibrationRow> {
+        self.points
+            .iter()
+            .map(|p| CalibrationRow {
+                t_s: self.t_s,
+                wall_time: wall,
+                placement: self.placement.clone(),
+                motion: self.motion.clone(),
+                attempt: self.attempt,
+                pose: record_pose(p.pose),
+                point: p.point,
+                x: p.x,
+                y: p.y,
+                tracked: p.tracked,
+                accepted: self.accepted,
+                reason: self.reason.clone(),
+            })
+            .collect()
+    }
+}
+
+/// The protocol's pose as the data files name it.
+pub fn record_pose(p: Pose) -> records::Pose {
+    match p {
+        Pose::Neutral => records::Pose::Neutral,
+        Pose::Up => records::Pose::Up,
+        Pose::Down => records::Pose::Down,
+        Pose::Right => records::Pose::Right,
+    }
 }
 
 /// A mapping the tracker should apply from now on.
