@@ -3,6 +3,8 @@
 //! `frame,t_s,cursor_y[,cursor_x],points_ok` go to the file (never an
 //! existing one) or to stdout; the last line of stdout is always
 //! `frames=N seconds=S fps=F`, tracking time with decoding excluded.
+//! An `igtl://` source runs until the sender closes the connection, stalls,
+//! or `--frames N` have arrived; stderr says which, with the message counts.
 
 use std::fs::OpenOptions;
 use std::io::{self, Write};
@@ -12,14 +14,15 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Args;
 
-use crate::frames::{self, parse_size, Roi, SourceUri};
+use crate::frames::igtl::{IgtlConfig, IgtlSource, IgtlStatus};
+use crate::frames::{self, parse_size, FrameSource, Preprocess, Roi, SourceUri, WorkingSource};
 use crate::tracking::offline::{track_source, CalibrationFrames, Row, SecondPose, TrackOutput};
 use crate::tracking::{TrackerConfig, TrackingParams};
 
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("second").required(true).args(["down", "right"])))]
 pub struct TrackArgs {
-    /// Source URI: synthetic[:k=v,...], video:PATH, capture:N.
+    /// Source URI: synthetic[:k=v,...], video:PATH, capture:N, igtl://HOST[:PORT].
     #[arg(value_parser = parse_uri)]
     pub source: SourceUri,
     /// Frame index (from 0) of the neutral pose.
@@ -90,8 +93,26 @@ pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
         config: a.tracker,
         ..TrackingParams::default()
     };
-    let mut source = frames::open_working(&a.source, a.roi, a.size.0, a.size.1)?;
+    // A live OpenIGTLink stream ends when the sender stops: a lost
+    // connection ends the rows (kept) instead of failing the command.
+    let (inner, igtl): (Box<dyn FrameSource>, _) = match &a.source {
+        SourceUri::Igtl { host, port } => {
+            let cfg = IgtlConfig {
+                end_on_loss: true,
+                ..IgtlConfig::default()
+            };
+            let s = IgtlSource::connect(host, *port, cfg)?;
+            let status = s.status_handle();
+            (Box::new(s), Some(status))
+        }
+        other => (frames::open(other)?, None),
+    };
+    let mut source = WorkingSource::new(inner, Preprocess::new(a.roi, a.size.0, a.size.1));
     let result = track_source(&mut source, cal, &params, a.frames);
+    if let Some(status) = &igtl {
+        let frames = result.as_ref().map_or(0, |o| o.frames() as u64);
+        report_igtl_end(&a.source, status, a.frames.filter(|n| *n == frames));
+    }
     let output = match result {
         Ok(o) => o,
         Err(e) => {
@@ -125,6 +146,21 @@ pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
         output.fps()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// Says on stderr how an OpenIGTLink stream ended and what it carried.
+fn report_igtl_end(
+    uri: &SourceUri,
+    status: &std::sync::Mutex<IgtlStatus>,
+    stopped_at: Option<u64>,
+) {
+    let s = status.lock().map(|s| s.clone()).unwrap_or_default();
+    let how = match (stopped_at, &s.ended) {
+        (Some(n), _) => format!("stopped after --frames {n}"),
+        (None, Some(why)) => why.clone(),
+        (None, None) => "stopped".to_string(),
+    };
+    eprintln!("smg: {uri}: {how}; {}", s.stats);
 }
 
 /// Writes the CSV: header, then one row per frame; empty cursor cells where

@@ -9,6 +9,7 @@
 //! stream, and the caller decides what the session does about it. Tracking
 //! is not this module's business.
 
+pub mod igtl;
 pub mod phantom;
 pub mod synthetic;
 pub mod uri;
@@ -75,6 +76,11 @@ pub trait FrameSource: Send {
     fn describe(&self) -> String;
     /// Frames per second the source claims, if it knows.
     fn fps(&self) -> Option<f64>;
+    /// Pixel spacing of the last frame delivered, mm per px along x
+    /// (columns) and y (rows), if the source knows it (OpenIGTLink does).
+    fn spacing_mm(&self) -> Option<(f64, f64)> {
+        None
+    }
 }
 
 /// Region of interest in source pixels: x, y, width, height.
@@ -214,11 +220,17 @@ impl Preprocess {
 pub struct WorkingSource {
     inner: Box<dyn FrameSource>,
     pre: Preprocess,
+    /// Size of the last raw frame (width, height), to rescale the spacing.
+    raw_size: Option<(i32, i32)>,
 }
 
 impl WorkingSource {
     pub fn new(inner: Box<dyn FrameSource>, pre: Preprocess) -> Self {
-        Self { inner, pre }
+        Self {
+            inner,
+            pre,
+            raw_size: None,
+        }
     }
     pub fn preprocess(&self) -> &Preprocess {
         &self.pre
@@ -228,13 +240,16 @@ impl WorkingSource {
 impl FrameSource for WorkingSource {
     fn next_event(&mut self) -> SourceEvent {
         match self.inner.next_event() {
-            SourceEvent::Frame(f) => match self.pre.apply(&f.image) {
-                Ok(image) => SourceEvent::Frame(Frame { image, ..f }),
-                Err(mut fault) => {
-                    fault.message = format!("frame {}: {}", f.index, fault.message);
-                    SourceEvent::Fault(fault)
+            SourceEvent::Frame(f) => {
+                self.raw_size = Some((f.image.cols(), f.image.rows()));
+                match self.pre.apply(&f.image) {
+                    Ok(image) => SourceEvent::Frame(Frame { image, ..f }),
+                    Err(mut fault) => {
+                        fault.message = format!("frame {}: {}", f.index, fault.message);
+                        SourceEvent::Fault(fault)
+                    }
                 }
-            },
+            }
             other => other,
         }
     }
@@ -243,6 +258,20 @@ impl FrameSource for WorkingSource {
     }
     fn fps(&self) -> Option<f64> {
         self.inner.fps()
+    }
+    /// The inner source's spacing, rescaled by the resize to the working
+    /// size (the ROI crop does not change it).
+    fn spacing_mm(&self) -> Option<(f64, f64)> {
+        let (sx, sy) = self.inner.spacing_mm()?;
+        let (w, h) = match (self.pre.roi, self.raw_size) {
+            (Some(r), _) => (r.w, r.h),
+            (None, Some(size)) => size,
+            (None, None) => return Some((sx, sy)),
+        };
+        Some((
+            sx * w as f64 / self.pre.size.width as f64,
+            sy * h as f64 / self.pre.size.height as f64,
+        ))
     }
 }
 
@@ -261,9 +290,11 @@ pub fn open(uri: &SourceUri) -> Result<Box<dyn FrameSource>, OpenError> {
         SourceUri::Synthetic(p) => Ok(Box::new(SyntheticFrames(SyntheticSource::new(p.clone())))),
         SourceUri::Video(path) => Ok(Box::new(video::VideoSource::open_path(path)?)),
         SourceUri::Capture(n) => Ok(Box::new(video::VideoSource::open_capture(*n)?)),
-        SourceUri::Igtl { host, port } => Err(OpenError::Open(format!(
-            "igtl://{host}:{port}: OpenIGTLink input is not available in this build yet"
-        ))),
+        SourceUri::Igtl { host, port } => Ok(Box::new(igtl::IgtlSource::connect(
+            host,
+            *port,
+            igtl::IgtlConfig::default(),
+        )?)),
     }
 }
 
