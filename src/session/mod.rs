@@ -12,6 +12,7 @@ pub mod engine;
 pub mod label;
 pub mod metrics;
 pub mod records;
+pub mod runner;
 pub mod store;
 
 pub use label::{Label, LabelError};

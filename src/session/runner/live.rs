@@ -1,0 +1,164 @@
+//! The live tracker of a session: points selected (§III-B) on the first
+//! frame of each calibration attempt, tracked frame to frame with
+//! Lucas–Kanade, and mapped to the cursor with the mapping the engine last
+//! accepted (`Effect::UseMapping`).
+//!
+//! One frame in, one [`Sample`] out. It knows nothing about steps beyond
+//! "select again now" and "points wanted now"; the runner says both.
+
+use opencv::core::Mat;
+use opencv::prelude::*;
+
+use crate::session::engine::{Calibrated, Sample, TrackedPoint};
+use crate::tracking::lk::LkTracker;
+use crate::tracking::params::TrackingParams;
+use crate::tracking::select::select_points;
+
+/// Tracking state between frames.
+pub struct LiveTracker {
+    params: TrackingParams,
+    tracker: Option<LkTracker>,
+    mapping: Option<Calibrated>,
+    /// Select points on the next frame.
+    reselect: bool,
+    /// The last selection failure, until a selection succeeds.
+    select_error: Option<String>,
+}
+
+/// What one frame gave.
+pub struct Tracked {
+    pub sample: Sample,
+    /// A selection failed on this frame (the message), to be logged once.
+    pub select_failed: Option<String>,
+    /// Points were (re)selected on this frame.
+    pub selected: bool,
+}
+
+impl LiveTracker {
+    pub fn new(params: TrackingParams) -> LiveTracker {
+        LiveTracker {
+            params,
+            tracker: None,
+            mapping: None,
+            reselect: false,
+            select_error: None,
+        }
+    }
+
+    pub fn params(&self) -> &TrackingParams {
+        &self.params
+    }
+
+    /// A calibration attempt starts: new points on the next frame, and the
+    /// old mapping (which names the old points) is dropped.
+    pub fn reselect(&mut self) {
+        self.reselect = true;
+        self.mapping = None;
+    }
+
+    pub fn set_mapping(&mut self, m: Calibrated) {
+        self.mapping = Some(m);
+    }
+
+    /// The source is gone: nothing is tracked any more.
+    pub fn lose(&mut self) {
+        self.tracker = None;
+        self.mapping = None;
+    }
+
+    pub fn has_mapping(&self) -> bool {
+        self.mapping.is_some()
+    }
+
+    /// (tracked, selected) points now.
+    pub fn point_counts(&self) -> (usize, usize) {
+        self.tracker
+            .as_ref()
+            .map_or((0, 0), |t| (t.points_ok(), t.positions().len()))
+    }
+
+    /// Current point positions with their status.
+    pub fn points(&self) -> Vec<TrackedPoint> {
+        self.tracker.as_ref().map_or_else(Vec::new, |t| {
+            t.positions()
+                .iter()
+                .zip(t.ok())
+                .map(|(p, ok)| TrackedPoint {
+                    x: p.x,
+                    y: p.y,
+                    tracked: *ok,
+                })
+                .collect()
+        })
+    }
+
+    /// Tracks `image` (8-bit grayscale, the working size) at session time
+    /// `t_s`; `want_points` puts the point positions in the sample (a pose
+    /// capture needs them).
+    pub fn frame(
+        &mut self,
+        image: &Mat,
+        t_s: f64,
+        want_points: bool,
+    ) -> Result<Tracked, opencv::Error> {
+        let mut select_failed = None;
+        let mut selected = false;
+        if self.reselect {
+            let (w, h) = (image.cols(), image.rows());
+            match select_points(image, w, h, &self.params.select) {
+                Ok(sel) => {
+                    self.tracker = Some(LkTracker::new(image, &sel.points, &self.params.lk)?);
+                    self.reselect = false;
+                    self.select_error = None;
+                    selected = true;
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    if self.select_error.as_deref() != Some(msg.as_str()) {
+                        select_failed = Some(msg.clone());
+                    }
+                    self.select_error = Some(msg);
+                    self.tracker = None;
+                }
+            }
+        } else if let Some(t) = &mut self.tracker {
+            t.track(image)?;
+        }
+        let (mut cursor_y, mut cursor_x, mut points_ok) = (None, None, 0u32);
+        if let Some(t) = &self.tracker {
+            points_ok = t.points_ok() as u32;
+            match &self.mapping {
+                Some(Calibrated::One(m)) => {
+                    if let Some(s) = m.cursor(t.positions(), t.ok()) {
+                        cursor_y = Some(s.cursor_y);
+                        points_ok = s.points_ok as u32;
+                    } else {
+                        points_ok = 0;
+                    }
+                }
+                Some(Calibrated::Two(m)) => {
+                    if let Some(s) = m.cursor(t.positions(), t.ok()) {
+                        cursor_y = Some(s.cursor_y);
+                        cursor_x = Some(s.cursor_x);
+                        points_ok = s.points_ok as u32;
+                    } else {
+                        points_ok = 0;
+                    }
+                }
+                None => {}
+            }
+        }
+        let points = (want_points && self.tracker.is_some()).then(|| self.points());
+        Ok(Tracked {
+            sample: Sample {
+                t_s,
+                cursor_y,
+                cursor_x,
+                points_ok,
+                points,
+            },
+            select_failed,
+            selected,
+        })
+    }
+}

@@ -1,0 +1,385 @@
+//! Simulated sessions: a simulated participant ([`participant`]) moving the
+//! built-in phantom, a simulated investigator ([`investigator`]) stepping
+//! through the protocol, and the glue that runs a whole session with them on
+//! the real runner, tracker and store ([`run_demo`], [`resume_demo`]): what
+//! `smg demo` and the end-to-end tests run.
+//!
+//! The demo renders the phantom at a working size of its own (256 × 256 by
+//! default rather than the paper's 512 × 512: a quarter of the pixels, so the
+//! whole paper protocol runs in minutes; the tracker works at any size and
+//! the tissue motion, `amp`, is given in pixels of that size). Everything
+//! simulated is marked as such in the session's data: `investigator` is
+//! `simulated` in `session.json` and the simulated seeds are listed there,
+//! survey rows have `simulated = true`, the investigator's decisions carry
+//! a mark in `events.csv`, and a note at the start of the session holds the
+//! participant's and the investigator's settings (which a resume reads
+//! back).
+
+pub mod investigator;
+pub mod participant;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use serde::{Deserialize, Serialize};
+
+use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
+use crate::frames::{SourceUri, SyntheticFrames};
+use crate::protocol::Protocol;
+use crate::session::engine::{Engine, EngineOptions};
+use crate::session::records::EventKind;
+use crate::session::runner::{ClockMode, RunOutcome, Runner, RunnerOptions, SIMULATED_MARK};
+use crate::session::store::{
+    NewSession, ProtocolRef, SessionStatus, SourceRef, Store, TRIALS_FILE,
+};
+use crate::session::Label;
+use crate::tracking::params::TrackingParams;
+use investigator::{InvestigatorParams, SimInvestigator};
+use participant::{Profile, SimParticipant};
+
+/// Everything a simulated session is made of.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DemoConfig {
+    pub protocol: PathBuf,
+    /// The sessions root (`sessions/`).
+    pub sessions: PathBuf,
+    /// Participant label, e.g. `SIM01`.
+    pub participant: String,
+    /// Seed of the phantom (the participant and investigator have theirs).
+    pub seed: u64,
+    /// `None`: as fast as the CPU allows; `Some(1.0)`: real time.
+    pub speed: Option<f64>,
+    pub profile: Profile,
+    pub investigator: InvestigatorParams,
+    /// Working size of the phantom, px.
+    pub width: usize,
+    pub height: usize,
+    /// Tissue motion at a full pose, px of the working size: the
+    /// participant's motion range (paper fig. 7: large or tiny motions).
+    pub amp_px: f64,
+    /// Speckle noise of the phantom, grey levels.
+    pub noise: f64,
+    /// Keep the newest frame in the runner's status (a UI preview).
+    #[serde(default)]
+    pub preview: bool,
+}
+
+impl DemoConfig {
+    /// The paper's protocol with a skilled participant `SIM01` whose
+    /// self-selected motion at SCM is not viable and whose first
+    /// calibration at TRA is too small (so both paths run).
+    pub fn new(protocol: impl Into<PathBuf>, sessions: impl Into<PathBuf>, seed: u64) -> Self {
+        let mut profile = Profile::skilled(seed);
+        profile
+            .weak
+            .insert("SCM.selfSelected".into(), participant::Weakness::NotViable);
+        profile.weak.insert(
+            "TRA.prescribed".into(),
+            participant::Weakness::Recalibrate(1),
+        );
+        DemoConfig {
+            protocol: protocol.into(),
+            sessions: sessions.into(),
+            participant: "SIM01".into(),
+            seed,
+            speed: None,
+            profile,
+            investigator: InvestigatorParams {
+                seed,
+                ..InvestigatorParams::default()
+            },
+            width: 256,
+            height: 256,
+            amp_px: 12.0,
+            noise: 6.0,
+            preview: false,
+        }
+    }
+
+    fn source_params(&self) -> SyntheticParams {
+        SyntheticParams {
+            seed: self.seed,
+            fps: 30.0,
+            // Never ends within a session.
+            frames: 1_000_000_000,
+            width: self.width,
+            height: self.height,
+            amp: self.amp_px,
+            noise: self.noise,
+            dof: 1,
+        }
+    }
+}
+
+/// How a simulated session went.
+#[derive(Debug, Clone)]
+pub struct DemoReport {
+    /// The session folder.
+    pub dir: PathBuf,
+    pub outcome: RunOutcome,
+    /// `trials.csv`, one map of column → cell per row.
+    pub trials: Vec<BTreeMap<String, String>>,
+    /// Wall-clock time of the run.
+    pub elapsed: Duration,
+    /// Frames rendered and tracked.
+    pub frames: u64,
+    /// Session time at the end, s.
+    pub session_s: f64,
+}
+
+/// The prefix of the note that records a demo's configuration.
+const CONFIG_NOTE: &str = "smg demo configuration: ";
+
+/// Runs a new simulated session to its end (or until `stop` returns true,
+/// checked after every action and frame; the session then stays in
+/// progress).
+pub fn run_demo(cfg: &DemoConfig) -> anyhow::Result<DemoReport> {
+    run_demo_until(cfg, &mut |_| false)
+}
+
+/// As [`run_demo`], stopping early when `stop` says so.
+pub fn run_demo_until(
+    cfg: &DemoConfig,
+    stop: &mut dyn FnMut(&Runner) -> bool,
+) -> anyhow::Result<DemoReport> {
+    let (runner, protocol) = new_demo_runner(cfg)?;
+    drive(runner, &protocol, cfg, stop)
+}
+
+/// A new simulated session's runner (its folder created, its configuration
+/// noted), with its protocol, for a caller that drives it itself: e.g. a
+/// terminal UI through [`crate::session::runner::RunnerHandle::spawn_with`]
+/// and a [`SimInvestigator`].
+pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
+    let protocol = Protocol::from_file(&cfg.protocol)?;
+    let participant = Label::new(&cfg.participant)
+        .with_context(|| format!("participant label {:?}", cfg.participant))?;
+    let tracking = TrackingParams::default();
+    let params = cfg.source_params();
+    let trajectory_seed = protocol.seed();
+    let new = NewSession {
+        participant,
+        cohort: "sci".into(),
+        investigator: "simulated".into(),
+        protocol: ProtocolRef::from_file(&cfg.protocol)?,
+        source: SourceRef {
+            uri: format!("synthetic:{}", params.to_query()),
+            roi: None,
+        },
+        tracking: serde_json::to_value(&tracking)?,
+        seeds: BTreeMap::from([
+            ("trajectory".to_string(), trajectory_seed),
+            ("phantom".to_string(), cfg.seed),
+            ("sim_participant".to_string(), cfg.profile.seed),
+            ("sim_investigator".to_string(), cfg.investigator.seed),
+        ]),
+        trial_segments: protocol
+            .trajectory_1d(trajectory_seed)
+            .segments()
+            .iter()
+            .map(|s| s.id.clone())
+            .collect(),
+        started_at: chrono::Utc::now(),
+    };
+    std::fs::create_dir_all(&cfg.sessions)
+        .with_context(|| format!("create the sessions folder {}", cfg.sessions.display()))?;
+    let store = Store::create(&cfg.sessions, new)?;
+    let engine = Engine::new(&protocol, trajectory_seed, engine_options(&tracking));
+    let mut runner = build_runner(engine, store, &protocol, cfg, tracking)?;
+    runner.log_event(
+        EventKind::Note,
+        &format!("{CONFIG_NOTE}{}", serde_json::to_string(cfg)?),
+    )?;
+    Ok((runner, protocol))
+}
+
+fn engine_options(tracking: &TrackingParams) -> EngineOptions {
+    EngineOptions {
+        mapping: tracking.mapping.clone(),
+        ..EngineOptions::default()
+    }
+}
+
+fn build_runner(
+    engine: Engine,
+    store: Store,
+    _protocol: &Protocol,
+    cfg: &DemoConfig,
+    tracking: TrackingParams,
+) -> anyhow::Result<Runner> {
+    // Tracking a few dozen points gains nothing from OpenCV's worker
+    // threads, whose spinning takes CPU from the phantom's rendering.
+    opencv::core::set_num_threads(1)?;
+    let t0 = engine.view().t_s;
+    let who = SimParticipant::new(cfg.profile.clone(), t0);
+    let source = SyntheticSource::with_script(cfg.source_params(), who.pose_fn());
+    let options = RunnerOptions {
+        clock: ClockMode::Simulated { speed: cfg.speed },
+        tracking,
+        simulated: true,
+        preview: cfg.preview,
+        ..RunnerOptions::default()
+    };
+    let mut runner = Runner::new(engine, store, Box::new(SyntheticFrames(source)), options)?;
+    runner.set_view_hook(Box::new(move |v| who.observe(v)));
+    Ok(runner)
+}
+
+fn drive(
+    mut runner: Runner,
+    protocol: &Protocol,
+    cfg: &DemoConfig,
+    stop: &mut dyn FnMut(&Runner) -> bool,
+) -> anyhow::Result<DemoReport> {
+    let started = Instant::now();
+    let flag = Arc::new(AtomicBool::new(false));
+    let mut inv = StopWhen {
+        inner: SimInvestigator::new(protocol, cfg.investigator.clone()),
+        stop: flag.clone(),
+    };
+    let dir = runner.store().dir().to_path_buf();
+    let outcome = runner
+        .run_with(&mut inv, &mut |r| {
+            if stop(r) {
+                // Seen by the investigator's next decision.
+                flag.store(true, Ordering::Relaxed);
+            }
+        })
+        .with_context(|| format!("simulated session in {}", dir.display()))?;
+    let frames = runner.status().frames;
+    let session_s = runner.view().t_s;
+    drop(runner);
+    Ok(DemoReport {
+        trials: read_table(&dir.join(TRIALS_FILE))?,
+        dir,
+        outcome,
+        elapsed: started.elapsed(),
+        frames,
+        session_s,
+    })
+}
+
+/// The simulated investigator, stopping the runner when asked to.
+struct StopWhen {
+    inner: SimInvestigator,
+    stop: Arc<AtomicBool>,
+}
+
+impl crate::session::runner::Investigator for StopWhen {
+    fn decide(
+        &mut self,
+        view: &crate::session::engine::View,
+        status: &crate::session::runner::Status,
+    ) -> crate::session::runner::Decision {
+        if self.stop.load(Ordering::Relaxed) {
+            return crate::session::runner::Decision::Stop;
+        }
+        self.inner.decide(view, status)
+    }
+    fn refused(&mut self, r: &crate::session::engine::Refused) {
+        self.inner.refused(r);
+    }
+}
+
+/// Continues the interrupted simulated session in `dir` at the step where it
+/// stopped, with the configuration it was started with (`speed` may differ).
+pub fn resume_demo(dir: &Path, speed: Option<f64>) -> anyhow::Result<DemoReport> {
+    let (runner, protocol, cfg) = resume_demo_runner(dir, speed)?;
+    drive(runner, &protocol, &cfg, &mut |_| false)
+}
+
+/// The runner of [`resume_demo`], with its protocol and configuration.
+pub fn resume_demo_runner(
+    dir: &Path,
+    speed: Option<f64>,
+) -> anyhow::Result<(Runner, Protocol, DemoConfig)> {
+    let r = Store::open_existing(dir)?;
+    let m = r.store.manifest().clone();
+    if m.status != SessionStatus::InProgress {
+        bail!(
+            "{}: the session is {}, there is nothing to resume",
+            dir.display(),
+            serde_json::to_value(m.status)?.as_str().unwrap_or("over")
+        );
+    }
+    let path = PathBuf::from(&m.protocol.path);
+    let now = ProtocolRef::from_file(&path).with_context(|| {
+        format!(
+            "the session's protocol {} (from its session.json)",
+            path.display()
+        )
+    })?;
+    if now.sha256 != m.protocol.sha256 {
+        bail!(
+            "{}: the protocol file changed since the session started (sha256 {} then, {} now); \
+             a session resumes only with the script it began with",
+            path.display(),
+            m.protocol.sha256,
+            now.sha256
+        );
+    }
+    let protocol = Protocol::from_file(&path)?;
+    let mut cfg: DemoConfig = r
+        .events
+        .iter()
+        .find_map(|e| {
+            let d = e.detail.strip_prefix(CONFIG_NOTE)?;
+            serde_json::from_str(d.strip_suffix(SIMULATED_MARK).unwrap_or(d)).ok()
+        })
+        .with_context(|| {
+            format!(
+                "{}: no `{}` note in events.csv; only sessions started by smg demo resume here",
+                dir.display(),
+                CONFIG_NOTE.trim_end_matches(": ")
+            )
+        })?;
+    cfg.speed = speed;
+    match SourceUri::parse(&m.source.uri)? {
+        SourceUri::Synthetic(p) if p == cfg.source_params() => {}
+        other => bail!(
+            "{}: the session's source {other} is not the demo's phantom",
+            dir.display()
+        ),
+    }
+    let seed = *m
+        .seeds
+        .get("trajectory")
+        .context("session.json has no trajectory seed")?;
+    let tracking: TrackingParams =
+        serde_json::from_value(m.tracking.clone()).context("session.json: tracking parameters")?;
+    let step = r.current_step.as_ref().map_or(0, |s| s.index);
+    let t = r.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
+    let engine = Engine::resume_at(
+        &protocol,
+        seed,
+        engine_options(&tracking),
+        step,
+        t,
+        &r.trials,
+        &r.calibrations,
+    );
+    let runner = build_runner(engine, r.store, &protocol, &cfg, tracking)?;
+    Ok((runner, protocol, cfg))
+}
+
+/// A CSV file as maps of column → cell.
+pub fn read_table(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("read {}", path.display()))?;
+    let header = r.headers()?.clone();
+    let mut out = Vec::new();
+    for rec in r.records() {
+        let rec = rec.with_context(|| format!("read {}", path.display()))?;
+        out.push(
+            header
+                .iter()
+                .zip(rec.iter())
+                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .collect(),
+        );
+    }
+    Ok(out)
+}
