@@ -1,0 +1,478 @@
+//! What the investigator's UI needs from a session, as one small trait
+//! ([`SessionBackend`]): send an investigator action, read a [`Snapshot`]
+//! (the engine's view, tracker and source status, the preview image, the
+//! trials so far). The UI never owns the engine, the store or the tracker;
+//! it reads the newest snapshot and sends actions, so drawing can never
+//! stall tracking.
+//!
+//! The in-process [`EngineBackend`] lives here: a pure engine with a
+//! simulated participant whose samples are generated directly on a
+//! simulated clock (tests, dry runs); real sessions implement the trait over
+//! the session runner. [`TrialLog`] turns engine
+//! effects into the running and finished trial figures either can report.
+
+use crate::protocol::{PlanKind, Pose, Protocol};
+use crate::session::engine::{
+    Action, Display, Effect, Engine, EngineOptions, Input, Sample, SessionOutcome, TrackedPoint,
+    TrialId, TrialSummary, View,
+};
+use crate::session::records::FrameRow;
+
+/// The session as the UI draws it, at one moment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    pub view: View,
+    pub tracker: TrackerStatus,
+    pub source: SourceStatus,
+    /// The participant's display: `None` when it is connected and well,
+    /// otherwise what is wrong (shown, never hidden).
+    pub display_fault: Option<String>,
+    pub preview: Option<Preview>,
+    pub trials: TrialLog,
+    /// Where the session's files are, when there are files.
+    pub session_dir: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrackerStatus {
+    /// Points optical flow still tracks, of those selected.
+    pub points_tracked: u32,
+    pub points_total: u32,
+    /// Frames the tracker could not keep up with (dropped before tracking).
+    pub dropped_frames: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SourceStatus {
+    pub uri: String,
+    /// The latest fault (disconnect, bad frames), `None` while frames flow.
+    pub fault: Option<String>,
+    pub fps: Option<f64>,
+}
+
+/// The newest ultrasound frame, downscaled, as 8-bit gray pixels, with the
+/// tracker's current point positions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Preview {
+    pub width: usize,
+    pub height: usize,
+    /// Row-major, `width * height` bytes.
+    pub pixels: Vec<u8>,
+    /// Preview pixels per working-image pixel (points are in working px).
+    pub scale: f64,
+    pub points: Vec<TrackedPoint>,
+}
+
+/// A session the UI can drive.
+pub trait SessionBackend {
+    /// The protocol the session walks (surveys, placements, tasks).
+    fn protocol(&self) -> &Protocol;
+    /// Sends an investigator action; `Err` says why it was refused.
+    fn send(&mut self, action: Action) -> Result<(), String>;
+    fn snapshot(&self) -> Snapshot;
+    /// Called once per UI loop turn; a backend with its own threads needs
+    /// nothing here.
+    fn poll(&mut self) {}
+}
+
+/// The trial figures a UI shows, built from engine effects.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrialLog {
+    pub running: Option<RunningTrial>,
+    pub finished: Vec<FinishedTrial>,
+    pub not_viable: Vec<(TrialId, String)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunningTrial {
+    pub id: TrialId,
+    pub run: u32,
+    /// Seconds since the trial started, of the newest frame.
+    pub t_s: f64,
+    pub segment: String,
+    pub frames: u64,
+    /// Running mean absolute error and its root-mean-square sibling.
+    pub mae: Option<f64>,
+    pub rmse: Option<f64>,
+    /// Decimated frames, for the chart.
+    pub trace: Vec<FrameRow>,
+    sum_abs: f64,
+    sum_sq: f64,
+    n_err: u64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct FinishedTrial {
+    pub summary: TrialSummary,
+    /// The decimated frames of the trial (kept for the last trial only).
+    pub trace: Vec<FrameRow>,
+}
+
+/// Chart points kept per trial: every frame of a short trial, about one in
+/// a few of a 2-minute one.
+const TRACE_POINTS: usize = 800;
+
+impl TrialLog {
+    pub fn apply(&mut self, e: &Effect) {
+        match e {
+            Effect::BeginTrial { id, run, .. } => {
+                self.running = Some(RunningTrial {
+                    id: id.clone(),
+                    run: *run,
+                    t_s: 0.0,
+                    segment: String::new(),
+                    frames: 0,
+                    mae: None,
+                    rmse: None,
+                    trace: Vec::new(),
+                    sum_abs: 0.0,
+                    sum_sq: 0.0,
+                    n_err: 0,
+                })
+            }
+            Effect::Frame(f) => {
+                if let Some(r) = &mut self.running {
+                    use crate::session::metrics::TrackingSample;
+                    r.t_s = f.t_s;
+                    r.segment = f.segment.clone();
+                    r.frames += 1;
+                    if let Some(err) = f.error() {
+                        r.sum_abs += err;
+                        r.sum_sq += err * err;
+                        r.n_err += 1;
+                        r.mae = Some(r.sum_abs / r.n_err as f64);
+                        r.rmse = Some((r.sum_sq / r.n_err as f64).sqrt());
+                    }
+                    r.trace.push(f.clone());
+                    if r.trace.len() > TRACE_POINTS {
+                        // Halve the trace: every other point.
+                        r.trace = r.trace.iter().step_by(2).cloned().collect();
+                    }
+                }
+            }
+            Effect::FinishTrial(s) => {
+                let trace = self.running.take().map(|r| r.trace).unwrap_or_default();
+                for f in &mut self.finished {
+                    f.trace = Vec::new();
+                }
+                self.finished.push(FinishedTrial {
+                    summary: s.clone(),
+                    trace,
+                });
+            }
+            Effect::NotViable { id, reason, .. } => {
+                self.not_viable.push((id.clone(), reason.clone()))
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Samples per simulated second: a power of two, so times add up exactly.
+pub const SIM_RATE_HZ: f64 = 32.0;
+
+/// The in-process backend: an [`Engine`] with a simulated participant on a
+/// simulated clock. Nothing is written to disk; every action sent and every
+/// effect produced are kept for tests to check.
+#[derive(Debug, Clone)]
+pub struct EngineBackend {
+    protocol: Protocol,
+    engine: Engine,
+    /// Simulated seconds since the session started.
+    t_s: f64,
+    pub actions: Vec<Action>,
+    pub effects: Vec<Effect>,
+    trials: TrialLog,
+    points: Vec<TrackedPoint>,
+    source_uri: String,
+    source_fault: Option<String>,
+    dropped_frames: u64,
+    display_fault: Option<String>,
+    /// Points the simulated tracker has lost (from the end of the list).
+    lost_points: usize,
+}
+
+impl EngineBackend {
+    pub fn new(protocol: &Protocol, seed: u64, options: EngineOptions) -> EngineBackend {
+        let mut engine = Engine::new(protocol, seed, options);
+        let effects = engine.take_effects();
+        let mut b = EngineBackend {
+            protocol: protocol.clone(),
+            engine,
+            t_s: 0.0,
+            actions: Vec::new(),
+            effects: Vec::new(),
+            trials: TrialLog::default(),
+            points: pose_points(Pose::Neutral, 0.0),
+            source_uri: "simulated".into(),
+            source_fault: None,
+            dropped_frames: 0,
+            display_fault: None,
+            lost_points: 0,
+        };
+        b.record(effects);
+        b
+    }
+
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
+    pub fn t_s(&self) -> f64 {
+        self.t_s
+    }
+
+    fn record(&mut self, effects: Vec<Effect>) {
+        for e in &effects {
+            self.trials.apply(e);
+        }
+        self.effects.extend(effects);
+    }
+
+    /// Runs the simulated participant and tracker for `seconds`: one sample
+    /// every 1/32 s, the participant holding the pose the calibration asks
+    /// for and following the target (with a small, steady error) in trials.
+    pub fn advance(&mut self, seconds: f64) {
+        let end = self.t_s + seconds;
+        while self.t_s + 1.0 / SIM_RATE_HZ <= end + 1e-9 {
+            self.t_s += 1.0 / SIM_RATE_HZ;
+            let sample = self.participant();
+            let out = self
+                .engine
+                .handle(Input::Sample(sample))
+                .expect("samples are never refused");
+            self.record(out);
+        }
+    }
+
+    /// The simulated source stops: the engine hears of it (a running trial
+    /// is interrupted) and the fault stays on screen.
+    pub fn lose_source(&mut self, reason: &str) {
+        self.source_fault = Some(reason.to_string());
+        let out = self
+            .engine
+            .handle(Input::SourceLost {
+                reason: reason.to_string(),
+            })
+            .expect("faults are never refused");
+        self.record(out);
+    }
+
+    pub fn set_dropped_frames(&mut self, n: u64) {
+        self.dropped_frames = n;
+    }
+
+    pub fn set_display_fault(&mut self, fault: Option<String>) {
+        self.display_fault = fault;
+    }
+
+    pub fn set_lost_points(&mut self, n: usize) {
+        self.lost_points = n;
+    }
+
+    pub fn set_source_uri(&mut self, uri: &str) {
+        self.source_uri = uri.to_string();
+    }
+
+    fn participant(&mut self) -> Sample {
+        let view = self.engine.view();
+        let t = self.t_s;
+        let wobble = 0.02 * (t * 2.3).sin();
+        let (pose, cursor_y, cursor_x) = match (&view.display, view.step.as_ref().map(|s| &s.kind))
+        {
+            (Display::Calibration { awaiting, .. }, _) => {
+                (awaiting.unwrap_or(self.last_pose(&view)), None, None)
+            }
+            (Display::Task1d { target_y, .. }, _) => (
+                Pose::Neutral,
+                Some(target_y.unwrap_or(0.5 + 0.3 * (t * 1.1).sin()) + wobble),
+                None,
+            ),
+            (Display::Task2d { target, .. }, _) => {
+                let (x, y) = target.unwrap_or((0.4 + 0.2 * (t * 0.9).sin(), 0.6));
+                (
+                    Pose::Neutral,
+                    Some((y + wobble).clamp(0.0, 1.0)),
+                    Some((x - wobble).clamp(0.0, 1.0)),
+                )
+            }
+            _ => (Pose::Neutral, Some(0.5), None),
+        };
+        let two_d = matches!(
+            view.step.as_ref().map(|s| &s.kind),
+            Some(PlanKind::Task2d { .. } | PlanKind::Practice2d { .. })
+        );
+        let mut pts = pose_points(pose, t);
+        let n = pts.len();
+        for p in pts.iter_mut().skip(n.saturating_sub(self.lost_points)) {
+            p.tracked = false;
+        }
+        self.points = pts.clone();
+        let ok = pts.iter().filter(|p| p.tracked).count() as u32;
+        Sample {
+            t_s: t,
+            cursor_y,
+            cursor_x: if two_d {
+                cursor_x.or(Some(0.5))
+            } else {
+                cursor_x
+            },
+            points_ok: ok,
+            points: Some(pts),
+        }
+    }
+
+    /// The last pose captured in the current calibration (the participant
+    /// stays there once every pose is in).
+    fn last_pose(&self, view: &View) -> Pose {
+        match &view.step.as_ref().map(|s| &s.kind) {
+            Some(PlanKind::Calibrate2d { .. }) => Pose::Right,
+            _ => Pose::Down,
+        }
+    }
+
+    /// A small synthetic B-mode-like frame: speckle whose bright bands move
+    /// with the participant's pose.
+    fn preview(&self) -> Preview {
+        const W: usize = 64;
+        let shift = self.points.first().map_or(0.0, |p| p.y - POINT_Y0) / 8.0;
+        let mut pixels = Vec::with_capacity(W * W);
+        for y in 0..W {
+            for x in 0..W {
+                let band = ((y as f64 - shift) * 0.35).sin() * 0.5 + 0.5;
+                let h = (x as u64)
+                    .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    .wrapping_add((y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
+                let speckle = ((h >> 33) % 64) as f64;
+                let depth = 1.0 - y as f64 / W as f64 * 0.6;
+                pixels.push(((band * 150.0 + speckle) * depth).min(255.0) as u8);
+            }
+        }
+        Preview {
+            width: W,
+            height: W,
+            pixels,
+            scale: W as f64 / 512.0,
+            points: self.points.clone(),
+        }
+    }
+}
+
+const POINT_Y0: f64 = 160.0;
+
+/// Twelve points across the working image, placed for `pose`: up 12 px
+/// above neutral, down 12 px below, right 12 px to the side; a faint
+/// tremor with time.
+pub fn pose_points(pose: Pose, t_s: f64) -> Vec<TrackedPoint> {
+    let (dx, dy) = match pose {
+        Pose::Neutral => (0.0, 0.0),
+        Pose::Up => (0.0, -12.0),
+        Pose::Down => (0.0, 12.0),
+        Pose::Right => (12.0, 0.0),
+    };
+    let tremor = 0.2 * (t_s * 7.0).sin();
+    (0..12)
+        .map(|i| TrackedPoint {
+            x: 112.0 + 96.0 * (i % 4) as f64 + dx + tremor,
+            y: POINT_Y0 + 80.0 * (i / 4) as f64 + dy,
+            tracked: true,
+        })
+        .collect()
+}
+
+impl SessionBackend for EngineBackend {
+    fn protocol(&self) -> &Protocol {
+        &self.protocol
+    }
+
+    fn send(&mut self, action: Action) -> Result<(), String> {
+        self.actions.push(action.clone());
+        match self.engine.handle(Input::Action(action)) {
+            Ok(out) => {
+                self.record(out);
+                Ok(())
+            }
+            Err(refused) => {
+                self.actions.pop();
+                Err(refused.to_string())
+            }
+        }
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        let ok = self.points.iter().filter(|p| p.tracked).count() as u32;
+        Snapshot {
+            view: self.engine.view(),
+            tracker: TrackerStatus {
+                points_tracked: ok,
+                points_total: self.points.len() as u32,
+                dropped_frames: self.dropped_frames,
+            },
+            source: SourceStatus {
+                uri: self.source_uri.clone(),
+                fault: self.source_fault.clone(),
+                fps: Some(SIM_RATE_HZ),
+            },
+            display_fault: self.display_fault.clone(),
+            preview: Some(self.preview()),
+            trials: self.trials.clone(),
+            session_dir: None,
+        }
+    }
+}
+
+impl<B: SessionBackend + ?Sized> SessionBackend for Box<B> {
+    fn protocol(&self) -> &Protocol {
+        (**self).protocol()
+    }
+    fn send(&mut self, action: Action) -> Result<(), String> {
+        (**self).send(action)
+    }
+    fn snapshot(&self) -> Snapshot {
+        (**self).snapshot()
+    }
+    fn poll(&mut self) {
+        (**self).poll()
+    }
+}
+
+/// Whether the session is over, and how.
+pub fn outcome(s: &Snapshot) -> Option<SessionOutcome> {
+    s.view.outcome
+}
+
+/// An [`EngineBackend`] whose simulated clock follows the wall clock: a dry
+/// run at the keyboard.
+#[derive(Debug, Clone)]
+pub struct RealTime {
+    pub inner: EngineBackend,
+    started: std::time::Instant,
+}
+
+impl RealTime {
+    pub fn new(inner: EngineBackend) -> RealTime {
+        RealTime {
+            inner,
+            started: std::time::Instant::now(),
+        }
+    }
+}
+
+impl SessionBackend for RealTime {
+    fn protocol(&self) -> &Protocol {
+        self.inner.protocol()
+    }
+    fn send(&mut self, action: Action) -> Result<(), String> {
+        self.inner.send(action)
+    }
+    fn snapshot(&self) -> Snapshot {
+        self.inner.snapshot()
+    }
+    fn poll(&mut self) {
+        let now = self.started.elapsed().as_secs_f64();
+        let behind = now - self.inner.t_s();
+        if behind > 0.0 {
+            self.inner.advance(behind);
+        }
+    }
+}

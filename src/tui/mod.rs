@@ -1,0 +1,89 @@
+//! The investigator's terminal UI (`smg run`): a ratatui app over a
+//! [`backend::SessionBackend`], in the Elm architecture — keys and ticks
+//! become messages, [`app::App::update`] changes state, `draw` renders it.
+//! Layout by role: `backend` (what the UI reads and sends), `component`
+//! (the key/commands/draw contract that builds the help bar), `app` (the
+//! model, modals and global keys), `screens` (one per plan-step kind),
+//! `forms` (surveys and intake), `setup` (the session form), `widgets`
+//! (preview, charts, overview), `style` (colours, NO_COLOR).
+//!
+//! This module owns the terminal: [`run_session`] enters it with
+//! `ratatui::init()` (which also restores it on panic) and always restores
+//! it on the way out. It does not write session files or track frames.
+
+pub mod app;
+pub mod backend;
+pub mod component;
+pub mod forms;
+pub mod screens;
+pub mod setup;
+pub mod style;
+pub mod widgets;
+
+use std::time::Duration;
+
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
+
+use app::App;
+use backend::SessionBackend;
+use setup::{SetupForm, SetupValues};
+use style::Theme;
+
+/// Frames per second the UI redraws at; tracking runs elsewhere.
+const UI_FPS: u64 = 30;
+
+/// Shows the setup form until it is valid (`Some`) or left (`None`).
+pub fn run_setup(form: SetupForm) -> anyhow::Result<Option<SetupValues>> {
+    let mut terminal = ratatui::init();
+    let theme = Theme::from_env();
+    let mut form = form;
+    let result = (|| -> anyhow::Result<Option<SetupValues>> {
+        loop {
+            terminal.draw(|f| form.draw(f, theme))?;
+            if let Event::Key(k) = event::read()? {
+                if k.kind != KeyEventKind::Press {
+                    continue;
+                }
+                if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
+                    return Ok(None);
+                }
+                match form.event(k).1 {
+                    Some(Ok(v)) => return Ok(Some(v)),
+                    Some(Err(())) => return Ok(None),
+                    None => {}
+                }
+            }
+        }
+    })();
+    ratatui::restore();
+    result
+}
+
+/// Runs a session until the investigator quits. The terminal is restored
+/// on every way out, panic included.
+pub fn run_session<B: SessionBackend>(app: &mut App<B>) -> anyhow::Result<()> {
+    let mut terminal = ratatui::init();
+    let result = (|| -> anyhow::Result<()> {
+        while !app.quit {
+            terminal.draw(|f| app.draw(f))?;
+            if event::poll(Duration::from_millis(1000 / UI_FPS))? {
+                match event::read()? {
+                    Event::Key(k) if k.kind == KeyEventKind::Press => {
+                        if k.code == KeyCode::Char('c')
+                            && k.modifiers.contains(KeyModifiers::CONTROL)
+                        {
+                            break;
+                        }
+                        app.event(k);
+                    }
+                    // A resize redraws at the new size on the next turn.
+                    _ => {}
+                }
+            }
+            app.refresh();
+        }
+        Ok(())
+    })();
+    ratatui::restore();
+    result
+}

@@ -1,0 +1,500 @@
+//! Drawing pieces of the investigator's UI that are not components: the
+//! ultrasound preview in half-block cells with the figure-2 point colours,
+//! the investigator's own cursor/target view, the after-trial chart and
+//! per-segment table, and the placement overview. Pure functions of what
+//! they are given; no keys, no state.
+
+use ratatui::buffer::Buffer;
+use ratatui::layout::{Constraint, Rect};
+use ratatui::style::{Color, Style};
+use ratatui::symbols;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Axis, Block, Borders, Chart, Dataset, GraphType, Paragraph, Row, Table};
+use ratatui::Frame;
+
+use super::backend::{FinishedTrial, Preview, Snapshot};
+use super::style::{point_char, point_colour, Theme};
+use crate::protocol::{PlanKind, Protocol};
+use crate::session::engine::{DisplayPoint, PointColour, TrialId};
+use crate::session::label::Label;
+use crate::session::records::TrialStatus;
+
+/// Gray levels as characters, for NO_COLOR.
+const RAMP: &[u8] = b" .:-=+*#%@";
+
+/// Draws `preview` into `area` (square pixels: a cell is one pixel wide and
+/// two tall), with `points` (working px) on top.
+pub fn draw_preview(
+    buf: &mut Buffer,
+    area: Rect,
+    preview: &Preview,
+    points: &[DisplayPoint],
+    theme: Theme,
+) {
+    if area.width == 0 || area.height == 0 || preview.width == 0 || preview.height == 0 {
+        return;
+    }
+    // Fit the image: `cols` cells wide, `rows * 2` pixel rows tall.
+    let scale = (area.width as f64 / preview.width as f64)
+        .min(area.height as f64 * 2.0 / preview.height as f64);
+    let cols = ((preview.width as f64 * scale) as u16).max(1);
+    let rows = ((preview.height as f64 * scale / 2.0) as u16).max(1);
+    let px = |x: u16, y2: u16| -> u8 {
+        let sx = ((x as f64 / scale) as usize).min(preview.width - 1);
+        let sy = ((y2 as f64 / scale) as usize).min(preview.height - 1);
+        preview.pixels[sy * preview.width + sx]
+    };
+    // Point colours per half cell.
+    let mut marks: Vec<(u16, u16, PointColour)> = Vec::new();
+    // A lost point's position means nothing: it is counted, not drawn.
+    for p in points.iter().filter(|p| p.colour != PointColour::Lost) {
+        let x = p.x * preview.scale * scale;
+        let y = p.y * preview.scale * scale;
+        if x >= 0.0 && y >= 0.0 && (x as u16) < cols && (y as u16) < rows * 2 {
+            marks.push((x as u16, y as u16, p.colour));
+        }
+    }
+    let mark = |x: u16, y2: u16| {
+        marks
+            .iter()
+            .rev()
+            .find(|m| m.0 == x && m.1 == y2)
+            .map(|m| m.2)
+    };
+    for cy in 0..rows.min(area.height) {
+        for cx in 0..cols.min(area.width) {
+            let cell = &mut buf[(area.x + cx, area.y + cy)];
+            let (top, bottom) = (2 * cy, 2 * cy + 1);
+            if theme.color {
+                let g = |v: u8| Color::Rgb(v, v, v);
+                let fg = mark(cx, top).map_or(g(px(cx, top)), point_colour);
+                let bg = mark(cx, bottom).map_or(g(px(cx, bottom)), point_colour);
+                cell.set_symbol("▀").set_style(Style::new().fg(fg).bg(bg));
+            } else {
+                let ch = match mark(cx, top).or(mark(cx, bottom)) {
+                    Some(c) => point_char(c),
+                    None => {
+                        let v = (px(cx, top) as usize + px(cx, bottom) as usize) / 2;
+                        RAMP[v * (RAMP.len() - 1) / 255] as char
+                    }
+                };
+                cell.set_char(ch).set_style(Style::new());
+            }
+        }
+    }
+}
+
+/// The legend of the point colours (or letters, without colour).
+pub fn point_legend(theme: Theme, two_dof: bool) -> Line<'static> {
+    use crate::protocol::Pose;
+    let mut items = vec![
+        (PointColour::Captured(Pose::Neutral), "neutral"),
+        (PointColour::Captured(Pose::Up), "up"),
+    ];
+    if two_dof {
+        items.push((PointColour::Qualifying, "ortho"));
+        items.push((PointColour::NotQualifying, "not"));
+    } else {
+        items.push((PointColour::Captured(Pose::Down), "down"));
+    }
+    items.push((PointColour::Live, "current"));
+    let mut spans = Vec::new();
+    for (c, name) in items {
+        if theme.color {
+            spans.push(Span::styled("■", Style::new().fg(point_colour(c))));
+        } else {
+            spans.push(Span::raw(point_char(c).to_string()));
+        }
+        spans.push(Span::raw(format!(" {name} ")));
+    }
+    Line::from(spans)
+}
+
+/// A 1-D view for the investigator: a column with the target (◆) and the
+/// cursor (●) at their screen fractions (0 at the top).
+pub fn draw_column(
+    f: &mut Frame,
+    area: Rect,
+    target: Option<f64>,
+    cursor: Option<f64>,
+    theme: Theme,
+) {
+    let block = Block::default().borders(Borders::ALL).title(" screen ");
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    if inner.height == 0 || inner.width == 0 {
+        return;
+    }
+    let row = |v: f64| ((v.clamp(0.0, 1.0) * (inner.height - 1) as f64).round()) as u16;
+    let buf = f.buffer_mut();
+    let mid = inner.x + inner.width / 2;
+    if let Some(t) = target {
+        let y = inner.y + row(t);
+        for x in inner.x..inner.x + inner.width {
+            buf[(x, y)].set_char('─').set_style(theme.target());
+        }
+        buf[(mid.saturating_sub(1).max(inner.x), y)]
+            .set_char('◆')
+            .set_style(theme.target());
+    }
+    if let Some(c) = cursor {
+        let y = inner.y + row(c);
+        buf[((mid + 1).min(inner.x + inner.width - 1), y)]
+            .set_char('●')
+            .set_style(theme.cursor());
+    }
+}
+
+/// A 2-D view: target ◆ and cursor ● in a box (x right, y down).
+pub fn draw_plane(
+    f: &mut Frame,
+    area: Rect,
+    target: Option<(f64, f64)>,
+    cursor: Option<(f64, f64)>,
+    path: &[(f64, f64)],
+    theme: Theme,
+) {
+    let block = Block::default().borders(Borders::ALL).title(" screen ");
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    if inner.height == 0 || inner.width == 0 {
+        return;
+    }
+    let at = |(x, y): (f64, f64)| {
+        (
+            inner.x + (x.clamp(0.0, 1.0) * (inner.width - 1) as f64).round() as u16,
+            inner.y + (y.clamp(0.0, 1.0) * (inner.height - 1) as f64).round() as u16,
+        )
+    };
+    let buf = f.buffer_mut();
+    for w in path.windows(2) {
+        for k in 0..=20 {
+            let u = k as f64 / 20.0;
+            let p = (
+                w[0].0 + (w[1].0 - w[0].0) * u,
+                w[0].1 + (w[1].1 - w[0].1) * u,
+            );
+            buf[at(p)].set_char('·').set_style(theme.dim());
+        }
+    }
+    if let Some(t) = target {
+        buf[at(t)].set_char('◆').set_style(theme.target());
+    }
+    if let Some(c) = cursor {
+        buf[at(c)].set_char('●').set_style(theme.cursor());
+    }
+}
+
+/// Target and cursor over time (1-D: y against t; 2-D: the path in x, y),
+/// and the error of each segment.
+pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme: Theme) {
+    let s = &trial.summary;
+    let two_d = s.id.task.is_some();
+    type Trace = Vec<(f64, f64)>;
+    let (target, cursor): (Trace, Trace) = if two_d {
+        (
+            trial
+                .trace
+                .iter()
+                .filter_map(|r| Some((r.target_x?, 1.0 - r.target_y?)))
+                .collect(),
+            trial
+                .trace
+                .iter()
+                .filter_map(|r| Some((r.cursor_x?, 1.0 - r.cursor_y?)))
+                .collect(),
+        )
+    } else {
+        (
+            trial
+                .trace
+                .iter()
+                .filter_map(|r| Some((r.t_s, 1.0 - r.target_y?)))
+                .collect(),
+            trial
+                .trace
+                .iter()
+                .filter_map(|r| Some((r.t_s, 1.0 - r.cursor_y?)))
+                .collect(),
+        )
+    };
+    let x_max = if two_d {
+        1.0
+    } else {
+        (s.end_t_s - s.start_t_s).max(1.0)
+    };
+    let style = |st: Style, c: Color| if theme.color { st.fg(c) } else { st };
+    let datasets = vec![
+        Dataset::default()
+            .name("target")
+            .marker(symbols::Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(style(Style::new(), Color::Yellow))
+            .data(&target),
+        Dataset::default()
+            .name("cursor")
+            .marker(if theme.color {
+                symbols::Marker::Braille
+            } else {
+                symbols::Marker::Dot
+            })
+            .graph_type(GraphType::Scatter)
+            .style(style(Style::new(), Color::Cyan))
+            .data(&cursor),
+    ];
+    let rows_n = s.errors.as_ref().map_or(0, |e| e.segments.len()) as u16 + 3;
+    let [chart_area, table_area] = ratatui::layout::Layout::vertical([
+        Constraint::Min(6),
+        Constraint::Length(rows_n.min(area.height / 2)),
+    ])
+    .areas(area);
+    let chart = Chart::new(datasets)
+        .block(Block::default().borders(Borders::ALL).title(format!(
+            " {} run {} — {} ",
+            trial_name(&s.id),
+            s.run,
+            status_word(s.status)
+        )))
+        .x_axis(
+            Axis::default()
+                .title(if two_d { "x" } else { "s" })
+                .bounds([0.0, x_max])
+                .labels(if two_d {
+                    vec!["0".to_string(), "1".to_string()]
+                } else {
+                    vec!["0".to_string(), format!("{x_max:.0}")]
+                }),
+        )
+        .y_axis(
+            Axis::default()
+                .bounds([0.0, 1.0])
+                .labels(vec!["bottom".to_string(), "top".to_string()]),
+        );
+    f.render_widget(chart, chart_area);
+    let mut rows = Vec::new();
+    if let Some(e) = &s.errors {
+        let fmt = |st: &Option<crate::session::metrics::ErrorStats>| match st {
+            Some(st) => (format!("{:.3}", st.mae), format!("{:.3}", st.rmse)),
+            None => ("—".into(), "—".into()),
+        };
+        let (m, r) = fmt(&e.overall);
+        rows.push(Row::new(vec!["overall".to_string(), m, r]).style(theme.bold()));
+        for seg in &e.segments {
+            let (m, r) = fmt(&seg.stats);
+            rows.push(Row::new(vec![seg.name.clone(), m, r]));
+        }
+    } else {
+        rows.push(Row::new(vec![
+            "interrupted".to_string(),
+            "no figures".into(),
+            s.reason.clone(),
+        ]));
+    }
+    let table = Table::new(
+        rows,
+        [
+            Constraint::Length(14),
+            Constraint::Length(12),
+            Constraint::Fill(1),
+        ],
+    )
+    .header(Row::new(vec!["segment", "mean abs err", "RMSE"]).style(theme.dim()))
+    .block(
+        Block::default()
+            .borders(Borders::TOP)
+            .title(match s.updown_distance_px {
+                Some(px) => format!(" error per segment · up–down {px:.1} px "),
+                None => " error per segment ".to_string(),
+            }),
+    );
+    f.render_widget(table, table_area);
+}
+
+pub fn trial_name(id: &TrialId) -> String {
+    match &id.task {
+        Some(t) => format!("{} {} {}", id.placement, id.motion, t),
+        None => format!("{} {}", id.placement, id.motion),
+    }
+}
+
+fn status_word(s: TrialStatus) -> &'static str {
+    match s {
+        TrialStatus::Complete => "complete",
+        TrialStatus::Interrupted => "interrupted",
+        TrialStatus::NotViable => "not viable",
+    }
+}
+
+fn label(id: &str) -> String {
+    Label::from_id(id).map_or_else(|_| id.to_string(), |l| l.to_string())
+}
+
+/// One row of the placement overview.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OverviewRow {
+    pub placement: String,
+    pub motion: String,
+    pub status: String,
+    pub here: bool,
+}
+
+/// Every placement × motion (and 2-DOF task) of the plan with its status.
+pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
+    let plan = protocol.plan();
+    let here = snap.view.prompt.step_index;
+    // (placement, motion, task) in plan order, with their steps. The 2-DOF
+    // choice, calibration and practice count with the first task.
+    let first_task = protocol
+        .two_dof()
+        .and_then(|t| t.tasks.first())
+        .map(|t| t.id.clone());
+    type Key = (String, String, Option<String>);
+    let mut keys: Vec<(Key, Vec<usize>)> = Vec::new();
+    for s in &plan {
+        let key: Key = match &s.kind {
+            PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. } => match (&s.placement, s.motion) {
+                (Some(p), Some(m)) => (p.clone(), m.id().to_string(), None),
+                _ => continue,
+            },
+            PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. } => ("2-DOF".into(), "two_dof".into(), first_task.clone()),
+            PlanKind::Task2d { task, .. } => ("2-DOF".into(), "two_dof".into(), Some(task.clone())),
+            _ => continue,
+        };
+        match keys.iter_mut().find(|k| k.0 == key) {
+            Some(k) => k.1.push(s.index),
+            None => keys.push((key, vec![s.index])),
+        }
+    }
+    let log = &snap.trials;
+    keys.into_iter()
+        .map(|((placement, motion, task), steps)| {
+            let is_2d = placement == "2-DOF";
+            let matches = |id: &TrialId| {
+                if is_2d {
+                    id.task.as_deref() == task.as_deref().map(label).as_deref()
+                } else {
+                    id.placement == label(&placement) && id.motion == label(&motion)
+                }
+            };
+            let trials_total = steps
+                .iter()
+                .filter(|&&i| {
+                    matches!(
+                        plan[i].kind,
+                        PlanKind::Trial { .. } | PlanKind::Task2d { .. }
+                    )
+                })
+                .count();
+            let done: Vec<&FinishedTrial> = log
+                .finished
+                .iter()
+                .filter(|t| matches(&t.summary.id) && t.summary.status == TrialStatus::Complete)
+                .collect();
+            let interrupted = log
+                .finished
+                .iter()
+                .any(|t| matches(&t.summary.id) && t.summary.status == TrialStatus::Interrupted);
+            let not_viable = log.not_viable.iter().find(|(id, _)| {
+                if is_2d {
+                    id.motion == "twoDof"
+                } else {
+                    matches(id)
+                }
+            });
+            let last = *steps.last().unwrap_or(&0);
+            let is_here = here.is_some_and(|h| steps.first().is_some_and(|&a| a <= h) && h <= last);
+            let past = here.is_none_or(|h| h > last);
+            let status = if let Some((_, why)) = not_viable {
+                format!("not viable ({why})")
+            } else if !done.is_empty() {
+                let maes: Vec<f64> = done
+                    .iter()
+                    .filter_map(|t| t.summary.errors.as_ref()?.overall.as_ref().map(|e| e.mae))
+                    .collect();
+                let mae = if maes.is_empty() {
+                    "—".to_string()
+                } else {
+                    format!("{:.3}", maes.iter().sum::<f64>() / maes.len() as f64)
+                };
+                let n = if is_2d {
+                    done.len().to_string()
+                } else {
+                    format!("{}/{}", done.len(), trials_total)
+                };
+                format!("done {n} · err {mae}")
+            } else if interrupted {
+                "interrupted, to redo".into()
+            } else if past {
+                "skipped".into()
+            } else {
+                "to do".into()
+            };
+            OverviewRow {
+                placement,
+                motion: match task {
+                    Some(t) => t,
+                    None => motion,
+                },
+                status,
+                here: is_here,
+            }
+        })
+        .collect()
+}
+
+pub fn draw_overview(
+    f: &mut Frame,
+    area: Rect,
+    protocol: &Protocol,
+    snap: &Snapshot,
+    theme: Theme,
+) {
+    let rows: Vec<Row> = overview_rows(protocol, snap)
+        .into_iter()
+        .map(|r| {
+            let row = Row::new(vec![
+                if r.here {
+                    "▶".to_string()
+                } else {
+                    " ".to_string()
+                },
+                r.placement,
+                r.motion,
+                r.status,
+            ]);
+            if r.here {
+                row.style(theme.focus())
+            } else {
+                row
+            }
+        })
+        .collect();
+    let n = protocol.plan().len();
+    let title = match snap.view.prompt.step_index {
+        Some(i) => format!(" Placements · step {} of {n} ", i + 1),
+        None => format!(" Placements · all {n} steps done "),
+    };
+    let table = Table::new(
+        rows,
+        [
+            Constraint::Length(1),
+            Constraint::Length(6),
+            Constraint::Length(13),
+            Constraint::Fill(1),
+        ],
+    )
+    .header(Row::new(vec!["", "place", "motion", "status"]).style(theme.dim()))
+    .block(Block::default().borders(Borders::ALL).title(title));
+    f.render_widget(table, area);
+}
+
+/// A paragraph that says nothing is there.
+pub fn placeholder(text: &str) -> Paragraph<'_> {
+    Paragraph::new(text).block(Block::default().borders(Borders::ALL))
+}

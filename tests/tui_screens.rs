@@ -1,0 +1,272 @@
+//! Snapshot tests of every screen of the investigator's UI on a fixed-size
+//! `TestBackend`: 80x24 (the smallest supported, over SSH) and 120x40 (with
+//! the placement overview beside the step), and without colour (NO_COLOR).
+//! Clock times are masked. A snapshot changes only when the screen does;
+//! review it with `cargo insta review` or by reading the `.snap` file.
+
+mod tui_support;
+
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::KeyCode;
+use ratatui::style::Color;
+use ratatui::Terminal;
+use smg::tui::app::App;
+use smg::tui::backend::EngineBackend;
+use smg::tui::setup::SetupForm;
+use smg::tui::style::Theme;
+use tui_support::*;
+
+fn snap(name: &str, app: &App<EngineBackend>) {
+    insta::assert_snapshot!(format!("{name}_80x24"), render(app, 80, 24));
+    insta::assert_snapshot!(format!("{name}_120x40"), render(app, 120, 40));
+}
+
+fn at(id: &str) -> App<EngineBackend> {
+    let p = protocol("quick.toml");
+    let mut a = app(&p);
+    walk_to(&mut a, id);
+    a
+}
+
+#[test]
+fn setup_form() {
+    // Tests run in the package root, as `smg run` in a checkout would.
+    let mut form = SetupForm::new("P 01", "protocols/quick.toml", "synthetic");
+    form.values[2] = "AB".into();
+    form.values[1] = "uninjured".into();
+    // The label is refused: a space is not a label character.
+    let (_, done) = form.event(ratatui::crossterm::event::KeyEvent::from(KeyCode::Enter));
+    assert!(done.is_none());
+    assert!(
+        form.error.as_deref().unwrap().contains("participant label"),
+        "{:?}",
+        form.error
+    );
+    let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    t.draw(|f| form.draw(f, Theme { color: true })).unwrap();
+    insta::assert_snapshot!("setup_80x24", buffer_text(t.backend().buffer()));
+    form.values[0] = "P01".into();
+    let (_, done) = form.event(ratatui::crossterm::event::KeyEvent::from(KeyCode::Enter));
+    let v = done.unwrap().unwrap();
+    assert_eq!(v.participant.as_str(), "P01");
+    assert_eq!(v.investigator, "AB");
+}
+
+#[test]
+fn consent() {
+    snap("consent", &at("consent"));
+}
+
+#[test]
+fn intake_form_with_cohort_from_setup() {
+    let mut a = at("intake");
+    press(&mut a, KeyCode::Down);
+    snap("intake", &a);
+}
+
+#[test]
+fn sam_form_and_its_review() {
+    let mut a = at("intake_sam.sam");
+    ch(&mut a, '7');
+    snap("sam", &a);
+    ch(&mut a, '3');
+    ch(&mut a, '5');
+    ch(&mut a, 'r');
+    snap("sam_review", &a);
+}
+
+#[test]
+fn placement_ranking_with_never() {
+    let mut a = at("final.placement_ranking");
+    ch(&mut a, 'x');
+    snap("ranking", &a);
+}
+
+#[test]
+fn attach_with_live_preview() {
+    snap("attach", &at("one_dof.BIC.attach"));
+}
+
+#[test]
+fn calibrate_1d_after_three_poses() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
+    for _ in 0..3 {
+        tick(&mut a, 0.25);
+        ch(&mut a, 'c');
+    }
+    tick(&mut a, 0.25);
+    snap("calibrate_1d", &a);
+}
+
+#[test]
+fn calibrate_2d_right_pose_guidance() {
+    let mut a = at("two_dof.calibrate");
+    for _ in 0..2 {
+        tick(&mut a, 0.25);
+        ch(&mut a, 'c');
+    }
+    tick(&mut a, 0.25);
+    snap("calibrate_2d", &a);
+}
+
+#[test]
+fn practice() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.practice");
+    tick(&mut a, 2.0);
+    snap("practice", &a);
+}
+
+#[test]
+fn trial_running_and_its_result() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.trial");
+    snap("trial_ready", &a);
+    press(&mut a, KeyCode::Enter);
+    tick(&mut a, 3.0 + 4.0);
+    snap("trial_running", &a);
+    tick(&mut a, 7.0);
+    assert!(matches!(a.modal, Some(smg::tui::app::Modal::Result(_))));
+    snap("trial_result", &a);
+}
+
+#[test]
+fn task_2d_running() {
+    let mut a = at("two_dof.task.workspace");
+    press(&mut a, KeyCode::Enter);
+    tick(&mut a, 5.0);
+    snap("task_2d", &a);
+}
+
+#[test]
+fn overview_and_help() {
+    let mut a = at("one_dof.EXT.attach");
+    ch(&mut a, 'o');
+    insta::assert_snapshot!("overview_80x24", render(&a, 80, 24));
+    ch(&mut a, 'o');
+    ch(&mut a, '?');
+    snap("help", &a);
+}
+
+#[test]
+fn abort_is_confirmed_first() {
+    let mut a = at("one_dof.BIC.attach");
+    ch(&mut a, 'a');
+    type_text(&mut a, "participant tired");
+    press(&mut a, KeyCode::Enter);
+    snap("abort_confirm", &a);
+    ch(&mut a, 'n');
+    assert!(a.snap.view.outcome.is_none(), "n keeps the session");
+}
+
+#[test]
+fn faults_and_dropped_frames_are_shown() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.trial");
+    press(&mut a, KeyCode::Enter);
+    tick(&mut a, 5.0);
+    a.backend.set_dropped_frames(17);
+    a.backend.set_lost_points(3);
+    a.backend.set_display_fault(Some("not connected".into()));
+    a.backend.lose_source("igtl://scanner:18944 disconnected");
+    tick(&mut a, 0.1);
+    let text = render(&a, 80, 24);
+    assert!(
+        text.contains("SOURCE FAULT: igtl://scanner:18944 disconnected"),
+        "{text}"
+    );
+    assert!(text.contains("dropped 17"), "{text}");
+    assert!(text.contains("DISPLAY: not connected"), "{text}");
+    snap("faults", &a);
+}
+
+#[test]
+fn session_over() {
+    let p = protocol("quick.toml");
+    let mut a = app(&p);
+    while a.snap.view.outcome.is_none() {
+        advance_one(&mut a);
+    }
+    if a.modal.is_some() {
+        press(&mut a, KeyCode::Enter);
+    }
+    snap("over", &a);
+}
+
+#[test]
+fn no_color_draws_without_colour() {
+    let p = protocol("quick.toml");
+    let mut a = app_with(&p, false);
+    walk_to(&mut a, "one_dof.BIC.prescribed.trial1.calibrate");
+    for _ in 0..2 {
+        tick(&mut a, 0.25);
+        ch(&mut a, 'c');
+    }
+    tick(&mut a, 0.25);
+    let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    t.draw(|f| a.draw(f)).unwrap();
+    let buf = t.backend().buffer();
+    for c in buf.content() {
+        assert!(
+            c.fg == Color::Reset && c.bg == Color::Reset,
+            "a coloured cell {c:?} under NO_COLOR"
+        );
+    }
+    insta::assert_snapshot!("no_color_calibrate_80x24", buffer_text(buf));
+}
+
+#[test]
+fn times_are_masked() {
+    assert_eq!(
+        mask_times("t 0:01:05 and 12:30:00."),
+        "t [time] and [time]."
+    );
+    assert_eq!(mask_times("10:5 1:2:3"), "10:5 1:2:3");
+}
+
+#[test]
+fn calibration_points_have_the_figure_2_colours() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
+    for _ in 0..3 {
+        tick(&mut a, 0.25);
+        ch(&mut a, 'c');
+    }
+    tick(&mut a, 0.25);
+    let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
+    t.draw(|f| a.draw(f)).unwrap();
+    let has = |c: Color| {
+        t.backend()
+            .buffer()
+            .content()
+            .iter()
+            .any(|cell| cell.symbol() == "▀" && (cell.fg == c || cell.bg == c))
+    };
+    assert!(has(Color::Blue), "neutral points blue");
+    assert!(has(Color::Green), "up points green");
+    assert!(has(Color::Red), "current points red");
+    // The participant holds the down pose, so the current points hide the
+    // captured down ones until the tracker loses them (lost: not drawn).
+    a.backend.set_lost_points(12);
+    tick(&mut a, 0.25);
+    t.draw(|f| a.draw(f)).unwrap();
+    let has = |c: Color| {
+        t.backend()
+            .buffer()
+            .content()
+            .iter()
+            .any(|cell| cell.symbol() == "▀" && (cell.fg == c || cell.bg == c))
+    };
+    assert!(has(Color::Rgb(150, 60, 200)), "down points purple");
+    assert!(!has(Color::Red), "no current point is tracked");
+    // 2-DOF guidance: the live points turn magenta when orthogonal enough.
+    let mut a = at("two_dof.calibrate");
+    for _ in 0..2 {
+        tick(&mut a, 0.25);
+        ch(&mut a, 'c');
+    }
+    tick(&mut a, 0.25);
+    t.draw(|f| a.draw(f)).unwrap();
+    assert!(t
+        .backend()
+        .buffer()
+        .content()
+        .iter()
+        .any(|cell| cell.fg == Color::Magenta || cell.bg == Color::Magenta));
+}
