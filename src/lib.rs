@@ -9,5 +9,6 @@ pub mod cli;
 pub mod frames;
 pub mod protocol;
 pub mod session;
+pub mod sim;
 pub mod tracking;
 pub mod tui;

@@ -2,6 +2,7 @@
 //! an exit code. Argument parsing (clap) and output formatting live here;
 //! the work is done by the library modules they call.
 
+pub mod demo;
 pub mod run;
 pub mod track;
 
@@ -22,6 +23,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The whole protocol with a simulated participant, on the built-in phantom.
+    Demo(demo::DemoArgs),
     /// Offline tracking of a source with calibration frames given by index.
     Track(track::TrackArgs),
     /// A session at the investigator's terminal.
@@ -30,6 +33,7 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Demo(a) => demo::run(a),
         Command::Track(a) => track::run(a),
         Command::Run(a) => run::run(a),
     }
