@@ -6,6 +6,7 @@
 //! (the engine and the data store). The binary `smg` is a thin command line
 //! over these.
 pub mod cli;
+pub mod display;
 pub mod frames;
 pub mod protocol;
 pub mod session;

@@ -3,6 +3,7 @@
 //! the work is done by the library modules they call.
 
 pub mod demo;
+pub mod display;
 pub mod run;
 pub mod track;
 
@@ -27,6 +28,8 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Offline tracking of a source with calibration frames given by index.
     Track(track::TrackArgs),
+    /// The participant's fullscreen display window.
+    Display(display::DisplayArgs),
     /// A session at the investigator's terminal.
     Run(run::RunArgs),
 }
@@ -35,6 +38,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Demo(a) => demo::run(a),
         Command::Track(a) => track::run(a),
+        Command::Display(a) => display::run(a),
         Command::Run(a) => run::run(a),
     }
 }

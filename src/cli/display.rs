@@ -1,0 +1,32 @@
+//! `smg display [--listen ADDR] [--screen WxH]`: the participant's
+//! fullscreen window, a separate process that a runner starts or connects
+//! to. Parses the arguments and hands over to `display::server`; with no X
+//! display it fails with one line and a non-zero exit.
+
+use std::process::ExitCode;
+
+use clap::Args;
+
+use crate::display::layout::{parse_screen, Screen};
+use crate::display::message::DEFAULT_PORT;
+use crate::display::server::{self, ServerOptions};
+
+#[derive(Debug, Args)]
+pub struct DisplayArgs {
+    /// Address to listen on for the runner. Loopback unless you give
+    /// another address (e.g. 0.0.0.0:18950 for a runner on another machine).
+    #[arg(long, value_name = "HOST:PORT", default_value_t = format!("127.0.0.1:{DEFAULT_PORT}"))]
+    pub listen: String,
+    /// Screen size in pixels; by default asked of the X server.
+    #[arg(long, value_name = "WxH", value_parser = parse_screen)]
+    pub screen: Option<Screen>,
+}
+
+pub fn run(a: DisplayArgs) -> anyhow::Result<ExitCode> {
+    server::run(ServerOptions {
+        listen: a.listen,
+        screen: a.screen,
+        x_display: std::env::var("DISPLAY").ok(),
+    })?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,21 @@
+//! The participant's screen: the `smg display` process (`server`), what it
+//! draws (`layout`, `render`), the message format between it and the runner
+//! (`message`, documented in docs/display.md), and the runner's non-blocking
+//! handle on it (`client`) with frame-to-screen latency (`latency`). The
+//! engine decides *what* to show; this module only carries and draws it.
+
+pub mod client;
+pub mod latency;
+pub mod latest;
+pub mod layout;
+pub mod message;
+pub mod render;
+pub mod server;
+pub mod xserver;
+
+pub use client::{ClientCounters, DisplayClient, DisplayStatus, DisplayTarget, SpawnOptions};
+pub use latency::LatencyStats;
+pub use layout::Screen;
+pub use message::{
+    CalibrationPoint, DisplayState, GrayImage, PointRole, DEFAULT_PORT, PROTOCOL_VERSION,
+};

@@ -1,0 +1,180 @@
+//! Faults on the display link, with the real `smg display` under a private
+//! Xvfb: a display killed mid-stream neither blocks nor fails the sender,
+//! and a new display gets the picture back; a display the client started
+//! is restarted by it; a runner that goes away leaves "waiting for the
+//! session", and the next runner is served.
+
+mod display_support;
+
+use std::time::{Duration, Instant};
+
+use display_support::{kill_pid, DisplayProc, Shot, Xvfb, SMG};
+use smg::display::{DisplayClient, DisplayState, DisplayStatus, SpawnOptions};
+
+const T: Duration = Duration::from_secs(10);
+const YELLOW: [u8; 3] = [0, 230, 255];
+const BLACK: [u8; 3] = [0, 0, 0];
+
+/// Screen pixel of the 1-D cursor at `y` on a 1280x720 screen
+/// (docs/display.md: margin 0.06 * 720).
+fn cursor_px(y: f64) -> (f64, f64) {
+    let m = 0.06 * 720.0;
+    (640.0, m + y * (720.0 - 2.0 * m))
+}
+
+fn cursor_at(y: f64) -> impl Fn(&Shot) -> Result<(), String> {
+    move |s| {
+        let (x, py) = cursor_px(y);
+        s.expect("cursor", x, py, YELLOW)
+    }
+}
+
+fn state(y: f64) -> DisplayState {
+    DisplayState::Task1d {
+        target_y: 0.05,
+        cursor_y: Some(y),
+    }
+}
+
+fn wait_status(c: &DisplayClient, what: &str, ok: impl Fn(&DisplayStatus) -> bool) {
+    let end = Instant::now() + T;
+    while !ok(&c.status()) {
+        assert!(Instant::now() < end, "{what}: status is {}", c.status());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn killing_the_display_mid_stream_neither_blocks_nor_errors_and_a_new_one_restores_the_picture() {
+    let Some(x) = Xvfb::start("killing_the_display_mid_stream", 1280, 720) else {
+        return;
+    };
+    let mut first = DisplayProc::start(&x.display, "127.0.0.1:0");
+    let addr = first.addr.clone();
+    let client = DisplayClient::connect(addr.clone());
+    client.wait_connected(T).unwrap();
+
+    // Stream at 30 states/s; the display dies a second in.
+    let mut slowest = Duration::ZERO;
+    let start = Instant::now();
+    let mut killed = false;
+    let mut i = 0u32;
+    while start.elapsed() < Duration::from_millis(2500) {
+        if !killed && start.elapsed() > Duration::from_secs(1) {
+            first.kill();
+            killed = true;
+        }
+        let y = 0.3 + 0.4 * ((i % 30) as f64 / 30.0);
+        let t = Instant::now();
+        client.send(state(y), Instant::now());
+        slowest = slowest.max(t.elapsed());
+        i += 1;
+        std::thread::sleep(Duration::from_millis(33));
+    }
+    assert!(
+        slowest < Duration::from_millis(5),
+        "send blocked for {slowest:?}"
+    );
+    match client.status() {
+        DisplayStatus::Waiting { reason } => assert!(!reason.is_empty()),
+        s => panic!("after the kill the status is {s}"),
+    }
+    let n = client.counters();
+    assert!(
+        n.dropped > 10,
+        "sends after the kill are dropped and counted: {n:?}"
+    );
+    assert_eq!(n.submitted, i as u64);
+
+    // The last state, sent while nobody listens, comes back on a new
+    // display at the same address without being sent again.
+    client.send(state(0.8), Instant::now());
+    let _second = DisplayProc::start(&x.display, &addr);
+    wait_status(&client, "reconnect", DisplayStatus::is_connected);
+    x.wait_for("picture restored on the new display", T, cursor_at(0.8));
+    assert_eq!(client.counters().connects, 2);
+    // And new states flow again.
+    client.send(state(0.4), Instant::now());
+    x.wait_for("new states after the restart", T, cursor_at(0.4));
+}
+
+#[test]
+fn a_display_the_client_started_is_restarted_when_it_dies() {
+    let Some(x) = Xvfb::start("a_display_the_client_started", 1280, 720) else {
+        return;
+    };
+    let client = DisplayClient::spawn(SpawnOptions {
+        program: SMG.into(),
+        x_display: Some(x.display.clone()),
+        screen: None,
+    });
+    client.send(state(0.6), Instant::now());
+    client
+        .wait_connected(T)
+        .unwrap_or_else(|s| panic!("spawned display never connected: {s}"));
+    x.wait_for("spawned display draws", T, cursor_at(0.6));
+    let pid = client.child_pid().expect("a child display runs");
+    kill_pid(pid);
+    let end = Instant::now() + T;
+    while client.counters().starts < 2 || !client.status().is_connected() {
+        assert!(Instant::now() < end, "not restarted: {}", client.status());
+        client.send(state(0.2), Instant::now());
+        std::thread::sleep(Duration::from_millis(33));
+    }
+    assert_ne!(client.child_pid(), Some(pid));
+    x.wait_for("restarted display draws", T, cursor_at(0.2));
+    // Dropping the client stops its display: the screen goes back to root.
+    drop(client);
+    x.wait_for("display gone with its client", T, |s| {
+        let (cx, cy) = cursor_px(0.2);
+        s.expect("no cursor", cx, cy, BLACK)
+    });
+}
+
+#[test]
+fn a_display_that_cannot_start_is_reported_with_its_reason() {
+    // An X display with no server behind it.
+    let client = DisplayClient::spawn(SpawnOptions {
+        program: SMG.into(),
+        x_display: Some(":64997".into()),
+        screen: None,
+    });
+    for _ in 0..10 {
+        client.send(state(0.5), Instant::now());
+    }
+    wait_status(&client, "failure", |s| {
+        matches!(s, DisplayStatus::Failed { .. })
+    });
+    let s = client.status().to_string();
+    assert!(
+        s.contains("FAILED") && s.contains("no X server at DISPLAY=:64997"),
+        "{s}"
+    );
+}
+
+#[test]
+fn when_the_runner_goes_away_the_display_waits_and_serves_the_next_one() {
+    let Some(x) = Xvfb::start("when_the_runner_goes_away", 1280, 720) else {
+        return;
+    };
+    let display = DisplayProc::start(&x.display, "127.0.0.1:0");
+    let first = DisplayClient::connect(display.addr.clone());
+    first.wait_connected(T).unwrap();
+    first.send(state(0.7), Instant::now());
+    x.wait_for("first runner's picture", T, cursor_at(0.7));
+    drop(first);
+    x.wait_for("waiting screen", T, |s| {
+        let (cx, cy) = cursor_px(0.7);
+        s.expect("cursor gone", cx, cy, BLACK)?;
+        // "Waiting for the session" in grey across the middle.
+        (280..370)
+            .flat_map(|y| (0..1280).map(move |x| (x, y)))
+            .any(|(x, y)| s.at(x as f64, y as f64) == [150, 150, 150])
+            .then_some(())
+            .ok_or_else(|| "no waiting text".to_string())
+    });
+    let second = DisplayClient::connect(display.addr.clone());
+    second.wait_connected(T).unwrap();
+    second.send(state(0.3), Instant::now());
+    x.wait_for("second runner's picture", T, cursor_at(0.3));
+}
