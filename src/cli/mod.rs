@@ -23,10 +23,31 @@ pub struct Cli {
 pub enum Command {
     /// Offline tracking of a source with calibration frames given by index.
     Track(track::TrackArgs),
+    /// Protocol scripts.
+    #[command(subcommand)]
+    Protocol(ProtocolCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ProtocolCommand {
+    /// Validate protocol scripts: `PATH: ok` per valid file, the error
+    /// (file:line:column: what) otherwise; non-zero exit if any is invalid.
+    Check {
+        #[arg(required = true, value_name = "FILE")]
+        files: Vec<std::path::PathBuf>,
+    },
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Track(a) => track::run(a),
+        Command::Protocol(ProtocolCommand::Check { files }) => {
+            let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
     }
 }
