@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use opencv::core::{no_array, Mat, Point2f, Vector};
-use opencv::prelude::*;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 use smg::tracking::lk::LkTracker;
 use smg::tracking::params::LkParams;
@@ -62,9 +61,15 @@ fn one_pass(frames: &[Mat]) -> f64 {
         .iter()
         .map(|c| Point::new(c.x as f64, c.y as f64))
         .collect();
-    let mut t = LkTracker::new(&frames[0], &pts, &LkParams::default()).unwrap();
-    for f in &frames[1..] {
-        t.track(f).unwrap();
+    let params = LkParams::default();
+    let mut t = LkTracker::new(&frames[0], &pts, &params).unwrap();
+    if std::env::var_os("SMG_BENCH_SEQUENTIAL").is_some() {
+        for f in &frames[1..] {
+            t.track(f).unwrap();
+        }
+    } else {
+        let rest: Vec<&Mat> = frames[1..].iter().collect();
+        smg::tracking::pipeline::track_frames(&mut t, &rest, &params).unwrap();
     }
     t0.elapsed().as_secs_f64()
 }

@@ -156,3 +156,37 @@ fn two_dof_phantom_tracks_the_ideal_cursor() {
         "the 2-D trajectory hardly moves in x"
     );
 }
+
+#[test]
+fn pipelined_tracking_gives_the_same_numbers_as_frame_by_frame() {
+    use smg::frames::{FrameSource, SourceEvent};
+    use smg::tracking::lk::LkTracker;
+    use smg::tracking::params::LkParams;
+    let p = SyntheticParams {
+        frames: 120,
+        ..SyntheticParams::default()
+    };
+    let mut src = SyntheticFrames(SyntheticSource::new(p));
+    let mut frames = vec![];
+    while let SourceEvent::Frame(f) = src.next_event() {
+        frames.push(f.image);
+    }
+    let sel =
+        smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default()).unwrap();
+    let lk = LkParams::default();
+    let mut a = LkTracker::new(&frames[0], &sel.points, &lk).unwrap();
+    let seq: Vec<Vec<Point>> = frames[1..]
+        .iter()
+        .map(|f| a.track(f).unwrap().to_vec())
+        .collect();
+    let mut b = LkTracker::new(&frames[0], &sel.points, &lk).unwrap();
+    let rest: Vec<&opencv::core::Mat> = frames[1..].iter().collect();
+    let piped = smg::tracking::pipeline::track_frames(&mut b, &rest, &lk).unwrap();
+    assert_eq!(piped.len(), seq.len());
+    for (k, (s, (p, _))) in seq.iter().zip(&piped).enumerate() {
+        assert_eq!(s, p, "frame {}", k + 1);
+    }
+    assert_eq!(a.ok(), b.ok());
+    // And the points did move: the test is not comparing constants.
+    assert!((seq[100][0] - sel.points[0]).norm() > 1.0);
+}

@@ -67,12 +67,16 @@ impl LkTracker {
     /// Tracks the points into `next` and returns their positions; see `ok`
     /// for which are still tracked.
     pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
-        build_pyramid(
-            next,
-            &mut self.next_pyramid,
-            self.win,
-            self.params.max_level,
-        )?;
+        let mut pyr = std::mem::take(&mut self.next_pyramid);
+        build_pyramid(next, &mut pyr, self.win, self.params.max_level)?;
+        self.track_pyramid(pyr)
+    }
+
+    /// As `track`, with the next frame's pyramid already built by
+    /// `build_pyramid_for` (on another thread, say): the pyramid is kept as
+    /// the previous one for the frame after.
+    pub fn track_pyramid(&mut self, next_pyramid: Vector<Mat>) -> opencv::Result<&[Point]> {
+        self.next_pyramid = next_pyramid;
         if !self.prev_pts.is_empty() {
             video::calc_optical_flow_pyr_lk(
                 &self.prev_pyramid,
@@ -106,7 +110,7 @@ impl LkTracker {
             }
             std::mem::swap(&mut self.prev_pts, &mut self.next_pts);
         }
-        // The pyramid just built is the previous one for the next frame.
+        // The pyramid just used is the previous one for the next frame.
         std::mem::swap(&mut self.prev_pyramid, &mut self.next_pyramid);
         Ok(&self.positions)
     }
@@ -125,6 +129,14 @@ impl LkTracker {
     pub fn points_ok(&self) -> usize {
         self.ok.iter().filter(|o| **o).count()
     }
+}
+
+/// Builds the pyramid (with derivatives) that `track_pyramid` takes.
+pub fn build_pyramid_for(img: &Mat, params: &LkParams) -> opencv::Result<Vector<Mat>> {
+    let mut pyr = Vector::new();
+    let win = Size::new(params.win_size, params.win_size);
+    build_pyramid(img, &mut pyr, win, params.max_level)?;
+    Ok(pyr)
 }
 
 fn build_pyramid(

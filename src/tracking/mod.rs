@@ -12,6 +12,7 @@ pub mod lk;
 pub mod mapping;
 pub mod offline;
 pub mod params;
+pub mod pipeline;
 pub mod select;
 
 pub use mapping::{Mapping1, Mapping2, MappingParams, Point};

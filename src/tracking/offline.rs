@@ -15,8 +15,12 @@ use opencv::prelude::*;
 use super::lk::LkTracker;
 use super::mapping::{CalibrationError, Mapping1, Mapping2, Point};
 use super::params::TrackingParams;
+use super::pipeline::track_frames;
 use super::select::{select_points, SelectError, Selection};
 use crate::frames::{Fault, FaultKind, FrameSource, SourceEvent};
+
+/// Frames decoded ahead of tracking (about 64 MiB at 512x512).
+const CHUNK: usize = 256;
 
 /// The frames at which the calibration poses are held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,49 +122,65 @@ pub fn track_source(
     let mut selection = None;
     let mut busy = Duration::ZERO;
     let mut last_index = None;
-    loop {
-        if max_frames.is_some_and(|m| frame_ids.len() as u64 >= m) {
-            break;
-        }
-        let frame = match source.next_event() {
-            SourceEvent::Frame(f) => f,
-            SourceEvent::End => break,
-            SourceEvent::Fault(f) if f.kind == FaultKind::BadFrame => {
-                let index = last_index.map_or(0, |i: u64| i + 1);
-                last_index = Some(index);
-                bad_frames.push((index, f.message));
-                continue;
+    let mut ended = false;
+    // Frames are decoded a chunk at a time (untimed), then tracked on two
+    // threads (`pipeline`, timed): decoding stays out of the figure, and
+    // memory stays bounded however long the source.
+    while !ended {
+        let mut chunk = Vec::with_capacity(CHUNK);
+        while chunk.len() < CHUNK {
+            if max_frames.is_some_and(|m| (frame_ids.len() + chunk.len()) as u64 >= m) {
+                ended = true;
+                break;
             }
-            SourceEvent::Fault(f) => return Err(TrackError::Source(f)),
-        };
-        last_index = Some(frame.index);
+            match source.next_event() {
+                SourceEvent::Frame(f) => {
+                    last_index = Some(f.index);
+                    chunk.push(f);
+                }
+                SourceEvent::End => {
+                    ended = true;
+                    break;
+                }
+                SourceEvent::Fault(f) if f.kind == FaultKind::BadFrame => {
+                    let index = last_index.map_or(0, |i: u64| i + 1);
+                    last_index = Some(index);
+                    bad_frames.push((index, f.message));
+                }
+                SourceEvent::Fault(f) => return Err(TrackError::Source(f)),
+            }
+        }
+        let mut rest = &chunk[..];
         let t0 = Instant::now();
-        match tracker.as_mut() {
-            None => {
-                let (w, h) = (frame.image.cols(), frame.image.rows());
-                let sel = select_points(&frame.image, w, h, &params.select)?;
-                let t = LkTracker::new(&frame.image, &sel.points, &params.lk).map_err(|err| {
-                    TrackError::OpenCv {
-                        frame: frame.index,
-                        err,
-                    }
-                })?;
-                positions.push(sel.points.clone());
-                oks.push(vec![true; sel.points.len()]);
-                selection = Some(sel);
-                tracker = Some(t);
-            }
-            Some(t) => {
-                let p = t.track(&frame.image).map_err(|err| TrackError::OpenCv {
-                    frame: frame.index,
+        if tracker.is_none() {
+            let Some(first) = chunk.first() else { break };
+            let (w, h) = (first.image.cols(), first.image.rows());
+            let sel = select_points(&first.image, w, h, &params.select)?;
+            let t = LkTracker::new(&first.image, &sel.points, &params.lk).map_err(|err| {
+                TrackError::OpenCv {
+                    frame: first.index,
                     err,
-                })?;
-                positions.push(p.to_vec());
-                oks.push(t.ok().to_vec());
-            }
+                }
+            })?;
+            positions.push(sel.points.clone());
+            oks.push(vec![true; sel.points.len()]);
+            frame_ids.push((first.index, first.t_s));
+            selection = Some(sel);
+            tracker = Some(t);
+            rest = &chunk[1..];
         }
+        let t = tracker.as_mut().expect("set above");
+        let images: Vec<&opencv::core::Mat> = rest.iter().map(|f| &f.image).collect();
+        let tracked = track_frames(t, &images, &params.lk).map_err(|err| TrackError::OpenCv {
+            frame: rest.first().map_or(0, |f| f.index),
+            err,
+        })?;
         busy += t0.elapsed();
-        frame_ids.push((frame.index, frame.t_s));
+        for (f, (p, ok)) in rest.iter().zip(tracked) {
+            positions.push(p);
+            oks.push(ok);
+            frame_ids.push((f.index, f.t_s));
+        }
     }
     let selection = selection.ok_or(TrackError::Empty)?;
     let total = last_index.map_or(0, |i| i + 1);

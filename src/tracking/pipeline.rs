@@ -1,0 +1,53 @@
+//! Batch tracking of frames already in memory on two threads: one builds
+//! each frame's image pyramid (with derivatives) while the other runs
+//! Lucas–Kanade on the previous one. The same numbers as `LkTracker::track`
+//! frame by frame, by construction (the same OpenCV calls on the same
+//! inputs); only the work is overlapped. For offline tracking and replays;
+//! a live session tracks each frame as it arrives.
+
+use std::sync::mpsc::sync_channel;
+
+use opencv::core::Mat;
+
+use super::lk::{build_pyramid_for, LkTracker};
+use super::mapping::Point;
+use super::params::LkParams;
+
+/// Tracks `tracker`'s points through `frames` in order; returns, per frame,
+/// the positions and the per-point status.
+pub fn track_frames(
+    tracker: &mut LkTracker,
+    frames: &[&Mat],
+    params: &LkParams,
+) -> opencv::Result<Vec<(Vec<Point>, Vec<bool>)>> {
+    let mut out = Vec::with_capacity(frames.len());
+    if frames.is_empty() {
+        return Ok(out);
+    }
+    // Each stage keeps one core busy: OpenCV's own worker threads would only
+    // compete with the other stage.
+    let threads = opencv::core::get_num_threads()?;
+    opencv::core::set_num_threads(1)?;
+    let result = std::thread::scope(|s| -> opencv::Result<()> {
+        let (tx, rx) = sync_channel(2);
+        s.spawn(move || {
+            for f in frames {
+                let pyr = build_pyramid_for(f, params);
+                let failed = pyr.is_err();
+                if tx.send(pyr).is_err() || failed {
+                    break;
+                }
+            }
+        });
+        for _ in frames {
+            let pyr = rx.recv().map_err(|_| {
+                opencv::Error::new(opencv::core::StsError, "pyramid thread ended early")
+            })??;
+            let p = tracker.track_pyramid(pyr)?.to_vec();
+            out.push((p, tracker.ok().to_vec()));
+        }
+        Ok(())
+    });
+    opencv::core::set_num_threads(threads)?;
+    result.map(|_| out)
+}
