@@ -32,6 +32,19 @@ pub enum Command {
     Display(display::DisplayArgs),
     /// A session at the investigator's terminal.
     Run(run::RunArgs),
+    /// Protocol scripts.
+    #[command(subcommand)]
+    Protocol(ProtocolCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ProtocolCommand {
+    /// Validate protocol scripts: `PATH: ok` per valid file, the error
+    /// (file:line:column: what) otherwise; non-zero exit if any is invalid.
+    Check {
+        #[arg(required = true, value_name = "FILE")]
+        files: Vec<std::path::PathBuf>,
+    },
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -40,5 +53,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Track(a) => track::run(a),
         Command::Display(a) => display::run(a),
         Command::Run(a) => run::run(a),
+        Command::Protocol(ProtocolCommand::Check { files }) => {
+            let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
+            Ok(if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
     }
 }
