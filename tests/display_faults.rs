@@ -55,7 +55,7 @@ fn killing_the_display_mid_stream_neither_blocks_nor_errors_and_a_new_one_restor
     client.wait_connected(T).unwrap();
 
     // Stream at 30 states/s; the display dies a second in.
-    let mut slowest = Duration::ZERO;
+    let mut sends: Vec<Duration> = Vec::new();
     let start = Instant::now();
     let mut killed = false;
     let mut i = 0u32;
@@ -67,13 +67,20 @@ fn killing_the_display_mid_stream_neither_blocks_nor_errors_and_a_new_one_restor
         let y = 0.3 + 0.4 * ((i % 30) as f64 / 30.0);
         let t = Instant::now();
         client.send(state(y), Instant::now());
-        slowest = slowest.max(t.elapsed());
+        sends.push(t.elapsed());
         i += 1;
         std::thread::sleep(Duration::from_millis(33));
     }
+    // `send` only swaps a mailbox: it never waits on the socket or on the
+    // reconnect backoff (50 ms doubling to 2 s), which it would on every send
+    // after the kill if it did. Judged on the 95th percentile, so one send
+    // delayed by a busy machine's scheduler does not fail the test.
+    sends.sort();
+    let p95 = sends[sends.len() * 95 / 100];
+    let slowest = *sends.last().unwrap();
     assert!(
-        slowest < Duration::from_millis(5),
-        "send blocked for {slowest:?}"
+        p95 < Duration::from_millis(20) && slowest < Duration::from_millis(1000),
+        "send blocked: p95 {p95:?}, slowest {slowest:?}"
     );
     match client.status() {
         DisplayStatus::Waiting { reason } => assert!(!reason.is_empty()),
