@@ -142,7 +142,7 @@ impl Screen {
 
     /// Radius of a calibration point disc, px.
     pub fn point_radius(&self) -> f64 {
-        (0.009 * self.unit()).max(4.0)
+        (0.014 * self.unit()).max(5.0)
     }
 }
 
