@@ -1,18 +1,38 @@
-//! `smg run`: the investigator's terminal session. Parses the arguments,
-//! shows the setup form for what they leave out, then hands the session to
-//! the terminal UI (`crate::tui`). The UI decides nothing about the
-//! protocol; the engine behind the backend does.
+//! `smg run`: a real, recorded session at the investigator's terminal.
+//! Parses the arguments, shows the setup form (participant, cohort,
+//! investigator, protocol, source), creates the session folder (validated
+//! label; manifest with the protocol's sha256, the source URI, every
+//! tracking parameter, the seeds), opens the source, and runs the session
+//! runner in real time on its own thread with the terminal UI in the
+//! foreground (`crate::tui::runner_backend`). `smg run --resume DIR`
+//! reopens an interrupted session and continues at the step where it
+//! stopped. Quitting stops the runner cleanly and leaves the session
+//! resumable; the terminal is restored on every way out.
+//!
+//! The synthetic source is a dry-run stand-in for a probe: the built-in
+//! phantom moved by the simulated participant of `crate::sim`, who holds
+//! the poses a calibration asks for and follows the target in trials, so
+//! the preview moves when asked to. Its frames are paced at their own
+//! frame times, like a live probe's.
 
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use clap::Args;
 
+use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
+use crate::frames::{self, FrameSource, SourceEvent, SourceUri, SyntheticFrames};
 use crate::protocol::Protocol;
-use crate::session::engine::EngineOptions;
+use crate::session::engine::{Engine, EngineOptions};
+use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
+use crate::session::store::{Manifest, NewSession, ProtocolRef, SessionStatus, SourceRef, Store};
+use crate::sim::participant::{Profile, SimParticipant};
+use crate::tracking::params::TrackingParams;
 use crate::tui::app::App;
-use crate::tui::backend::{EngineBackend, RealTime};
+use crate::tui::runner_backend::RunnerBackend;
 use crate::tui::setup::SetupForm;
 use crate::tui::style::Theme;
 
@@ -35,36 +55,286 @@ pub struct RunArgs {
     pub resume: Option<PathBuf>,
 }
 
+/// Working image size for sources other than the synthetic one (the
+/// paper's 512 x 512).
+const WORKING_SIZE: i32 = 512;
+
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     if let Some(dir) = &a.resume {
-        bail!(
-            "cannot resume {}: resuming needs the session runner, which this build does not have yet",
-            dir.display()
-        );
+        return resume(dir);
     }
     let protocol = a.protocol.expect("required by clap");
     let participant = a.participant.expect("required by clap");
-    // Fail before the terminal is taken over when the script is wrong.
+    // Fail before the terminal is taken over when the script or the source
+    // is wrong.
     Protocol::from_file(&protocol).with_context(|| "the protocol does not load".to_string())?;
+    resolve_source(&a.source)?;
     let form = SetupForm::new(&participant, &protocol.display().to_string(), &a.source);
     let Some(setup) = crate::tui::run_setup(form)? else {
         return Ok(ExitCode::SUCCESS);
     };
-    let protocol = Protocol::from_file(&setup.protocol)?;
-    if setup.source != "synthetic" && setup.source != "simulated" {
-        bail!(
-            "source {}: only the simulated participant is available in this build (no session runner yet)",
-            setup.source
-        );
+    let protocol_path = PathBuf::from(&setup.protocol);
+    let protocol = Protocol::from_file(&protocol_path)?;
+    let uri = resolve_source(&setup.source)?;
+    let tracking = TrackingParams::default();
+    let seed = protocol.seed();
+    let mut seeds = BTreeMap::from([("trajectory".to_string(), seed)]);
+    if let SourceUri::Synthetic(p) = &uri {
+        seeds.insert("phantom".into(), p.seed);
+        seeds.insert("sim_participant".into(), p.seed);
     }
-    let mut backend = EngineBackend::new(&protocol, protocol.seed(), EngineOptions::default());
-    backend.set_source_uri("simulated (dry run, nothing saved)");
-    let mut app = App::new(
-        RealTime::new(backend),
+    let new = NewSession {
+        participant: setup.participant.clone(),
+        cohort: setup.cohort.clone(),
+        investigator: setup.investigator.clone(),
+        protocol: ProtocolRef::from_file(&protocol_path)?,
+        source: SourceRef {
+            uri: uri_string(&uri, &setup.source),
+            roi: None,
+        },
+        tracking: serde_json::to_value(&tracking)?,
+        seeds,
+        trial_segments: protocol
+            .trajectory_1d(seed)
+            .segments()
+            .iter()
+            .map(|s| s.id.clone())
+            .collect(),
+        started_at: chrono::Utc::now(),
+    };
+    std::fs::create_dir_all(&a.sessions)
+        .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
+    let store = Store::create(&a.sessions, new)?;
+    let engine = Engine::new(&protocol, seed, engine_options(&tracking));
+    session(
+        &protocol,
+        engine,
+        store,
+        &uri,
+        tracking,
         setup.participant.as_str(),
         Some(setup.cohort),
-        Theme::from_env(),
+    )
+}
+
+/// `smg run --resume DIR`: the session continues at the step where it
+/// stopped, with the protocol (unchanged), source and tracking parameters
+/// it began with.
+fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
+    let r = Store::open_existing(dir).with_context(|| format!("reopen {}", dir.display()))?;
+    let m = r.store.manifest().clone();
+    if m.status != SessionStatus::InProgress {
+        bail!(
+            "{}: the session is {}, there is nothing to resume",
+            dir.display(),
+            serde_json::to_value(m.status)?.as_str().unwrap_or("over")
+        );
+    }
+    let path = PathBuf::from(&m.protocol.path);
+    let now = ProtocolRef::from_file(&path).with_context(|| {
+        format!(
+            "the session's protocol {} (from its session.json)",
+            path.display()
+        )
+    })?;
+    if now.sha256 != m.protocol.sha256 {
+        bail!(
+            "{}: the protocol file changed since the session started (sha256 {} then, {} now); \
+             a session resumes only with the script it began with",
+            path.display(),
+            m.protocol.sha256,
+            now.sha256
+        );
+    }
+    let protocol = Protocol::from_file(&path)?;
+    let uri = SourceUri::parse(&m.source.uri)?;
+    let seed = *m
+        .seeds
+        .get("trajectory")
+        .context("session.json has no trajectory seed")?;
+    let tracking: TrackingParams =
+        serde_json::from_value(m.tracking.clone()).context("session.json: tracking parameters")?;
+    let step = r.current_step.as_ref().map_or(0, |s| s.index);
+    let t = r.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
+    let engine = Engine::resume_at(
+        &protocol,
+        seed,
+        engine_options(&tracking),
+        step,
+        t,
+        &r.trials,
+        &r.calibrations,
     );
-    crate::tui::run_session(&mut app)?;
+    session(
+        &protocol,
+        engine,
+        r.store,
+        &uri,
+        tracking,
+        m.participant.as_str(),
+        Some(m.cohort.clone()),
+    )
+}
+
+/// Runs the session: the runner on its thread in real time, the UI here.
+fn session(
+    protocol: &Protocol,
+    engine: Engine,
+    store: Store,
+    uri: &SourceUri,
+    tracking: TrackingParams,
+    participant: &str,
+    cohort: Option<String>,
+) -> anyhow::Result<ExitCode> {
+    let manifest: Manifest = store.manifest().clone();
+    let dir = store.dir().to_path_buf();
+    let t0 = engine.view().t_s;
+    let (source, who) = open_source(uri, t0)?;
+    let options = RunnerOptions {
+        clock: ClockMode::Real,
+        tracking,
+        simulated: false,
+        preview: true,
+        ..RunnerOptions::default()
+    };
+    let mut runner = Runner::new(engine, store, source, options)?;
+    if let Some(who) = who {
+        runner.set_view_hook(Box::new(move |v| who.observe(v)));
+    }
+    let backend = RunnerBackend::new(protocol, &manifest, RunnerHandle::spawn(runner));
+    let mut app = App::new(backend, participant, cohort, Theme::from_env());
+    let ui = crate::tui::run_session(&mut app);
+    // The terminal is restored; stop the runner whatever the UI's result.
+    let outcome = app.backend.stop();
+    ui?;
+    let outcome = outcome.with_context(|| format!("the session in {}", dir.display()))?;
+    let finished = matches!(
+        outcome,
+        Some(crate::session::runner::RunOutcome::Finished(_))
+    );
+    if finished {
+        println!("session folder: {} (session over)", dir.display());
+    } else {
+        println!(
+            "session folder: {}\ncontinue with: smg run --resume {}",
+            dir.display(),
+            dir.display()
+        );
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+fn engine_options(tracking: &TrackingParams) -> EngineOptions {
+    EngineOptions {
+        mapping: tracking.mapping.clone(),
+        ..EngineOptions::default()
+    }
+}
+
+/// Parses a source URI; a synthetic one gets the dry-run stand-in's
+/// settings for whatever it leaves out: a source that never ends within a
+/// session, the demo's 256 x 256 phantom and its 12 px motion range.
+fn resolve_source(s: &str) -> anyhow::Result<SourceUri> {
+    let uri = SourceUri::parse(s).with_context(|| format!("source {s:?}"))?;
+    Ok(match uri {
+        SourceUri::Synthetic(mut p) => {
+            let query = s.split_once(':').map_or("", |(_, q)| q);
+            let has = |k: &str| {
+                query
+                    .split(',')
+                    .any(|kv| kv.split_once('=').is_some_and(|(key, _)| key == k))
+            };
+            if !has("frames") {
+                p.frames = 1_000_000_000;
+            }
+            if !has("size") {
+                p.width = 256;
+                p.height = 256;
+            }
+            if !has("amp") {
+                p.amp = 12.0;
+            }
+            SourceUri::Synthetic(p)
+        }
+        other => other,
+    })
+}
+
+/// The URI as recorded in `session.json`: every synthetic parameter
+/// spelled out, other URIs as given.
+fn uri_string(uri: &SourceUri, given: &str) -> String {
+    match uri {
+        SourceUri::Synthetic(p) => format!("synthetic:{}", p.to_query()),
+        _ => given.to_string(),
+    }
+}
+
+/// Opens the source; a synthetic one comes with the simulated participant
+/// who moves it (`t0`: the session time the runner starts at).
+fn open_source(
+    uri: &SourceUri,
+    t0: f64,
+) -> anyhow::Result<(Box<dyn FrameSource>, Option<SimParticipant>)> {
+    Ok(match uri {
+        SourceUri::Synthetic(p) => {
+            let params: SyntheticParams = p.clone();
+            let who = SimParticipant::new(Profile::skilled(params.seed), t0);
+            let source = SyntheticSource::with_script(params, who.pose_fn());
+            (
+                Box::new(Paced::new(Box::new(SyntheticFrames(source)))),
+                Some(who),
+            )
+        }
+        SourceUri::Video(_) => (
+            Box::new(Paced::new(Box::new(frames::open_working(
+                uri,
+                None,
+                WORKING_SIZE,
+                WORKING_SIZE,
+            )?))),
+            None,
+        ),
+        _ => (
+            Box::new(frames::open_working(uri, None, WORKING_SIZE, WORKING_SIZE)?),
+            None,
+        ),
+    })
+}
+
+/// A source whose frames are handed out no faster than their own frame
+/// times (from the first frame's): a recorded or synthetic source played
+/// like a live one.
+pub struct Paced {
+    inner: Box<dyn FrameSource>,
+    start: Option<(Instant, f64)>,
+}
+
+impl Paced {
+    pub fn new(inner: Box<dyn FrameSource>) -> Paced {
+        Paced { inner, start: None }
+    }
+}
+
+impl FrameSource for Paced {
+    fn next_event(&mut self) -> SourceEvent {
+        let ev = self.inner.next_event();
+        if let SourceEvent::Frame(f) = &ev {
+            let (wall, t_first) = *self.start.get_or_insert((Instant::now(), f.t_s));
+            let due = wall + Duration::from_secs_f64((f.t_s - t_first).max(0.0));
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        ev
+    }
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+    fn fps(&self) -> Option<f64> {
+        self.inner.fps()
+    }
+    fn spacing_mm(&self) -> Option<(f64, f64)> {
+        self.inner.spacing_mm()
+    }
 }

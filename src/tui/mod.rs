@@ -15,6 +15,7 @@ pub mod app;
 pub mod backend;
 pub mod component;
 pub mod forms;
+pub mod runner_backend;
 pub mod screens;
 pub mod setup;
 pub mod style;
