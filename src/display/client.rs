@@ -752,13 +752,21 @@ mod tests {
             c.send(one_d(i as f64 / 20.0), Instant::now());
             std::thread::sleep(Duration::from_millis(5));
         }
+        // Wait on one snapshot of the counters until every state has left
+        // the mailbox and every sent one is acknowledged (reading the
+        // counters twice raced with the worker sending the last state).
         let end = Instant::now() + Duration::from_secs(5);
-        while c.counters().acked < c.counters().sent || c.counters().sent == 0 {
-            assert!(Instant::now() < end, "{:?}", c.counters());
+        loop {
+            let n = c.counters();
+            if n.sent > 0 && n.sent + n.superseded + n.dropped == n.submitted && n.acked >= n.sent {
+                break;
+            }
+            assert!(Instant::now() < end, "{n:?}");
             std::thread::sleep(Duration::from_millis(5));
         }
+        let acked = c.counters().acked;
         let stats = c.take_latency();
-        assert_eq!(stats.count as u64, c.counters().acked);
+        assert_eq!(stats.count as u64, acked);
         assert!(stats.median_ms.unwrap() >= 0.0 && stats.p99_ms.unwrap() < 1000.0);
         assert_eq!(c.take_latency().count, 0, "take_latency starts a new tally");
         c.show(DisplayState::Blank);
