@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::Args;
 
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
@@ -28,7 +28,7 @@ use crate::frames::{self, FrameSource, SourceEvent, SourceUri, SyntheticFrames};
 use crate::protocol::Protocol;
 use crate::session::engine::{Engine, EngineOptions};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
-use crate::session::store::{Manifest, NewSession, ProtocolRef, SessionStatus, SourceRef, Store};
+use crate::session::store::{Manifest, NewSession, ProtocolRef, SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
 use crate::tracking::params::TrackingParams;
 use crate::tui::app::App;
@@ -121,32 +121,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
 /// stopped, with the protocol (unchanged), source and tracking parameters
 /// it began with.
 fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
-    let r = Store::open_existing(dir).with_context(|| format!("reopen {}", dir.display()))?;
-    let m = r.store.manifest().clone();
-    if m.status != SessionStatus::InProgress {
-        bail!(
-            "{}: the session is {}, there is nothing to resume",
-            dir.display(),
-            serde_json::to_value(m.status)?.as_str().unwrap_or("over")
-        );
-    }
-    let path = PathBuf::from(&m.protocol.path);
-    let now = ProtocolRef::from_file(&path).with_context(|| {
-        format!(
-            "the session's protocol {} (from its session.json)",
-            path.display()
-        )
-    })?;
-    if now.sha256 != m.protocol.sha256 {
-        bail!(
-            "{}: the protocol file changed since the session started (sha256 {} then, {} now); \
-             a session resumes only with the script it began with",
-            path.display(),
-            m.protocol.sha256,
-            now.sha256
-        );
-    }
-    let protocol = Protocol::from_file(&path)?;
+    let crate::session::runner::reopen::Reopened {
+        resumed: r,
+        manifest: m,
+        protocol,
+    } = crate::session::runner::reopen::reopen(dir)?;
     let uri = SourceUri::parse(&m.source.uri)?;
     let seed = *m
         .seeds

@@ -21,6 +21,7 @@
 pub mod apply;
 pub mod handle;
 pub mod live;
+pub mod reopen;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

@@ -33,9 +33,7 @@ use crate::protocol::Protocol;
 use crate::session::engine::{Engine, EngineOptions};
 use crate::session::records::EventKind;
 use crate::session::runner::{ClockMode, RunOutcome, Runner, RunnerOptions, SIMULATED_MARK};
-use crate::session::store::{
-    NewSession, ProtocolRef, SessionStatus, SourceRef, Store, TRIALS_FILE,
-};
+use crate::session::store::{NewSession, ProtocolRef, SourceRef, Store, TRIALS_FILE};
 use crate::session::Label;
 use crate::tracking::params::TrackingParams;
 use investigator::{InvestigatorParams, SimInvestigator};
@@ -297,32 +295,11 @@ pub fn resume_demo_runner(
     dir: &Path,
     speed: Option<f64>,
 ) -> anyhow::Result<(Runner, Protocol, DemoConfig)> {
-    let r = Store::open_existing(dir)?;
-    let m = r.store.manifest().clone();
-    if m.status != SessionStatus::InProgress {
-        bail!(
-            "{}: the session is {}, there is nothing to resume",
-            dir.display(),
-            serde_json::to_value(m.status)?.as_str().unwrap_or("over")
-        );
-    }
-    let path = PathBuf::from(&m.protocol.path);
-    let now = ProtocolRef::from_file(&path).with_context(|| {
-        format!(
-            "the session's protocol {} (from its session.json)",
-            path.display()
-        )
-    })?;
-    if now.sha256 != m.protocol.sha256 {
-        bail!(
-            "{}: the protocol file changed since the session started (sha256 {} then, {} now); \
-             a session resumes only with the script it began with",
-            path.display(),
-            m.protocol.sha256,
-            now.sha256
-        );
-    }
-    let protocol = Protocol::from_file(&path)?;
+    let crate::session::runner::reopen::Reopened {
+        resumed: r,
+        manifest: m,
+        protocol,
+    } = crate::session::runner::reopen::reopen(dir)?;
     let mut cfg: DemoConfig = r
         .events
         .iter()

@@ -1,0 +1,57 @@
+//! Reopening an interrupted session folder to continue it: the checks that
+//! `smg run --resume` and `smg demo --resume` share. The session must still
+//! be in progress, and its protocol file must be the very script it began
+//! with (same sha256): a study resumes under the rules it started with.
+//! Building the engine and the source from the manifest is the caller's.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+
+use crate::protocol::Protocol;
+use crate::session::store::{Manifest, ProtocolRef, Resumed, SessionStatus, Store};
+
+/// A session folder reopened for resuming.
+pub struct Reopened {
+    pub resumed: Resumed,
+    /// The manifest as found (a copy: `resumed.store` owns the live one).
+    pub manifest: Manifest,
+    pub protocol: Protocol,
+}
+
+/// Reopens `dir` (see `Store::open_existing`) and checks it can resume.
+pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
+    let resumed = Store::open_existing(dir).with_context(|| format!("reopen {}", dir.display()))?;
+    let manifest = resumed.store.manifest().clone();
+    if manifest.status != SessionStatus::InProgress {
+        bail!(
+            "{}: the session is {}, there is nothing to resume",
+            dir.display(),
+            serde_json::to_value(manifest.status)?
+                .as_str()
+                .unwrap_or("over")
+        );
+    }
+    let path = PathBuf::from(&manifest.protocol.path);
+    let now = ProtocolRef::from_file(&path).with_context(|| {
+        format!(
+            "the session's protocol {} (from its session.json)",
+            path.display()
+        )
+    })?;
+    if now.sha256 != manifest.protocol.sha256 {
+        bail!(
+            "{}: the protocol file changed since the session started (sha256 {} then, {} now); \
+             a session resumes only with the script it began with",
+            path.display(),
+            manifest.protocol.sha256,
+            now.sha256
+        );
+    }
+    let protocol = Protocol::from_file(&path)?;
+    Ok(Reopened {
+        resumed,
+        manifest,
+        protocol,
+    })
+}
