@@ -125,25 +125,10 @@ fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
         resumed: r,
         manifest: m,
         protocol,
+        tracking,
+        engine,
     } = crate::session::runner::reopen::reopen(dir)?;
     let uri = SourceUri::parse(&m.source.uri)?;
-    let seed = *m
-        .seeds
-        .get("trajectory")
-        .context("session.json has no trajectory seed")?;
-    let tracking: TrackingParams =
-        serde_json::from_value(m.tracking.clone()).context("session.json: tracking parameters")?;
-    let step = r.current_step.as_ref().map_or(0, |s| s.index);
-    let t = r.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
-    let engine = Engine::resume_at(
-        &protocol,
-        seed,
-        engine_options(&tracking),
-        step,
-        t,
-        &r.trials,
-        &r.calibrations,
-    );
     session(
         &protocol,
         engine,

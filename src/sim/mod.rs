@@ -299,6 +299,8 @@ pub fn resume_demo_runner(
         resumed: r,
         manifest: m,
         protocol,
+        tracking,
+        engine,
     } = crate::session::runner::reopen::reopen(dir)?;
     let mut cfg: DemoConfig = r
         .events
@@ -322,23 +324,6 @@ pub fn resume_demo_runner(
             dir.display()
         ),
     }
-    let seed = *m
-        .seeds
-        .get("trajectory")
-        .context("session.json has no trajectory seed")?;
-    let tracking: TrackingParams =
-        serde_json::from_value(m.tracking.clone()).context("session.json: tracking parameters")?;
-    let step = r.current_step.as_ref().map_or(0, |s| s.index);
-    let t = r.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
-    let engine = Engine::resume_at(
-        &protocol,
-        seed,
-        engine_options(&tracking),
-        step,
-        t,
-        &r.trials,
-        &r.calibrations,
-    );
     let runner = build_runner(engine, r.store, &protocol, &cfg, tracking)?;
     Ok((runner, protocol, cfg))
 }

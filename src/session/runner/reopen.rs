@@ -2,14 +2,17 @@
 //! `smg run --resume` and `smg demo --resume` share. The session must still
 //! be in progress, and its protocol file must be the very script it began
 //! with (same sha256): a study resumes under the rules it started with.
-//! Building the engine and the source from the manifest is the caller's.
+//! The engine continues at the step where the session stopped, with the
+//! seed and tracking parameters it began with; the source is the caller's.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
 use crate::protocol::Protocol;
+use crate::session::engine::{Engine, EngineOptions};
 use crate::session::store::{Manifest, ProtocolRef, Resumed, SessionStatus, Store};
+use crate::tracking::params::TrackingParams;
 
 /// A session folder reopened for resuming.
 pub struct Reopened {
@@ -17,6 +20,10 @@ pub struct Reopened {
     /// The manifest as found (a copy: `resumed.store` owns the live one).
     pub manifest: Manifest,
     pub protocol: Protocol,
+    /// The tracking parameters the session began with.
+    pub tracking: TrackingParams,
+    /// The engine at the step where the session stopped.
+    pub engine: Engine,
 }
 
 /// Reopens `dir` (see `Store::open_existing`) and checks it can resume.
@@ -49,9 +56,32 @@ pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
         );
     }
     let protocol = Protocol::from_file(&path)?;
+    let seed = *manifest
+        .seeds
+        .get("trajectory")
+        .context("session.json has no trajectory seed")?;
+    let tracking: TrackingParams = serde_json::from_value(manifest.tracking.clone())
+        .context("session.json: tracking parameters")?;
+    let step = resumed.current_step.as_ref().map_or(0, |s| s.index);
+    let t = resumed.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
+    let options = EngineOptions {
+        mapping: tracking.mapping.clone(),
+        ..EngineOptions::default()
+    };
+    let engine = Engine::resume_at(
+        &protocol,
+        seed,
+        options,
+        step,
+        t,
+        &resumed.trials,
+        &resumed.calibrations,
+    );
     Ok(Reopened {
         resumed,
         manifest,
         protocol,
+        tracking,
+        engine,
     })
 }
