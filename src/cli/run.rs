@@ -105,7 +105,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&a.sessions)
         .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
     let store = Store::create(&a.sessions, new)?;
-    let engine = Engine::new(&protocol, seed, engine_options(&tracking));
+    let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     session(
         &protocol,
         engine,
@@ -186,13 +186,6 @@ fn session(
         );
     }
     Ok(ExitCode::SUCCESS)
-}
-
-fn engine_options(tracking: &TrackingParams) -> EngineOptions {
-    EngineOptions {
-        mapping: tracking.mapping.clone(),
-        ..EngineOptions::default()
-    }
 }
 
 /// Parses a source URI; a synthetic one gets the dry-run stand-in's

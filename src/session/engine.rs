@@ -43,6 +43,17 @@ pub struct EngineOptions {
     pub countdown_s: f64,
 }
 
+impl EngineOptions {
+    /// The options a session runs with: the calibration thresholds from its
+    /// tracking parameters, the rest default. New and resumed sessions alike.
+    pub fn from_tracking(tracking: &crate::tracking::params::TrackingParams) -> Self {
+        EngineOptions {
+            mapping: tracking.mapping.clone(),
+            ..EngineOptions::default()
+        }
+    }
+}
+
 impl Default for EngineOptions {
     fn default() -> Self {
         EngineOptions {

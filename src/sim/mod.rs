@@ -186,20 +186,17 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     std::fs::create_dir_all(&cfg.sessions)
         .with_context(|| format!("create the sessions folder {}", cfg.sessions.display()))?;
     let store = Store::create(&cfg.sessions, new)?;
-    let engine = Engine::new(&protocol, trajectory_seed, engine_options(&tracking));
+    let engine = Engine::new(
+        &protocol,
+        trajectory_seed,
+        EngineOptions::from_tracking(&tracking),
+    );
     let mut runner = build_runner(engine, store, &protocol, cfg, tracking)?;
     runner.log_event(
         EventKind::Note,
         &format!("{CONFIG_NOTE}{}", serde_json::to_string(cfg)?),
     )?;
     Ok((runner, protocol))
-}
-
-fn engine_options(tracking: &TrackingParams) -> EngineOptions {
-    EngineOptions {
-        mapping: tracking.mapping.clone(),
-        ..EngineOptions::default()
-    }
 }
 
 fn build_runner(

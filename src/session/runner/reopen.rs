@@ -64,14 +64,10 @@ pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
         .context("session.json: tracking parameters")?;
     let step = resumed.current_step.as_ref().map_or(0, |s| s.index);
     let t = resumed.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
-    let options = EngineOptions {
-        mapping: tracking.mapping.clone(),
-        ..EngineOptions::default()
-    };
     let engine = Engine::resume_at(
         &protocol,
         seed,
-        options,
+        EngineOptions::from_tracking(&tracking),
         step,
         t,
         &resumed.trials,
