@@ -4,9 +4,18 @@
 //! Each frame's image pyramid is built once (`buildOpticalFlowPyramid`) and
 //! kept as the "previous" pyramid for the next frame, where a plain
 //! `calcOpticalFlowPyrLK(prev_img, next_img, ...)` call (as in the paper's
-//! Python) builds both pyramids on every frame. A point that LK loses, or
-//! that leaves the image, stays lost: frame-to-frame flow has no way to find
-//! it again. This module neither chooses the points nor maps them to a cursor.
+//! Python) builds both pyramids on every frame. LK needs the previous
+//! image's Scharr derivatives only in the window around each point (they are
+//! fixed while the window in the next image moves), so instead of filtering
+//! every pyramid level whole, [`scharr_region`] computes them, with OpenCV's
+//! own integer arithmetic and borders, only where the points' windows are,
+//! into persistent derivative images handed to `calcOpticalFlowPyrLK` as a
+//! pyramid "with derivatives". The results are those of the plain call, bit
+//! for bit (tested), for a fraction of the filtering.
+//!
+//! A point that LK loses, or that leaves the image, stays lost: frame-to-frame
+//! flow has no way to find it again. This module neither chooses the points
+//! nor maps them to a cursor.
 
 use opencv::core::{
     Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector, BORDER_CONSTANT,
@@ -23,8 +32,14 @@ pub struct LkTracker {
     params: LkParams,
     criteria: TermCriteria,
     win: Size,
+    /// The previous frame's pyramid: images only.
     prev_pyramid: Vector<Mat>,
     next_pyramid: Vector<Mat>,
+    /// `[img0, deriv0, img1, deriv1, ...]` as `calcOpticalFlowPyrLK` takes a
+    /// pyramid with derivatives: the images are the previous frame's, the
+    /// derivative images (CV_16SC2, zero border of the window size) are
+    /// persistent and valid around the previous points only.
+    prev_with_derivs: Vector<Mat>,
     prev_pts: Vector<Point2f>,
     next_pts: Vector<Point2f>,
     status_buf: Vector<u8>,
@@ -49,6 +64,7 @@ impl LkTracker {
             win,
             prev_pyramid: Vector::new(),
             next_pyramid: Vector::new(),
+            prev_with_derivs: Vector::new(),
             prev_pts: points
                 .iter()
                 .map(|p| Point2f::new(p.x as f32, p.y as f32))
@@ -61,6 +77,24 @@ impl LkTracker {
             size: first.size()?,
         };
         build_pyramid(first, &mut t.prev_pyramid, t.win, params.max_level)?;
+        // OpenCV lays out the derivative images (sizes, borders) once; from
+        // then on they are refilled where the points are.
+        video::build_optical_flow_pyramid(
+            first,
+            &mut t.prev_with_derivs,
+            t.win,
+            params.max_level,
+            true,
+            BORDER_REFLECT_101,
+            BORDER_CONSTANT,
+            true,
+        )?;
+        if t.prev_with_derivs.len() != 2 * t.prev_pyramid.len() {
+            return Err(opencv::Error::new(
+                opencv::core::StsError,
+                "pyramid with derivatives does not match the image pyramid",
+            ));
+        }
         Ok(t)
     }
 
@@ -78,8 +112,15 @@ impl LkTracker {
     pub fn track_pyramid(&mut self, next_pyramid: Vector<Mat>) -> opencv::Result<&[Point]> {
         self.next_pyramid = next_pyramid;
         if !self.prev_pts.is_empty() {
+            if self.next_pyramid.len() != self.prev_pyramid.len() {
+                return Err(opencv::Error::new(
+                    opencv::core::StsUnmatchedSizes,
+                    "frame size changed during tracking",
+                ));
+            }
+            self.fill_derivs()?;
             video::calc_optical_flow_pyr_lk(
-                &self.prev_pyramid,
+                &self.prev_with_derivs,
                 &self.next_pyramid,
                 &self.prev_pts,
                 &mut self.next_pts,
@@ -115,6 +156,35 @@ impl LkTracker {
         Ok(&self.positions)
     }
 
+    /// Puts the previous pyramid's images into `prev_with_derivs` and
+    /// computes their derivatives around every previous point at every level
+    /// (lost points too: LK is still asked about them).
+    fn fill_derivs(&mut self) -> opencv::Result<()> {
+        let half = (self.win.width - 1) as f32 * 0.5;
+        for level in 0..self.prev_pyramid.len() {
+            let img = self.prev_pyramid.get(level)?;
+            let mut deriv = self.prev_with_derivs.get(2 * level + 1)?;
+            if deriv.size()? != img.size()? {
+                return Err(opencv::Error::new(
+                    opencv::core::StsUnmatchedSizes,
+                    "frame size changed during tracking",
+                ));
+            }
+            // As LKTrackerInvoker: the window's top-left corner at this level
+            // is floor(pt / 2^level - half); it reads win+1 pixels from there
+            // (bilinear). One pixel more each side covers rounding.
+            let scale = (1.0 / (1u32 << level) as f64) as f32;
+            for p in self.prev_pts.iter() {
+                let x0 = (p.x * scale - half).floor() as i32 - 1;
+                let y0 = (p.y * scale - half).floor() as i32 - 1;
+                let (x1, y1) = (x0 + self.win.width + 3, y0 + self.win.height + 3);
+                scharr_region(&img, &mut deriv, x0, y0, x1, y1)?;
+            }
+            self.prev_with_derivs.set(2 * level, img)?;
+        }
+        Ok(())
+    }
+
     /// Per point: still tracked.
     pub fn ok(&self) -> &[bool] {
         &self.ok
@@ -131,7 +201,7 @@ impl LkTracker {
     }
 }
 
-/// Builds the pyramid (with derivatives) that `track_pyramid` takes.
+/// Builds the pyramid (images only) that `track_pyramid` takes.
 pub fn build_pyramid_for(img: &Mat, params: &LkParams) -> opencv::Result<Vector<Mat>> {
     let mut pyr = Vector::new();
     let win = Size::new(params.win_size, params.win_size);
@@ -150,10 +220,89 @@ fn build_pyramid(
         pyr,
         win,
         max_level,
-        true,
+        false,
         BORDER_REFLECT_101,
         BORDER_CONSTANT,
         true,
     )?;
+    Ok(())
+}
+
+/// OpenCV's `calcSharrDeriv` (lkpyramid.cpp) restricted to the pixels
+/// `[x0, x1) x [y0, y1)` (clipped to the image): `dst` (CV_16SC2, the size
+/// of `src`, CV_8UC1) gets `(dx, dy)` of the 3x3 Scharr filter, unscaled,
+/// with the image reflected (101) at its edges, exactly as OpenCV computes
+/// them (integers, no rounding).
+pub fn scharr_region(
+    src: &Mat,
+    dst: &mut Mat,
+    x0: i32,
+    y0: i32,
+    x1: i32,
+    y1: i32,
+) -> opencv::Result<()> {
+    use opencv::core::{CV_16SC2, CV_8UC1};
+    let (rows, cols) = (src.rows(), src.cols());
+    if src.typ() != CV_8UC1 || dst.typ() != CV_16SC2 || dst.rows() != rows || dst.cols() != cols {
+        return Err(opencv::Error::new(
+            opencv::core::StsBadArg,
+            "scharr_region: src must be CV_8UC1 and dst CV_16SC2 of the same size",
+        ));
+    }
+    let (x0, y0, x1, y1) = (x0.max(0), y0.max(0), x1.min(cols), y1.min(rows));
+    if x0 >= x1 || y0 >= y1 {
+        return Ok(());
+    }
+    let reflect = |i: i32, n: i32| -> usize {
+        let j = if i < 0 {
+            if n > 1 {
+                1
+            } else {
+                0
+            }
+        } else if i >= n {
+            if n > 1 {
+                n - 2
+            } else {
+                0
+            }
+        } else {
+            i
+        };
+        j as usize
+    };
+    let sstep = src.mat_step()[0];
+    let dstep = dst.mat_step()[0];
+    let sdata = src.data();
+    let ddata = dst.data_mut();
+    if sdata.is_null() || ddata.is_null() {
+        return Ok(());
+    }
+    let n = (x1 - x0) as usize;
+    // Vertical pass on columns x0-1 ..= x1 (reflected at the edges).
+    let mut t0 = vec![0i32; n + 2];
+    let mut t1 = vec![0i32; n + 2];
+    for y in y0..y1 {
+        // SAFETY: rows reflect() into 0..rows and columns into 0..cols of
+        // `src`, whose rows are `sstep` bytes apart from `data()`; the output
+        // pixels are inside `dst` (same size, checked above).
+        unsafe {
+            let r0 = sdata.add(reflect(y - 1, rows) * sstep);
+            let r1 = sdata.add(y as usize * sstep);
+            let r2 = sdata.add(reflect(y + 1, rows) * sstep);
+            for k in 0..n + 2 {
+                let c = reflect(x0 - 1 + k as i32, cols);
+                let (a, b, m) = (*r0.add(c) as i32, *r2.add(c) as i32, *r1.add(c) as i32);
+                t0[k] = (a + b) * 3 + m * 10;
+                t1[k] = b - a;
+            }
+            let d = ddata.add(y as usize * dstep) as *mut i16;
+            for k in 0..n {
+                let x = x0 as usize + k;
+                *d.add(2 * x) = (t0[k + 2] - t0[k]) as i16;
+                *d.add(2 * x + 1) = ((t1[k + 2] + t1[k]) * 3 + t1[k + 1] * 10) as i16;
+            }
+        }
+    }
     Ok(())
 }

@@ -1,5 +1,5 @@
 //! Batch tracking of frames already in memory on two threads: one builds
-//! each frame's image pyramid (with derivatives) while the other runs
+//! each frame's image pyramid while the other runs
 //! Lucas–Kanade on the previous one. The same numbers as `LkTracker::track`
 //! frame by frame, by construction (the same OpenCV calls on the same
 //! inputs); only the work is overlapped. For offline tracking and replays;

@@ -1,0 +1,189 @@
+//! `LkTracker` computes the previous frame's Scharr derivatives only around
+//! the points and reuses each frame's pyramid; these tests check that every
+//! step gives exactly what a plain `calcOpticalFlowPyrLK(prev_img, next_img,
+//! ...)` call (the paper's Python) gives for the same points: positions bit
+//! for bit and the same status, on the phantom and on a real recording
+//! (skipped, saying so, where `../shared/data/ultrasound` is absent), with
+//! points near and past the image edges where the derivative borders matter.
+
+use std::path::PathBuf;
+
+use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::prelude::*;
+use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
+use smg::tracking::lk::{scharr_region, LkTracker};
+use smg::tracking::params::LkParams;
+use smg::tracking::Point;
+
+fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
+    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
+    let mut v = vec![];
+    while v.len() < limit {
+        match src.next_event() {
+            SourceEvent::Frame(f) => v.push(f.image),
+            SourceEvent::End => break,
+            SourceEvent::Fault(f) => panic!("{f}"),
+        }
+    }
+    v
+}
+
+/// Tracks `frames` with `LkTracker` and, at every step, asks plain OpenCV
+/// about the same input points; returns how many point-steps were compared.
+fn compare(frames: &[Mat], extra: &[Point]) -> usize {
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let mut pts = sel.points.clone();
+    pts.extend_from_slice(extra);
+    let lk = LkParams::default();
+    let mut t = LkTracker::new(&frames[0], &pts, &lk).unwrap();
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        lk.max_iterations,
+        lk.epsilon,
+    )
+    .unwrap();
+    let win = Size::new(lk.win_size, lk.win_size);
+    let mut compared = 0;
+    for k in 1..frames.len() {
+        let before: Vector<Point2f> = t
+            .positions()
+            .iter()
+            .map(|p| Point2f::new(p.x as f32, p.y as f32))
+            .collect();
+        let was_ok = t.ok().to_vec();
+        let got = t.track(&frames[k]).unwrap().to_vec();
+        let mut next = Vector::<Point2f>::new();
+        let mut status = Vector::<u8>::new();
+        let mut err = Vector::<f32>::new();
+        opencv::video::calc_optical_flow_pyr_lk(
+            &frames[k - 1],
+            &frames[k],
+            &before,
+            &mut next,
+            &mut status,
+            &mut err,
+            win,
+            lk.max_level,
+            criteria,
+            0,
+            lk.min_eig_threshold,
+        )
+        .unwrap();
+        for i in 0..pts.len() {
+            if !was_ok[i] {
+                continue;
+            }
+            let q = next.get(i).unwrap();
+            let inside = q.x >= 0.0 && q.y >= 0.0 && q.x <= 511.0 && q.y <= 511.0;
+            let plain_ok = status.get(i).unwrap() == 1 && inside && q.x.is_finite();
+            assert_eq!(t.ok()[i], plain_ok, "frame {k} point {i}: status");
+            if plain_ok {
+                assert_eq!(
+                    (got[i].x, got[i].y),
+                    (q.x as f64, q.y as f64),
+                    "frame {k} point {i}: position"
+                );
+                compared += 1;
+            }
+        }
+    }
+    compared
+}
+
+/// Points in the corners and along the edges, where derivatives are read
+/// from the reflected rows and the zero border.
+fn edge_points() -> Vec<Point> {
+    vec![
+        Point::new(1.0, 1.0),
+        Point::new(510.5, 3.25),
+        Point::new(4.0, 509.0),
+        Point::new(508.75, 508.0),
+        Point::new(0.0, 256.0),
+        Point::new(256.0, 511.0),
+        Point::new(11.5, 200.0),
+    ]
+}
+
+#[test]
+fn lk_tracker_matches_plain_opencv_on_the_phantom() {
+    let frames = load("synthetic:frames=200", None, 200);
+    let n = compare(&frames, &edge_points());
+    // ~16 selected points + edge points over 199 steps.
+    assert!(n > 199 * 16, "only {n} point-steps compared");
+}
+
+#[test]
+fn lk_tracker_matches_plain_opencv_on_a_real_recording() {
+    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
+        });
+    let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
+    if !clip.exists() {
+        eprintln!(
+            "SKIPPED lk_tracker_matches_plain_opencv_on_a_real_recording: {} not found",
+            clip.display()
+        );
+        return;
+    }
+    let roi = Roi::parse("210,43,727,578").unwrap();
+    let frames = load(&format!("video:{}", clip.display()), Some(roi), 150);
+    assert!(frames.len() >= 100);
+    let n = compare(&frames, &edge_points());
+    assert!(n > (frames.len() - 1) * 10, "only {n} point-steps compared");
+}
+
+#[test]
+fn scharr_region_equals_opencvs_derivatives_everywhere() {
+    // The whole image through scharr_region equals buildOpticalFlowPyramid's
+    // derivative level 0 (OpenCV's calcSharrDeriv), edges included.
+    let frames = load("synthetic:frames=2", None, 1);
+    let img = &frames[0];
+    let mut pyr = Vector::<Mat>::new();
+    opencv::video::build_optical_flow_pyramid(
+        img,
+        &mut pyr,
+        Size::new(21, 21),
+        0,
+        true,
+        opencv::core::BORDER_REFLECT_101,
+        opencv::core::BORDER_CONSTANT,
+        true,
+    )
+    .unwrap();
+    let reference = pyr.get(1).unwrap();
+    let mut mine = Mat::new_rows_cols_with_default(
+        512,
+        512,
+        opencv::core::CV_16SC2,
+        opencv::core::Scalar::all(7.0),
+    )
+    .unwrap();
+    // In pieces, overlapping and past the edges.
+    for (x0, y0, x1, y1) in [
+        (-5, -5, 300, 260),
+        (290, -1, 600, 270),
+        (-3, 250, 260, 520),
+        (250, 255, 512, 512),
+    ] {
+        scharr_region(img, &mut mine, x0, y0, x1, y1).unwrap();
+    }
+    let mut diff = 0;
+    let mut nonzero = 0;
+    for y in 0..512 {
+        let a = reference.at_row::<opencv::core::Vec2s>(y).unwrap();
+        let b = mine.at_row::<opencv::core::Vec2s>(y).unwrap();
+        for x in 0..512 {
+            if a[x] != b[x] {
+                diff += 1;
+            }
+            if a[x][0] != 0 {
+                nonzero += 1;
+            }
+        }
+    }
+    assert_eq!(diff, 0, "pixels differing from OpenCV's derivatives");
+    assert!(nonzero > 100_000, "derivatives are mostly zero: {nonzero}");
+}
