@@ -70,6 +70,30 @@ fn sigkill_mid_trial_keeps_every_row_and_resume_redoes_the_trial() {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+    // While it runs, a second process cannot open the session: refused
+    // with the owner named, and nothing is written.
+    let events_before = fs::read(dir.join("events.csv")).unwrap();
+    let second = smg()
+        .args(["demo", "--headless", "--resume"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        !second.status.success(),
+        "a second process opened the session"
+    );
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains("open in another process") && err.contains(&format!("pid {}", child.id())),
+        "{err}"
+    );
+    let events_now = fs::read(dir.join("events.csv")).unwrap();
+    assert!(
+        events_now.starts_with(&events_before)
+            && !String::from_utf8_lossy(&events_now).contains("session_resume"),
+        "the refused process wrote to events.csv"
+    );
+
     child.kill().unwrap();
     let killed_at = Utc::now();
     let status = child.wait().unwrap();
@@ -140,4 +164,13 @@ fn sigkill_mid_trial_keeps_every_row_and_resume_redoes_the_trial() {
     let events = read_table(&dir.join("events.csv")).unwrap();
     assert!(events.iter().any(|e| e["kind"] == "decision"
         && e["detail"].contains("resumed at one_dof.BIC.prescribed.trial1.calibrate")));
+    // The killed process's lock was found stale and taken over, and said so;
+    // the finished process removed its own.
+    assert!(
+        events.iter().any(|e| e["kind"] == "fault"
+            && e["detail"].contains(&format!("pid {}", child.id()))
+            && e["detail"].contains("ended without closing it")),
+        "no stale-lock event"
+    );
+    assert!(!dir.join(".lock").exists(), "lock left behind");
 }

@@ -10,6 +10,7 @@
 mod csvfile;
 pub mod engine;
 pub mod label;
+pub mod lock;
 pub mod metrics;
 pub mod records;
 pub mod runner;

@@ -31,6 +31,7 @@ use sha2::{Digest, Sha256};
 
 use super::csvfile::{io_error, read_csv, sync_dir, write_atomic, Appender, ReadBack};
 use super::label::{Label, LabelError};
+use super::lock::{LockError, LockOwner, SessionLock};
 use super::metrics::TrialErrors;
 use super::records::{
     trials_header, CalibrationRow, EventKind, EventRow, FrameRow, SegmentMetric, Stamp, SurveyRow,
@@ -93,6 +94,15 @@ pub enum StoreError {
         path.display()
     )]
     BadSegmentId { name: String, path: PathBuf },
+    #[error(transparent)]
+    Locked(#[from] LockError),
+}
+
+fn stale_lock_detail(old: &LockOwner) -> String {
+    format!(
+        "the process that had this session open (pid {}, since {}) ended without closing it; its lock was taken over",
+        old.pid, old.since
+    )
 }
 
 fn check_segment_ids(ids: &[String], path: &Path) -> Result<(), StoreError> {
@@ -449,6 +459,8 @@ pub struct Store {
     surveys: Appender,
     calibrations: Appender,
     trials: Appender,
+    /// Held while the store is open (`.lock` in the folder).
+    lock: SessionLock,
 }
 
 impl Store {
@@ -474,6 +486,7 @@ impl Store {
         if let Some(parent) = sub.parent() {
             sync_dir(parent)?;
         }
+        let lock = SessionLock::acquire(&dir)?;
         let events = Appender::create(&dir.join(EVENTS_FILE), EVENTS_HEADER)?;
         let surveys = Appender::create(&dir.join(SURVEYS_FILE), SURVEYS_HEADER)?;
         let calibrations = Appender::create(&dir.join(CALIBRATIONS_FILE), CALIBRATIONS_HEADER)?;
@@ -504,6 +517,7 @@ impl Store {
             surveys,
             calibrations,
             trials,
+            lock,
         };
         store.write_manifest()?;
         let start = Stamp {
@@ -786,6 +800,8 @@ impl Store {
                 io_error("read", &manifest_path)(e)
             }
         })?;
+        // Before anything is written: one process at a time.
+        let lock = SessionLock::acquire(dir)?;
         let manifest: Manifest =
             serde_json::from_slice(&json).map_err(|e| StoreError::BadManifest {
                 path: manifest_path.clone(),
@@ -840,6 +856,7 @@ impl Store {
             surveys,
             calibrations,
             trials,
+            lock,
         };
         store.write_manifest()?;
 
@@ -914,6 +931,11 @@ impl Store {
                 found.len()
             ),
         )?;
+        if let Some(old) = store.lock.taken_over().cloned() {
+            if old.pid != std::process::id() {
+                store.store_event(at, EventKind::Fault, stale_lock_detail(&old))?;
+            }
+        }
         for d in &found {
             store.store_event(
                 at,
