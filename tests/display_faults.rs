@@ -31,7 +31,7 @@ fn cursor_at(y: f64) -> impl Fn(&Shot) -> Result<(), String> {
 
 fn state(y: f64) -> DisplayState {
     DisplayState::Task1d {
-        target_y: 0.05,
+        target_y: Some(0.05),
         cursor_y: Some(y),
     }
 }

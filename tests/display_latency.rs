@@ -36,7 +36,7 @@ fn frame_to_screen_latency_at_30_states_per_second() {
         let t = i as f64 / 30.0;
         client.send(
             DisplayState::Task1d {
-                target_y: 0.5 + 0.4 * (t * 0.7).sin(),
+                target_y: Some(0.5 + 0.4 * (t * 0.7).sin()),
                 cursor_y: Some(0.5 + 0.4 * (t * 0.7 - 0.3).sin()),
             },
             Instant::now(),

@@ -82,7 +82,7 @@ fn screenshots_show_what_was_sent_for_every_view() {
     // 1-D task: the ring of the target at 0.25, the cursor at 0.7.
     client.send(
         DisplayState::Task1d {
-            target_y: 0.25,
+            target_y: Some(0.25),
             cursor_y: Some(0.7),
         },
         Instant::now(),
@@ -105,7 +105,7 @@ fn screenshots_show_what_was_sent_for_every_view() {
     // 2-D task: target near top right, cursor near bottom left, a path.
     client.send(
         DisplayState::Task2d {
-            target: [0.8, 0.2],
+            target: Some([0.8, 0.2]),
             cursor: Some([0.25, 0.75]),
             path: vec![[0.1, 0.1], [0.1, 0.5]],
         },

@@ -1,4 +1,4 @@
-//! `smg display [--listen ADDR] [--screen WxH]`: the participant's
+//! `smg display [--listen ADDR] [--screen WxH] [--parent-pid PID]`: the participant's
 //! fullscreen window, a separate process that a runner starts or connects
 //! to. Parses the arguments and hands over to `display::server`; with no X
 //! display it fails with one line and a non-zero exit.
@@ -20,6 +20,10 @@ pub struct DisplayArgs {
     /// Screen size in pixels; by default asked of the X server.
     #[arg(long, value_name = "WxH", value_parser = parse_screen)]
     pub screen: Option<Screen>,
+    /// Exit when process PID stops being this display's parent (set by a
+    /// runner that starts the display, so that no window outlives it).
+    #[arg(long, value_name = "PID")]
+    pub parent_pid: Option<u32>,
 }
 
 pub fn run(a: DisplayArgs) -> anyhow::Result<ExitCode> {
@@ -27,6 +31,7 @@ pub fn run(a: DisplayArgs) -> anyhow::Result<ExitCode> {
         listen: a.listen,
         screen: a.screen,
         x_display: std::env::var("DISPLAY").ok(),
+        parent_pid: a.parent_pid,
     })?;
     Ok(ExitCode::SUCCESS)
 }

@@ -14,15 +14,28 @@
 //! the poses a calibration asks for and follows the target in trials, so
 //! the preview moves when asked to. Its frames are paced at their own
 //! frame times, like a live probe's.
+//!
+//! The participant's display: by default `smg run` starts `smg display` as
+//! a child on the X display `--display` names (default `$DISPLAY`), on a
+//! free loopback port; `--display-addr HOST:PORT` connects to one already
+//! running instead; `--no-display` runs without. The runner feeds it every
+//! view and logs each trial's frame-to-screen latency in `trials.csv`. A
+//! display that is missing (no X server) or dies is a line on stderr and
+//! in the UI's status, never the end of the session: the client retries,
+//! restarts a child that died, and `D` in the UI restarts it by hand. The
+//! child goes with `smg run` (killed on the way out, and it exits by itself
+//! if `smg run` is killed: `--parent-pid`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Args;
 
+use crate::display::{DisplayClient, DisplayFeed, SpawnOptions};
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
 use crate::frames::{self, FrameSource, SourceEvent, SourceUri, SyntheticFrames};
 use crate::protocol::Protocol;
@@ -53,6 +66,46 @@ pub struct RunArgs {
     /// Continue the interrupted session in this folder.
     #[arg(long, conflicts_with_all = ["protocol", "participant"])]
     pub resume: Option<PathBuf>,
+    /// X display of the participant's screen, for the display window smg
+    /// run starts (e.g. :0; the investigator's terminal may be elsewhere).
+    /// Default: $DISPLAY.
+    #[arg(long, value_name = "X_DISPLAY", conflicts_with_all = ["display_addr", "no_display"])]
+    pub display: Option<String>,
+    /// Use the `smg display` already running at HOST:PORT instead of
+    /// starting one.
+    #[arg(long, value_name = "HOST:PORT", conflicts_with = "no_display")]
+    pub display_addr: Option<String>,
+    /// Run without the participant's display.
+    #[arg(long)]
+    pub no_display: bool,
+}
+
+/// The participant's display for a session: a client (which retries on
+/// its own), or why there is none.
+pub fn open_display(
+    no_display: bool,
+    addr: Option<&str>,
+    x_display: Option<&str>,
+) -> Result<Arc<DisplayClient>, String> {
+    if no_display {
+        return Err("off (--no-display)".into());
+    }
+    if let Some(addr) = addr {
+        return Ok(Arc::new(DisplayClient::connect(addr)));
+    }
+    let x = x_display
+        .map(str::to_string)
+        .or_else(|| std::env::var("DISPLAY").ok());
+    if let Err(why) = crate::display::xserver::probe(x.as_deref()) {
+        eprintln!(
+            "smg: the participant's display cannot start: {why}\n     \
+             the session goes on without it; it starts by itself once that X display is \
+             there (D in the session restarts it), or run with --no-display"
+        );
+    }
+    let opts = SpawnOptions::this_executable(x)
+        .map_err(|e| format!("cannot find the smg executable to start the display: {e}"))?;
+    Ok(Arc::new(DisplayClient::spawn(opts)))
 }
 
 /// Working image size for sources other than the synthetic one (the
@@ -60,8 +113,15 @@ pub struct RunArgs {
 const WORKING_SIZE: i32 = 512;
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let display = || {
+        open_display(
+            a.no_display,
+            a.display_addr.as_deref(),
+            a.display.as_deref(),
+        )
+    };
     if let Some(dir) = &a.resume {
-        return resume(dir);
+        return resume(dir, display());
     }
     let protocol = a.protocol.expect("required by clap");
     let participant = a.participant.expect("required by clap");
@@ -114,13 +174,14 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         tracking,
         setup.participant.as_str(),
         Some(setup.cohort),
+        display(),
     )
 }
 
 /// `smg run --resume DIR`: the session continues at the step where it
 /// stopped, with the protocol (unchanged), source and tracking parameters
 /// it began with.
-fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
+fn resume(dir: &Path, display: Result<Arc<DisplayClient>, String>) -> anyhow::Result<ExitCode> {
     let crate::session::runner::reopen::Reopened {
         resumed: r,
         manifest: m,
@@ -137,6 +198,7 @@ fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
         tracking,
         m.participant.as_str(),
         Some(m.cohort.clone()),
+        display,
     )
 }
 
@@ -149,6 +211,7 @@ fn session(
     tracking: TrackingParams,
     participant: &str,
     cohort: Option<String>,
+    display: Result<Arc<DisplayClient>, String>,
 ) -> anyhow::Result<ExitCode> {
     let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
@@ -165,7 +228,14 @@ fn session(
     if let Some(who) = who {
         runner.set_view_hook(Box::new(move |v| who.observe(v)));
     }
+    if let Ok(client) = &display {
+        runner.set_display(DisplayFeed::new(client.clone()));
+    }
     let backend = RunnerBackend::new(protocol, &manifest, RunnerHandle::spawn(runner));
+    let backend = match display {
+        Ok(client) => backend.with_display(client),
+        Err(why) => backend.without_display(why),
+    };
     let mut app = App::new(backend, participant, cohort, Theme::from_env());
     let ui = crate::tui::run_session(&mut app);
     // The terminal is restored; stop the runner whatever the UI's result.

@@ -601,8 +601,20 @@ fn read_acks(mut reader: BufReader<TcpStream>, alive: Arc<AtomicBool>, inner: Ar
 }
 
 fn start_child(opts: &SpawnOptions, inner: &Arc<Inner>) -> Result<ChildDisplay, Attempt> {
+    // No X server, no point in starting a process: say so (the probe is one
+    // socket connection, cheap enough to repeat on every retry, so the
+    // display comes up by itself once the X server is there).
+    let x = opts
+        .x_display
+        .clone()
+        .or_else(|| std::env::var("DISPLAY").ok());
+    if let Err(reason) = super::xserver::probe(x.as_deref()) {
+        return Err(Attempt::Failed(reason));
+    }
     let mut cmd = Command::new(&opts.program);
     cmd.arg("display").arg("--listen").arg("127.0.0.1:0");
+    // The display exits by itself if this process goes without killing it.
+    cmd.arg("--parent-pid").arg(std::process::id().to_string());
     if let Some(s) = &opts.screen {
         cmd.arg("--screen").arg(s);
     }
@@ -729,7 +741,7 @@ mod tests {
 
     fn one_d(y: f64) -> DisplayState {
         DisplayState::Task1d {
-            target_y: y,
+            target_y: Some(y),
             cursor_y: Some(y),
         }
     }
@@ -822,18 +834,26 @@ mod tests {
     }
 
     #[test]
-    fn a_program_that_cannot_start_is_a_failure_with_its_reason() {
+    fn no_x_server_is_a_failure_that_names_it_and_starts_nothing() {
         let c = DisplayClient::spawn(SpawnOptions {
             program: "/nonexistent/smg".into(),
-            x_display: Some(":0".into()),
+            x_display: Some(":987".into()),
             screen: None,
         });
-        std::thread::sleep(Duration::from_millis(200));
-        match c.status() {
-            DisplayStatus::Failed { reason } => {
-                assert!(reason.contains("cannot start /nonexistent/smg"), "{reason}")
+        let end = Instant::now() + Duration::from_secs(5);
+        loop {
+            match c.status() {
+                DisplayStatus::Failed { reason } => {
+                    assert!(reason.contains("no X server at DISPLAY=:987"), "{reason}");
+                    break;
+                }
+                s => assert!(Instant::now() < end, "{s:?}"),
             }
-            s => panic!("{s:?}"),
+            std::thread::sleep(Duration::from_millis(10));
         }
+        // Sending goes on, dropped and counted.
+        c.send(one_d(0.5), Instant::now());
+        assert_eq!(c.counters().starts, 0);
+        assert_eq!(c.child_pid(), None);
     }
 }

@@ -37,18 +37,22 @@ pub enum DisplayState {
         countdown_s: Option<f64>,
     },
     /// The 1-D task of the paper's figure 1: a vertical track, the target
-    /// circle and the cursor. `cursor_y` is absent while tracking is lost.
+    /// circle and the cursor. `cursor_y` is absent while tracking is lost,
+    /// `target_y` in practice (the cursor moves freely).
     #[serde(rename = "task_1d")]
     Task1d {
-        target_y: f64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        target_y: Option<f64>,
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cursor_y: Option<f64>,
     },
     /// The 2-D task: the square workspace, target, cursor and the path drawn
-    /// so far (the letter U), as `[x, y]` fractions of the workspace.
+    /// so far (the letter U), as `[x, y]` fractions of the workspace. No
+    /// `target` in practice.
     #[serde(rename = "task_2d")]
     Task2d {
-        target: [f64; 2],
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        target: Option<[f64; 2]>,
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cursor: Option<[f64; 2]>,
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -403,7 +407,9 @@ pub fn validate(state: &DisplayState) -> Result<(), MessageError> {
             }
         }
         DisplayState::Task1d { target_y, cursor_y } => {
-            check_fraction("target_y", *target_y)?;
+            if let Some(t) = target_y {
+                check_fraction("target_y", *t)?;
+            }
             if let Some(c) = cursor_y {
                 check_fraction("cursor_y", *c)?;
             }
@@ -413,8 +419,10 @@ pub fn validate(state: &DisplayState) -> Result<(), MessageError> {
             cursor,
             path,
         } => {
-            check_fraction("target[0] (x)", target[0])?;
-            check_fraction("target[1] (y)", target[1])?;
+            if let Some(t) = target {
+                check_fraction("target[0] (x)", t[0])?;
+                check_fraction("target[1] (y)", t[1])?;
+            }
             if let Some(c) = cursor {
                 check_fraction("cursor[0] (x)", c[0])?;
                 check_fraction("cursor[1] (y)", c[1])?;
@@ -465,12 +473,12 @@ mod tests {
                 countdown_s: Some(3.5),
             },
             DisplayState::Task1d {
-                target_y: 0.25,
+                target_y: Some(0.25),
                 cursor_y: Some(0.75),
             },
             calibration(),
             DisplayState::Task2d {
-                target: [0.1, 0.9],
+                target: Some([0.1, 0.9]),
                 cursor: None,
                 path: vec![[0.0, 0.0], [0.1, 0.9]],
             },
@@ -509,7 +517,7 @@ mod tests {
         assert_eq!(
             m.state,
             DisplayState::Task1d {
-                target_y: 0.5,
+                target_y: Some(0.5),
                 cursor_y: None
             }
         );

@@ -195,7 +195,7 @@ fn cursor(canvas: &mut Mat, screen: Screen, at: (f64, f64)) -> opencv::Result<()
 fn task1d(
     canvas: &mut Mat,
     screen: Screen,
-    target_y: f64,
+    target_y: Option<f64>,
     cursor_y: Option<f64>,
 ) -> opencv::Result<()> {
     let (x, top) = screen.task1d_point(0.0);
@@ -214,7 +214,9 @@ fn task1d(
         imgproc::LINE_8,
         0,
     )?;
-    target(canvas, screen, screen.task1d_point(target_y))?;
+    if let Some(t) = target_y {
+        target(canvas, screen, screen.task1d_point(t))?;
+    }
     if let Some(c) = cursor_y {
         cursor(canvas, screen, screen.task1d_point(c))?;
     }
@@ -224,7 +226,7 @@ fn task1d(
 fn task2d(
     canvas: &mut Mat,
     screen: Screen,
-    target_at: [f64; 2],
+    target_at: Option<[f64; 2]>,
     cursor_at: Option<[f64; 2]>,
     path: &[[f64; 2]],
 ) -> opencv::Result<()> {
@@ -257,7 +259,9 @@ fn task2d(
             0,
         )?;
     }
-    target(canvas, screen, screen.task2d_point(target_at))?;
+    if let Some(t) = target_at {
+        target(canvas, screen, screen.task2d_point(t))?;
+    }
     if let Some(c) = cursor_at {
         cursor(canvas, screen, screen.task2d_point(c))?;
     }
@@ -355,7 +359,7 @@ mod tests {
     fn task1d_draws_target_ring_cursor_and_track() {
         let mut m = new_canvas(SCREEN).unwrap();
         let state = DisplayState::Task1d {
-            target_y: 0.2,
+            target_y: Some(0.2),
             cursor_y: Some(0.8),
         };
         draw(&mut m, SCREEN, Scene::State(&state)).unwrap();
@@ -372,7 +376,7 @@ mod tests {
     fn task2d_draws_target_cursor_and_path() {
         let mut m = new_canvas(SCREEN).unwrap();
         let state = DisplayState::Task2d {
-            target: [0.9, 0.1],
+            target: Some([0.9, 0.1]),
             cursor: Some([0.1, 0.9]),
             path: vec![[0.5, 0.2], [0.5, 0.6]],
         };
@@ -429,7 +433,7 @@ mod tests {
     fn a_new_state_replaces_the_old_one_whole() {
         let mut m = new_canvas(SCREEN).unwrap();
         let a = DisplayState::Task1d {
-            target_y: 0.2,
+            target_y: Some(0.2),
             cursor_y: Some(0.8),
         };
         draw(&mut m, SCREEN, Scene::State(&a)).unwrap();

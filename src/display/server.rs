@@ -5,7 +5,8 @@
 //! into a newest-wins mailbox; the main thread (which owns the window, as
 //! highgui requires) only ever draws the latest, so it never falls behind.
 //! When the runner goes away it shows "Waiting for the session" and takes
-//! the next connection; a newer connection replaces an older one.
+//! the next connection; a newer connection replaces an older one. Started by
+//! a runner (`--parent-pid`), it exits by itself once that runner is gone.
 
 use std::io::{BufReader, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -51,6 +52,19 @@ pub struct ServerOptions {
     pub screen: Option<Screen>,
     /// The X display (the value of `DISPLAY`).
     pub x_display: Option<String>,
+    /// Exit once this process is no longer our parent (the runner that
+    /// started us is gone, whatever way it went: even a SIGKILL leaves no
+    /// orphaned window on the participant's screen).
+    pub parent_pid: Option<u32>,
+}
+
+/// How often the parent is checked for.
+const PARENT_CHECK: Duration = Duration::from_millis(250);
+
+/// True while `pid` is still this process's parent. A process whose parent
+/// dies is handed to init (or a subreaper), so the parent id changes.
+fn parent_alive(pid: u32) -> bool {
+    std::os::unix::process::parent_id() == pid
 }
 
 /// What the reader threads hand to the drawing loop.
@@ -136,7 +150,19 @@ pub fn run(opts: ServerOptions) -> Result<(), ServerError> {
             .spawn(move || accept_loop(listener, inbox, screen))
             .expect("spawning the accept thread");
     }
-    draw_loop(&inbox, screen, &local, opts.x_display.as_deref())
+    if let Some(pid) = opts.parent_pid {
+        if !parent_alive(pid) {
+            eprintln!("smg display: process {pid} is not my parent; exiting");
+            return Ok(());
+        }
+    }
+    draw_loop(
+        &inbox,
+        screen,
+        &local,
+        opts.x_display.as_deref(),
+        opts.parent_pid,
+    )
 }
 
 fn open_window(screen: Screen) -> opencv::Result<()> {
@@ -161,6 +187,7 @@ fn draw_loop(
     screen: Screen,
     local: &SocketAddr,
     x_display: Option<&str>,
+    parent_pid: Option<u32>,
 ) -> Result<(), ServerError> {
     let listen = local.to_string();
     let mut canvas = render::new_canvas(screen)?;
@@ -171,7 +198,19 @@ fn draw_loop(
     if let Err(e) = xserver::park_pointer(x_display) {
         eprintln!("smg display: the mouse pointer stays where it is: {e}");
     }
+    let mut checked = Instant::now();
     loop {
+        if let Some(pid) = parent_pid {
+            if checked.elapsed() >= PARENT_CHECK {
+                checked = Instant::now();
+                if !parent_alive(pid) {
+                    eprintln!(
+                        "smg display: the session that started me (pid {pid}) is gone; exiting"
+                    );
+                    return Ok(());
+                }
+            }
+        }
         match inbox.latest.take_timeout(Duration::from_millis(10)) {
             Some(Incoming::State {
                 generation,

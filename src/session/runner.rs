@@ -314,6 +314,10 @@ pub struct Runner {
     /// The current step is a calibration: samples carry point positions.
     calibrating: bool,
     source_lost: bool,
+    /// The participant's display, when the session has one.
+    display: Option<crate::display::DisplayFeed>,
+    /// The frame behind the input being applied, for the display.
+    display_frame: Option<crate::display::FeedFrame>,
 }
 
 impl Runner {
@@ -362,6 +366,8 @@ impl Runner {
             wall_start: Instant::now(),
             calibrating: false,
             source_lost: false,
+            display: None,
+            display_frame: None,
         };
         r.apply(first)?;
         Ok(r)
@@ -371,6 +377,14 @@ impl Runner {
     pub fn set_view_hook(&mut self, mut hook: ViewHook) {
         hook(&self.view);
         self.hook = Some(hook);
+    }
+
+    /// Shows every view on the participant's display from now on (and the
+    /// current one now), and times each trial's frame-to-screen latency
+    /// into its `trials.csv` row.
+    pub fn set_display(&mut self, mut feed: crate::display::DisplayFeed) {
+        feed.update(&self.view, None);
+        self.display = Some(feed);
     }
 
     pub fn view(&self) -> &View {
@@ -448,6 +462,17 @@ impl Runner {
                     }
                 }
                 Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
+                Effect::BeginTrial { .. } => {
+                    if let Some(d) = &mut self.display {
+                        d.trial_begins();
+                    }
+                }
+                Effect::FinishTrial(_) => {
+                    if let Some(d) = &mut self.display {
+                        let l = d.trial_ends();
+                        self.sink.set_trial_latency(l.median_ms, l.p99_ms);
+                    }
+                }
                 _ => {}
             }
             self.sink.apply(e, wall, dropped)?;
@@ -457,6 +482,9 @@ impl Runner {
         self.status.mapping = self.live.has_mapping();
         if let Some(h) = &mut self.hook {
             h(&self.view);
+        }
+        if let Some(d) = &mut self.display {
+            d.update(&self.view, self.display_frame.take());
         }
         Ok(())
     }
@@ -539,6 +567,9 @@ impl Runner {
             }
             ClockMode::Real => self.real_now(),
         };
+        // The frame-to-screen latency counts from here: the frame is in
+        // hand, tracking and the engine are still to come.
+        let captured = Instant::now();
         let tracked = self
             .live
             .frame(&f.image, t_s, self.calibrating)
@@ -568,6 +599,21 @@ impl Runner {
                 points: self.live.points(),
                 t_s,
             }));
+        }
+        if self.display.is_some() {
+            let image = if self.calibrating {
+                f.image.data_bytes().ok().and_then(|b| {
+                    crate::display::GrayImage::new(
+                        f.image.cols().max(0) as u32,
+                        f.image.rows().max(0) as u32,
+                        b.to_vec(),
+                    )
+                    .ok()
+                })
+            } else {
+                None
+            };
+            self.display_frame = Some(crate::display::FeedFrame { captured, image });
         }
         self.input(Input::Sample(tracked.sample))
     }

@@ -179,6 +179,9 @@ impl<B: SessionBackend> App<B> {
                 },
             ));
         }
+        if self.backend.has_display() {
+            v.push(Command::char('D', "restart display"));
+        }
         v.push(Command::char(
             'o',
             if self.overview {
@@ -247,6 +250,7 @@ impl<B: SessionBackend> App<B> {
                 },
             },
             KeyCode::Char('o') => Msg::ToggleOverview,
+            KeyCode::Char('D') => Msg::RestartDisplay,
             KeyCode::Char('q') => {
                 if self.snap.view.outcome.is_some() {
                     Msg::Quit
@@ -318,6 +322,12 @@ impl<B: SessionBackend> App<B> {
                 }
             }
             Msg::ToggleOverview => self.overview = !self.overview,
+            Msg::RestartDisplay => {
+                self.message = Some(match self.backend.restart_display() {
+                    Ok(m) => (false, m),
+                    Err(e) => (true, e),
+                })
+            }
             Msg::Info(s) => self.message = Some((false, s)),
             Msg::Error(s) => self.message = Some((true, s)),
         }

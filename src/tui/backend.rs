@@ -73,6 +73,17 @@ pub trait SessionBackend {
     /// Called once per UI loop turn; a backend with its own threads needs
     /// nothing here.
     fn poll(&mut self) {}
+    /// Whether the session has a participant's display the investigator can
+    /// restart (the `D` key).
+    fn has_display(&self) -> bool {
+        false
+    }
+    /// Restarts the participant's display (reconnects, or starts the
+    /// process again); `Ok` says what was done. The session's data is not
+    /// touched.
+    fn restart_display(&mut self) -> Result<String, String> {
+        Err("this session has no participant display".into())
+    }
 }
 
 /// The trial figures a UI shows, built from engine effects.

@@ -91,6 +91,8 @@ pub enum Msg {
     TogglePause,
     ToggleHelp,
     ToggleOverview,
+    /// Restart the participant's display.
+    RestartDisplay,
     /// A message for the investigator's message line.
     Info(String),
     Error(String),

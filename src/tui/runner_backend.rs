@@ -14,12 +14,18 @@
 //! Those figures are the UI's, at the rate snapshots arrive (about 30 per
 //! second); the numbers of record are the store's, shown once the trial's
 //! row is in `trials.csv`.
+//!
+//! The participant's display, when the session has one, is the runner's
+//! [`DisplayClient`], shared: its status is the snapshot's display line,
+//! and the `D` key restarts it ([`SessionBackend::restart_display`]).
 
 use std::ops::Range;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::backend::{Preview, SessionBackend, Snapshot, SourceStatus, TrackerStatus, TrialLog};
+use crate::display::{DisplayClient, DisplayStatus};
 use crate::protocol::{PlanKind, Protocol, Trajectory1d};
 use crate::session::engine::{Action, Display, Effect, TrialId, TrialSummary, View};
 use crate::session::label::Label;
@@ -56,6 +62,8 @@ pub struct RunnerBackend {
     rate_window: (Instant, u64),
     fps: Option<f64>,
     read_error: Option<String>,
+    /// The participant's display, or why there is none.
+    display: Result<Arc<DisplayClient>, String>,
 }
 
 impl RunnerBackend {
@@ -89,9 +97,22 @@ impl RunnerBackend {
             rate_window: (Instant::now(), 0),
             fps: None,
             read_error: None,
+            display: Err("not connected (no display was given)".into()),
         };
         b.poll();
         b
+    }
+
+    /// The participant's display the runner feeds (shared with it).
+    pub fn with_display(mut self, client: Arc<DisplayClient>) -> Self {
+        self.display = Ok(client);
+        self
+    }
+
+    /// No participant's display, and why (`--no-display`, no X server).
+    pub fn without_display(mut self, why: impl Into<String>) -> Self {
+        self.display = Err(why.into());
+        self
     }
 
     /// The runner's newest snapshot, as it came.
@@ -430,10 +451,30 @@ impl SessionBackend for RunnerBackend {
                 fault,
                 fps: self.fps,
             },
-            display_fault: Some("not connected (smg run does not start it yet)".into()),
+            display_fault: match &self.display {
+                Ok(c) => match c.status() {
+                    DisplayStatus::Connected { .. } => None,
+                    s => Some(s.to_string().trim_start_matches("display: ").to_string()),
+                },
+                Err(why) => Some(why.clone()),
+            },
             preview: s.preview.as_deref().map(downscale),
             trials: self.trials.clone(),
             session_dir: Some(s.session_dir.display().to_string()),
+        }
+    }
+
+    fn has_display(&self) -> bool {
+        self.display.is_ok()
+    }
+
+    fn restart_display(&mut self) -> Result<String, String> {
+        match &self.display {
+            Ok(c) => {
+                c.restart();
+                Ok("restarting the participant's display; the session goes on".into())
+            }
+            Err(why) => Err(format!("no participant display to restart: {why}")),
         }
     }
 

@@ -45,6 +45,9 @@ pub struct StoreSink {
     simulated: bool,
     /// Dropped-frame count when the running trial began.
     dropped_at_begin: u64,
+    /// Frame-to-screen latency of the running trial (median, p99 ms), set
+    /// by the runner just before the trial's end is applied.
+    latency_ms: (Option<f64>, Option<f64>),
 }
 
 /// The store's key for an engine trial id.
@@ -74,7 +77,15 @@ impl StoreSink {
             trial: None,
             simulated,
             dropped_at_begin: 0,
+            latency_ms: (None, None),
         }
+    }
+
+    /// The running trial's frame-to-screen latency (median and 99th
+    /// percentile, ms) for its `trials.csv` row; `None` (an empty cell)
+    /// when nothing was drawn. Used once, by the next trial end.
+    pub fn set_trial_latency(&mut self, median_ms: Option<f64>, p99_ms: Option<f64>) {
+        self.latency_ms = (median_ms, p99_ms);
     }
 
     pub fn store(&self) -> &Store {
@@ -186,6 +197,7 @@ impl StoreSink {
                 o.coverage = s.coverage;
                 o.reason = s.reason.clone();
                 o.dropped_frames = dropped_total.saturating_sub(self.dropped_at_begin);
+                (o.latency_median_ms, o.latency_p99_ms) = std::mem::take(&mut self.latency_ms);
                 let dropped = o.dropped_frames;
                 let name = w.file_name().to_string();
                 self.store.finish_trial(w, o)?;
