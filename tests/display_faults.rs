@@ -185,3 +185,88 @@ fn when_the_runner_goes_away_the_display_waits_and_serves_the_next_one() {
     second.send(state(0.3), Instant::now());
     x.wait_for("second runner's picture", T, cursor_at(0.3));
 }
+
+/// Whether process `pid` still runs (a zombie waiting for its reaper is
+/// gone for this purpose).
+fn running(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => {
+            let state = stat.rsplit(')').next().unwrap_or("").trim_start();
+            !state.starts_with('Z') && !state.starts_with('X')
+        }
+        Err(_) => false,
+    }
+}
+
+#[test]
+fn a_display_started_with_parent_pid_exits_when_its_parent_is_gone() {
+    let Some(x) = Xvfb::start("display_exits_with_its_parent", 1280, 720) else {
+        return;
+    };
+    // A shell starts the display in the background as its child, says its
+    // pid, and exits three seconds later without a word to it (as a runner
+    // killed with SIGKILL would).
+    let mut sh = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(r#""$0" display --listen 127.0.0.1:0 --parent-pid $$ & echo "pid $!"; sleep 3"#)
+        .arg(SMG)
+        .env("DISPLAY", &x.display)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = sh.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let mut pid = None;
+    let mut listening = false;
+    let end = Instant::now() + T;
+    while pid.is_none() || !listening {
+        let line = rx
+            .recv_timeout(end.saturating_duration_since(Instant::now()))
+            .expect("the shell and the display say their pid and address");
+        if let Some(p) = line.strip_prefix("pid ") {
+            pid = Some(p.trim().parse::<u32>().unwrap());
+        }
+        listening |= line.contains("listening on");
+    }
+    let pid = pid.unwrap();
+    assert!(running(pid), "the display runs while its parent does");
+    let _ = sh.wait();
+    let end = Instant::now() + T;
+    while running(pid) {
+        assert!(
+            Instant::now() < end,
+            "the display (pid {pid}) outlived its parent"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn a_display_program_that_cannot_start_is_a_failure_with_its_reason() {
+    let Some(x) = Xvfb::start("display_program_cannot_start", 640, 480) else {
+        return;
+    };
+    let c = DisplayClient::spawn(SpawnOptions {
+        program: "/nonexistent/smg".into(),
+        x_display: Some(x.display.clone()),
+        screen: None,
+    });
+    let end = Instant::now() + T;
+    loop {
+        match c.status() {
+            DisplayStatus::Failed { reason } => {
+                assert!(reason.contains("cannot start /nonexistent/smg"), "{reason}");
+                break;
+            }
+            s => assert!(Instant::now() < end, "{s}"),
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}

@@ -37,7 +37,10 @@ fn task_1d_shown(s: &Shot) -> Result<(), String> {
     if grey * 2 >= ys.len() {
         Ok(())
     } else {
-        Err(format!("{grey} of {} track points are track grey", ys.len()))
+        Err(format!(
+            "{grey} of {} track points are track grey",
+            ys.len()
+        ))
     }
 }
 
@@ -102,7 +105,11 @@ fn trials_log_latency_and_a_display_killed_mid_trial_loses_nothing_and_comes_bac
     x.wait_for("the screen empty after the kill", T, no_task_1d);
     // The client starts a new child; the picture comes back while the same
     // trial still runs.
-    x.wait_for("the picture back on the restarted display", T, task_1d_shown);
+    x.wait_for(
+        "the picture back on the restarted display",
+        T,
+        task_1d_shown,
+    );
     assert_ne!(client.child_pid(), Some(pid));
     assert!(client.counters().starts >= 2, "{:?}", client.counters());
     assert_eq!(
