@@ -4,20 +4,36 @@
 //! summary table of the errors per placement and motion. `--resume DIR`
 //! continues an interrupted demo session where it stopped.
 //!
-//! It runs headless (no terminal UI) when asked, when stdout is not a
-//! terminal, and for now always: the terminal UI is not wired to the demo
-//! yet, and the table's header says how it ran.
+//! With a terminal it runs in the investigator's terminal UI (the one of
+//! `smg run`, over the same runner), driven by the simulated investigator:
+//! the session goes by live, keys still work (an investigator's action
+//! overrules the simulated one; `q` stops, resumable), and the UI closes by
+//! itself a few seconds after the session ends. When an X display is there
+//! (`DISPLAY` set and an X server answering) the participant's display is
+//! started too and fed, with each trial's latency in `trials.csv`. It runs
+//! headless (no UI, no display, exactly as fast as before) when asked
+//! (`--headless`) or when stdout is not a terminal; the table's header says
+//! how it ran.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
-use crate::session::runner::RunOutcome;
+use crate::display::{DisplayClient, DisplayFeed};
+use crate::protocol::Protocol;
+use crate::session::runner::{RunOutcome, Runner, RunnerHandle};
+use crate::session::store::TRIALS_FILE;
+use crate::sim::investigator::SimInvestigator;
 use crate::sim::participant::Profile;
 use crate::sim::{self, DemoConfig, DemoReport};
+use crate::tui::app::{App, Modal};
+use crate::tui::runner_backend::RunnerBackend;
+use crate::tui::style::Theme;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Skill {
@@ -56,6 +72,10 @@ pub struct DemoArgs {
     /// participant's motion range (e.g. 2 for tiny motions).
     #[arg(long, default_value_t = 12.0, value_parser = positive)]
     pub amp: f64,
+    /// In the terminal UI, do not start the participant's display even
+    /// when an X display is there.
+    #[arg(long)]
+    pub no_display: bool,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -71,24 +91,14 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     } else if !std::io::stdout().is_terminal() {
         "headless: stdout is not a terminal"
     } else {
-        "headless: the terminal UI is not wired to the demo yet"
+        return run_tui(a);
     };
     let report = match &a.resume {
         Some(dir) => {
             sim::resume_demo(dir, a.speed).with_context(|| format!("resume {}", dir.display()))?
         }
         None => {
-            let mut cfg = DemoConfig::new(&a.protocol, &a.sessions, a.seed);
-            cfg.participant = a.participant.clone();
-            cfg.speed = a.speed;
-            cfg.amp_px = a.amp;
-            if a.skill == Skill::Unskilled {
-                let weak = cfg.profile.weak.clone();
-                cfg.profile = Profile {
-                    weak,
-                    ..Profile::unskilled(a.seed)
-                };
-            }
+            let cfg = config(&a);
             eprintln!(
                 "smg demo: {} with a simulated {} participant ({headless_why})",
                 a.protocol.display(),
@@ -98,6 +108,122 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         }
     };
     print!("{}", summary(&report, headless_why));
+    Ok(match report.outcome {
+        RunOutcome::Finished(_) => ExitCode::SUCCESS,
+        RunOutcome::Stopped => ExitCode::from(1),
+    })
+}
+
+/// The demo's configuration from its arguments.
+fn config(a: &DemoArgs) -> DemoConfig {
+    let mut cfg = DemoConfig::new(&a.protocol, &a.sessions, a.seed);
+    cfg.participant = a.participant.clone();
+    cfg.speed = a.speed;
+    cfg.amp_px = a.amp;
+    if a.skill == Skill::Unskilled {
+        let weak = cfg.profile.weak.clone();
+        cfg.profile = Profile {
+            weak,
+            ..Profile::unskilled(a.seed)
+        };
+    }
+    cfg
+}
+
+/// How long the UI stays after the session ended, and a trial's result
+/// stays up before the demo closes it.
+const LINGER: Duration = Duration::from_secs(3);
+const RESULT_SHOWN: Duration = Duration::from_secs(4);
+
+/// The participant's display for the demo, when an X display answers.
+fn demo_display(no_display: bool) -> Result<Arc<DisplayClient>, String> {
+    if no_display {
+        return Err("off (--no-display)".into());
+    }
+    let x = std::env::var("DISPLAY").ok();
+    crate::display::xserver::probe(x.as_deref()).map_err(|why| format!("not started: {why}"))?;
+    super::run::open_display(false, None, x.as_deref())
+}
+
+/// The demo in the terminal UI, with the participant's display when one
+/// is available.
+fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let (mut runner, protocol, cfg): (Runner, Protocol, DemoConfig) = match &a.resume {
+        Some(dir) => sim::resume_demo_runner(dir, a.speed)
+            .with_context(|| format!("resume {}", dir.display()))?,
+        None => {
+            let mut cfg = config(&a);
+            cfg.preview = true;
+            let (r, p) = sim::new_demo_runner(&cfg)?;
+            (r, p, cfg)
+        }
+    };
+    let dir = runner.store().dir().to_path_buf();
+    let manifest = runner.store().manifest().clone();
+    let display = demo_display(a.no_display);
+    let how = match &display {
+        Ok(_) => format!(
+            "terminal UI, participant's display on DISPLAY={}",
+            std::env::var("DISPLAY").unwrap_or_default()
+        ),
+        Err(why) => format!("terminal UI, no participant's display: {why}"),
+    };
+    if let Ok(client) = &display {
+        runner.set_display(DisplayFeed::new(client.clone()));
+    }
+    let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
+    let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
+    let backend = RunnerBackend::new(&protocol, &manifest, handle);
+    let backend = match display {
+        Ok(c) => backend.with_display(c),
+        Err(why) => backend.without_display(why),
+    };
+    let mut app = App::new(
+        backend,
+        &cfg.participant,
+        Some(manifest.cohort.clone()),
+        Theme::from_env(),
+    );
+    let mut ended: Option<Instant> = None;
+    let mut result_since: Option<(usize, Instant)> = None;
+    let ui = crate::tui::run_session_until(&mut app, &mut |app| {
+        // A trial's result goes after a while: the simulated investigator
+        // does not press keys.
+        match (&app.modal, result_since) {
+            (Some(Modal::Result(i)), Some((j, t))) if *i == j => {
+                if t.elapsed() >= RESULT_SHOWN {
+                    app.modal = None;
+                    result_since = None;
+                }
+            }
+            (Some(Modal::Result(i)), _) => result_since = Some((*i, Instant::now())),
+            _ => result_since = None,
+        }
+        if app.backend.runner_snapshot().finished.is_some() {
+            let t = *ended.get_or_insert_with(Instant::now);
+            return t.elapsed() >= LINGER;
+        }
+        false
+    });
+    let outcome = app.backend.stop();
+    ui?;
+    let outcome = outcome
+        .with_context(|| format!("simulated session in {}", dir.display()))?
+        .unwrap_or(RunOutcome::Stopped);
+    let last = app.backend.runner_snapshot();
+    let report = DemoReport {
+        trials: sim::read_table(&dir.join(TRIALS_FILE))?,
+        dir,
+        outcome,
+        elapsed: started.elapsed(),
+        frames: last.status.frames,
+        session_s: last.view.t_s,
+    };
+    print!("{}", summary(&report, &how));
+    if report.outcome == RunOutcome::Stopped {
+        println!("continue with: smg demo --resume {}", report.dir.display());
+    }
     Ok(match report.outcome {
         RunOutcome::Finished(_) => ExitCode::SUCCESS,
         RunOutcome::Stopped => ExitCode::from(1),

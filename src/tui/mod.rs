@@ -63,9 +63,19 @@ pub fn run_setup(form: SetupForm) -> anyhow::Result<Option<SetupValues>> {
 /// Runs a session until the investigator quits. The terminal is restored
 /// on every way out, panic included.
 pub fn run_session<B: SessionBackend>(app: &mut App<B>) -> anyhow::Result<()> {
+    run_session_until(app, &mut |_| false)
+}
+
+/// As [`run_session`], also ending when `done` (asked once per UI turn,
+/// after the snapshot is read; it may change the app, e.g. close a modal)
+/// says so: a demo that ends by itself.
+pub fn run_session_until<B: SessionBackend>(
+    app: &mut App<B>,
+    done: &mut dyn FnMut(&mut App<B>) -> bool,
+) -> anyhow::Result<()> {
     let mut terminal = ratatui::init();
     let result = (|| -> anyhow::Result<()> {
-        while !app.quit {
+        while !app.quit && !done(app) {
             terminal.draw(|f| app.draw(f))?;
             if event::poll(Duration::from_millis(1000 / UI_FPS))? {
                 match event::read()? {

@@ -1,0 +1,220 @@
+//! `smg demo` with a terminal: the real binary in a tmux pane, with
+//! `DISPLAY` naming a private Xvfb. The investigator's terminal UI comes up
+//! and shows the session going by without a keypress, the participant's
+//! display starts on the X display and shows the demo's cursor, the UI
+//! closes by itself when the session is over and prints the summary, and
+//! the session folder is complete, with each trial's frame-to-screen
+//! latency in `trials.csv`. Without an X display the demo still runs in
+//! the UI and says the display was not started.
+//!
+//! Skipped, loudly, when tmux or Xvfb is not installed.
+
+mod display_support;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use display_support::{Shot, Xvfb, SMG};
+
+/// The display's cursor colour (docs/display.md).
+const YELLOW: [u8; 3] = [0, 230, 255];
+
+/// A private tmux server; killed on drop, failure included.
+struct Tmux {
+    socket: String,
+    session: String,
+}
+
+impl Tmux {
+    fn new(tag: &str) -> Tmux {
+        Tmux {
+            socket: format!("smg-demo-{tag}-{}", std::process::id()),
+            session: "demo".into(),
+        }
+    }
+
+    fn cmd(&self, args: &[&str]) -> std::process::Output {
+        Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("run tmux")
+    }
+
+    /// Starts `shell` in a detached 110x32 pane in the repository's folder;
+    /// the pane stays after it ends, with its exit status printed.
+    fn start(&self, shell: &str) {
+        let line = format!("{shell}; echo SMG-EXITED $?; sleep 600");
+        let out = self.cmd(&[
+            "new-session",
+            "-d",
+            "-s",
+            &self.session,
+            "-x",
+            "110",
+            "-y",
+            "32",
+            "-c",
+            env!("CARGO_MANIFEST_DIR"),
+            &line,
+        ]);
+        assert!(
+            out.status.success(),
+            "tmux new-session: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
+    fn screen(&self) -> String {
+        let out = self.cmd(&["capture-pane", "-p", "-J", "-t", &self.session]);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    fn wait(&self, what: &str, timeout: Duration, pred: impl Fn(&str) -> bool) -> String {
+        let end = Instant::now() + timeout;
+        loop {
+            let s = self.screen();
+            if pred(&s) {
+                return s;
+            }
+            assert!(
+                Instant::now() < end,
+                "timed out waiting for {what}; the screen:\n{s}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = self.cmd(&["kill-server"]);
+    }
+}
+
+fn tmux_available(test: &str) -> bool {
+    let ok = Command::new("tmux")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("SKIPPED {test}: tmux is not installed (apt-get install tmux)");
+    }
+    ok
+}
+
+/// Some pixel of the screen (sampled every 4 px) is the cursor's yellow.
+fn cursor_on_screen(s: &Shot) -> Result<(), String> {
+    for y in (0..s.height).step_by(4) {
+        for x in (0..s.width).step_by(4) {
+            if s.at(x as f64, y as f64) == YELLOW {
+                return Ok(());
+            }
+        }
+    }
+    Err("no cursor-yellow pixel on screen".into())
+}
+
+fn temp_root(tag: &str) -> PathBuf {
+    let root = std::env::temp_dir().join(format!("smg-demo-tui-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    root
+}
+
+/// The only session folder under `root`.
+fn session_dir(root: &Path) -> PathBuf {
+    root.join("sub-SIM01").join("ses-01")
+}
+
+fn trials(root: &Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    smg::sim::read_table(&session_dir(root).join("trials.csv")).unwrap()
+}
+
+#[test]
+fn the_demo_runs_in_the_terminal_ui_with_the_participants_display() {
+    let test = "the_demo_runs_in_the_terminal_ui_with_the_participants_display";
+    if !tmux_available(test) {
+        return;
+    }
+    let Some(x) = Xvfb::start(test, 1280, 720) else {
+        return;
+    };
+    let root = temp_root("x");
+    let t = Tmux::new("x");
+    t.start(&format!(
+        "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --speed 3 --sessions {}",
+        x.display,
+        root.display()
+    ));
+    // The investigator's UI, live, with the display connected.
+    t.wait("the terminal UI", Duration::from_secs(60), |s| {
+        s.contains("sub-SIM01") && s.contains("points")
+    });
+    t.wait(
+        "the display connected in the status line",
+        Duration::from_secs(60),
+        |s| s.contains("display ok"),
+    );
+    // The participant's screen shows the demo's cursor (practice or a
+    // trial).
+    x.wait_for(
+        "the demo's cursor",
+        Duration::from_secs(90),
+        cursor_on_screen,
+    );
+    // No key is pressed: the UI closes by itself and prints the summary.
+    let end = t.wait("the demo's end", Duration::from_secs(180), |s| {
+        s.contains("SMG-EXITED")
+    });
+    assert!(end.contains("SMG-EXITED 0"), "{end}");
+    assert!(
+        end.contains("terminal UI, participant's display on DISPLAY="),
+        "{end}"
+    );
+    assert!(end.contains("session folder:"), "{end}");
+    let rows = trials(&root);
+    assert_eq!(rows.len(), 4, "{rows:#?}");
+    for r in &rows {
+        assert_eq!(r["status"], "complete", "{r:?}");
+        assert!(
+            r["latency_median_ms"].parse::<f64>().is_ok()
+                && r["latency_p99_ms"].parse::<f64>().is_ok(),
+            "a trial shown on the display has its latency: {r:?}"
+        );
+    }
+    let m = std::fs::read_to_string(session_dir(&root).join("session.json")).unwrap();
+    assert!(m.contains("\"completed\""), "{m}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn without_an_x_display_the_demo_runs_in_the_ui_and_says_why() {
+    let test = "without_an_x_display_the_demo_runs_in_the_ui_and_says_why";
+    if !tmux_available(test) {
+        return;
+    }
+    let root = temp_root("nox");
+    let t = Tmux::new("nox");
+    t.start(&format!(
+        "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --sessions {}",
+        root.display()
+    ));
+    let end = t.wait("the demo's end", Duration::from_secs(180), |s| {
+        s.contains("SMG-EXITED")
+    });
+    assert!(end.contains("SMG-EXITED 0"), "{end}");
+    assert!(
+        end.contains(
+            "terminal UI, no participant's display: not started: no X server at DISPLAY=:987"
+        ),
+        "{end}"
+    );
+    let rows = trials(&root);
+    assert_eq!(rows.len(), 4, "{rows:#?}");
+    for r in &rows {
+        assert_eq!(r["latency_median_ms"], "", "{r:?}");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
