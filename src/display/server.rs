@@ -223,7 +223,9 @@ fn draw_loop(
                 }
                 render::draw(&mut canvas, screen, Scene::State(&msg.state))?;
                 highgui::imshow(WINDOW, &canvas)?;
-                highgui::wait_key(1)?;
+                // One turn of the window's event loop paints the new image;
+                // pollKey does it without waitKey's 1 ms timer.
+                highgui::poll_key()?;
                 let ack = Reply::Ack {
                     seq: msg.seq,
                     t_frame: msg.t_frame,
