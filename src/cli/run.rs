@@ -203,6 +203,7 @@ fn resume(dir: &Path, display: Result<Arc<DisplayClient>, String>) -> anyhow::Re
 }
 
 /// Runs the session: the runner on its thread in real time, the UI here.
+#[allow(clippy::too_many_arguments)] // one call site each for new and resumed sessions
 fn session(
     protocol: &Protocol,
     engine: Engine,
