@@ -18,13 +18,17 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Args;
 
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
-use crate::frames::{self, FrameSource, SourceEvent, SourceUri, SyntheticFrames};
+use crate::frames::{
+    self, FrameSource, Preprocess, Roi, SourceEvent, SourceUri, SyntheticFrames, WorkingSource,
+};
 use crate::protocol::Protocol;
 use crate::session::engine::{Engine, EngineOptions};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
@@ -53,6 +57,10 @@ pub struct RunArgs {
     /// Continue the interrupted session in this folder.
     #[arg(long, conflicts_with_all = ["protocol", "participant"])]
     pub resume: Option<PathBuf>,
+    /// Region of interest in source pixels, cropped before resizing (as
+    /// `smg track`); recorded in session.json. A resumed session uses its own.
+    #[arg(long, value_name = "X,Y,W,H", value_parser = Roi::parse, conflicts_with = "resume")]
+    pub roi: Option<Roi>,
 }
 
 /// Working image size for sources other than the synthetic one (the
@@ -68,7 +76,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     // Fail before the terminal is taken over when the script or the source
     // is wrong.
     Protocol::from_file(&protocol).with_context(|| "the protocol does not load".to_string())?;
-    resolve_source(&a.source)?;
+    let roi = a.roi;
+    check_roi(roi, &resolve_source(&a.source)?)?;
     let form = SetupForm::new(&participant, &protocol.display().to_string(), &a.source);
     let Some(setup) = crate::tui::run_setup(form)? else {
         return Ok(ExitCode::SUCCESS);
@@ -76,6 +85,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let protocol_path = PathBuf::from(&setup.protocol);
     let protocol = Protocol::from_file(&protocol_path)?;
     let uri = resolve_source(&setup.source)?;
+    check_roi(roi, &uri)?;
     let tracking = TrackingParams::default();
     let seed = protocol.seed();
     let mut seeds = BTreeMap::from([("trajectory".to_string(), seed)]);
@@ -90,7 +100,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         protocol: ProtocolRef::from_file(&protocol_path)?,
         source: SourceRef {
             uri: uri_string(&uri, &setup.source),
-            roi: None,
+            roi: roi.map(|r| crate::session::store::Roi {
+                x: r.x as u32,
+                y: r.y as u32,
+                w: r.w as u32,
+                h: r.h as u32,
+            }),
         },
         tracking: serde_json::to_value(&tracking)?,
         seeds,
@@ -111,6 +126,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         engine,
         store,
         &uri,
+        roi,
         tracking,
         setup.participant.as_str(),
         Some(setup.cohort),
@@ -129,11 +145,19 @@ fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
         engine,
     } = crate::session::runner::reopen::reopen(dir)?;
     let uri = SourceUri::parse(&m.source.uri)?;
+    let roi = m.source.roi.map(|r| Roi {
+        x: r.x as i32,
+        y: r.y as i32,
+        w: r.w as i32,
+        h: r.h as i32,
+    });
+    check_roi(roi, &uri)?;
     session(
         &protocol,
         engine,
         r.store,
         &uri,
+        roi,
         tracking,
         m.participant.as_str(),
         Some(m.cohort.clone()),
@@ -146,6 +170,7 @@ fn session(
     engine: Engine,
     store: Store,
     uri: &SourceUri,
+    roi: Option<Roi>,
     tracking: TrackingParams,
     participant: &str,
     cohort: Option<String>,
@@ -153,12 +178,14 @@ fn session(
     let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
     let t0 = engine.view().t_s;
-    let (source, who) = open_source(uri, t0)?;
+    let (source, who) = open_source(uri, roi, t0)?;
+    let redraws = Arc::new(AtomicU64::new(0));
     let options = RunnerOptions {
         clock: ClockMode::Real,
         tracking,
         simulated: false,
         preview: true,
+        redraws: Some(redraws.clone()),
         ..RunnerOptions::default()
     };
     let mut runner = Runner::new(engine, store, source, options)?;
@@ -167,7 +194,7 @@ fn session(
     }
     let backend = RunnerBackend::new(protocol, &manifest, RunnerHandle::spawn(runner));
     let mut app = App::new(backend, participant, cohort, Theme::from_env());
-    let ui = crate::tui::run_session(&mut app);
+    let ui = crate::tui::run_session_counting(&mut app, Some(&redraws));
     // The terminal is restored; stop the runner whatever the UI's result.
     let outcome = app.backend.stop();
     ui?;
@@ -230,32 +257,63 @@ fn uri_string(uri: &SourceUri, given: &str) -> String {
 /// who moves it (`t0`: the session time the runner starts at).
 fn open_source(
     uri: &SourceUri,
+    roi: Option<Roi>,
     t0: f64,
 ) -> anyhow::Result<(Box<dyn FrameSource>, Option<SimParticipant>)> {
     Ok(match uri {
         SourceUri::Synthetic(p) => {
             let params: SyntheticParams = p.clone();
+            let (w, h) = (params.width as i32, params.height as i32);
             let who = SimParticipant::new(Profile::skilled(params.seed), t0);
             let source = SyntheticSource::with_script(params, who.pose_fn());
-            (
-                Box::new(Paced::new(Box::new(SyntheticFrames(source)))),
-                Some(who),
-            )
+            let mut frames: Box<dyn FrameSource> = Box::new(SyntheticFrames(source));
+            if roi.is_some() {
+                // The crop, resized back to the phantom's own size.
+                frames = Box::new(WorkingSource::new(frames, Preprocess::new(roi, w, h)));
+            }
+            (Box::new(Paced::new(frames)), Some(who))
         }
         SourceUri::Video(_) => (
             Box::new(Paced::new(Box::new(frames::open_working(
                 uri,
-                None,
+                roi,
                 WORKING_SIZE,
                 WORKING_SIZE,
             )?))),
             None,
         ),
         _ => (
-            Box::new(frames::open_working(uri, None, WORKING_SIZE, WORKING_SIZE)?),
+            Box::new(frames::open_working(uri, roi, WORKING_SIZE, WORKING_SIZE)?),
             None,
         ),
     })
+}
+
+/// Checks an ROI against the source's frame size where that is known
+/// before the session starts (the phantom's size; a video's first frame).
+/// A live source's frames are checked as they come: an ROI outside them is
+/// a source fault the UI shows, naming the ROI and the frame size.
+fn check_roi(roi: Option<Roi>, uri: &SourceUri) -> anyhow::Result<()> {
+    let Some(r) = roi else {
+        return Ok(());
+    };
+    let size = match uri {
+        SourceUri::Synthetic(p) => Some((p.width as i32, p.height as i32)),
+        SourceUri::Video(_) => {
+            use opencv::prelude::MatTraitConst;
+            let mut probe = frames::open(uri)?;
+            match probe.next_event() {
+                SourceEvent::Frame(f) => Some((f.image.cols(), f.image.rows())),
+                _ => None,
+            }
+        }
+        _ => None,
+    };
+    if let Some((w, h)) = size {
+        r.check_inside(w, h)
+            .map_err(|m| anyhow::anyhow!("--roi: {m}"))?;
+    }
+    Ok(())
 }
 
 /// A source whose frames are handed out no faster than their own frame

@@ -66,6 +66,15 @@ pub enum EventKind {
     SessionResume,
     /// The session was ended (completed or aborted).
     SessionEnd,
+    /// The session's process stopped cleanly before the session ended (the
+    /// investigator quit, or the runner stopped on an error); `detail` says
+    /// at which step and why. A process that was killed leaves none, and
+    /// the next `session_resume` says so.
+    SessionStop,
+    /// Frame counts over a trial, or over a process's whole run: frames
+    /// the source delivered, tracked and dropped, and how often the
+    /// terminal UI redrew meanwhile (`key=value` pairs, docs/codebook.md).
+    FrameStats,
     /// The protocol moved to another step.
     Step,
     /// An investigator's decision (accept, reject, recalibrate, skip, abort…).

@@ -73,6 +73,9 @@ pub struct RunnerOptions {
     /// Real clock: frames the source may get ahead of the tracker before
     /// new ones are dropped.
     pub queue_frames: usize,
+    /// The terminal UI's redraw counter (the UI adds one per frame it
+    /// draws), reported in the `frame_stats` events; `None` without a UI.
+    pub redraws: Option<Arc<AtomicU64>>,
 }
 
 impl Default for RunnerOptions {
@@ -83,6 +86,7 @@ impl Default for RunnerOptions {
             simulated: false,
             preview: false,
             queue_frames: 4,
+            redraws: None,
         }
     }
 }
@@ -115,6 +119,8 @@ pub struct Status {
     pub t_s: f64,
     /// Frames tracked.
     pub frames: u64,
+    /// Frames the source delivered (tracked, dropped, or still queued).
+    pub frames_received: u64,
     /// Frames the source delivered that the tracker had no time for.
     pub frames_dropped: u64,
     /// Frames the source could not deliver (skipped).
@@ -206,6 +212,7 @@ enum Feed {
     Inline(Box<dyn FrameSource>),
     Threaded {
         rx: Receiver<SourceEvent>,
+        received: Arc<AtomicU64>,
         dropped: Arc<AtomicU64>,
         stop: Arc<AtomicBool>,
         thread: Option<JoinHandle<()>>,
@@ -222,8 +229,9 @@ impl Feed {
     fn threaded(mut source: Box<dyn FrameSource>, capacity: usize) -> Feed {
         let (tx, rx) = sync_channel(capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));
+        let received = Arc::new(AtomicU64::new(0));
         let stop = Arc::new(AtomicBool::new(false));
-        let (d, s) = (dropped.clone(), stop.clone());
+        let (d, s, got) = (dropped.clone(), stop.clone(), received.clone());
         let thread = std::thread::Builder::new()
             .name("smg-source".into())
             .spawn(move || {
@@ -241,6 +249,9 @@ impl Feed {
                         let _ = tx.send(ev);
                         return;
                     }
+                    if matches!(ev, SourceEvent::Frame(_)) {
+                        got.fetch_add(1, Ordering::Relaxed);
+                    }
                     match tx.try_send(ev) {
                         Ok(()) => {}
                         Err(TrySendError::Full(_)) => {
@@ -253,6 +264,7 @@ impl Feed {
             .expect("spawn the source thread");
         Feed::Threaded {
             rx,
+            received,
             dropped,
             stop,
             thread: Some(thread),
@@ -274,6 +286,15 @@ impl Feed {
         match self {
             Feed::Inline(_) => 0,
             Feed::Threaded { dropped, .. } => dropped.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Frames the source thread has delivered; `None` for an inline feed
+    /// (the runner counts those itself).
+    fn received(&self) -> Option<u64> {
+        match self {
+            Feed::Inline(_) => None,
+            Feed::Threaded { received, .. } => Some(received.load(Ordering::Relaxed)),
         }
     }
 }
@@ -298,6 +319,19 @@ impl Drop for Feed {
 /// action): how the simulated participant sees the display.
 pub type ViewHook = Box<dyn FnMut(&View) + Send>;
 
+/// The counters at the start of a stretch the `frame_stats` event reports
+/// on (a trial, or this process's run).
+#[derive(Debug, Clone, Copy)]
+struct Counts {
+    t_s: f64,
+    wall: Instant,
+    received: u64,
+    tracked: u64,
+    dropped: u64,
+    bad: u64,
+    redraws: Option<u64>,
+}
+
 /// One session's loop. See the module documentation.
 pub struct Runner {
     engine: Engine,
@@ -314,6 +348,10 @@ pub struct Runner {
     /// The current step is a calibration: samples carry point positions.
     calibrating: bool,
     source_lost: bool,
+    /// Counters when this process's run began, and when the running trial
+    /// began (with its per-frame file name).
+    run_counts: Counts,
+    trial_counts: Option<(Counts, String)>,
 }
 
 impl Runner {
@@ -337,6 +375,7 @@ impl Runner {
         let status = Status {
             t_s: t_start,
             frames: 0,
+            frames_received: 0,
             frames_dropped: 0,
             bad_frames: 0,
             points_tracked: 0,
@@ -348,6 +387,15 @@ impl Runner {
             refusals: 0,
             preview: None,
             session_dir: store.dir().to_path_buf(),
+        };
+        let run_counts = Counts {
+            t_s: t_start,
+            wall: Instant::now(),
+            received: 0,
+            tracked: 0,
+            dropped: 0,
+            bad: 0,
+            redraws: options.redraws.as_ref().map(|c| c.load(Ordering::Relaxed)),
         };
         let mut r = Runner {
             engine,
@@ -362,6 +410,8 @@ impl Runner {
             wall_start: Instant::now(),
             calibrating: false,
             source_lost: false,
+            run_counts,
+            trial_counts: None,
         };
         r.apply(first)?;
         Ok(r)
@@ -403,6 +453,65 @@ impl Runner {
         let step = self.view.prompt.step_id.clone();
         let at = self.stamp(self.view.t_s);
         Ok(self.sink.event(at, kind, &step, detail)?)
+    }
+
+    /// The counters now, at session time `t_s`.
+    fn counts(&self, t_s: f64) -> Counts {
+        Counts {
+            t_s,
+            wall: Instant::now(),
+            received: self.status.frames_received,
+            tracked: self.status.frames,
+            dropped: self.status.frames_dropped,
+            bad: self.status.bad_frames,
+            redraws: self
+                .options
+                .redraws
+                .as_ref()
+                .map(|c| c.load(Ordering::Relaxed)),
+        }
+    }
+
+    /// Logs a `frame_stats` event: over the trial `trial` (the counters at
+    /// its start and its per-frame file), or over this process's run.
+    fn log_frame_stats(
+        &mut self,
+        t_s: f64,
+        trial: Option<(Counts, &str)>,
+    ) -> Result<(), RunnerError> {
+        let now = self.counts(t_s);
+        let (since, scope) = match trial {
+            Some((c, file)) => (c, format!("scope=trial file={file}")),
+            None => (self.run_counts, "scope=run".to_string()),
+        };
+        let detail = format!("{scope} {}", frame_stats(&since, &now));
+        let step = self.view.prompt.step_id.clone();
+        let at = self.stamp(t_s);
+        Ok(self.sink.event(at, EventKind::FrameStats, &step, detail)?)
+    }
+
+    /// Logs the `session_stop` event (after the run's `frame_stats`): the
+    /// process leaves the session in progress, at its current step.
+    fn log_stop(&mut self, why: &str) -> Result<(), RunnerError> {
+        let t_s = match self.options.clock {
+            ClockMode::Real => self.real_now().max(self.view.t_s),
+            ClockMode::Simulated { .. } => self.view.t_s,
+        };
+        self.log_frame_stats(t_s, None)?;
+        let step = self.view.prompt.step_id.clone();
+        let number = self
+            .view
+            .prompt
+            .step_index
+            .map_or_else(|| "-".to_string(), |i| (i + 1).to_string());
+        let at = self.stamp(t_s);
+        self.sink.event(
+            at,
+            EventKind::SessionStop,
+            &step,
+            format!("stopped at step {number} ({step}): {why}; the session stays in progress"),
+        )?;
+        Ok(self.sink.store().sync().map_err(ApplyError::from)?)
     }
 
     fn stamp(&self, t_s: f64) -> Stamp {
@@ -448,9 +557,33 @@ impl Runner {
                     }
                 }
                 Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
+                Effect::SessionEnd { t_s, .. } => {
+                    // Before the store closes the session with its end.
+                    self.log_frame_stats(*t_s, None)?;
+                }
                 _ => {}
             }
+            let trial_file = match e {
+                Effect::FinishTrial(_) => self.sink.trial().map(|w| w.file_name().to_string()),
+                _ => None,
+            };
             self.sink.apply(e, wall, dropped)?;
+            match e {
+                Effect::BeginTrial { t_s, .. } => {
+                    let file = self
+                        .sink
+                        .trial()
+                        .map_or_else(String::new, |w| w.file_name().to_string());
+                    self.trial_counts = Some((self.counts(*t_s), file));
+                }
+                Effect::FinishTrial(s) => {
+                    if let Some((since, file)) = self.trial_counts.take() {
+                        let file = trial_file.unwrap_or(file);
+                        self.log_frame_stats(s.end_t_s, Some((since, &file)))?;
+                    }
+                }
+                _ => {}
+            }
         }
         self.view = self.engine.view();
         self.status.t_s = self.view.t_s;
@@ -483,6 +616,14 @@ impl Runner {
         }
         let next = self.feed.next();
         self.status.frames_dropped = self.feed.dropped();
+        match self.feed.received() {
+            Some(n) => self.status.frames_received = n,
+            None => {
+                if matches!(next, Next::Event(SourceEvent::Frame(_))) {
+                    self.status.frames_received += 1;
+                }
+            }
+        }
         match next {
             Next::Timeout => {
                 let t_s = self.real_now();
@@ -579,7 +720,27 @@ impl Runner {
 
     /// As [`Runner::run`], calling `each` after every action and frame (a
     /// handle publishes snapshots from there).
+    ///
+    /// A run that ends before the session does (a stop, or an error) logs
+    /// the run's `frame_stats` and a `session_stop` event with the step.
     pub fn run_with(
+        &mut self,
+        investigator: &mut dyn Investigator,
+        each: &mut dyn FnMut(&Runner),
+    ) -> Result<RunOutcome, RunnerError> {
+        let result = self.run_loop(investigator, each);
+        match &result {
+            Ok(RunOutcome::Finished(_)) => {}
+            Ok(RunOutcome::Stopped) => self.log_stop("stop requested")?,
+            Err(e) => {
+                // Best effort: the error is what the caller must hear.
+                let _ = self.log_stop(&format!("the runner stopped on an error: {e}"));
+            }
+        }
+        result
+    }
+
+    fn run_loop(
         &mut self,
         investigator: &mut dyn Investigator,
         each: &mut dyn FnMut(&Runner),
@@ -611,4 +772,26 @@ impl Runner {
             each(self);
         }
     }
+}
+
+/// The `key=value` figures of a `frame_stats` event between two counters.
+fn frame_stats(since: &Counts, now: &Counts) -> String {
+    let wall_s = now.wall.duration_since(since.wall).as_secs_f64();
+    let session_s = (now.t_s - since.t_s).max(0.0);
+    let tracked = now.tracked.saturating_sub(since.tracked);
+    let mut s =
+        format!(
+        "seconds={session_s:.3} wall_s={wall_s:.3} frames_received={} frames_tracked={tracked} \
+         frames_dropped={} bad_frames={} tracked_fps={:.1}",
+        now.received.saturating_sub(since.received),
+        now.dropped.saturating_sub(since.dropped),
+        now.bad.saturating_sub(since.bad),
+        if wall_s > 0.0 { tracked as f64 / wall_s } else { 0.0 },
+    );
+    if let (Some(a), Some(b)) = (since.redraws, now.redraws) {
+        let n = b.saturating_sub(a);
+        let hz = if wall_s > 0.0 { n as f64 / wall_s } else { 0.0 };
+        s.push_str(&format!(" ui_redraws={n} ui_redraw_hz={hz:.1}"));
+    }
+    s
 }

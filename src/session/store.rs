@@ -909,9 +909,11 @@ impl Store {
             at,
             EventKind::SessionResume,
             format!(
-                "{} interrupted trial(s), {} cut row(s)",
+                "{} interrupted trial(s), {} cut row(s); {}; {}",
                 interrupted.len(),
-                found.len()
+                found.len(),
+                continues_at(store.manifest.current_step.as_ref()),
+                previous_stop(&events_rows)
             ),
         )?;
         for d in &found {
@@ -940,6 +942,51 @@ impl Store {
             calibrations: calibration_rows,
             damaged: found,
         })
+    }
+}
+
+/// Where a resumed session continues, for its `session_resume` event.
+fn continues_at(step: Option<&StepRef>) -> String {
+    match step {
+        Some(s) => format!("continues at step {} ({})", s.index + 1, s.id),
+        None => "continues at the first step".into(),
+    }
+}
+
+/// How the previous process left the session, from its events: the
+/// `session_stop` it logged after its last start or resume, or, when there
+/// is none (the process was killed or crashed), its last event.
+fn previous_stop(events: &[EventRow]) -> String {
+    let since = events
+        .iter()
+        .rposition(|e| matches!(e.kind, EventKind::SessionStart | EventKind::SessionResume))
+        .map_or(0, |i| i + 1);
+    if let Some(stop) = events[since..]
+        .iter()
+        .rev()
+        .find(|e| e.kind == EventKind::SessionStop)
+    {
+        return format!(
+            "the previous process stopped cleanly at {:.3} s in step {}",
+            stop.t_s, stop.step
+        );
+    }
+    match events.last() {
+        Some(last) => format!(
+            "the previous process ended without stopping cleanly (no session_stop event; \
+             its last event: {} at {:.3} s in step {})",
+            serde_json::to_value(last.kind)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            last.t_s,
+            if last.step.is_empty() {
+                "-"
+            } else {
+                &last.step
+            }
+        ),
+        None => "the previous process left no events".into(),
     }
 }
 

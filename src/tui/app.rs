@@ -370,7 +370,10 @@ impl<B: SessionBackend> App<B> {
         let msg = match &self.message {
             Some((true, m)) => Line::styled(m.clone(), t.error()),
             Some((false, m)) => Line::raw(m.clone()),
-            None => Line::styled(self.snap.view.prompt.status.clone(), t.dim()),
+            None => match &self.screen {
+                Screen::Form(form) => Line::styled(form.status(), t.dim()),
+                _ => Line::styled(self.snap.view.prompt.status.clone(), t.dim()),
+            },
         };
         f.render_widget(Paragraph::new(msg), message);
         f.render_widget(Paragraph::new(help), bar);

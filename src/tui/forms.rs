@@ -180,6 +180,20 @@ impl Form {
             .collect()
     }
 
+    /// Where the draft stands, for the message line: the engine's own
+    /// status counts only committed answers.
+    pub fn status(&self) -> String {
+        let n = self.answers().len();
+        let missing = self.missing();
+        if self.in_review() {
+            format!("{n} answered, in review: nothing is committed until Enter")
+        } else if missing.is_empty() {
+            format!("{n} answered; r reviews them before they are committed")
+        } else {
+            format!("{n} answered; still required: {}", missing.join(", "))
+        }
+    }
+
     /// The answers that would be committed, in form order.
     pub fn answers(&self) -> Vec<(String, String)> {
         self.visible()

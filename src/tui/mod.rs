@@ -21,6 +21,7 @@ pub mod setup;
 pub mod style;
 pub mod widgets;
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
@@ -63,10 +64,23 @@ pub fn run_setup(form: SetupForm) -> anyhow::Result<Option<SetupValues>> {
 /// Runs a session until the investigator quits. The terminal is restored
 /// on every way out, panic included.
 pub fn run_session<B: SessionBackend>(app: &mut App<B>) -> anyhow::Result<()> {
+    run_session_counting(app, None)
+}
+
+/// As [`run_session`], adding one to `redraws` after every frame drawn (the
+/// session runner reports the count in its `frame_stats` events: the
+/// evidence that drawing does not stall tracking).
+pub fn run_session_counting<B: SessionBackend>(
+    app: &mut App<B>,
+    redraws: Option<&AtomicU64>,
+) -> anyhow::Result<()> {
     let mut terminal = ratatui::init();
     let result = (|| -> anyhow::Result<()> {
         while !app.quit {
             terminal.draw(|f| app.draw(f))?;
+            if let Some(n) = redraws {
+                n.fetch_add(1, Ordering::Relaxed);
+            }
             if event::poll(Duration::from_millis(1000 / UI_FPS))? {
                 match event::read()? {
                     Event::Key(k) if k.kind == KeyEventKind::Press => {

@@ -155,7 +155,11 @@ impl RunnerBackend {
         } else {
             // The running trial's trace goes with its row (TrialLog keeps
             // it); a row of another trial (read back on resume) has none.
-            let ours = self.trials.running.as_ref().is_some_and(|t| t.id == id);
+            let ours = self
+                .trials
+                .running
+                .as_ref()
+                .is_some_and(|t| same_trial(&t.id, &id));
             if !ours {
                 self.trials.running = None;
             }
@@ -182,7 +186,7 @@ impl RunnerBackend {
                     .finished_rows
                     .iter()
                     .filter(|r| {
-                        r.placement == id.placement
+                        (id.placement.is_empty() || r.placement == id.placement)
                             && r.motion == id.motion
                             && (r.task.is_empty() && id.task.is_none()
                                 || id.task.as_deref() == Some(r.task.as_str()))
@@ -254,6 +258,16 @@ fn running_trial(view: &View) -> Option<TrialId> {
         }),
         _ => None,
     }
+}
+
+/// Whether the trial followed from views (`running`) is the one a
+/// `trials.csv` row records. A 2-D task's plan step does not name the
+/// placement (it is elected during the session): an empty placement
+/// matches any.
+fn same_trial(running: &TrialId, row: &TrialId) -> bool {
+    (running.placement.is_empty() || running.placement == row.placement)
+        && running.motion == row.motion
+        && running.task == row.task
 }
 
 /// The complete rows of a CSV file the store appends to (a row being

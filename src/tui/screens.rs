@@ -349,7 +349,8 @@ impl Component for Screen {
             Screen::Calibrate => draw_calibration(f, body, ctx),
             Screen::Practice | Screen::Trial => draw_task(f, body, ctx),
             Screen::Over => {
-                let mut lines = vec![Line::styled(view.prompt.text.clone(), t.bold())];
+                // The prompt ("The session is complete.") is above already.
+                let mut lines = Vec::new();
                 if let Some(d) = &ctx.snap.session_dir {
                     lines.push(Line::raw(format!("Files: {d}")));
                 }

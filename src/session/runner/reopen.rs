@@ -63,7 +63,17 @@ pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
     let tracking: TrackingParams = serde_json::from_value(manifest.tracking.clone())
         .context("session.json: tracking parameters")?;
     let step = resumed.current_step.as_ref().map_or(0, |s| s.index);
-    let t = resumed.events.iter().map(|e| e.t_s).fold(0.0, f64::max);
+    // The session clock goes on from the resume's own event (stamped by
+    // the wall clock since the session's start, or the last event's time
+    // if later), so that `t_s` never decreases.
+    let resumed_at = manifest.resumes.last().map_or(0.0, |w| {
+        (*w - manifest.started_at).num_milliseconds() as f64 / 1e3
+    });
+    let t = resumed
+        .events
+        .iter()
+        .map(|e| e.t_s)
+        .fold(resumed_at, f64::max);
     let engine = Engine::resume_at(
         &protocol,
         seed,
