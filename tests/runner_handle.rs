@@ -80,5 +80,75 @@ fn stopping_a_handle_leaves_the_session_in_progress() {
     let m: Manifest =
         serde_json::from_slice(&std::fs::read(dir.join("session.json")).unwrap()).unwrap();
     assert_eq!(serde_json::to_value(m.status).unwrap(), "in_progress");
-    assert!(m.current_step.unwrap().id.contains("calibrate"));
+    let step = m.current_step.unwrap().id;
+    assert!(step.contains("calibrate"));
+    // The stop is an event, after the run's frame counts.
+    let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+    let rows: Vec<&str> = events.lines().collect();
+    let n = rows.len();
+    assert!(
+        rows[n - 2].contains(",frame_stats,") && rows[n - 2].contains("scope=run"),
+        "{events}"
+    );
+    assert!(rows[n - 2].contains("frames_dropped=0"), "{events}");
+    assert!(
+        !rows[n - 2].contains("ui_redraws"),
+        "no UI, no redraw figures: {events}"
+    );
+    assert!(rows[n - 1].contains(",session_stop,"), "{events}");
+    assert!(
+        rows[n - 1].contains(&step) && rows[n - 1].contains("stop requested"),
+        "{events}"
+    );
+}
+
+#[test]
+fn every_trial_and_the_session_end_have_their_frame_counts() {
+    let root = TempRoot::new("runner-stats");
+    let cfg = DemoConfig::new(QUICK, root.path(), 4);
+    let (runner, protocol) = new_demo_runner(&cfg).unwrap();
+    let dir = runner.store().dir().to_path_buf();
+    let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
+    let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
+    assert!(matches!(handle.join().unwrap(), RunOutcome::Finished(_)));
+    let mut rd = csv::Reader::from_path(dir.join("events.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = rd.records().map(Result::unwrap).collect();
+    let kinds: Vec<&str> = rows.iter().map(|r| &r[2]).collect();
+    let stats: Vec<&csv::StringRecord> = rows.iter().filter(|r| &r[2] == "frame_stats").collect();
+    let trial_ends: Vec<&csv::StringRecord> =
+        rows.iter().filter(|r| &r[2] == "trial_end").collect();
+    assert!(!trial_ends.is_empty());
+    for end in &trial_ends {
+        let file = end[4].split(':').next().unwrap();
+        let s = stats
+            .iter()
+            .find(|s| s[4].contains(&format!("scope=trial file={file} ")))
+            .unwrap_or_else(|| panic!("frame_stats for {file}: {kinds:?}"));
+        // Simulated clock, inline source: every frame received is tracked.
+        let pairs: std::collections::BTreeMap<&str, &str> = s[4]
+            .split_whitespace()
+            .filter_map(|kv| kv.split_once('='))
+            .collect();
+        assert_eq!(
+            pairs["frames_received"], pairs["frames_tracked"],
+            "{:?}",
+            &s[4]
+        );
+        assert_eq!(pairs["frames_dropped"], "0");
+        let frames: u64 = pairs["frames_tracked"].parse().unwrap();
+        let seconds: f64 = pairs["seconds"].parse().unwrap();
+        assert!(frames > 0 && seconds > 0.0, "{:?}", &s[4]);
+    }
+    // The run's counts come just before the session's end.
+    let end = kinds.iter().rposition(|k| *k == "session_end").unwrap();
+    assert_eq!(kinds[end - 1], "frame_stats");
+    assert!(
+        rows[end - 1][4].starts_with("scope=run "),
+        "{:?}",
+        &rows[end - 1][4]
+    );
+    assert!(
+        !kinds.contains(&"session_stop"),
+        "a finished run does not stop"
+    );
 }

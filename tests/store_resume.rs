@@ -310,3 +310,60 @@ fn a_trial_cut_while_its_header_was_written_is_interrupted_with_no_frames() {
         "frame,t_s,targ"
     );
 }
+
+#[test]
+fn the_resume_says_where_it_continues_and_whether_the_last_process_stopped_cleanly() {
+    // Killed: no session_stop after the start.
+    let root = TempRoot::new("unclean");
+    let dir = session_with_notes(&root, 1);
+    let r = Store::open_existing_at(&dir, now()).unwrap();
+    let detail = r
+        .store
+        .manifest()
+        .current_step
+        .as_ref()
+        .map(|s| s.id.clone())
+        .unwrap();
+    assert_eq!(detail, "BIC.prescribed.calibrate");
+    let ev = csv_rows(&dir.join("events.csv"));
+    let last = ev.last().unwrap();
+    assert_eq!(last[2], "session_resume");
+    assert!(
+        last[4].contains("continues at step 4 (BIC.prescribed.calibrate)"),
+        "{last:?}"
+    );
+    assert!(
+        last[4].contains("ended without stopping cleanly")
+            && last[4].contains("its last event: note at 2.000 s"),
+        "{last:?}"
+    );
+    drop(r);
+
+    // Stopped cleanly this time: a session_stop after the resume.
+    let mut r = Store::open_existing_at(&dir, now() + chrono::Duration::seconds(60)).unwrap();
+    let ev = csv_rows(&dir.join("events.csv"));
+    assert!(
+        ev.last().unwrap()[4].contains("ended without stopping cleanly"),
+        "the first resume's process did not stop either: {:?}",
+        ev.last()
+    );
+    r.store
+        .log_event(&EventRow::new(
+            at(700.0),
+            EventKind::SessionStop,
+            "BIC.prescribed.calibrate",
+            "stopped at step 4",
+        ))
+        .unwrap();
+    drop(r);
+    let _r = Store::open_existing_at(&dir, now() + chrono::Duration::seconds(120)).unwrap();
+    let ev = csv_rows(&dir.join("events.csv"));
+    let last = ev.last().unwrap();
+    assert_eq!(last[2], "session_resume");
+    assert!(
+        last[4].contains(
+            "the previous process stopped cleanly at 700.000 s in step BIC.prescribed.calibrate"
+        ),
+        "{last:?}"
+    );
+}
