@@ -41,7 +41,10 @@ fn an_roi_outside_the_frame_or_malformed_is_one_line_and_nothing_is_created() {
     args.extend(["--source", "synthetic:size=128x96", "--roi", "0,0,128,100"]);
     let (code, err) = run(&args, &root);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("0,0,128,100") && err.contains("128x96"), "{err}");
+    assert!(
+        err.contains("0,0,128,100") && err.contains("128x96"),
+        "{err}"
+    );
 
     let mut args = base.to_vec();
     args.extend(["--roi", "1,2,3"]);

@@ -129,3 +129,59 @@ fn data_dictionary_is_redcap_shaped() {
         "no names are collected"
     );
 }
+
+/// Every `events.csv` kind, by an exhaustive match (a new kind fails to
+/// compile here until it is listed, and then until it is documented).
+fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
+    use smg::session::records::EventKind::{self, *};
+    let all = vec![
+        SessionStart,
+        SessionResume,
+        SessionStop,
+        SessionEnd,
+        FrameStats,
+        Step,
+        Decision,
+        Note,
+        Fault,
+        TrialStart,
+        TrialEnd,
+        TrialInterrupted,
+        NotViable,
+    ];
+    for k in &all {
+        match k {
+            EventKind::SessionStart
+            | SessionResume
+            | SessionStop
+            | SessionEnd
+            | FrameStats
+            | Step
+            | Decision
+            | Note
+            | Fault
+            | TrialStart
+            | TrialEnd
+            | TrialInterrupted
+            | NotViable => {}
+        }
+    }
+    all
+}
+
+#[test]
+fn codebook_documents_every_event_kind() {
+    let start = CODEBOOK
+        .find("## events.csv")
+        .expect("an events.csv section");
+    let section = &CODEBOOK[start..];
+    let section = &section[..section[3..].find("\n## ").map_or(section.len(), |i| i + 3)];
+    for k in all_event_kinds() {
+        let code = serde_json::to_value(k).unwrap();
+        let code = code.as_str().unwrap();
+        assert!(
+            section.contains(&format!("`{code}`")),
+            "events.csv kind `{code}` is not in docs/codebook.md"
+        );
+    }
+}
