@@ -609,3 +609,42 @@ fn a_killed_session_resumes_saying_its_process_did_not_stop_cleanly() {
     assert_eq!(last["step"], "intake");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn a_source_that_ends_is_shown_as_a_fault_not_hidden() {
+    if !tmux_available() {
+        eprintln!("\n*** SKIPPED a_source_that_ends_is_shown: tmux is not installed ***\n");
+        return;
+    }
+    let root = temp_root("tmux-fault");
+    let mut t = Tmux::new("fault");
+    // 3 s of frames, then the source ends (as a probe unplugged would).
+    t.start(
+        "run",
+        &format!(
+            "{BIN} run --protocol protocols/quick.toml --participant F1 \
+             --source synthetic:frames=90 --sessions {}",
+            root.display()
+        ),
+    );
+    setup(&t);
+    let s = t.wait_up_to(Duration::from_secs(30), "the fault", |s| {
+        s.contains("SOURCE FAULT: source lost")
+    });
+    assert!(s.contains("the source ended"), "{s}");
+    t.key("q");
+    t.wait_for("Quit now?");
+    t.key("y");
+    let end = t.wait_for("SMG-EXITED");
+    drop(t);
+    assert!(end.contains("continue with: smg run --resume"), "{end}");
+    let dir = root.join("sub-F1").join("ses-01");
+    let events = read(&dir.join("events.csv"));
+    assert!(
+        events
+            .lines()
+            .any(|l| l.contains(",fault,") && l.contains("source lost")),
+        "{events}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -242,7 +242,11 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
             .style(style(Style::new(), Color::Cyan))
             .data(&cursor),
     ];
-    let rows_n = s.errors.as_ref().map_or(0, |e| e.segments.len()) as u16 + 3;
+    let rows_n = s
+        .errors
+        .as_ref()
+        .map_or(0, |e| if two_d { 0 } else { e.segments.len() }) as u16
+        + 3;
     let [chart_area, table_area] = ratatui::layout::Layout::vertical([
         Constraint::Min(6),
         Constraint::Length(rows_n.min(area.height / 2)),
@@ -279,7 +283,8 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
         };
         let (m, r) = fmt(&e.overall);
         rows.push(Row::new(vec!["overall".to_string(), m, r]).style(theme.bold()));
-        for seg in &e.segments {
+        // The segments are the 1-D trajectory's; a 2-D task has none.
+        for seg in e.segments.iter().filter(|_| !two_d) {
             let (m, r) = fmt(&seg.stats);
             rows.push(Row::new(vec![seg.name.clone(), m, r]));
         }
@@ -303,6 +308,7 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
         Block::default()
             .borders(Borders::TOP)
             .title(match s.updown_distance_px {
+                _ if two_d => " error over the task ".to_string(),
                 Some(px) => format!(" error per segment · up–down {px:.1} px "),
                 None => " error per segment ".to_string(),
             }),
