@@ -187,25 +187,29 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
     );
     let mut ended: Option<Instant> = None;
     let mut result_since: Option<(usize, Instant)> = None;
-    let ui = crate::tui::run_session_until(&mut app, &mut |app| {
-        // A trial's result goes after a while: the simulated investigator
-        // does not press keys.
-        match (&app.modal, result_since) {
-            (Some(Modal::Result(i)), Some((j, t))) if *i == j => {
-                if t.elapsed() >= RESULT_SHOWN {
-                    app.modal = None;
-                    result_since = None;
+    let ui = crate::tui::run_session_until(
+        &mut app,
+        &mut |app| {
+            // A trial's result goes after a while: the simulated investigator
+            // does not press keys.
+            match (&app.modal, result_since) {
+                (Some(Modal::Result(i)), Some((j, t))) if *i == j => {
+                    if t.elapsed() >= RESULT_SHOWN {
+                        app.modal = None;
+                        result_since = None;
+                    }
                 }
+                (Some(Modal::Result(i)), _) => result_since = Some((*i, Instant::now())),
+                _ => result_since = None,
             }
-            (Some(Modal::Result(i)), _) => result_since = Some((*i, Instant::now())),
-            _ => result_since = None,
-        }
-        if app.backend.runner_snapshot().finished.is_some() {
-            let t = *ended.get_or_insert_with(Instant::now);
-            return t.elapsed() >= LINGER;
-        }
-        false
-    });
+            if app.backend.runner_snapshot().finished.is_some() {
+                let t = *ended.get_or_insert_with(Instant::now);
+                return t.elapsed() >= LINGER;
+            }
+            false
+        },
+        None,
+    );
     let outcome = app.backend.stop();
     ui?;
     let outcome = outcome
