@@ -40,6 +40,8 @@ pub struct LkTracker {
     /// derivative images (CV_16SC2, zero border of the window size) are
     /// persistent and valid around the previous points only.
     prev_with_derivs: Vector<Mat>,
+    regions: Vec<(i32, i32, i32, i32)>,
+    scratch: ScharrScratch,
     prev_pts: Vector<Point2f>,
     next_pts: Vector<Point2f>,
     status_buf: Vector<u8>,
@@ -65,6 +67,8 @@ impl LkTracker {
             prev_pyramid: Vector::new(),
             next_pyramid: Vector::new(),
             prev_with_derivs: Vector::new(),
+            regions: Vec::new(),
+            scratch: ScharrScratch::default(),
             prev_pts: points
                 .iter()
                 .map(|p| Point2f::new(p.x as f32, p.y as f32))
@@ -174,12 +178,14 @@ impl LkTracker {
             // is floor(pt / 2^level - half); it reads win+1 pixels from there
             // (bilinear). One pixel more each side covers rounding.
             let scale = (1.0 / (1u32 << level) as f64) as f32;
+            self.regions.clear();
             for p in self.prev_pts.iter() {
                 let x0 = (p.x * scale - half).floor() as i32 - 1;
                 let y0 = (p.y * scale - half).floor() as i32 - 1;
                 let (x1, y1) = (x0 + self.win.width + 3, y0 + self.win.height + 3);
-                scharr_region(&img, &mut deriv, x0, y0, x1, y1)?;
+                self.regions.push((x0, y0, x1, y1));
             }
+            scharr_regions(&img, &mut deriv, &self.regions, &mut self.scratch)?;
             self.prev_with_derivs.set(2 * level, img)?;
         }
         Ok(())
@@ -241,25 +247,70 @@ pub fn scharr_region(
     x1: i32,
     y1: i32,
 ) -> opencv::Result<()> {
+    scharr_regions(src, dst, &[(x0, y0, x1, y1)], &mut ScharrScratch::default())
+}
+
+/// Reusable buffers of [`scharr_regions`].
+#[derive(Default)]
+pub struct ScharrScratch {
+    t0: Vec<i16>,
+    t1: Vec<i16>,
+    spans: Vec<(i32, i32)>,
+    clipped: Vec<(i32, i32, i32, i32)>,
+    active: Vec<(i32, i32, i32, i32)>,
+}
+
+/// [`scharr_region`] over the union of `regions` (`(x0, y0, x1, y1)`,
+/// half-open): each pixel is computed once, row by row, over the merged
+/// spans of the regions that cover the row.
+pub fn scharr_regions(
+    src: &Mat,
+    dst: &mut Mat,
+    regions: &[(i32, i32, i32, i32)],
+    scratch: &mut ScharrScratch,
+) -> opencv::Result<()> {
     use opencv::core::{CV_16SC2, CV_8UC1};
     let (rows, cols) = (src.rows(), src.cols());
     if src.typ() != CV_8UC1 || dst.typ() != CV_16SC2 || dst.rows() != rows || dst.cols() != cols {
         return Err(opencv::Error::new(
             opencv::core::StsBadArg,
-            "scharr_region: src must be CV_8UC1 and dst CV_16SC2 of the same size",
+            "scharr_regions: src must be CV_8UC1 and dst CV_16SC2 of the same size",
         ));
     }
-    let (x0, y0, x1, y1) = (x0.max(0), y0.max(0), x1.min(cols), y1.min(rows));
-    if x0 >= x1 || y0 >= y1 {
+    let sstep = src.mat_step()[0];
+    let dstep = dst.mat_step()[0];
+    let sdata = src.data();
+    let ddata = dst.data_mut();
+    if sdata.is_null() || ddata.is_null() || rows == 0 || cols == 0 {
         return Ok(());
     }
-    let reflect = |i: i32, n: i32| -> usize {
-        let j = if i < 0 {
-            if n > 1 {
-                1
-            } else {
-                0
-            }
+    let ScharrScratch {
+        t0,
+        t1,
+        spans,
+        clipped,
+        active,
+    } = scratch;
+    clipped.clear();
+    clipped.extend(
+        regions
+            .iter()
+            .map(|&(x0, y0, x1, y1)| (x0.max(0), y0.max(0), x1.min(cols), y1.min(rows)))
+            .filter(|&(x0, y0, x1, y1)| x0 < x1 && y0 < y1),
+    );
+    if clipped.is_empty() {
+        return Ok(());
+    }
+    // Sweep the rows top to bottom with the regions that cover each.
+    clipped.sort_unstable_by_key(|r| r.1);
+    active.clear();
+    let mut next = 0;
+    let bottom = clipped.iter().map(|r| r.3).max().unwrap_or(0);
+    t0.resize(cols as usize + 2, 0);
+    t1.resize(cols as usize + 2, 0);
+    let reflect = |i: i32, n: i32| -> i32 {
+        if i < 0 {
+            (n > 1) as i32
         } else if i >= n {
             if n > 1 {
                 n - 2
@@ -268,41 +319,100 @@ pub fn scharr_region(
             }
         } else {
             i
-        };
-        j as usize
+        }
     };
-    let sstep = src.mat_step()[0];
-    let dstep = dst.mat_step()[0];
-    let sdata = src.data();
-    let ddata = dst.data_mut();
-    if sdata.is_null() || ddata.is_null() {
-        return Ok(());
-    }
-    let n = (x1 - x0) as usize;
-    // Vertical pass on columns x0-1 ..= x1 (reflected at the edges).
-    let mut t0 = vec![0i32; n + 2];
-    let mut t1 = vec![0i32; n + 2];
-    for y in y0..y1 {
-        // SAFETY: rows reflect() into 0..rows and columns into 0..cols of
-        // `src`, whose rows are `sstep` bytes apart from `data()`; the output
-        // pixels are inside `dst` (same size, checked above).
-        unsafe {
-            let r0 = sdata.add(reflect(y - 1, rows) * sstep);
-            let r1 = sdata.add(y as usize * sstep);
-            let r2 = sdata.add(reflect(y + 1, rows) * sstep);
-            for k in 0..n + 2 {
-                let c = reflect(x0 - 1 + k as i32, cols);
-                let (a, b, m) = (*r0.add(c) as i32, *r2.add(c) as i32, *r1.add(c) as i32);
-                t0[k] = (a + b) * 3 + m * 10;
-                t1[k] = b - a;
-            }
-            let d = ddata.add(y as usize * dstep) as *mut i16;
-            for k in 0..n {
-                let x = x0 as usize + k;
-                *d.add(2 * x) = (t0[k + 2] - t0[k]) as i16;
-                *d.add(2 * x + 1) = ((t1[k + 2] + t1[k]) * 3 + t1[k + 1] * 10) as i16;
+    let mut y = clipped[0].1;
+    while y < bottom {
+        active.retain(|r| r.3 > y);
+        while next < clipped.len() && clipped[next].1 <= y {
+            active.push(clipped[next]);
+            next += 1;
+        }
+        if active.is_empty() {
+            // A gap between regions: jump to the next one.
+            match clipped.get(next) {
+                Some(r) => {
+                    y = r.1;
+                    continue;
+                }
+                None => break,
             }
         }
+        spans.clear();
+        spans.extend(active.iter().map(|r| (r.0, r.2)));
+        spans.sort_unstable();
+        // SAFETY: the three source rows are reflected into 0..rows and the
+        // destination row is y < rows; `data()` points at row 0 of each
+        // (ROI) matrix and rows are `step` bytes apart; every column index
+        // below is inside 0..cols.
+        let (r0, r1, r2, d) = unsafe {
+            let c = cols as usize;
+            (
+                std::slice::from_raw_parts(sdata.add(reflect(y - 1, rows) as usize * sstep), c),
+                std::slice::from_raw_parts(sdata.add(y as usize * sstep), c),
+                std::slice::from_raw_parts(sdata.add(reflect(y + 1, rows) as usize * sstep), c),
+                std::slice::from_raw_parts_mut(ddata.add(y as usize * dstep) as *mut i16, 2 * c),
+            )
+        };
+        let mut k = 0;
+        while k < spans.len() {
+            let (a, mut b) = spans[k];
+            k += 1;
+            while k < spans.len() && spans[k].0 <= b {
+                b = b.max(spans[k].1);
+                k += 1;
+            }
+            scharr_span(r0, r1, r2, d, a, b, t0, t1);
+        }
+        y += 1;
     }
     Ok(())
+}
+
+/// One row's span `[a, b)` of `calcSharrDeriv`: the vertical pass over
+/// columns `a-1 ..= b` (reflected at the edges) into `t0`/`t1` (indexed by
+/// column + 1), then the horizontal pass into `d` (interleaved dx, dy).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn scharr_span(
+    r0: &[u8],
+    r1: &[u8],
+    r2: &[u8],
+    d: &mut [i16],
+    a: i32,
+    b: i32,
+    t0: &mut [i16],
+    t1: &mut [i16],
+) {
+    let cols = r1.len() as i32;
+    let lo = (a - 1).max(0) as usize;
+    let hi = (b + 1).min(cols) as usize;
+    for (((o0, o1), (&p, &q)), &m) in t0[lo + 1..hi + 1]
+        .iter_mut()
+        .zip(t1[lo + 1..hi + 1].iter_mut())
+        .zip(r0[lo..hi].iter().zip(&r2[lo..hi]))
+        .zip(&r1[lo..hi])
+    {
+        let (p, q, m) = (p as i16, q as i16, m as i16);
+        *o0 = (p + q) * 3 + m * 10;
+        *o1 = q - p;
+    }
+    // Reflect-101 columns -1 and cols (OpenCV: trow[-1] = trow[1],
+    // trow[cols] = trow[cols-2]; a single column is its own neighbour).
+    if a == 0 {
+        let j = if cols > 1 { 2 } else { 1 };
+        t0[0] = t0[j];
+        t1[0] = t1[j];
+    }
+    if b == cols {
+        let j = if cols > 1 { cols as usize - 1 } else { 1 };
+        t0[cols as usize + 1] = t0[j];
+        t1[cols as usize + 1] = t1[j];
+    }
+    let (a, b) = (a as usize, b as usize);
+    for (x, out) in (a..b).zip(d[2 * a..2 * b].chunks_exact_mut(2)) {
+        // Column x is at index x + 1; its neighbours at x and x + 2.
+        out[0] = t0[x + 2] - t0[x];
+        out[1] = (t1[x + 2] + t1[x]) * 3 + t1[x + 1] * 10;
+    }
 }
