@@ -44,7 +44,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Continue the interrupted demo session in this folder.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["protocol", "sessions", "seed", "participant", "skill", "amp"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["protocol", "sessions", "seed", "participant", "skill", "amp", "record"])]
     pub resume: Option<PathBuf>,
     /// Participant label (letters and digits).
     #[arg(long, default_value = "SIM01")]
@@ -56,6 +56,11 @@ pub struct DemoArgs {
     /// participant's motion range (e.g. 2 for tiny motions).
     #[arg(long, default_value_t = 12.0, value_parser = positive)]
     pub amp: f64,
+    /// Record every trial's frames losslessly beside its per-frame file
+    /// (FFV1 video, its index and the tracker's start state), for
+    /// `smg replay`. Off by default: the demo stays fast.
+    #[arg(long)]
+    pub record: bool,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -82,6 +87,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             cfg.participant = a.participant.clone();
             cfg.speed = a.speed;
             cfg.amp_px = a.amp;
+            cfg.record = a.record;
             if a.skill == Skill::Unskilled {
                 let weak = cfg.profile.weak.clone();
                 cfg.profile = Profile {

@@ -4,6 +4,7 @@
 
 pub mod demo;
 pub mod display;
+pub mod replay;
 pub mod run;
 pub mod track;
 
@@ -32,6 +33,8 @@ pub enum Command {
     Display(display::DisplayArgs),
     /// A session at the investigator's terminal.
     Run(run::RunArgs),
+    /// Track recorded trials again and check the logged signal is reproduced.
+    Replay(replay::ReplayArgs),
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
@@ -53,6 +56,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Track(a) => track::run(a),
         Command::Display(a) => display::run(a),
         Command::Run(a) => run::run(a),
+        Command::Replay(a) => replay::run(a),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

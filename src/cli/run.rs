@@ -53,6 +53,10 @@ pub struct RunArgs {
     /// Continue the interrupted session in this folder.
     #[arg(long, conflicts_with_all = ["protocol", "participant"])]
     pub resume: Option<PathBuf>,
+    /// Do not record the trials' frames (by default every trial is
+    /// recorded losslessly beside its per-frame file, for `smg replay`).
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 /// Working image size for sources other than the synthetic one (the
@@ -60,8 +64,9 @@ pub struct RunArgs {
 const WORKING_SIZE: i32 = 512;
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let record = !a.no_record;
     if let Some(dir) = &a.resume {
-        return resume(dir);
+        return resume(dir, record);
     }
     let protocol = a.protocol.expect("required by clap");
     let participant = a.participant.expect("required by clap");
@@ -114,13 +119,14 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         tracking,
         setup.participant.as_str(),
         Some(setup.cohort),
+        record,
     )
 }
 
 /// `smg run --resume DIR`: the session continues at the step where it
 /// stopped, with the protocol (unchanged), source and tracking parameters
 /// it began with.
-fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
+fn resume(dir: &Path, record: bool) -> anyhow::Result<ExitCode> {
     let crate::session::runner::reopen::Reopened {
         resumed: r,
         manifest: m,
@@ -137,6 +143,7 @@ fn resume(dir: &Path) -> anyhow::Result<ExitCode> {
         tracking,
         m.participant.as_str(),
         Some(m.cohort.clone()),
+        record,
     )
 }
 
@@ -149,6 +156,7 @@ fn session(
     tracking: TrackingParams,
     participant: &str,
     cohort: Option<String>,
+    record: bool,
 ) -> anyhow::Result<ExitCode> {
     let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
@@ -159,6 +167,7 @@ fn session(
         tracking,
         simulated: false,
         preview: true,
+        record,
         ..RunnerOptions::default()
     };
     let mut runner = Runner::new(engine, store, source, options)?;

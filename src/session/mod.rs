@@ -11,7 +11,9 @@ mod csvfile;
 pub mod engine;
 pub mod label;
 pub mod metrics;
+pub mod recording;
 pub mod records;
+pub mod replay;
 pub mod runner;
 pub mod store;
 

@@ -40,8 +40,13 @@ pub use live::LiveTracker;
 use crate::frames::{FaultKind, Frame, FrameSource, SourceEvent};
 use crate::protocol::PlanKind;
 use crate::session::engine::{
-    Action, Effect, Engine, Input, Refused, SessionOutcome, TrackedPoint, View,
+    Action, CalibrationAttempt, Effect, Engine, Input, Refused, SessionOutcome, TrackedPoint, View,
 };
+use crate::session::recording::{
+    recording_names, CalibrationRef, RecordError, StartPoint, TrackerStart, TrialRecorder,
+    TRACKER_FORMAT,
+};
+use crate::tracking::mapping::MappingParams;
 use crate::session::records::{EventKind, Stamp};
 use crate::session::store::Store;
 use crate::tracking::params::TrackingParams;
@@ -73,6 +78,9 @@ pub struct RunnerOptions {
     /// Real clock: frames the source may get ahead of the tracker before
     /// new ones are dropped.
     pub queue_frames: usize,
+    /// Record every trial's frames losslessly beside its per-frame file
+    /// (`crate::session::recording`), for `smg replay`.
+    pub record: bool,
 }
 
 impl Default for RunnerOptions {
@@ -83,6 +91,7 @@ impl Default for RunnerOptions {
             simulated: false,
             preview: false,
             queue_frames: 4,
+            record: false,
         }
     }
 }
@@ -314,6 +323,24 @@ pub struct Runner {
     /// The current step is a calibration: samples carry point positions.
     calibrating: bool,
     source_lost: bool,
+    /// Recording: the frame being tracked, the last one tracked (with the
+    /// tracker's points after it), the running trial's recorder, and the
+    /// calibration attempt whose mapping is in use.
+    source_fps: Option<f64>,
+    current: Option<Seen>,
+    last: Option<(Seen, Vec<TrackedPoint>)>,
+    recorder: Option<TrialRecorder>,
+    calibration: Option<(CalibrationRef, MappingParams)>,
+}
+
+/// A frame the runner tracked, kept for a recording.
+struct Seen {
+    index: u64,
+    /// The source's timestamp, s.
+    source_t_s: f64,
+    /// Session time, s.
+    t_s: f64,
+    image: opencv::core::Mat,
 }
 
 impl Runner {
@@ -327,6 +354,7 @@ impl Runner {
         options: RunnerOptions,
     ) -> Result<Runner, RunnerError> {
         let source_name = source.describe();
+        let source_fps = source.fps();
         let feed = match options.clock {
             ClockMode::Simulated { .. } => Feed::Inline(source),
             ClockMode::Real => Feed::threaded(source, options.queue_frames),
@@ -362,6 +390,11 @@ impl Runner {
             wall_start: Instant::now(),
             calibrating: false,
             source_lost: false,
+            source_fps,
+            current: None,
+            last: None,
+            recorder: None,
+            calibration: None,
         };
         r.apply(first)?;
         Ok(r)
@@ -448,9 +481,15 @@ impl Runner {
                     }
                 }
                 Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
+                Effect::Calibration(c) if c.accepted => {
+                    self.calibration = Some(self.calibration_ref(c));
+                }
                 _ => {}
             }
             self.sink.apply(e, wall, dropped)?;
+            if self.options.record {
+                self.record(e)?;
+            }
         }
         self.view = self.engine.view();
         self.status.t_s = self.view.t_s;
@@ -459,6 +498,115 @@ impl Runner {
             h(&self.view);
         }
         Ok(())
+    }
+
+    /// The calibration attempt `c` names, with the thresholds its mapping
+    /// was calibrated with (as the engine's `compute_mapping` sets them).
+    fn calibration_ref(&self, c: &CalibrationAttempt) -> (CalibrationRef, MappingParams) {
+        let step = self.engine.plan().iter().find(|s| s.id == c.step);
+        let mut params = self.options.tracking.mapping.clone();
+        let mut dof = 1;
+        if let Some(PlanKind::Calibrate2d {
+            orthogonality_tolerance_deg,
+            min_qualifying_fraction,
+            ..
+        }) = step.map(|s| &s.kind)
+        {
+            params.ortho_tolerance_deg = *orthogonality_tolerance_deg;
+            params.min_ortho_fraction = *min_qualifying_fraction;
+            dof = 2;
+        }
+        (
+            CalibrationRef {
+                placement: c.placement.clone(),
+                motion: c.motion.clone(),
+                attempt: c.attempt,
+                dof,
+            },
+            params,
+        )
+    }
+
+    /// The recording's side of one effect: a trial's recording starts with
+    /// the tracker's state and its start frame, gets each frame that makes
+    /// a row, and is finished with the trial. A recording that fails is a
+    /// fault in `events.csv`; the trial goes on without it.
+    fn record(&mut self, e: &Effect) -> Result<(), RunnerError> {
+        let outcome: Result<(), RecordError> = match e {
+            Effect::BeginTrial { t_s, .. } => {
+                let Some(file) = self.sink.trial().map(|w| w.file_name().to_string()) else {
+                    return Ok(());
+                };
+                let r = self.start_recording(&file, *t_s);
+                r.map(|rec| self.recorder = Some(rec))
+            }
+            Effect::Frame(row) => match (&mut self.recorder, &self.current) {
+                (Some(rec), Some(f)) => rec
+                    .write(&f.image, Some(row.frame), row.t_s, f.index, f.source_t_s)
+                    .map(|_| ()),
+                _ => Ok(()),
+            },
+            Effect::FinishTrial(_) => match self.recorder.take() {
+                Some(rec) => rec.finish().map(|_| ()),
+                None => Ok(()),
+            },
+            _ => Ok(()),
+        };
+        if let Err(err) = outcome {
+            self.recorder = None;
+            let step = self.view.prompt.step_id.clone();
+            let at = self.stamp(self.view.t_s);
+            self.sink.event(
+                at,
+                EventKind::Fault,
+                &step,
+                format!("recording stopped: {err}"),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn start_recording(&mut self, frames_file: &str, t0: f64) -> Result<TrialRecorder, RecordError> {
+        let names = recording_names(frames_file).ok_or_else(|| RecordError::Video {
+            path: self.status.session_dir.join(frames_file),
+            what: "not a per-frame file name".into(),
+        })?;
+        let (width, height) = match (&self.last, &self.current) {
+            (Some((f, _)), _) | (None, Some(f)) => (f.image.cols(), f.image.rows()),
+            (None, None) => {
+                return Err(RecordError::Video {
+                    path: self.status.session_dir.join(names.video),
+                    what: "no frame has come from the source yet".into(),
+                })
+            }
+        };
+        let (calibration, mapping_params) = match (&self.calibration, self.live.has_mapping()) {
+            (Some((c, p)), true) => (Some(c.clone()), p.clone()),
+            _ => (None, self.options.tracking.mapping.clone()),
+        };
+        let start = TrackerStart {
+            format: TRACKER_FORMAT.into(),
+            frames_file: frames_file.to_string(),
+            video_file: names.video,
+            video_index_file: names.index,
+            width,
+            height,
+            start_frame: self.last.is_some(),
+            points: self
+                .last
+                .as_ref()
+                .map(|(_, p)| p.iter().copied().map(StartPoint::from).collect())
+                .unwrap_or_default(),
+            calibration,
+            mapping_params,
+            tracking: self.options.tracking.clone(),
+        };
+        let fps = self.source_fps.unwrap_or(30.0);
+        let mut rec = TrialRecorder::create(&self.status.session_dir, &start, fps)?;
+        if let Some((f, _)) = &self.last {
+            rec.write(&f.image, None, f.t_s - t0, f.index, f.source_t_s)?;
+        }
+        Ok(rec)
     }
 
     /// Lets one frame come (or, with the real clock and no frame, the clock
@@ -513,6 +661,7 @@ impl Runner {
                 self.source_lost = true;
                 self.status.source = SourceState::Lost(reason.clone());
                 self.live.lose();
+                self.last = None;
                 self.status.points_tracked = 0;
                 self.status.points_selected = 0;
                 self.input(Input::SourceLost { reason })
@@ -569,7 +718,18 @@ impl Runner {
                 t_s,
             }));
         }
-        self.input(Input::Sample(tracked.sample))
+        if !self.options.record {
+            return self.input(Input::Sample(tracked.sample));
+        }
+        self.current = Some(Seen {
+            index: f.index,
+            source_t_s: f.t_s,
+            t_s,
+            image: f.image,
+        });
+        let r = self.input(Input::Sample(tracked.sample));
+        self.last = self.current.take().map(|f| (f, self.live.points()));
+        r
     }
 
     /// Runs until the session ends, the investigator stops, or an error.

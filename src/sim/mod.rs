@@ -64,6 +64,9 @@ pub struct DemoConfig {
     /// Keep the newest frame in the runner's status (a UI preview).
     #[serde(default)]
     pub preview: bool,
+    /// Record every trial's frames losslessly (`smg demo --record`).
+    #[serde(default)]
+    pub record: bool,
 }
 
 impl DemoConfig {
@@ -95,6 +98,7 @@ impl DemoConfig {
             amp_px: 12.0,
             noise: 6.0,
             preview: false,
+            record: false,
         }
     }
 
@@ -217,6 +221,7 @@ fn build_runner(
         tracking,
         simulated: true,
         preview: cfg.preview,
+        record: cfg.record,
         ..RunnerOptions::default()
     };
     let mut runner = Runner::new(engine, store, Box::new(SyntheticFrames(source)), options)?;

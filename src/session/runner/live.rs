@@ -23,6 +23,9 @@ pub struct LiveTracker {
     reselect: bool,
     /// The last selection failure, until a selection succeeds.
     select_error: Option<String>,
+    /// Points lost before the tracker was rebuilt by [`LiveTracker::resume`]
+    /// (a replay starting mid-session): they stay lost. Empty otherwise.
+    lost_at_start: Vec<bool>,
 }
 
 /// What one frame gave.
@@ -42,6 +45,47 @@ impl LiveTracker {
             mapping: None,
             reselect: false,
             select_error: None,
+            lost_at_start: Vec::new(),
+        }
+    }
+
+    /// A tracker in the state a live one was in after `first`: tracking
+    /// `points` (those not `tracked` stay lost) with `mapping`. What a
+    /// replay starts a recorded trial from; with no points nothing is
+    /// tracked.
+    pub fn resume(
+        params: TrackingParams,
+        first: &Mat,
+        points: &[TrackedPoint],
+        mapping: Option<Calibrated>,
+    ) -> Result<LiveTracker, opencv::Error> {
+        let mut t = LiveTracker::new(params);
+        if !points.is_empty() {
+            let pos: Vec<crate::tracking::mapping::Point> = points
+                .iter()
+                .map(|p| crate::tracking::mapping::Point::new(p.x, p.y))
+                .collect();
+            t.tracker = Some(LkTracker::new(first, &pos, &t.params.lk)?);
+            if points.iter().any(|p| !p.tracked) {
+                t.lost_at_start = points.iter().map(|p| !p.tracked).collect();
+            }
+        }
+        t.mapping = mapping;
+        Ok(t)
+    }
+
+    /// Per point: tracked now.
+    fn ok_now<'a>(&self, t: &'a LkTracker) -> std::borrow::Cow<'a, [bool]> {
+        if self.lost_at_start.is_empty() {
+            std::borrow::Cow::Borrowed(t.ok())
+        } else {
+            std::borrow::Cow::Owned(
+                t.ok()
+                    .iter()
+                    .zip(&self.lost_at_start)
+                    .map(|(ok, lost)| *ok && !lost)
+                    .collect(),
+            )
         }
     }
 
@@ -54,6 +98,7 @@ impl LiveTracker {
     pub fn reselect(&mut self) {
         self.reselect = true;
         self.mapping = None;
+        self.lost_at_start.clear();
     }
 
     pub fn set_mapping(&mut self, m: Calibrated) {
@@ -64,6 +109,7 @@ impl LiveTracker {
     pub fn lose(&mut self) {
         self.tracker = None;
         self.mapping = None;
+        self.lost_at_start.clear();
     }
 
     pub fn has_mapping(&self) -> bool {
@@ -72,9 +118,12 @@ impl LiveTracker {
 
     /// (tracked, selected) points now.
     pub fn point_counts(&self) -> (usize, usize) {
-        self.tracker
-            .as_ref()
-            .map_or((0, 0), |t| (t.points_ok(), t.positions().len()))
+        self.tracker.as_ref().map_or((0, 0), |t| {
+            (
+                self.ok_now(t).iter().filter(|o| **o).count(),
+                t.positions().len(),
+            )
+        })
     }
 
     /// Current point positions with their status.
@@ -82,7 +131,7 @@ impl LiveTracker {
         self.tracker.as_ref().map_or_else(Vec::new, |t| {
             t.positions()
                 .iter()
-                .zip(t.ok())
+                .zip(self.ok_now(t).iter())
                 .map(|(p, ok)| TrackedPoint {
                     x: p.x,
                     y: p.y,
@@ -126,10 +175,11 @@ impl LiveTracker {
         }
         let (mut cursor_y, mut cursor_x, mut points_ok) = (None, None, 0u32);
         if let Some(t) = &self.tracker {
-            points_ok = t.points_ok() as u32;
+            let ok = self.ok_now(t);
+            points_ok = ok.iter().filter(|o| **o).count() as u32;
             match &self.mapping {
                 Some(Calibrated::One(m)) => {
-                    if let Some(s) = m.cursor(t.positions(), t.ok()) {
+                    if let Some(s) = m.cursor(t.positions(), &ok) {
                         cursor_y = Some(s.cursor_y);
                         points_ok = s.points_ok as u32;
                     } else {
@@ -137,7 +187,7 @@ impl LiveTracker {
                     }
                 }
                 Some(Calibrated::Two(m)) => {
-                    if let Some(s) = m.cursor(t.positions(), t.ok()) {
+                    if let Some(s) = m.cursor(t.positions(), &ok) {
                         cursor_y = Some(s.cursor_y);
                         cursor_x = Some(s.cursor_x);
                         points_ok = s.points_ok as u32;

@@ -1,0 +1,63 @@
+//! `smg replay SESSION_DIR [--trial ID]`: tracks recorded trials again
+//! offline (`crate::session::replay`) and says, one line per trial, whether
+//! the replayed cursor equals the logged one frame for frame. Exit 0 when
+//! every replayed trial matches, 1 when any differs (a bug to report) or
+//! nothing was recorded.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Args;
+
+use crate::session::replay::{replay_session, Verdict};
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The session folder (`sessions/sub-P03/ses-01`).
+    #[arg(value_name = "SESSION_DIR")]
+    pub dir: PathBuf,
+    /// Only this trial: its per-frame file name without `_frames.csv`, or
+    /// the part from `place-` on (`place-BIC_motion-prescribed_run-01`).
+    #[arg(long, value_name = "ID")]
+    pub trial: Option<String>,
+}
+
+pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
+    let started = std::time::Instant::now();
+    let trials = replay_session(&a.dir, a.trial.as_deref())?;
+    let mut replayed = 0;
+    let mut differ = 0;
+    let mut frames = 0;
+    for t in &trials {
+        println!("{}", t.summary());
+        match t.verdict {
+            Verdict::Identical => replayed += 1,
+            Verdict::Differs => {
+                replayed += 1;
+                differ += 1;
+            }
+            Verdict::NotRecorded => {}
+        }
+        frames += t.compared;
+    }
+    println!(
+        "replayed={replayed} differ={differ} not_recorded={} frames={frames} seconds={:.2}",
+        trials.len() - replayed,
+        started.elapsed().as_secs_f64()
+    );
+    if replayed == 0 {
+        eprintln!(
+            "smg replay: no recorded trial in {} (smg run records by default; smg demo needs --record)",
+            a.dir.display()
+        );
+        return Ok(ExitCode::from(1));
+    }
+    if differ > 0 {
+        eprintln!(
+            "smg replay: {differ} trial(s) differ from their logged signal; the same numbers are \
+             expected by construction, so this is a bug to report (with the session folder)"
+        );
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,414 @@
+//! Offline replay of recorded trials (`smg replay`): each trial's frames are
+//! tracked again from its recording ([`crate::session::recording`]) with the
+//! session's logged tracking parameters, the tracker state at the trial's
+//! start frame, and the mapping rebuilt from the calibration attempt's rows
+//! in `calibrations.csv`, through the very code the live session ran
+//! ([`LiveTracker`]). The replayed cursor must equal the logged one frame
+//! for frame, bit for bit: the same numbers by construction, so any
+//! difference is a bug (or a damaged file) to report.
+//!
+//! Reads the session folder only; writes nothing.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use opencv::core::Mat;
+use serde::de::DeserializeOwned;
+
+use crate::session::csvfile::read_csv;
+use crate::session::engine::{Calibrated, TrackedPoint};
+use crate::session::recording::{
+    recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT,
+    VIDEO_INDEX_HEADER,
+};
+use crate::session::records::{
+    CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER,
+};
+use crate::session::runner::LiveTracker;
+use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
+use crate::tracking::mapping::{Mapping1, Mapping2, Point};
+use crate::tracking::params::TrackingParams;
+
+/// A frame whose replayed values differ from the logged ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mismatch {
+    /// The per-frame file's `frame`.
+    pub frame: u64,
+    pub logged: FrameValues,
+    pub replayed: FrameValues,
+}
+
+/// The tracker's output columns of one frame row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameValues {
+    pub cursor_y: Option<f64>,
+    pub cursor_x: Option<f64>,
+    pub points_ok: u32,
+}
+
+impl std::fmt::Display for FrameValues {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| v.to_string());
+        write!(
+            f,
+            "cursor_y {} cursor_x {} points_ok {}",
+            c(self.cursor_y),
+            c(self.cursor_x),
+            self.points_ok
+        )
+    }
+}
+
+/// What replaying one trial found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Every logged row was replayed and matched.
+    Identical,
+    /// At least one replayed frame differs from its row, or rows and
+    /// recorded frames do not correspond.
+    Differs,
+    /// The trial has no recording.
+    NotRecorded,
+}
+
+/// One trial's replay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialReplay {
+    /// The per-frame file name without `_frames.csv`.
+    pub id: String,
+    pub verdict: Verdict,
+    /// Rows in the per-frame file.
+    pub rows: u64,
+    /// Rows compared with a replayed frame.
+    pub compared: u64,
+    pub mismatches: u64,
+    pub first_mismatch: Option<Mismatch>,
+    /// Rows without a recorded frame, and recorded frames without a row.
+    pub rows_unrecorded: u64,
+    pub frames_without_row: u64,
+    /// Largest |logged - replayed| cursor difference over frames where both
+    /// have a cursor.
+    pub max_abs_diff: f64,
+}
+
+impl TrialReplay {
+    /// The line `smg replay` prints.
+    pub fn summary(&self) -> String {
+        match self.verdict {
+            Verdict::NotRecorded => format!("{}: not recorded ({} rows)", self.id, self.rows),
+            Verdict::Identical => format!(
+                "{}: identical: {} of {} frames replayed, cursor and points_ok equal to the logged values",
+                self.id, self.compared, self.rows
+            ),
+            Verdict::Differs => {
+                let mut s = format!(
+                    "{}: MISMATCH: {} of {} compared frames differ (max |cursor difference| {:e})",
+                    self.id, self.mismatches, self.compared, self.max_abs_diff
+                );
+                if let Some(m) = &self.first_mismatch {
+                    s.push_str(&format!(
+                        "; first at frame {}: logged {}, replayed {}",
+                        m.frame, m.logged, m.replayed
+                    ));
+                }
+                if self.rows_unrecorded > 0 {
+                    s.push_str(&format!(
+                        "; {} rows have no recorded frame",
+                        self.rows_unrecorded
+                    ));
+                }
+                if self.frames_without_row > 0 {
+                    s.push_str(&format!(
+                        "; {} recorded frames have no row",
+                        self.frames_without_row
+                    ));
+                }
+                s
+            }
+        }
+    }
+}
+
+/// The per-frame files of the session folder `dir`, by name.
+fn frames_files(dir: &Path) -> anyhow::Result<Vec<String>> {
+    let mut out = Vec::new();
+    for e in fs::read_dir(dir).with_context(|| format!("list {}", dir.display()))? {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        if crate::session::store::parse_frames_file_name(&name).is_some() {
+            out.push(name);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Does trial id `want` name the per-frame file `stem`? The whole stem, or
+/// its part from `place-` on (`place-BIC_motion-flex_run-01`).
+fn names(stem: &str, want: &str) -> bool {
+    stem == want || stem.ends_with(&format!("_{want}")) || format!("{stem}_frames.csv") == want
+}
+
+/// Replays the recorded trials of the session folder `dir` (only `trial`
+/// when given: see [`TrialReplay::id`]).
+pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<TrialReplay>> {
+    let manifest_path = dir.join(MANIFEST_FILE);
+    let manifest: Manifest = serde_json::from_slice(
+        &fs::read(&manifest_path).with_context(|| format!("read {}", manifest_path.display()))?,
+    )
+    .with_context(|| format!("{}: not a session manifest", manifest_path.display()))?;
+    let tracking: TrackingParams = serde_json::from_value(manifest.tracking.clone())
+        .with_context(|| format!("{}: tracking parameters", manifest_path.display()))?;
+    let skip = |file: &str| -> Vec<Range<u64>> {
+        manifest
+            .damaged
+            .iter()
+            .filter(|d| d.file == file)
+            .map(|d| d.offset..d.offset + d.len)
+            .collect()
+    };
+    let mut files = frames_files(dir)?;
+    if let Some(want) = trial {
+        files.retain(|f| names(f.strip_suffix("_frames.csv").unwrap_or(f), want));
+        if files.is_empty() {
+            let all: Vec<String> = frames_files(dir)?
+                .iter()
+                .map(|f| f.trim_end_matches("_frames.csv").to_string())
+                .collect();
+            bail!(
+                "{}: no trial {want:?}; the trials are: {}",
+                dir.display(),
+                if all.is_empty() {
+                    "(none)".into()
+                } else {
+                    all.join(", ")
+                }
+            );
+        }
+    }
+    let cal_path = dir.join(CALIBRATIONS_FILE);
+    let calibrations: Vec<CalibrationRow> =
+        typed(&cal_path, CALIBRATIONS_HEADER, &skip(CALIBRATIONS_FILE))?;
+    let mut out = Vec::new();
+    for f in files {
+        let names = recording_names(&f).expect("a per-frame file name");
+        let id = f.trim_end_matches("_frames.csv").to_string();
+        let rows: Vec<FrameRow> = typed(&dir.join(&f), FRAMES_HEADER, &skip(&f))?;
+        let tracker_path = dir.join(&names.tracker);
+        if !tracker_path.exists() {
+            if trial.is_some() {
+                bail!(
+                    "{}: trial {id} was not recorded (no {}); record with smg run (on by default) or smg demo --record",
+                    dir.display(),
+                    names.tracker
+                );
+            }
+            out.push(TrialReplay {
+                id,
+                verdict: Verdict::NotRecorded,
+                rows: rows.len() as u64,
+                compared: 0,
+                mismatches: 0,
+                first_mismatch: None,
+                rows_unrecorded: rows.len() as u64,
+                frames_without_row: 0,
+                max_abs_diff: 0.0,
+            });
+            continue;
+        }
+        let r = replay_trial(dir, &id, &tracker_path, &tracking, &calibrations, &rows, &skip)
+            .with_context(|| format!("replay {id}"))?;
+        out.push(r);
+    }
+    Ok(out)
+}
+
+fn replay_trial(
+    dir: &Path,
+    id: &str,
+    tracker_path: &Path,
+    tracking: &TrackingParams,
+    calibrations: &[CalibrationRow],
+    rows: &[FrameRow],
+    skip: &dyn Fn(&str) -> Vec<Range<u64>>,
+) -> anyhow::Result<TrialReplay> {
+    let start: TrackerStart = serde_json::from_slice(
+        &fs::read(tracker_path).with_context(|| format!("read {}", tracker_path.display()))?,
+    )
+    .with_context(|| format!("{}: not a tracker start state", tracker_path.display()))?;
+    if start.format != TRACKER_FORMAT {
+        bail!(
+            "{}: format {:?}, this replay reads {TRACKER_FORMAT:?}",
+            tracker_path.display(),
+            start.format
+        );
+    }
+    let mapping = match &start.calibration {
+        None => None,
+        Some(c) => Some(rebuild_mapping(calibrations, c, &start.mapping_params).with_context(
+            || {
+                format!(
+                    "the calibration {}/{} attempt {} in {CALIBRATIONS_FILE}",
+                    c.placement, c.motion, c.attempt
+                )
+            },
+        )?),
+    };
+    let index: Vec<VideoIndexRow> = typed(
+        &dir.join(&start.video_index_file),
+        VIDEO_INDEX_HEADER,
+        &skip(&start.video_index_file),
+    )?;
+    let mut video = VideoReader::open(&dir.join(&start.video_file))?;
+    let video_path: PathBuf = dir.join(&start.video_file);
+    let mut frames = index.iter();
+    let points: Vec<TrackedPoint> = start
+        .points
+        .iter()
+        .map(|p| TrackedPoint {
+            x: p.x,
+            y: p.y,
+            tracked: p.tracked,
+        })
+        .collect();
+    let first = if start.start_frame {
+        frames.next();
+        video
+            .next_frame()?
+            .with_context(|| format!("{}: no start frame", video_path.display()))?
+    } else {
+        Mat::default()
+    };
+    let mut live = LiveTracker::resume(tracking.clone(), &first, &points, mapping)
+        .context("rebuild the tracker at the start frame")?;
+    let by_frame: BTreeMap<u64, &FrameRow> = rows.iter().map(|r| (r.frame, r)).collect();
+    let mut r = TrialReplay {
+        id: id.to_string(),
+        verdict: Verdict::Identical,
+        rows: rows.len() as u64,
+        compared: 0,
+        mismatches: 0,
+        first_mismatch: None,
+        rows_unrecorded: 0,
+        frames_without_row: 0,
+        max_abs_diff: 0.0,
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    for ix in frames {
+        let Some(image) = video.next_frame()? else {
+            // A recording cut short (the process was killed): the rows
+            // after it have no frame.
+            break;
+        };
+        let sample = live
+            .frame(&image, ix.t_s, false)
+            .with_context(|| format!("track video frame {}", ix.video_frame))?;
+        let replayed = FrameValues {
+            cursor_y: sample.sample.cursor_y,
+            cursor_x: sample.sample.cursor_x,
+            points_ok: sample.sample.points_ok,
+        };
+        let Some(row) = ix.frame.and_then(|k| by_frame.get(&k)) else {
+            r.frames_without_row += 1;
+            continue;
+        };
+        seen.insert(row.frame);
+        r.compared += 1;
+        let logged = FrameValues {
+            cursor_y: row.cursor_y,
+            cursor_x: row.cursor_x,
+            points_ok: row.points_ok,
+        };
+        for (a, b) in [
+            (logged.cursor_y, replayed.cursor_y),
+            (logged.cursor_x, replayed.cursor_x),
+        ] {
+            if let (Some(a), Some(b)) = (a, b) {
+                r.max_abs_diff = r.max_abs_diff.max((a - b).abs());
+            }
+        }
+        if logged != replayed {
+            r.mismatches += 1;
+            if r.first_mismatch.is_none() {
+                r.first_mismatch = Some(Mismatch {
+                    frame: row.frame,
+                    logged,
+                    replayed,
+                });
+            }
+        }
+    }
+    r.rows_unrecorded = rows.iter().filter(|x| !seen.contains(&x.frame)).count() as u64;
+    if r.mismatches > 0 || r.rows_unrecorded > 0 || r.frames_without_row > 0 {
+        r.verdict = Verdict::Differs;
+    }
+    Ok(r)
+}
+
+/// The mapping of calibration attempt `c`, from its rows.
+fn rebuild_mapping(
+    rows: &[CalibrationRow],
+    c: &crate::session::recording::CalibrationRef,
+    params: &crate::tracking::mapping::MappingParams,
+) -> anyhow::Result<Calibrated> {
+    let rows: Vec<&CalibrationRow> = rows
+        .iter()
+        .filter(|r| r.placement == c.placement && r.motion == c.motion && r.attempt == c.attempt)
+        .collect();
+    if rows.is_empty() {
+        bail!("no rows");
+    }
+    if !rows.iter().all(|r| r.accepted) {
+        bail!("the attempt was not accepted");
+    }
+    let poses = if c.dof == 2 {
+        [Pose::Neutral, Pose::Up, Pose::Right]
+    } else {
+        [Pose::Neutral, Pose::Up, Pose::Down]
+    };
+    let n = rows.iter().map(|r| r.point as usize + 1).max().unwrap_or(0);
+    let mut pos = vec![vec![None::<(Point, bool)>; n]; 3];
+    for r in &rows {
+        let Some(k) = poses.iter().position(|p| *p == r.pose) else {
+            bail!("a {:?} pose row in a {}-DOF calibration", r.pose, c.dof);
+        };
+        pos[k][r.point as usize] = Some((Point::new(r.x, r.y), r.tracked));
+    }
+    let mut pts = vec![Vec::with_capacity(n); 3];
+    let mut valid = vec![true; n];
+    for (k, pose) in pos.iter().enumerate() {
+        for (i, p) in pose.iter().enumerate() {
+            let (p, tracked) = p.with_context(|| format!("no row for point {i} at {:?}", poses[k]))?;
+            pts[k].push(p);
+            valid[i] &= tracked;
+        }
+    }
+    Ok(if c.dof == 2 {
+        Calibrated::Two(Mapping2::calibrate(
+            &pts[0], &pts[1], &pts[2], &valid, params,
+        )?)
+    } else {
+        Calibrated::One(Mapping1::calibrate(
+            &pts[0], &pts[1], &pts[2], &valid, params,
+        )?)
+    })
+}
+
+/// The rows of a CSV file of the session, typed.
+fn typed<T: DeserializeOwned>(
+    path: &Path,
+    header: &[&str],
+    skip: &[Range<u64>],
+) -> anyhow::Result<Vec<T>> {
+    let back = read_csv(path, header, skip)?;
+    let h = csv::StringRecord::from(header.to_vec());
+    back.records
+        .iter()
+        .map(|(line, rec)| {
+            rec.deserialize(Some(&h))
+                .with_context(|| format!("{} line {line}", path.display()))
+        })
+        .collect()
+}
