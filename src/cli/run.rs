@@ -110,6 +110,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&a.sessions)
         .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
     let store = Store::create(&a.sessions, new)?;
+    store.keep_protocol_copy()?;
     let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     session(
         &protocol,

@@ -340,8 +340,7 @@ mod tests {
     use super::*;
 
     fn noise_frame(seed: u32, w: i32, h: i32) -> Mat {
-        let mut m =
-            Mat::new_rows_cols_with_default(h, w, opencv::core::CV_8UC1, 0.into()).unwrap();
+        let mut m = Mat::new_rows_cols_with_default(h, w, opencv::core::CV_8UC1, 0.into()).unwrap();
         let mut x = seed.wrapping_mul(2654435761).max(1);
         for b in m.data_bytes_mut().unwrap() {
             x ^= x << 13;
@@ -379,13 +378,22 @@ mod tests {
                 .unwrap();
         }
         // A frame of the wrong size is refused, not written.
-        assert!(rec.write(&noise_frame(1, 32, 32), None, 0.0, 0, 0.0).is_err());
+        assert!(rec
+            .write(&noise_frame(1, 32, 32), None, 0.0, 0, 0.0)
+            .is_err());
         assert_eq!(rec.finish().unwrap(), 12);
         let mut rd = VideoReader::open(&dir.join(&names.video)).unwrap();
         for (i, f) in frames.iter().enumerate() {
-            let g = rd.next_frame().unwrap().unwrap_or_else(|| panic!("frame {i}"));
+            let g = rd
+                .next_frame()
+                .unwrap()
+                .unwrap_or_else(|| panic!("frame {i}"));
             assert_eq!(g.typ(), opencv::core::CV_8UC1);
-            assert_eq!(g.data_bytes().unwrap(), f.data_bytes().unwrap(), "frame {i}");
+            assert_eq!(
+                g.data_bytes().unwrap(),
+                f.data_bytes().unwrap(),
+                "frame {i}"
+            );
         }
         assert!(rd.next_frame().unwrap().is_none());
         // A second recording of the same trial is refused.

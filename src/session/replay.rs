@@ -21,12 +21,9 @@ use serde::de::DeserializeOwned;
 use crate::session::csvfile::read_csv;
 use crate::session::engine::{Calibrated, TrackedPoint};
 use crate::session::recording::{
-    recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT,
-    VIDEO_INDEX_HEADER,
+    recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT, VIDEO_INDEX_HEADER,
 };
-use crate::session::records::{
-    CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER,
-};
+use crate::session::records::{CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER};
 use crate::session::runner::LiveTracker;
 use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
@@ -92,6 +89,9 @@ pub struct TrialReplay {
     /// Largest |logged - replayed| cursor difference over frames where both
     /// have a cursor.
     pub max_abs_diff: f64,
+    /// The offline signal: per recorded trial frame (the per-frame file's
+    /// `frame`), what the replay computed.
+    pub signal: Vec<(u64, FrameValues)>,
 }
 
 impl TrialReplay {
@@ -215,11 +215,20 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
                 rows_unrecorded: rows.len() as u64,
                 frames_without_row: 0,
                 max_abs_diff: 0.0,
+                signal: Vec::new(),
             });
             continue;
         }
-        let r = replay_trial(dir, &id, &tracker_path, &tracking, &calibrations, &rows, &skip)
-            .with_context(|| format!("replay {id}"))?;
+        let r = replay_trial(
+            dir,
+            &id,
+            &tracker_path,
+            &tracking,
+            &calibrations,
+            &rows,
+            &skip,
+        )
+        .with_context(|| format!("replay {id}"))?;
         out.push(r);
     }
     Ok(out)
@@ -247,14 +256,14 @@ fn replay_trial(
     }
     let mapping = match &start.calibration {
         None => None,
-        Some(c) => Some(rebuild_mapping(calibrations, c, &start.mapping_params).with_context(
-            || {
+        Some(c) => Some(
+            rebuild_mapping(calibrations, c, &start.mapping_params).with_context(|| {
                 format!(
                     "the calibration {}/{} attempt {} in {CALIBRATIONS_FILE}",
                     c.placement, c.motion, c.attempt
                 )
-            },
-        )?),
+            })?,
+        ),
     };
     let index: Vec<VideoIndexRow> = typed(
         &dir.join(&start.video_index_file),
@@ -294,6 +303,7 @@ fn replay_trial(
         rows_unrecorded: 0,
         frames_without_row: 0,
         max_abs_diff: 0.0,
+        signal: Vec::with_capacity(rows.len()),
     };
     let mut seen = std::collections::BTreeSet::new();
     for ix in frames {
@@ -310,6 +320,9 @@ fn replay_trial(
             cursor_x: sample.sample.cursor_x,
             points_ok: sample.sample.points_ok,
         };
+        if let Some(k) = ix.frame {
+            r.signal.push((k, replayed));
+        }
         let Some(row) = ix.frame.and_then(|k| by_frame.get(&k)) else {
             r.frames_without_row += 1;
             continue;
@@ -380,7 +393,8 @@ fn rebuild_mapping(
     let mut valid = vec![true; n];
     for (k, pose) in pos.iter().enumerate() {
         for (i, p) in pose.iter().enumerate() {
-            let (p, tracked) = p.with_context(|| format!("no row for point {i} at {:?}", poses[k]))?;
+            let (p, tracked) =
+                p.with_context(|| format!("no row for point {i} at {:?}", poses[k]))?;
             pts[k].push(p);
             valid[i] &= tracked;
         }

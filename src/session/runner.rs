@@ -46,9 +46,9 @@ use crate::session::recording::{
     recording_names, CalibrationRef, RecordError, StartPoint, TrackerStart, TrialRecorder,
     TRACKER_FORMAT,
 };
-use crate::tracking::mapping::MappingParams;
 use crate::session::records::{EventKind, Stamp};
 use crate::session::store::Store;
+use crate::tracking::mapping::MappingParams;
 use crate::tracking::params::TrackingParams;
 
 /// Where session time comes from.
@@ -566,7 +566,11 @@ impl Runner {
         Ok(())
     }
 
-    fn start_recording(&mut self, frames_file: &str, t0: f64) -> Result<TrialRecorder, RecordError> {
+    fn start_recording(
+        &mut self,
+        frames_file: &str,
+        t0: f64,
+    ) -> Result<TrialRecorder, RecordError> {
         let names = recording_names(frames_file).ok_or_else(|| RecordError::Video {
             path: self.status.session_dir.join(frames_file),
             what: "not a per-frame file name".into(),

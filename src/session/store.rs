@@ -42,6 +42,8 @@ pub const EVENTS_FILE: &str = "events.csv";
 pub const SURVEYS_FILE: &str = "surveys.csv";
 pub const CALIBRATIONS_FILE: &str = "calibrations.csv";
 pub const TRIALS_FILE: &str = "trials.csv";
+/// The copy of the session's protocol script kept in its folder.
+pub const PROTOCOL_COPY_FILE: &str = "protocol.toml";
 /// Layout version written in every manifest.
 pub const MANIFEST_FORMAT: &str = "smg-session/1";
 const FRAMES_SUFFIX: &str = "_frames.csv";
@@ -513,6 +515,49 @@ impl Store {
         store.store_event(start, EventKind::SessionStart, String::new())?;
         store.events.sync()?;
         Ok(store)
+    }
+
+    /// Keeps a copy of the session's protocol script in its folder as
+    /// `protocol.toml` (provenance: the folder then holds the very script,
+    /// whatever happens to the original). The file must still hash to the
+    /// manifest's sha256. An existing copy is left as it is when it holds
+    /// the same bytes, and is an error otherwise; it is never replaced.
+    pub fn keep_protocol_copy(&self) -> Result<(), StoreError> {
+        let src = PathBuf::from(&self.manifest.protocol.path);
+        let bytes = fs::read(&src).map_err(io_error("read protocol file", &src))?;
+        let bad = |message: String| StoreError::BadManifest {
+            path: self.dir.join(MANIFEST_FILE),
+            message,
+        };
+        if sha256_hex(&bytes) != self.manifest.protocol.sha256 {
+            return Err(bad(format!(
+                "the protocol file {} no longer has the sha256 the session recorded",
+                src.display()
+            )));
+        }
+        let dst = self.dir.join(PROTOCOL_COPY_FILE);
+        match fs::read(&dst) {
+            Ok(have) if sha256_hex(&have) == self.manifest.protocol.sha256 => return Ok(()),
+            Ok(_) => {
+                return Err(bad(format!(
+                    "{} differs from the session's protocol (sha256 {}); it is left as it is",
+                    dst.display(),
+                    self.manifest.protocol.sha256
+                )))
+            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_error("read", &dst)(e)),
+        }
+        use std::io::Write as _;
+        let mut f = fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&dst)
+            .map_err(io_error("create", &dst))?;
+        f.write_all(&bytes)
+            .and_then(|()| f.sync_all())
+            .map_err(io_error("write", &dst))?;
+        sync_dir(&self.dir)
     }
 
     /// The session folder.

@@ -190,6 +190,7 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     std::fs::create_dir_all(&cfg.sessions)
         .with_context(|| format!("create the sessions folder {}", cfg.sessions.display()))?;
     let store = Store::create(&cfg.sessions, new)?;
+    store.keep_protocol_copy()?;
     let engine = Engine::new(
         &protocol,
         trajectory_seed,

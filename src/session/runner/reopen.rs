@@ -55,6 +55,8 @@ pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
             now.sha256
         );
     }
+    // Folders made before the copy was kept get it now.
+    resumed.store.keep_protocol_copy()?;
     let protocol = Protocol::from_file(&path)?;
     let seed = *manifest
         .seeds

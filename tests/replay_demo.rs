@@ -1,0 +1,209 @@
+//! Recording and replay end to end, as the binary runs them: `smg demo
+//! --record` on the quick protocol leaves a lossless recording beside every
+//! trial's per-frame file, and `smg replay` on that folder reproduces every
+//! logged cursor value exactly (compared here bit for bit, independently of
+//! the replay's own verdict). A changed value in a per-frame file is
+//! reported as a mismatch with a non-zero exit; a session without
+//! recordings, or an unknown trial, is an error. Replay writes nothing.
+
+#[path = "store_support.rs"]
+mod store_support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use smg::session::recording::{recording_names, TrackerStart};
+use smg::session::replay::{replay_session, Verdict};
+use smg::session::store::PROTOCOL_COPY_FILE;
+use store_support::{csv_rows, TempRoot};
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn smg(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_smg"))
+        .args(args)
+        .current_dir(ROOT)
+        .output()
+        .expect("run smg")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "status {:?}\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn demo(root: &Path, record: bool) -> PathBuf {
+    let mut args = vec![
+        "demo",
+        "--protocol",
+        "protocols/quick.toml",
+        "--headless",
+        "--sessions",
+        root.to_str().unwrap(),
+    ];
+    if record {
+        args.push("--record");
+    }
+    let o = smg(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    root.join("sub-SIM01").join("ses-01")
+}
+
+fn listing(dir: &Path) -> Vec<(String, u64)> {
+    let mut v: Vec<(String, u64)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                e.metadata().unwrap().len(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn frames_files(dir: &Path) -> Vec<String> {
+    listing(dir)
+        .into_iter()
+        .map(|(n, _)| n)
+        .filter(|n| n.ends_with("_frames.csv"))
+        .collect()
+}
+
+/// Column `name` of a per-frame file, as written.
+fn column(path: &Path, name: &str) -> Vec<String> {
+    let rows = csv_rows(path);
+    let k = rows[0].iter().position(|h| h == name).unwrap();
+    rows[1..].iter().map(|r| r[k].clone()).collect()
+}
+
+#[test]
+fn replay_of_a_recorded_demo_reproduces_every_logged_cursor_value() {
+    let root = TempRoot::new("replay");
+    let dir = demo(root.path(), true);
+
+    // Provenance: the protocol script itself is in the folder.
+    assert_eq!(
+        std::fs::read(dir.join(PROTOCOL_COPY_FILE)).unwrap(),
+        std::fs::read(Path::new(ROOT).join("protocols/quick.toml")).unwrap()
+    );
+
+    let files = frames_files(&dir);
+    assert_eq!(files.len(), 4, "{files:?}");
+    for f in &files {
+        let n = recording_names(f).unwrap();
+        let start: TrackerStart =
+            serde_json::from_slice(&std::fs::read(dir.join(&n.tracker)).unwrap()).unwrap();
+        assert!(start.start_frame && !start.points.is_empty(), "{f}");
+        assert!(start.calibration.is_some(), "{f}: the trial had a mapping");
+        // One index row per trial row, plus the start frame.
+        let rows = csv_rows(&dir.join(f)).len() - 1;
+        let index = csv_rows(&dir.join(&n.index)).len() - 1;
+        assert_eq!(index, rows + 1, "{f}");
+        assert!(std::fs::metadata(dir.join(&n.video)).unwrap().len() > 0);
+    }
+
+    let before = listing(&dir);
+    let o = smg(&["replay", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.matches(": identical:").count(), 4, "{out}");
+    assert!(out.contains("replayed=4 differ=0 not_recorded=0"), "{out}");
+    assert_eq!(
+        listing(&dir),
+        before,
+        "replay wrote into the session folder"
+    );
+
+    // The offline signal, compared with the logged columns here, bit for bit.
+    let replays = replay_session(&dir, None).unwrap();
+    assert_eq!(replays.len(), 4);
+    for r in &replays {
+        assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
+        let path = dir.join(format!("{}_frames.csv", r.id));
+        let frame = column(&path, "frame");
+        let cy = column(&path, "cursor_y");
+        let cx = column(&path, "cursor_x");
+        assert!(frame.len() > 100, "{}: {} rows", r.id, frame.len());
+        assert_eq!(r.signal.len(), frame.len(), "{}", r.id);
+        let mut with_cursor = 0;
+        for (k, (f, v)) in r.signal.iter().enumerate() {
+            assert_eq!(frame[k], f.to_string());
+            let logged_y: Option<f64> = (!cy[k].is_empty()).then(|| cy[k].parse().unwrap());
+            let logged_x: Option<f64> = (!cx[k].is_empty()).then(|| cx[k].parse().unwrap());
+            assert_eq!(
+                logged_y.map(f64::to_bits),
+                v.cursor_y.map(f64::to_bits),
+                "{} frame {f}",
+                r.id
+            );
+            assert_eq!(
+                logged_x.map(f64::to_bits),
+                v.cursor_x.map(f64::to_bits),
+                "{} frame {f}",
+                r.id
+            );
+            with_cursor += usize::from(v.cursor_y.is_some());
+        }
+        assert!(
+            with_cursor > frame.len() * 9 / 10,
+            "{}: the cursor moved",
+            r.id
+        );
+    }
+
+    // One logged value changed in the last digits: reported, exit 1.
+    let bic = files
+        .iter()
+        .find(|f| f.contains("place-BIC_motion-prescribed"))
+        .unwrap();
+    let path = dir.join(bic);
+    let mut rows = csv_rows(&path);
+    let k = rows[0].iter().position(|h| h == "cursor_y").unwrap();
+    let v: f64 = rows[11][k].parse().unwrap();
+    rows[11][k] = (v + 1e-12).to_string();
+    let mut w = csv::Writer::from_path(&path).unwrap();
+    for r in &rows {
+        w.write_record(r).unwrap();
+    }
+    w.flush().unwrap();
+    drop(w);
+    let o = smg(&[
+        "replay",
+        dir.to_str().unwrap(),
+        "--trial",
+        "place-BIC_motion-prescribed_run-01",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("MISMATCH: 1 of 300"), "{out}");
+    assert!(out.contains("first at frame 10"), "{out}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bug to report"));
+
+    // An unknown trial names the ones there are.
+    let o = smg(&["replay", dir.to_str().unwrap(), "--trial", "run-09"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no trial \"run-09\"") && err.contains("place-EXT"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_demo_without_record_has_nothing_to_replay() {
+    let root = TempRoot::new("replay-none");
+    let dir = demo(root.path(), false);
+    assert!(listing(&dir).iter().all(|(n, _)| !n.ends_with(".mkv")));
+    let o = smg(&["replay", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.matches(": not recorded").count(), 4, "{out}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no recorded trial"));
+}
