@@ -171,7 +171,29 @@ fn session(
         record,
         ..RunnerOptions::default()
     };
-    let mut runner = Runner::new(engine, store, source, options)?;
+    let mut runner = match uri {
+        // A live source that drops is opened again, by its URI, with
+        // backoff; a synthetic or recorded one is not live.
+        SourceUri::Igtl { .. } | SourceUri::Capture(_) => {
+            let uri = uri.clone();
+            let reopen: crate::session::runner::Reopen = Box::new(move || {
+                frames::open_working(&uri, None, WORKING_SIZE, WORKING_SIZE)
+                    .map(|s| Box::new(s) as Box<dyn FrameSource>)
+                    .map_err(|e| e.to_string())
+            });
+            Runner::with_reconnect(
+                engine,
+                store,
+                source,
+                options,
+                crate::session::runner::Reconnect {
+                    reopen,
+                    backoff: crate::session::runner::Backoff::default(),
+                },
+            )?
+        }
+        _ => Runner::new(engine, store, source, options)?,
+    };
     if let Some(who) = who {
         runner.set_view_hook(Box::new(move |v| who.observe(v)));
     }

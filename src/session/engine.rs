@@ -432,6 +432,9 @@ impl Engine {
             }
             Input::Tick { t_s } => self.clock(t_s),
             Input::SourceLost { reason } => {
+                // The tracker's points went with the source: a pose must
+                // not be captured from them.
+                self.newest_points = None;
                 let step = self.step_id();
                 self.event(EventKind::Fault, &step, format!("source lost: {reason}"));
                 self.interrupt(&format!("source lost: {reason}"));

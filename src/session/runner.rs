@@ -141,6 +141,10 @@ pub struct Status {
     pub refusals: u64,
     pub preview: Option<Arc<Preview>>,
     pub session_dir: PathBuf,
+    /// Times the lost source was opened again, and attempts made (failed
+    /// or not) since the session's runner started.
+    pub reconnects: u64,
+    pub reconnect_attempts: u64,
 }
 
 /// What a UI reads: the engine's view and the runner's status, together.
@@ -209,30 +213,104 @@ pub enum RunnerError {
     },
 }
 
+/// Opens the session's source again after it was lost (e.g. by its URI,
+/// through `crate::frames::open_working`); the error's text if it cannot.
+pub type Reopen = Box<dyn FnMut() -> Result<Box<dyn FrameSource>, String> + Send>;
+
+/// Waits between reconnection attempts: `first`, then doubling, at most
+/// `max`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Backoff {
+    pub first: Duration,
+    pub max: Duration,
+}
+
+impl Default for Backoff {
+    /// 0.5 s, 1 s, 2 s, 4 s, then every 5 s.
+    fn default() -> Self {
+        Backoff {
+            first: Duration::from_millis(500),
+            max: Duration::from_secs(5),
+        }
+    }
+}
+
+impl Backoff {
+    /// The wait before attempt `n` (from 1).
+    pub fn delay(&self, n: u32) -> Duration {
+        let f = 2f64.powi(n.saturating_sub(1).min(30) as i32);
+        self.first.mul_f64(f).min(self.max)
+    }
+}
+
+/// How a lost source is got back (real clock only): see
+/// [`Runner::with_reconnect`].
+pub struct Reconnect {
+    pub reopen: Reopen,
+    pub backoff: Backoff,
+}
+
+/// What the source thread sends the runner.
+enum FeedMsg {
+    Event(SourceEvent),
+    /// Reconnection attempt `attempt` failed; the next one is `next` later.
+    AttemptFailed {
+        attempt: u32,
+        error: String,
+        next: Duration,
+    },
+    /// Attempt `attempt` opened the source again; frames follow.
+    Reconnected {
+        attempt: u32,
+        describe: String,
+    },
+}
+
 /// Frames from the source: read in the loop (simulated clock, so the
 /// session is deterministic) or on a thread of their own (real clock).
 enum Feed {
     Inline(Box<dyn FrameSource>),
     Threaded {
-        rx: Receiver<SourceEvent>,
+        rx: Receiver<FeedMsg>,
         dropped: Arc<AtomicU64>,
         stop: Arc<AtomicBool>,
         thread: Option<JoinHandle<()>>,
+        reconnects: bool,
     },
 }
 
 enum Next {
-    Event(SourceEvent),
+    Msg(FeedMsg),
     /// Real clock: no frame within the wait.
     Timeout,
 }
 
+/// Sleeps `d` in short steps; false if asked to stop meanwhile.
+fn sleep_unless(stop: &AtomicBool, d: Duration) -> bool {
+    let until = Instant::now() + d;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        let now = Instant::now();
+        if now >= until {
+            return true;
+        }
+        std::thread::sleep((until - now).min(Duration::from_millis(50)));
+    }
+}
+
 impl Feed {
-    fn threaded(mut source: Box<dyn FrameSource>, capacity: usize) -> Feed {
+    fn threaded(
+        mut source: Box<dyn FrameSource>,
+        capacity: usize,
+        mut reconnect: Option<Reconnect>,
+    ) -> Feed {
         let (tx, rx) = sync_channel(capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));
         let stop = Arc::new(AtomicBool::new(false));
         let (d, s) = (dropped.clone(), stop.clone());
+        let reconnects = reconnect.is_some();
         let thread = std::thread::Builder::new()
             .name("smg-source".into())
             .spawn(move || {
@@ -247,10 +325,50 @@ impl Feed {
                             })
                     );
                     if last {
-                        let _ = tx.send(ev);
-                        return;
+                        // A source that cannot work as configured is not
+                        // retried: reopening it would fail the same way.
+                        let retry = !matches!(
+                            &ev,
+                            SourceEvent::Fault(f) if f.kind == FaultKind::Config
+                        );
+                        if tx.send(FeedMsg::Event(ev)).is_err() {
+                            return;
+                        }
+                        let Some(r) = reconnect.as_mut().filter(|_| retry) else {
+                            return;
+                        };
+                        let mut attempt = 0u32;
+                        loop {
+                            attempt += 1;
+                            if !sleep_unless(&s, r.backoff.delay(attempt)) {
+                                return;
+                            }
+                            match (r.reopen)() {
+                                Ok(new) => {
+                                    source = new;
+                                    let describe = source.describe();
+                                    if tx.send(FeedMsg::Reconnected { attempt, describe }).is_err()
+                                    {
+                                        return;
+                                    }
+                                    break;
+                                }
+                                Err(error) => {
+                                    let next = r.backoff.delay(attempt + 1);
+                                    let msg = FeedMsg::AttemptFailed {
+                                        attempt,
+                                        error,
+                                        next,
+                                    };
+                                    if tx.send(msg).is_err() {
+                                        return;
+                                    }
+                                }
+                            }
+                        }
+                        continue;
                     }
-                    match tx.try_send(ev) {
+                    match tx.try_send(FeedMsg::Event(ev)) {
                         Ok(()) => {}
                         Err(TrySendError::Full(_)) => {
                             d.fetch_add(1, Ordering::Relaxed);
@@ -265,18 +383,30 @@ impl Feed {
             dropped,
             stop,
             thread: Some(thread),
+            reconnects,
         }
     }
 
     fn next(&mut self) -> Next {
         match self {
-            Feed::Inline(s) => Next::Event(s.next_event()),
+            Feed::Inline(s) => Next::Msg(FeedMsg::Event(s.next_event())),
             Feed::Threaded { rx, .. } => match rx.recv_timeout(Duration::from_millis(50)) {
-                Ok(ev) => Next::Event(ev),
+                Ok(m) => Next::Msg(m),
                 Err(RecvTimeoutError::Timeout) => Next::Timeout,
-                Err(RecvTimeoutError::Disconnected) => Next::Event(SourceEvent::End),
+                Err(RecvTimeoutError::Disconnected) => Next::Msg(FeedMsg::Event(SourceEvent::End)),
             },
         }
+    }
+
+    /// A lost source comes back by itself (the thread reconnects).
+    fn reconnects(&self) -> bool {
+        matches!(
+            self,
+            Feed::Threaded {
+                reconnects: true,
+                ..
+            }
+        )
     }
 
     fn dropped(&self) -> u64 {
@@ -294,9 +424,14 @@ impl Drop for Feed {
         } = self
         {
             stop.store(true, Ordering::Relaxed);
-            // Unblock a send waiting on a full queue.
-            while rx.try_recv().is_ok() {}
             if let Some(t) = thread.take() {
+                // Unblock sends waiting on a full queue until the thread
+                // has seen the stop (a reopen in progress may take its
+                // connect timeout).
+                while !t.is_finished() {
+                    while rx.try_recv().is_ok() {}
+                    std::thread::sleep(Duration::from_millis(5));
+                }
                 let _ = t.join();
             }
         }
@@ -327,6 +462,9 @@ pub struct Runner {
     /// tracker's points after it), the running trial's recorder, and the
     /// calibration attempt whose mapping is in use.
     source_fps: Option<f64>,
+    /// Why the source was last lost, and the first wait before reopening.
+    lost_reason: String,
+    backoff_first: Duration,
     current: Option<Seen>,
     last: Option<(Seen, Vec<TrackedPoint>)>,
     recorder: Option<TrialRecorder>,
@@ -348,16 +486,47 @@ impl Runner {
     /// `store`, reading `source`. The engine's first effects (entering its
     /// step) are applied at once.
     pub fn new(
-        mut engine: Engine,
+        engine: Engine,
         store: Store,
         source: Box<dyn FrameSource>,
         options: RunnerOptions,
     ) -> Result<Runner, RunnerError> {
+        Runner::build(engine, store, source, options, None)
+    }
+
+    /// As [`Runner::new`], and when the source is lost (disconnect, sender
+    /// gone) it is opened again with `reconnect.reopen`, after waits that
+    /// grow as `reconnect.backoff` says, until it works: each attempt is an
+    /// event, and the status says it is reconnecting. A running trial is
+    /// interrupted by the loss as ever (and can be redone as a new run);
+    /// the tracker's points are lost, so tracking needs a new calibration.
+    /// Real clock only: with the simulated clock a lost source still ends
+    /// the run ([`RunnerError::SourceLost`]).
+    pub fn with_reconnect(
+        engine: Engine,
+        store: Store,
+        source: Box<dyn FrameSource>,
+        options: RunnerOptions,
+        reconnect: Reconnect,
+    ) -> Result<Runner, RunnerError> {
+        Runner::build(engine, store, source, options, Some(reconnect))
+    }
+
+    fn build(
+        mut engine: Engine,
+        store: Store,
+        source: Box<dyn FrameSource>,
+        options: RunnerOptions,
+        reconnect: Option<Reconnect>,
+    ) -> Result<Runner, RunnerError> {
         let source_name = source.describe();
         let source_fps = source.fps();
+        let backoff_first = reconnect
+            .as_ref()
+            .map_or(Duration::ZERO, |r| r.backoff.first);
         let feed = match options.clock {
             ClockMode::Simulated { .. } => Feed::Inline(source),
-            ClockMode::Real => Feed::threaded(source, options.queue_frames),
+            ClockMode::Real => Feed::threaded(source, options.queue_frames, reconnect),
         };
         let first = engine.take_effects();
         let view = engine.view();
@@ -376,6 +545,8 @@ impl Runner {
             refusals: 0,
             preview: None,
             session_dir: store.dir().to_path_buf(),
+            reconnects: 0,
+            reconnect_attempts: 0,
         };
         let mut r = Runner {
             engine,
@@ -391,6 +562,8 @@ impl Runner {
             calibrating: false,
             source_lost: false,
             source_fps,
+            lost_reason: String::new(),
+            backoff_first,
             current: None,
             last: None,
             recorder: None,
@@ -616,7 +789,7 @@ impl Runner {
     /// Lets one frame come (or, with the real clock and no frame, the clock
     /// tick): tracks it and gives the engine the sample.
     pub fn advance(&mut self) -> Result<(), RunnerError> {
-        if self.source_lost {
+        if self.source_lost && !self.feed.reconnects() {
             return match self.options.clock {
                 ClockMode::Simulated { .. } => Err(RunnerError::SourceLost {
                     reason: match &self.status.source {
@@ -640,8 +813,8 @@ impl Runner {
                 let t_s = self.real_now();
                 self.input(Input::Tick { t_s })
             }
-            Next::Event(SourceEvent::Frame(f)) => self.frame(f),
-            Next::Event(SourceEvent::Fault(f)) if f.kind == FaultKind::BadFrame => {
+            Next::Msg(FeedMsg::Event(SourceEvent::Frame(f))) => self.frame(f),
+            Next::Msg(FeedMsg::Event(SourceEvent::Fault(f))) if f.kind == FaultKind::BadFrame => {
                 self.status.bad_frames += 1;
                 let n = self.status.bad_frames;
                 if n == 1 || n % 100 == 0 {
@@ -656,21 +829,85 @@ impl Runner {
                 }
                 Ok(())
             }
-            Next::Event(ev) => {
+            Next::Msg(FeedMsg::Event(ev)) => {
+                if self.source_lost {
+                    // Already lost (a closed queue repeats its end).
+                    std::thread::sleep(Duration::from_millis(50));
+                    let t_s = self.real_now();
+                    return self.input(Input::Tick { t_s });
+                }
+                let retried = self.feed.reconnects()
+                    && !matches!(&ev, SourceEvent::Fault(f) if f.kind == FaultKind::Config);
                 let reason = match ev {
-                    SourceEvent::End => "the source ended".to_string(),
+                    SourceEvent::End => format!("{}: the source ended", self.status.source_name),
                     SourceEvent::Fault(f) => f.message,
                     SourceEvent::Frame(_) => unreachable!(),
                 };
                 self.source_lost = true;
-                self.status.source = SourceState::Lost(reason.clone());
+                self.lost_reason = reason.clone();
+                self.status.source = SourceState::Lost(if retried {
+                    format!(
+                        "{reason}; reconnecting (first attempt in {:.1} s)",
+                        self.backoff_first_s()
+                    )
+                } else {
+                    reason.clone()
+                });
                 self.live.lose();
                 self.last = None;
                 self.status.points_tracked = 0;
                 self.status.points_selected = 0;
                 self.input(Input::SourceLost { reason })
             }
+            Next::Msg(FeedMsg::AttemptFailed {
+                attempt,
+                error,
+                next,
+            }) => {
+                let step = self.view.prompt.step_id.clone();
+                let t_s = self.real_now();
+                let at = self.stamp(t_s);
+                let next_s = next.as_secs_f64();
+                self.sink.event(
+                    at,
+                    EventKind::Fault,
+                    &step,
+                    format!(
+                        "reconnect attempt {attempt} to {} failed: {error}; next attempt in {next_s:.1} s",
+                        self.status.source_name
+                    ),
+                )?;
+                self.status.reconnect_attempts += 1;
+                self.status.source = SourceState::Lost(format!(
+                    "{}; reconnecting: attempt {attempt} failed ({error}), next in {next_s:.1} s",
+                    self.lost_reason
+                ));
+                self.input(Input::Tick { t_s })
+            }
+            Next::Msg(FeedMsg::Reconnected { attempt, describe }) => {
+                let step = self.view.prompt.step_id.clone();
+                let t_s = self.real_now();
+                let at = self.stamp(t_s);
+                self.sink.event(
+                    at,
+                    EventKind::Fault,
+                    &step,
+                    format!(
+                        "reconnected to {describe} at attempt {attempt}; the tracker lost its \
+                         points with the old stream: recalibrate before the next trial"
+                    ),
+                )?;
+                self.status.reconnect_attempts += 1;
+                self.status.reconnects += 1;
+                self.status.source = SourceState::Starting;
+                self.source_lost = false;
+                self.input(Input::Tick { t_s })
+            }
         }
+    }
+
+    fn backoff_first_s(&self) -> f64 {
+        self.backoff_first.as_secs_f64()
     }
 
     fn real_now(&self) -> f64 {

@@ -309,7 +309,7 @@ pub fn updown_distance_px(points: &[DisplayPoint]) -> Option<f64> {
 }
 
 impl Investigator for SimInvestigator {
-    fn decide(&mut self, view: &View, _status: &Status) -> Decision {
+    fn decide(&mut self, view: &View, status: &Status) -> Decision {
         let Some(step) = &view.step else {
             return Decision::Wait;
         };
@@ -354,6 +354,13 @@ impl Investigator for SimInvestigator {
                 } else {
                     Decision::Wait
                 }
+            }
+            PlanKind::Trial { .. } | PlanKind::Task2d { .. }
+                if !status.mapping && allowed.contains(&ActionKind::Recalibrate) =>
+            {
+                // The tracker has no mapping (its source was lost and came
+                // back): a trial now would have no cursor.
+                Decision::Act(Action::Recalibrate)
             }
             PlanKind::Trial { .. } => {
                 if allowed.contains(&ActionKind::StartTrial) {
