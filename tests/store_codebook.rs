@@ -4,6 +4,7 @@
 
 use std::collections::BTreeSet;
 
+use smg::session::recording::VIDEO_INDEX_HEADER;
 use smg::session::records::{
     trials_header, CALIBRATIONS_HEADER, EVENTS_HEADER, FRAMES_HEADER, SURVEYS_HEADER,
 };
@@ -38,6 +39,7 @@ fn codebook_documents_every_column() {
         ("surveys.csv", SURVEYS_HEADER),
         ("calibrations.csv", CALIBRATIONS_HEADER),
         ("Per-frame files", FRAMES_HEADER),
+        ("_frames_video.csv", VIDEO_INDEX_HEADER),
     ] {
         let doc = documented_columns(file);
         for col in header {
