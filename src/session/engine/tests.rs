@@ -120,3 +120,36 @@ fn a_resumed_trial_restarts_at_its_calibration() {
         at("two_dof.choose")
     );
 }
+
+#[test]
+fn points_from_a_lost_source_are_never_captured() {
+    let p = paper();
+    let mut e = engine_at(&p, "one_dof.BIC.prescribed.trial1.calibrate");
+    let pts = vec![
+        TrackedPoint {
+            x: 10.0,
+            y: 20.0,
+            tracked: true,
+        };
+        8
+    ];
+    e.handle(Input::Sample(Sample {
+        t_s: 1.0,
+        cursor_y: None,
+        cursor_x: None,
+        points_ok: 8,
+        points: Some(pts),
+    }))
+    .unwrap();
+    assert!(e
+        .allowed()
+        .contains(&ActionKind::CapturePose(Pose::Neutral)));
+    e.handle(Input::SourceLost {
+        reason: "igtl://scanner: connection closed".into(),
+    })
+    .unwrap();
+    let r = e
+        .handle(Input::Action(Action::CapturePose(Pose::Neutral)))
+        .unwrap_err();
+    assert!(r.reason.contains("no point positions"), "{r}");
+}
