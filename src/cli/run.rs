@@ -149,6 +149,7 @@ fn resume(dir: &Path, record: bool) -> anyhow::Result<ExitCode> {
 }
 
 /// Runs the session: the runner on its thread in real time, the UI here.
+#[allow(clippy::too_many_arguments)]
 fn session(
     protocol: &Protocol,
     engine: Engine,

@@ -389,7 +389,7 @@ fn rebuild_mapping(
         };
         pos[k][r.point as usize] = Some((Point::new(r.x, r.y), r.tracked));
     }
-    let mut pts = vec![Vec::with_capacity(n); 3];
+    let mut pts: Vec<Vec<Point>> = (0..3).map(|_| Vec::with_capacity(n)).collect();
     let mut valid = vec![true; n];
     for (k, pose) in pos.iter().enumerate() {
         for (i, p) in pose.iter().enumerate() {
