@@ -9,7 +9,8 @@
 //! Checked: the run goes on (no error, it stops only when asked), the trial
 //! is marked interrupted with the reason in `trials.csv` and `events.csv`,
 //! its rows stay, the status told the investigator it was reconnecting,
-//! every reconnection attempt is an event, the source is opened again by
+//! the terminal UI showed the loss, the reconnecting and the need to
+//! recalibrate, every reconnection attempt is an event, the source is opened again by
 //! its URI, and the trial is redone as run 02 after a new calibration and
 //! completes; both runs' recordings replay to their logged cursor exactly.
 
@@ -33,7 +34,7 @@ use smg::session::engine::{Engine, EngineOptions};
 use smg::session::replay::{replay_session, Verdict};
 use smg::session::runner::{
     Backoff, ClockMode, Reconnect, Reopen, RunOutcome, Runner, RunnerHandle, RunnerOptions,
-    SourceState,
+    Snapshot, SourceState,
 };
 use smg::session::store::{NewSession, ProtocolRef, SourceRef, Store};
 use smg::session::Label;
@@ -41,6 +42,8 @@ use smg::sim::investigator::{InvestigatorParams, SimInvestigator};
 use smg::sim::participant::{Profile, SimParticipant};
 use smg::sim::read_table;
 use smg::tracking::params::TrackingParams;
+use smg::tui::backend::SessionBackend;
+use smg::tui::runner_backend::RunnerBackend;
 use store_support::TempRoot;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
@@ -218,6 +221,7 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
         started_at: chrono::Utc::now(),
     };
     let store = Store::create(root.path(), new).unwrap();
+    let manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
     let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     let open = {
@@ -251,15 +255,29 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     let w = who.clone();
     runner.set_view_hook(Box::new(move |v| w.observe(v)));
     let inv = SimInvestigator::new(&protocol, InvestigatorParams::default());
-    let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
-    let alive = |h: &RunnerHandle| {
-        let s = h.snapshot();
+    // The terminal UI's backend over the runner: what the investigator
+    // sees (its fault line) is collected on every look.
+    let mut ui = RunnerBackend::new(
+        &protocol,
+        &manifest,
+        RunnerHandle::spawn_with(runner, Some(Box::new(inv))),
+    );
+    let mut shown: Vec<String> = Vec::new();
+    let mut look = |ui: &mut RunnerBackend| -> Snapshot {
+        ui.poll();
+        if let Some(f) = ui.snapshot().source.fault {
+            if shown.last() != Some(&f) {
+                shown.push(f);
+            }
+        }
+        let s = ui.runner_snapshot().clone();
         assert!(s.finished.is_none(), "the runner ended: {:?}", s.finished);
+        s
     };
 
     // The first trial runs for two seconds; then the sender is killed.
     wait_for("the first trial", Duration::from_secs(120), || {
-        alive(&handle);
+        look(&mut ui);
         events(&dir).iter().any(|e| e["kind"] == "trial_start")
     });
     std::thread::sleep(Duration::from_secs(2));
@@ -272,8 +290,7 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
         "a failed reconnection attempt",
         Duration::from_secs(30),
         || {
-            alive(&handle);
-            let s = handle.snapshot().status;
+            let s = look(&mut ui).status;
             if let SourceState::Lost(why) = &s.source {
                 told = why.clone();
             }
@@ -289,8 +306,7 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     let listener = TcpListener::bind(("127.0.0.1", port)).unwrap();
     let sender = Sender::start(listener, camera.latest.clone());
     wait_for("the reconnection", Duration::from_secs(30), || {
-        alive(&handle);
-        let s = handle.snapshot().status;
+        let s = look(&mut ui).status;
         s.reconnects == 1 && s.source == SourceState::Running
     });
 
@@ -300,14 +316,22 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
         "run 02 of the first trial",
         Duration::from_secs(150),
         || {
-            alive(&handle);
+            look(&mut ui);
             trials()
                 .iter()
                 .any(|t| t["placement"] == "BIC" && t["run"] == "02" && t["status"] == "complete")
         },
     );
-    handle.stop();
-    assert_eq!(handle.join().unwrap(), RunOutcome::Stopped);
+    assert_eq!(ui.stop().unwrap(), Some(RunOutcome::Stopped));
+    // The UI said the source was lost, that it was reconnecting, and then
+    // that the tracker needs a new calibration.
+    let said = |what: &str| shown.iter().any(|f| f.contains(what));
+    assert!(said("source lost: igtl://"), "{shown:#?}");
+    assert!(said("reconnecting: attempt 1 failed"), "{shown:#?}");
+    assert!(
+        said("source reconnected: the tracker lost its points; recalibrate"),
+        "{shown:#?}"
+    );
     drop(sender);
     drop(camera);
 

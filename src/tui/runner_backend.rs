@@ -402,6 +402,12 @@ impl SessionBackend for RunnerBackend {
             SourceState::Running => None,
             SourceState::Lost(why) => Some(format!("source lost: {why}")),
         };
+        if fault.is_none() && s.reconnects > 0 && !s.mapping {
+            fault = Some(
+                "source reconnected: the tracker lost its points; recalibrate before the next trial"
+                    .to_string(),
+            );
+        }
         if s.bad_frames > 0 {
             let bad = format!("{} bad frames skipped", s.bad_frames);
             fault = Some(match fault {
