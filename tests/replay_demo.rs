@@ -114,7 +114,10 @@ fn replay_of_a_recorded_demo_reproduces_every_logged_cursor_value() {
     assert!(o.status.success(), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(out.matches(": identical:").count(), 4, "{out}");
-    assert!(out.contains("replayed=4 differ=0 not_recorded=0"), "{out}");
+    assert!(
+        out.contains("replayed=4 differ=0 incomplete=0 not_recorded=0"),
+        "{out}"
+    );
     assert_eq!(
         listing(&dir),
         before,
@@ -206,4 +209,52 @@ fn a_demo_without_record_has_nothing_to_replay() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(out.matches(": not recorded").count(), 4, "{out}");
     assert!(String::from_utf8_lossy(&o.stderr).contains("no recorded trial"));
+}
+
+#[test]
+fn a_recording_cut_short_by_a_killed_process_replays_as_far_as_it_goes() {
+    let root = TempRoot::new("replay-killed");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .args([
+            "demo",
+            "--protocol",
+            "protocols/quick.toml",
+            "--headless",
+            "--record",
+            "--speed",
+            "4",
+            "--sessions",
+            root.path().to_str().unwrap(),
+        ])
+        .current_dir(ROOT)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let dir = root.path().join("sub-SIM01").join("ses-01");
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let rows = || -> usize {
+        frames_files(&dir)
+            .first()
+            .map_or(0, |f| csv_rows(&dir.join(f)).len().saturating_sub(1))
+    };
+    while !dir.exists() || rows() < 60 {
+        assert!(std::time::Instant::now() < until, "no trial rows");
+        assert!(child.try_wait().unwrap().is_none(), "the demo ended early");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL, mid-trial
+    child.wait().unwrap();
+    let o = smg(&["replay", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("differ=0"), "{out}");
+    assert!(
+        out.contains(": incomplete:") || out.contains(": identical:"),
+        "{out}"
+    );
+    let r = replay_session(&dir, None).unwrap();
+    assert_eq!(r.len(), 1);
+    assert!(r[0].compared >= 30, "{}", r[0].summary());
+    assert_eq!(r[0].mismatches, 0, "{}", r[0].summary());
 }

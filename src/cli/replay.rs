@@ -1,7 +1,8 @@
 //! `smg replay SESSION_DIR [--trial ID]`: tracks recorded trials again
 //! offline (`crate::session::replay`) and says, one line per trial, whether
 //! the replayed cursor equals the logged one frame for frame. Exit 0 when
-//! every replayed trial matches, 1 when any differs (a bug to report) or
+//! every replayed frame matches (a recording cut short by a killed process
+//! is reported as incomplete), 1 when any differs (a bug to report) or
 //! nothing was recorded.
 
 use std::path::PathBuf;
@@ -27,6 +28,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
     let trials = replay_session(&a.dir, a.trial.as_deref())?;
     let mut replayed = 0;
     let mut differ = 0;
+    let mut incomplete = 0;
     let mut frames = 0;
     for t in &trials {
         println!("{}", t.summary());
@@ -36,12 +38,16 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
                 replayed += 1;
                 differ += 1;
             }
+            Verdict::Incomplete => {
+                replayed += 1;
+                incomplete += 1;
+            }
             Verdict::NotRecorded => {}
         }
         frames += t.compared;
     }
     println!(
-        "replayed={replayed} differ={differ} not_recorded={} frames={frames} seconds={:.2}",
+        "replayed={replayed} differ={differ} incomplete={incomplete} not_recorded={} frames={frames} seconds={:.2}",
         trials.len() - replayed,
         started.elapsed().as_secs_f64()
     );

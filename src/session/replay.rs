@@ -67,6 +67,9 @@ pub enum Verdict {
     /// At least one replayed frame differs from its row, or rows and
     /// recorded frames do not correspond.
     Differs,
+    /// Every replayed frame matched, but the recording ends before the
+    /// rows do (the process was killed during the trial: see the codebook).
+    Incomplete,
     /// The trial has no recording.
     NotRecorded,
 }
@@ -99,6 +102,11 @@ impl TrialReplay {
     pub fn summary(&self) -> String {
         match self.verdict {
             Verdict::NotRecorded => format!("{}: not recorded ({} rows)", self.id, self.rows),
+            Verdict::Incomplete => format!(
+                "{}: incomplete: {} of {} frames replayed, all equal to the logged values; the \
+                 recording ends before the last {} rows (cut short, e.g. the process was killed)",
+                self.id, self.compared, self.rows, self.rows_unrecorded
+            ),
             Verdict::Identical => format!(
                 "{}: identical: {} of {} frames replayed, cursor and points_ok equal to the logged values",
                 self.id, self.compared, self.rows
@@ -354,8 +362,16 @@ fn replay_trial(
         }
     }
     r.rows_unrecorded = rows.iter().filter(|x| !seen.contains(&x.frame)).count() as u64;
-    if r.mismatches > 0 || r.rows_unrecorded > 0 || r.frames_without_row > 0 {
+    // Rows without a frame are a cut-short recording when they are the
+    // last ones; anywhere else the files disagree.
+    let tail_only = rows
+        .iter()
+        .skip_while(|x| seen.contains(&x.frame))
+        .all(|x| !seen.contains(&x.frame));
+    if r.mismatches > 0 || r.frames_without_row > 0 || (r.rows_unrecorded > 0 && !tail_only) {
         r.verdict = Verdict::Differs;
+    } else if r.rows_unrecorded > 0 {
+        r.verdict = Verdict::Incomplete;
     }
     Ok(r)
 }
