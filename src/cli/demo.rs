@@ -60,7 +60,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Continue the interrupted demo session in this folder.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["protocol", "sessions", "seed", "participant", "skill", "amp"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["protocol", "sessions", "seed", "participant", "skill", "amp", "record"])]
     pub resume: Option<PathBuf>,
     /// Participant label (letters and digits).
     #[arg(long, default_value = "SIM01")]
@@ -76,6 +76,11 @@ pub struct DemoArgs {
     /// when an X display is there.
     #[arg(long)]
     pub no_display: bool,
+    /// Record every trial's frames losslessly beside its per-frame file
+    /// (FFV1 video, its index and the tracker's start state), for
+    /// `smg replay`. Off by default: the demo stays fast.
+    #[arg(long)]
+    pub record: bool,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -120,6 +125,7 @@ fn config(a: &DemoArgs) -> DemoConfig {
     cfg.participant = a.participant.clone();
     cfg.speed = a.speed;
     cfg.amp_px = a.amp;
+    cfg.record = a.record;
     if a.skill == Skill::Unskilled {
         let weak = cfg.profile.weak.clone();
         cfg.profile = Profile {

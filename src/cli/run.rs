@@ -85,6 +85,10 @@ pub struct RunArgs {
     /// `smg track`); recorded in session.json. A resumed session uses its own.
     #[arg(long, value_name = "X,Y,W,H", value_parser = Roi::parse, conflicts_with = "resume")]
     pub roi: Option<Roi>,
+    /// Do not record the trials' frames (by default every trial is
+    /// recorded losslessly beside its per-frame file, for `smg replay`).
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 /// The participant's display for a session: a client (which retries on
@@ -120,6 +124,7 @@ pub fn open_display(
 const WORKING_SIZE: i32 = 512;
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let record = !a.no_record;
     let display = || {
         open_display(
             a.no_display,
@@ -128,7 +133,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         )
     };
     if let Some(dir) = &a.resume {
-        return resume(dir, display());
+        return resume(dir, display(), record);
     }
     let protocol = a.protocol.expect("required by clap");
     let participant = a.participant.expect("required by clap");
@@ -179,6 +184,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&a.sessions)
         .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
     let store = Store::create(&a.sessions, new)?;
+    store.keep_protocol_copy()?;
     let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     session(
         &protocol,
@@ -189,13 +195,18 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         setup.participant.as_str(),
         Some(setup.cohort),
         display(),
+        record,
     )
 }
 
 /// `smg run --resume DIR`: the session continues at the step where it
 /// stopped, with the protocol (unchanged), source and tracking parameters
 /// it began with.
-fn resume(dir: &Path, display: Result<Arc<DisplayClient>, String>) -> anyhow::Result<ExitCode> {
+fn resume(
+    dir: &Path,
+    display: Result<Arc<DisplayClient>, String>,
+    record: bool,
+) -> anyhow::Result<ExitCode> {
     let crate::session::runner::reopen::Reopened {
         resumed: r,
         manifest: m,
@@ -220,6 +231,7 @@ fn resume(dir: &Path, display: Result<Arc<DisplayClient>, String>) -> anyhow::Re
         m.participant.as_str(),
         Some(m.cohort.clone()),
         display,
+        record,
     )
 }
 
@@ -234,6 +246,7 @@ fn session(
     participant: &str,
     cohort: Option<String>,
     display: Result<Arc<DisplayClient>, String>,
+    record: bool,
 ) -> anyhow::Result<ExitCode> {
     let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
@@ -246,9 +259,32 @@ fn session(
         simulated: false,
         preview: true,
         redraws: Some(redraws.clone()),
+        record,
         ..RunnerOptions::default()
     };
-    let mut runner = Runner::new(engine, store, source, options)?;
+    let mut runner = match uri {
+        // A live source that drops is opened again, by its URI, with
+        // backoff; a synthetic or recorded one is not live.
+        SourceUri::Igtl { .. } | SourceUri::Capture(_) => {
+            let uri = uri.clone();
+            let reopen: crate::session::runner::Reopen = Box::new(move || {
+                frames::open_working(&uri, roi, WORKING_SIZE, WORKING_SIZE)
+                    .map(|s| Box::new(s) as Box<dyn FrameSource>)
+                    .map_err(|e| e.to_string())
+            });
+            Runner::with_reconnect(
+                engine,
+                store,
+                source,
+                options,
+                crate::session::runner::Reconnect {
+                    reopen,
+                    backoff: crate::session::runner::Backoff::default(),
+                },
+            )?
+        }
+        _ => Runner::new(engine, store, source, options)?,
+    };
     if let Some(who) = who {
         runner.set_view_hook(Box::new(move |v| who.observe(v)));
     }

@@ -12,7 +12,9 @@ pub mod engine;
 pub mod label;
 pub mod lock;
 pub mod metrics;
+pub mod recording;
 pub mod records;
+pub mod replay;
 pub mod runner;
 pub mod store;
 

@@ -40,10 +40,15 @@ pub use live::LiveTracker;
 use crate::frames::{FaultKind, Frame, FrameSource, SourceEvent};
 use crate::protocol::PlanKind;
 use crate::session::engine::{
-    Action, Effect, Engine, Input, Refused, SessionOutcome, TrackedPoint, View,
+    Action, CalibrationAttempt, Effect, Engine, Input, Refused, SessionOutcome, TrackedPoint, View,
+};
+use crate::session::recording::{
+    recording_names, CalibrationRef, RecordError, StartPoint, TrackerStart, TrialRecorder,
+    TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, Stamp};
 use crate::session::store::Store;
+use crate::tracking::mapping::MappingParams;
 use crate::tracking::params::TrackingParams;
 
 /// Where session time comes from.
@@ -76,6 +81,9 @@ pub struct RunnerOptions {
     /// The terminal UI's redraw counter (the UI adds one per frame it
     /// draws), reported in the `frame_stats` events; `None` without a UI.
     pub redraws: Option<Arc<AtomicU64>>,
+    /// Record every trial's frames losslessly beside its per-frame file
+    /// (`crate::session::recording`), for `smg replay`.
+    pub record: bool,
 }
 
 impl Default for RunnerOptions {
@@ -87,6 +95,7 @@ impl Default for RunnerOptions {
             preview: false,
             queue_frames: 4,
             redraws: None,
+            record: false,
         }
     }
 }
@@ -138,6 +147,10 @@ pub struct Status {
     pub refusals: u64,
     pub preview: Option<Arc<Preview>>,
     pub session_dir: PathBuf,
+    /// Times the lost source was opened again, and attempts made (failed
+    /// or not) since the session's runner started.
+    pub reconnects: u64,
+    pub reconnect_attempts: u64,
 }
 
 /// What a UI reads: the engine's view and the runner's status, together.
@@ -206,32 +219,106 @@ pub enum RunnerError {
     },
 }
 
+/// Opens the session's source again after it was lost (e.g. by its URI,
+/// through `crate::frames::open_working`); the error's text if it cannot.
+pub type Reopen = Box<dyn FnMut() -> Result<Box<dyn FrameSource>, String> + Send>;
+
+/// Waits between reconnection attempts: `first`, then doubling, at most
+/// `max`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Backoff {
+    pub first: Duration,
+    pub max: Duration,
+}
+
+impl Default for Backoff {
+    /// 0.5 s, 1 s, 2 s, 4 s, then every 5 s.
+    fn default() -> Self {
+        Backoff {
+            first: Duration::from_millis(500),
+            max: Duration::from_secs(5),
+        }
+    }
+}
+
+impl Backoff {
+    /// The wait before attempt `n` (from 1).
+    pub fn delay(&self, n: u32) -> Duration {
+        let f = 2f64.powi(n.saturating_sub(1).min(30) as i32);
+        self.first.mul_f64(f).min(self.max)
+    }
+}
+
+/// How a lost source is got back (real clock only): see
+/// [`Runner::with_reconnect`].
+pub struct Reconnect {
+    pub reopen: Reopen,
+    pub backoff: Backoff,
+}
+
+/// What the source thread sends the runner.
+enum FeedMsg {
+    Event(SourceEvent),
+    /// Reconnection attempt `attempt` failed; the next one is `next` later.
+    AttemptFailed {
+        attempt: u32,
+        error: String,
+        next: Duration,
+    },
+    /// Attempt `attempt` opened the source again; frames follow.
+    Reconnected {
+        attempt: u32,
+        describe: String,
+    },
+}
+
 /// Frames from the source: read in the loop (simulated clock, so the
 /// session is deterministic) or on a thread of their own (real clock).
 enum Feed {
     Inline(Box<dyn FrameSource>),
     Threaded {
-        rx: Receiver<SourceEvent>,
+        rx: Receiver<FeedMsg>,
         received: Arc<AtomicU64>,
         dropped: Arc<AtomicU64>,
         stop: Arc<AtomicBool>,
         thread: Option<JoinHandle<()>>,
+        reconnects: bool,
     },
 }
 
 enum Next {
-    Event(SourceEvent),
+    Msg(FeedMsg),
     /// Real clock: no frame within the wait.
     Timeout,
 }
 
+/// Sleeps `d` in short steps; false if asked to stop meanwhile.
+fn sleep_unless(stop: &AtomicBool, d: Duration) -> bool {
+    let until = Instant::now() + d;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        let now = Instant::now();
+        if now >= until {
+            return true;
+        }
+        std::thread::sleep((until - now).min(Duration::from_millis(50)));
+    }
+}
+
 impl Feed {
-    fn threaded(mut source: Box<dyn FrameSource>, capacity: usize) -> Feed {
+    fn threaded(
+        mut source: Box<dyn FrameSource>,
+        capacity: usize,
+        mut reconnect: Option<Reconnect>,
+    ) -> Feed {
         let (tx, rx) = sync_channel(capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));
         let received = Arc::new(AtomicU64::new(0));
         let stop = Arc::new(AtomicBool::new(false));
         let (d, s, got) = (dropped.clone(), stop.clone(), received.clone());
+        let reconnects = reconnect.is_some();
         let thread = std::thread::Builder::new()
             .name("smg-source".into())
             .spawn(move || {
@@ -246,13 +333,53 @@ impl Feed {
                             })
                     );
                     if last {
-                        let _ = tx.send(ev);
-                        return;
+                        // A source that cannot work as configured is not
+                        // retried: reopening it would fail the same way.
+                        let retry = !matches!(
+                            &ev,
+                            SourceEvent::Fault(f) if f.kind == FaultKind::Config
+                        );
+                        if tx.send(FeedMsg::Event(ev)).is_err() {
+                            return;
+                        }
+                        let Some(r) = reconnect.as_mut().filter(|_| retry) else {
+                            return;
+                        };
+                        let mut attempt = 0u32;
+                        loop {
+                            attempt += 1;
+                            if !sleep_unless(&s, r.backoff.delay(attempt)) {
+                                return;
+                            }
+                            match (r.reopen)() {
+                                Ok(new) => {
+                                    source = new;
+                                    let describe = source.describe();
+                                    if tx.send(FeedMsg::Reconnected { attempt, describe }).is_err()
+                                    {
+                                        return;
+                                    }
+                                    break;
+                                }
+                                Err(error) => {
+                                    let next = r.backoff.delay(attempt + 1);
+                                    let msg = FeedMsg::AttemptFailed {
+                                        attempt,
+                                        error,
+                                        next,
+                                    };
+                                    if tx.send(msg).is_err() {
+                                        return;
+                                    }
+                                }
+                            }
+                        }
+                        continue;
                     }
                     if matches!(ev, SourceEvent::Frame(_)) {
                         got.fetch_add(1, Ordering::Relaxed);
                     }
-                    match tx.try_send(ev) {
+                    match tx.try_send(FeedMsg::Event(ev)) {
                         Ok(()) => {}
                         Err(TrySendError::Full(_)) => {
                             d.fetch_add(1, Ordering::Relaxed);
@@ -268,18 +395,30 @@ impl Feed {
             dropped,
             stop,
             thread: Some(thread),
+            reconnects,
         }
     }
 
     fn next(&mut self) -> Next {
         match self {
-            Feed::Inline(s) => Next::Event(s.next_event()),
+            Feed::Inline(s) => Next::Msg(FeedMsg::Event(s.next_event())),
             Feed::Threaded { rx, .. } => match rx.recv_timeout(Duration::from_millis(50)) {
-                Ok(ev) => Next::Event(ev),
+                Ok(m) => Next::Msg(m),
                 Err(RecvTimeoutError::Timeout) => Next::Timeout,
-                Err(RecvTimeoutError::Disconnected) => Next::Event(SourceEvent::End),
+                Err(RecvTimeoutError::Disconnected) => Next::Msg(FeedMsg::Event(SourceEvent::End)),
             },
         }
+    }
+
+    /// A lost source comes back by itself (the thread reconnects).
+    fn reconnects(&self) -> bool {
+        matches!(
+            self,
+            Feed::Threaded {
+                reconnects: true,
+                ..
+            }
+        )
     }
 
     fn dropped(&self) -> u64 {
@@ -306,9 +445,14 @@ impl Drop for Feed {
         } = self
         {
             stop.store(true, Ordering::Relaxed);
-            // Unblock a send waiting on a full queue.
-            while rx.try_recv().is_ok() {}
             if let Some(t) = thread.take() {
+                // Unblock sends waiting on a full queue until the thread
+                // has seen the stop (a reopen in progress may take its
+                // connect timeout).
+                while !t.is_finished() {
+                    while rx.try_recv().is_ok() {}
+                    std::thread::sleep(Duration::from_millis(5));
+                }
                 let _ = t.join();
             }
         }
@@ -356,6 +500,27 @@ pub struct Runner {
     /// began (with its per-frame file name).
     run_counts: Counts,
     trial_counts: Option<(Counts, String)>,
+    /// Recording: the frame being tracked, the last one tracked (with the
+    /// tracker's points after it), the running trial's recorder, and the
+    /// calibration attempt whose mapping is in use.
+    source_fps: Option<f64>,
+    /// Why the source was last lost, and the first wait before reopening.
+    lost_reason: String,
+    backoff_first: Duration,
+    current: Option<Seen>,
+    last: Option<(Seen, Vec<TrackedPoint>)>,
+    recorder: Option<TrialRecorder>,
+    calibration: Option<(CalibrationRef, MappingParams)>,
+}
+
+/// A frame the runner tracked, kept for a recording.
+struct Seen {
+    index: u64,
+    /// The source's timestamp, s.
+    source_t_s: f64,
+    /// Session time, s.
+    t_s: f64,
+    image: opencv::core::Mat,
 }
 
 impl Runner {
@@ -363,15 +528,47 @@ impl Runner {
     /// `store`, reading `source`. The engine's first effects (entering its
     /// step) are applied at once.
     pub fn new(
-        mut engine: Engine,
+        engine: Engine,
         store: Store,
         source: Box<dyn FrameSource>,
         options: RunnerOptions,
     ) -> Result<Runner, RunnerError> {
+        Runner::build(engine, store, source, options, None)
+    }
+
+    /// As [`Runner::new`], and when the source is lost (disconnect, sender
+    /// gone) it is opened again with `reconnect.reopen`, after waits that
+    /// grow as `reconnect.backoff` says, until it works: each attempt is an
+    /// event, and the status says it is reconnecting. A running trial is
+    /// interrupted by the loss as ever (and can be redone as a new run);
+    /// the tracker's points are lost, so tracking needs a new calibration.
+    /// Real clock only: with the simulated clock a lost source still ends
+    /// the run ([`RunnerError::SourceLost`]).
+    pub fn with_reconnect(
+        engine: Engine,
+        store: Store,
+        source: Box<dyn FrameSource>,
+        options: RunnerOptions,
+        reconnect: Reconnect,
+    ) -> Result<Runner, RunnerError> {
+        Runner::build(engine, store, source, options, Some(reconnect))
+    }
+
+    fn build(
+        mut engine: Engine,
+        store: Store,
+        source: Box<dyn FrameSource>,
+        options: RunnerOptions,
+        reconnect: Option<Reconnect>,
+    ) -> Result<Runner, RunnerError> {
         let source_name = source.describe();
+        let source_fps = source.fps();
+        let backoff_first = reconnect
+            .as_ref()
+            .map_or(Duration::ZERO, |r| r.backoff.first);
         let feed = match options.clock {
             ClockMode::Simulated { .. } => Feed::Inline(source),
-            ClockMode::Real => Feed::threaded(source, options.queue_frames),
+            ClockMode::Real => Feed::threaded(source, options.queue_frames, reconnect),
         };
         let first = engine.take_effects();
         let view = engine.view();
@@ -391,6 +588,8 @@ impl Runner {
             refusals: 0,
             preview: None,
             session_dir: store.dir().to_path_buf(),
+            reconnects: 0,
+            reconnect_attempts: 0,
         };
         let run_counts = Counts {
             t_s: t_start,
@@ -418,6 +617,13 @@ impl Runner {
             display_frame: None,
             run_counts,
             trial_counts: None,
+            source_fps,
+            lost_reason: String::new(),
+            backoff_first,
+            current: None,
+            last: None,
+            recorder: None,
+            calibration: None,
         };
         r.apply(first)?;
         Ok(r)
@@ -586,6 +792,9 @@ impl Runner {
                     // Before the store closes the session with its end.
                     self.log_frame_stats(*t_s, None)?;
                 }
+                Effect::Calibration(c) if c.accepted => {
+                    self.calibration = Some(self.calibration_ref(c));
+                }
                 _ => {}
             }
             let trial_file = match e {
@@ -609,6 +818,9 @@ impl Runner {
                 }
                 _ => {}
             }
+            if self.options.record {
+                self.record(e)?;
+            }
         }
         self.view = self.engine.view();
         self.status.t_s = self.view.t_s;
@@ -622,10 +834,123 @@ impl Runner {
         Ok(())
     }
 
+    /// The calibration attempt `c` names, with the thresholds its mapping
+    /// was calibrated with (as the engine's `compute_mapping` sets them).
+    fn calibration_ref(&self, c: &CalibrationAttempt) -> (CalibrationRef, MappingParams) {
+        let step = self.engine.plan().iter().find(|s| s.id == c.step);
+        let mut params = self.options.tracking.mapping.clone();
+        let mut dof = 1;
+        if let Some(PlanKind::Calibrate2d {
+            orthogonality_tolerance_deg,
+            min_qualifying_fraction,
+            ..
+        }) = step.map(|s| &s.kind)
+        {
+            params.ortho_tolerance_deg = *orthogonality_tolerance_deg;
+            params.min_ortho_fraction = *min_qualifying_fraction;
+            dof = 2;
+        }
+        (
+            CalibrationRef {
+                placement: c.placement.clone(),
+                motion: c.motion.clone(),
+                attempt: c.attempt,
+                dof,
+            },
+            params,
+        )
+    }
+
+    /// The recording's side of one effect: a trial's recording starts with
+    /// the tracker's state and its start frame, gets each frame that makes
+    /// a row, and is finished with the trial. A recording that fails is a
+    /// fault in `events.csv`; the trial goes on without it.
+    fn record(&mut self, e: &Effect) -> Result<(), RunnerError> {
+        let outcome: Result<(), RecordError> = match e {
+            Effect::BeginTrial { t_s, .. } => {
+                let Some(file) = self.sink.trial().map(|w| w.file_name().to_string()) else {
+                    return Ok(());
+                };
+                let r = self.start_recording(&file, *t_s);
+                r.map(|rec| self.recorder = Some(rec))
+            }
+            Effect::Frame(row) => match (&mut self.recorder, &self.current) {
+                (Some(rec), Some(f)) => rec
+                    .write(&f.image, Some(row.frame), row.t_s, f.index, f.source_t_s)
+                    .map(|_| ()),
+                _ => Ok(()),
+            },
+            Effect::FinishTrial(_) => match self.recorder.take() {
+                Some(rec) => rec.finish().map(|_| ()),
+                None => Ok(()),
+            },
+            _ => Ok(()),
+        };
+        if let Err(err) = outcome {
+            self.recorder = None;
+            let step = self.view.prompt.step_id.clone();
+            let at = self.stamp(self.view.t_s);
+            self.sink.event(
+                at,
+                EventKind::Fault,
+                &step,
+                format!("recording stopped: {err}"),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn start_recording(
+        &mut self,
+        frames_file: &str,
+        t0: f64,
+    ) -> Result<TrialRecorder, RecordError> {
+        let names = recording_names(frames_file).ok_or_else(|| RecordError::Video {
+            path: self.status.session_dir.join(frames_file),
+            what: "not a per-frame file name".into(),
+        })?;
+        let (width, height) = match (&self.last, &self.current) {
+            (Some((f, _)), _) | (None, Some(f)) => (f.image.cols(), f.image.rows()),
+            (None, None) => {
+                return Err(RecordError::Video {
+                    path: self.status.session_dir.join(names.video),
+                    what: "no frame has come from the source yet".into(),
+                })
+            }
+        };
+        let (calibration, mapping_params) = match (&self.calibration, self.live.has_mapping()) {
+            (Some((c, p)), true) => (Some(c.clone()), p.clone()),
+            _ => (None, self.options.tracking.mapping.clone()),
+        };
+        let start = TrackerStart {
+            format: TRACKER_FORMAT.into(),
+            frames_file: frames_file.to_string(),
+            video_file: names.video,
+            video_index_file: names.index,
+            width,
+            height,
+            start_frame: self.last.is_some(),
+            points: self
+                .last
+                .as_ref()
+                .map(|(_, p)| p.iter().copied().map(StartPoint::from).collect())
+                .unwrap_or_default(),
+            calibration,
+            mapping_params,
+            tracking: self.options.tracking.clone(),
+        };
+        let fps = self.source_fps.unwrap_or(30.0);
+        let mut rec = TrialRecorder::create(&self.status.session_dir, &start, fps)?;
+        if let Some((f, _)) = &self.last {
+            rec.write(&f.image, None, f.t_s - t0, f.index, f.source_t_s)?;
+        }
+        Ok(rec)
+    }
+
     /// Lets one frame come (or, with the real clock and no frame, the clock
     /// tick): tracks it and gives the engine the sample.
     pub fn advance(&mut self) -> Result<(), RunnerError> {
-        if self.source_lost {
+        if self.source_lost && !self.feed.reconnects() {
             return match self.options.clock {
                 ClockMode::Simulated { .. } => Err(RunnerError::SourceLost {
                     reason: match &self.status.source {
@@ -647,7 +972,7 @@ impl Runner {
         match self.feed.received() {
             Some(n) => self.status.frames_received = n,
             None => {
-                if matches!(next, Next::Event(SourceEvent::Frame(_))) {
+                if matches!(next, Next::Msg(FeedMsg::Event(SourceEvent::Frame(_)))) {
                     self.status.frames_received += 1;
                 }
             }
@@ -657,8 +982,8 @@ impl Runner {
                 let t_s = self.real_now();
                 self.input(Input::Tick { t_s })
             }
-            Next::Event(SourceEvent::Frame(f)) => self.frame(f),
-            Next::Event(SourceEvent::Fault(f)) if f.kind == FaultKind::BadFrame => {
+            Next::Msg(FeedMsg::Event(SourceEvent::Frame(f))) => self.frame(f),
+            Next::Msg(FeedMsg::Event(SourceEvent::Fault(f))) if f.kind == FaultKind::BadFrame => {
                 self.status.bad_frames += 1;
                 let n = self.status.bad_frames;
                 if n == 1 || n % 100 == 0 {
@@ -673,20 +998,85 @@ impl Runner {
                 }
                 Ok(())
             }
-            Next::Event(ev) => {
+            Next::Msg(FeedMsg::Event(ev)) => {
+                if self.source_lost {
+                    // Already lost (a closed queue repeats its end).
+                    std::thread::sleep(Duration::from_millis(50));
+                    let t_s = self.real_now();
+                    return self.input(Input::Tick { t_s });
+                }
+                let retried = self.feed.reconnects()
+                    && !matches!(&ev, SourceEvent::Fault(f) if f.kind == FaultKind::Config);
                 let reason = match ev {
-                    SourceEvent::End => "the source ended".to_string(),
+                    SourceEvent::End => format!("{}: the source ended", self.status.source_name),
                     SourceEvent::Fault(f) => f.message,
                     SourceEvent::Frame(_) => unreachable!(),
                 };
                 self.source_lost = true;
-                self.status.source = SourceState::Lost(reason.clone());
+                self.lost_reason = reason.clone();
+                self.status.source = SourceState::Lost(if retried {
+                    format!(
+                        "{reason}; reconnecting (first attempt in {:.1} s)",
+                        self.backoff_first_s()
+                    )
+                } else {
+                    reason.clone()
+                });
                 self.live.lose();
+                self.last = None;
                 self.status.points_tracked = 0;
                 self.status.points_selected = 0;
                 self.input(Input::SourceLost { reason })
             }
+            Next::Msg(FeedMsg::AttemptFailed {
+                attempt,
+                error,
+                next,
+            }) => {
+                let step = self.view.prompt.step_id.clone();
+                let t_s = self.real_now();
+                let at = self.stamp(t_s);
+                let next_s = next.as_secs_f64();
+                self.sink.event(
+                    at,
+                    EventKind::Fault,
+                    &step,
+                    format!(
+                        "reconnect attempt {attempt} to {} failed: {error}; next attempt in {next_s:.1} s",
+                        self.status.source_name
+                    ),
+                )?;
+                self.status.reconnect_attempts += 1;
+                self.status.source = SourceState::Lost(format!(
+                    "{}; reconnecting: attempt {attempt} failed ({error}), next in {next_s:.1} s",
+                    self.lost_reason
+                ));
+                self.input(Input::Tick { t_s })
+            }
+            Next::Msg(FeedMsg::Reconnected { attempt, describe }) => {
+                let step = self.view.prompt.step_id.clone();
+                let t_s = self.real_now();
+                let at = self.stamp(t_s);
+                self.sink.event(
+                    at,
+                    EventKind::Fault,
+                    &step,
+                    format!(
+                        "reconnected to {describe} at attempt {attempt}; the tracker lost its \
+                         points with the old stream: recalibrate before the next trial"
+                    ),
+                )?;
+                self.status.reconnect_attempts += 1;
+                self.status.reconnects += 1;
+                self.status.source = SourceState::Starting;
+                self.source_lost = false;
+                self.input(Input::Tick { t_s })
+            }
         }
+    }
+
+    fn backoff_first_s(&self) -> f64 {
+        self.backoff_first.as_secs_f64()
     }
 
     fn real_now(&self) -> f64 {
@@ -756,7 +1146,18 @@ impl Runner {
             };
             self.display_frame = Some(crate::display::FeedFrame { captured, image });
         }
-        self.input(Input::Sample(tracked.sample))
+        if !self.options.record {
+            return self.input(Input::Sample(tracked.sample));
+        }
+        self.current = Some(Seen {
+            index: f.index,
+            source_t_s: f.t_s,
+            t_s,
+            image: f.image,
+        });
+        let r = self.input(Input::Sample(tracked.sample));
+        self.last = self.current.take().map(|f| (f, self.live.points()));
+        r
     }
 
     /// Runs until the session ends, the investigator stops, or an error.
