@@ -193,6 +193,25 @@ fn check_folder(dir: &Path, protocol: &Protocol) {
                 assert!(!t[&format!("rmse_{s}")].is_empty(), "rmse_{s}");
             }
             assert!(f(t, "updown_distance_px") > 1.0);
+            // What the motion was: the protocol's prescribed one, or the
+            // choice the (simulated) investigator recorded for the
+            // participant.
+            let placement = protocol.placement(&t["placement"]).unwrap();
+            let expected = if t["motion"] == "prescribed" {
+                placement.prescribed.clone()
+            } else {
+                let chosen = events
+                    .iter()
+                    .rev()
+                    .find_map(|e| {
+                        e["detail"]
+                            .strip_prefix(&format!("self-selected motion at {}: ", t["placement"]))
+                    })
+                    .expect("a self-selected motion was chosen");
+                chosen.trim_end_matches(SIMULATED_MARK).to_string()
+            };
+            assert!(!expected.is_empty());
+            assert_eq!(t["motion_description"], expected, "{t:?}");
             // Every 1-D frame has a target, a cursor and a segment.
             assert!(rows[1..]
                 .iter()

@@ -482,6 +482,7 @@ fn interrupted_record(run: u32) -> TrialRecord {
         session: 1,
         placement: "BIC".into(),
         motion: "prescribed".into(),
+        motion_description: String::new(),
         task: String::new(),
         run: Some(run),
         status: TrialStatus::Interrupted,

@@ -295,8 +295,8 @@ fn not_viable_and_session_end_are_recorded() {
         .unwrap();
 
     let rows = csv_rows(&store.dir().join("trials.csv"));
-    assert_eq!(rows[1][6], "not_viable");
-    assert_eq!(rows[1][5], "", "no run for a combination never run");
+    assert_eq!(rows[1][7], "not_viable");
+    assert_eq!(rows[1][6], "", "no run for a combination never run");
     assert_eq!(
         rows[1].last().unwrap(),
         "3 recalibrations without adequate control"

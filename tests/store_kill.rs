@@ -169,7 +169,7 @@ fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
     // The interrupted trial is in trials.csv; the redo gets run 2.
     let trials = support::csv_rows(&dir.join("trials.csv"));
     assert_eq!(trials.len(), 2);
-    assert_eq!(trials[1][6], "interrupted");
+    assert_eq!(trials[1][7], "interrupted");
     let mut store = r.store;
     let redo = store.begin_trial(tra(), at(1000.0)).unwrap();
     assert_eq!(redo.run(), 2);

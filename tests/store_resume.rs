@@ -255,7 +255,7 @@ fn an_unfinished_trial_is_marked_interrupted_and_the_redo_gets_the_next_run() {
 
     let rows = csv_rows(&dir.join("trials.csv"));
     assert_eq!(rows.len(), 3);
-    assert_eq!(rows[2][6], "interrupted");
+    assert_eq!(rows[2][7], "interrupted");
     let ev = csv_rows(&dir.join("events.csv"));
     let kinds: Vec<&str> = ev.iter().skip(1).map(|r| r[2].as_str()).collect();
     assert_eq!(

@@ -25,10 +25,14 @@ use nalgebra::Vector2;
 
 pub use types::*;
 
-use crate::protocol::{Limit, PlanKind, PlanStep, Pose, Protocol, Task2d, Trajectory1d};
+use crate::protocol::{
+    Limit, MotionKind, PlanKind, PlanStep, Pose, Protocol, Task2d, Trajectory1d,
+};
 use crate::session::label::Label;
 use crate::session::metrics::{self, Segment, DEFAULT_COVERAGE_GRID_N};
-use crate::session::records::{CalibrationRow, EventKind, FrameRow, TrialRecord, TrialStatus};
+use crate::session::records::{
+    CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, SIMULATED_MARK,
+};
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
 use answers::Answers;
 
@@ -74,6 +78,10 @@ pub struct View {
     /// The engine's clock: the latest time seen in a tick or sample.
     pub t_s: f64,
 }
+
+/// Start of the decision event that records a self-selected motion
+/// (`self-selected motion at BIC: wrist extension`), read back on resume.
+pub const CHOSEN_MOTION_EVENT: &str = "self-selected motion at ";
 
 /// Motion label of the 2-DOF phase in trial ids.
 const TWO_DOF_MOTION: &str = "two_dof";
@@ -665,6 +673,43 @@ impl Engine {
         self.skip_to(end, &format!("not viable ({reason})"));
     }
 
+    /// What the motion of a 1-D step is: the placement's prescribed motion,
+    /// or the participant's choice for the self-selected one.
+    fn motion_description(&self, step: &PlanStep) -> String {
+        let Some(pl) = step.placement.as_deref() else {
+            return String::new();
+        };
+        match step.motion {
+            Some(MotionKind::Prescribed) => self
+                .protocol
+                .placement(pl)
+                .map(|p| p.prescribed.clone())
+                .unwrap_or_default(),
+            Some(MotionKind::SelfSelected) => {
+                self.chosen_motion.get(pl).cloned().unwrap_or_default()
+            }
+            None => String::new(),
+        }
+    }
+
+    /// On resume: the self-selected motions chosen before the stop, from the
+    /// session's decision events (the newest choice per placement wins), so
+    /// that trials redone after a resume still say what the motion was.
+    pub fn restore_choices(&mut self, events: &[EventRow]) {
+        for e in events {
+            if e.kind != EventKind::Decision {
+                continue;
+            }
+            let Some(rest) = e.detail.strip_prefix(CHOSEN_MOTION_EVENT) else {
+                continue;
+            };
+            let rest = rest.strip_suffix(SIMULATED_MARK).unwrap_or(rest);
+            if let Some((pl, value)) = rest.split_once(": ") {
+                self.chosen_motion.insert(pl.to_string(), value.to_string());
+            }
+        }
+    }
+
     fn trial_id_1d(&self, step: &PlanStep) -> TrialId {
         TrialId {
             placement: label(step.placement.as_deref().unwrap_or_default()),
@@ -777,7 +822,7 @@ impl Engine {
                         self.event(
                             EventKind::Decision,
                             &sid,
-                            format!("self-selected motion at {pl}: {value}"),
+                            format!("{CHOSEN_MOTION_EVENT}{pl}: {value}"),
                         );
                         self.chosen_motion.insert(pl, value);
                     }
@@ -1225,6 +1270,11 @@ impl Engine {
             errors,
             updown_distance_px: if is_2d { None } else { self.updown_px },
             coverage,
+            motion_description: if is_2d {
+                String::new()
+            } else {
+                self.motion_description(&step)
+            },
             reason,
         }));
         if status == TrialStatus::Complete {

@@ -93,6 +93,10 @@ pub enum EventKind {
     NotViable,
 }
 
+/// Suffix of the decisions and notes of a simulated investigator in
+/// `events.csv`.
+pub const SIMULATED_MARK: &str = " [simulated]";
+
 /// One row of `events.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRow {
@@ -302,6 +306,10 @@ pub struct TrialRecord {
     pub session: u32,
     pub placement: String,
     pub motion: String,
+    /// What the motion was: the protocol's prescribed motion, or the one the
+    /// participant chose for `selfSelected`; empty where not known (2-DOF
+    /// tasks, not-viable records, trials found interrupted on resume).
+    pub motion_description: String,
     /// Task label (e.g. `workspace`, `letterU`), empty for the 1-D task.
     pub task: String,
     /// Run number of this placement, motion and task; `None` for a
@@ -335,6 +343,7 @@ const TRIALS_HEAD: &[&str] = &[
     "session",
     "placement",
     "motion",
+    "motion_description",
     "task",
     "run",
     "status",
@@ -382,6 +391,7 @@ impl TrialRecord {
             format!("{:02}", self.session),
             self.placement.clone(),
             self.motion.clone(),
+            self.motion_description.clone(),
             self.task.clone(),
             self.run.map_or_else(String::new, |r| format!("{r:02}")),
             self.status.to_string(),
@@ -472,6 +482,7 @@ impl TrialRecord {
             session: num("session", get("session"))?.ok_or("column session is empty")?,
             placement: get("placement").to_owned(),
             motion: get("motion").to_owned(),
+            motion_description: get("motion_description").to_owned(),
             task: get("task").to_owned(),
             run: num("run", get("run"))?,
             status,
@@ -584,6 +595,7 @@ mod tests {
             session: 1,
             placement: "BIC".into(),
             motion: "prescribed".into(),
+            motion_description: "elbow flexion, \"full\" range".into(),
             task: String::new(),
             run: Some(2),
             status: TrialStatus::Complete,
@@ -615,16 +627,17 @@ mod tests {
             reason: "a, \"quoted\" reason".into(),
         };
         let header = trials_header(&segs);
-        assert_eq!(header.len(), 15 + 4 + 6);
-        assert_eq!(header[15], "mae_stair");
-        assert_eq!(header[18], "rmse_slowsine");
+        assert_eq!(header.len(), 16 + 4 + 6);
+        assert_eq!(header[16], "mae_stair");
+        assert_eq!(header[19], "rmse_slowsine");
         let cells = rec.to_cells(&segs);
-        assert_eq!(cells[5], "02");
+        assert_eq!(cells[6], "02");
         assert_eq!(cells[1], "01");
+        assert_eq!(cells[4], "elbow flexion, \"full\" range");
         let refs: Vec<&str> = cells.iter().map(String::as_str).collect();
         assert_eq!(TrialRecord::from_cells(&header, &refs, &segs).unwrap(), rec);
         let mut bad = refs.clone();
-        bad[6] = "done";
+        bad[7] = "done";
         let e = TrialRecord::from_cells(&header, &bad, &segs).unwrap_err();
         assert!(e.contains("status") && e.contains("done"), "{e}");
     }

@@ -373,6 +373,8 @@ pub struct TrialOutcome {
     pub latency_median_ms: Option<f64>,
     pub latency_p99_ms: Option<f64>,
     pub dropped_frames: u64,
+    /// The motion performed ([`TrialRecord::motion_description`]).
+    pub motion_description: String,
     pub reason: String,
 }
 
@@ -388,6 +390,7 @@ impl TrialOutcome {
             latency_median_ms: None,
             latency_p99_ms: None,
             dropped_frames: 0,
+            motion_description: String::new(),
             reason: String::new(),
         }
     }
@@ -690,6 +693,7 @@ impl Store {
             latency_median_ms: outcome.latency_median_ms,
             latency_p99_ms: outcome.latency_p99_ms,
             frames_file: trial.file_name.clone(),
+            motion_description: outcome.motion_description,
             reason: outcome.reason,
             ..blank_record(
                 &self.manifest.participant,
@@ -1025,6 +1029,7 @@ fn blank_record(
         session,
         placement: key.placement.to_string(),
         motion: key.motion.to_string(),
+        motion_description: String::new(),
         task: key.task.as_ref().map_or_else(String::new, Label::to_string),
         run,
         status,

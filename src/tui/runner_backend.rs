@@ -360,6 +360,7 @@ fn summary(id: TrialId, r: &TrialRecord) -> TrialSummary {
         errors,
         updown_distance_px: r.updown_distance_px,
         coverage: r.coverage,
+        motion_description: r.motion_description.clone(),
         reason: r.reason.clone(),
     }
 }

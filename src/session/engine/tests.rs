@@ -120,3 +120,62 @@ fn a_resumed_trial_restarts_at_its_calibration() {
         at("two_dof.choose")
     );
 }
+
+#[test]
+fn a_self_selected_motion_is_described_and_survives_a_resume() {
+    let p = paper();
+    let step_of = |e: &Engine, id: &str| {
+        let i = e.plan.iter().position(|s| s.id == id).unwrap();
+        e.plan[i].clone()
+    };
+    // Prescribed: the protocol's motion for the placement.
+    let e = engine_at(&p, "one_dof.BIC.prescribed.trial1.trial");
+    let bic = p.placement("BIC").unwrap().prescribed.clone();
+    assert!(!bic.is_empty());
+    assert_eq!(
+        e.motion_description(&step_of(&e, "one_dof.BIC.prescribed.trial1.trial")),
+        bic
+    );
+    // Self-selected: the choice, once made; the decision event carries it.
+    let mut e = engine_at(&p, "one_dof.BIC.self_selected.choose");
+    let trial = step_of(&e, "one_dof.BIC.self_selected.trial1.trial");
+    assert_eq!(e.motion_description(&trial), "");
+    let choice = p.placement("BIC").unwrap().self_selected[0].clone();
+    e.act(Action::Choose {
+        value: choice.clone(),
+    })
+    .unwrap();
+    assert_eq!(e.motion_description(&trial), choice);
+    let events: Vec<EventRow> = e
+        .take_effects()
+        .into_iter()
+        .filter_map(|f| match f {
+            Effect::Event {
+                kind,
+                step,
+                detail,
+                t_s,
+            } => Some(EventRow::new(
+                crate::session::records::Stamp {
+                    t_s,
+                    wall: chrono::Utc::now(),
+                },
+                kind,
+                &step,
+                // As a simulated investigator's decision is stored.
+                format!("{detail}{SIMULATED_MARK}"),
+            )),
+            _ => None,
+        })
+        .collect();
+    // A new process resumed at that trial knows it only from the events.
+    let plan = p.plan();
+    let at = plan
+        .iter()
+        .position(|s| s.id == "one_dof.BIC.self_selected.trial1.trial")
+        .unwrap();
+    let mut r = Engine::resume_at(&p, 1, EngineOptions::default(), at, 100.0, &[], &[]);
+    assert_eq!(r.motion_description(&trial), "");
+    r.restore_choices(&events);
+    assert_eq!(r.motion_description(&trial), choice);
+}

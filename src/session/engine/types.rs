@@ -179,6 +179,9 @@ pub struct TrialSummary {
     pub updown_distance_px: Option<f64>,
     /// 2-D: fraction of the workspace grid the cursor visited.
     pub coverage: Option<f64>,
+    /// The motion performed: the protocol's prescribed motion or the
+    /// participant's self-selected choice (1-D); empty for 2-DOF tasks.
+    pub motion_description: String,
     pub reason: String,
 }
 

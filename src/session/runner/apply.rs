@@ -64,9 +64,7 @@ pub fn trial_key(id: &TrialId) -> Result<TrialKey, ApplyError> {
     }
 }
 
-/// Suffix of the decisions and notes of a simulated investigator in
-/// `events.csv`.
-pub const SIMULATED_MARK: &str = " [simulated]";
+pub use crate::session::records::SIMULATED_MARK;
 
 impl StoreSink {
     /// `simulated`: the answers and decisions come from `smg demo`'s
@@ -196,6 +194,7 @@ impl StoreSink {
                 o.updown_distance_px = s.updown_distance_px;
                 o.coverage = s.coverage;
                 o.reason = s.reason.clone();
+                o.motion_description = s.motion_description.clone();
                 o.dropped_frames = dropped_total.saturating_sub(self.dropped_at_begin);
                 (o.latency_median_ms, o.latency_p99_ms) = std::mem::take(&mut self.latency_ms);
                 let dropped = o.dropped_frames;

@@ -74,7 +74,7 @@ pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
         .iter()
         .map(|e| e.t_s)
         .fold(resumed_at, f64::max);
-    let engine = Engine::resume_at(
+    let mut engine = Engine::resume_at(
         &protocol,
         seed,
         EngineOptions::from_tracking(&tracking),
@@ -83,6 +83,7 @@ pub fn reopen(dir: &Path) -> anyhow::Result<Reopened> {
         &resumed.trials,
         &resumed.calibrations,
     );
+    engine.restore_choices(&resumed.events);
     Ok(Reopened {
         resumed,
         manifest,
