@@ -57,6 +57,48 @@ pub struct PhantomParams {
     pub amp_px: f64,
     /// Standard deviation of the per-frame additive noise, grey levels.
     pub noise: f64,
+    /// Scanner-like degradations (all off by default: the rendering is then
+    /// exactly the plain phantom's).
+    pub conditions: Conditions,
+}
+
+/// Scanner-like conditions that make frame-to-frame tracking drift, each 0
+/// (off) by default. With all of them off the phantom renders bit for bit
+/// as it did before they existed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Conditions {
+    /// Slow speckle decorrelation over time: the tissue's speckle is blended
+    /// with a second, independent speckle pattern of the same tissue (it
+    /// moves with the tissue) by a weight that rises from 0 to this value and
+    /// back every `DECORR_PERIOD_S` seconds.
+    pub decorr: f64,
+    /// Out-of-plane-like decorrelation: blended with a third speckle pattern
+    /// by `oop * max(|p|, |q|)`, so the appearance at rest comes back.
+    pub oop: f64,
+    /// Gain drift: intensities times `1 + gain * sin(2π t / GAIN_PERIOD_S)`.
+    pub gain: f64,
+    /// Static clutter (reverberation) fixed to the image, not the tissue:
+    /// a blurred noise field of this standard deviation, grey levels.
+    pub clutter: f64,
+}
+
+/// Period of the slow speckle decorrelation, s.
+pub const DECORR_PERIOD_S: f64 = 50.0;
+/// Period of the gain drift, s.
+pub const GAIN_PERIOD_S: f64 = 37.0;
+
+impl Conditions {
+    pub fn any(&self) -> bool {
+        *self != Conditions::default()
+    }
+}
+
+/// What varies with time and pose when rendering one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FrameMix {
+    decorr_w: f32,
+    oop_w: f32,
+    gain: f32,
 }
 
 /// Margin of tissue generated outside the image, px, so that displaced
@@ -79,6 +121,11 @@ pub struct Phantom {
     th: usize,
     normals: Vec<f32>,
     field: Field,
+    /// Second and third speckle patterns of the same tissue (`decorr`,
+    /// `oop`), and the static clutter in image coordinates; empty when off.
+    tissue_decorr: Vec<f32>,
+    tissue_oop: Vec<f32>,
+    clutter: Vec<f32>,
 }
 
 /// The deformation's trigonometric profiles, tabulated once per pixel over
@@ -114,7 +161,22 @@ impl Table {
 impl Phantom {
     pub fn new(params: PhantomParams) -> Self {
         let (tw, th) = (params.width + 2 * MARGIN, params.height + 2 * MARGIN);
-        let tissue = make_tissue(tw, th, params.width, params.height, params.seed);
+        let tissue = make_tissue(tw, th, params.width, params.height, params.seed, None);
+        let c = params.conditions;
+        let alt = |on: bool, k: u64| {
+            if on {
+                make_tissue(tw, th, params.width, params.height, params.seed, Some(k))
+            } else {
+                Vec::new()
+            }
+        };
+        let tissue_decorr = alt(c.decorr > 0.0, params.seed ^ 0xDEC0_0000_0000_0001);
+        let tissue_oop = alt(c.oop > 0.0, params.seed ^ 0x00B0_0000_0000_0002);
+        let clutter = if c.clutter > 0.0 {
+            make_clutter(params.width, params.height, params.seed, c.clutter)
+        } else {
+            Vec::new()
+        };
         let mut rng = Rng::new(params.seed ^ 0xA5A5_0000_0000_0001);
         let normals = (0..NOISE_TABLE).map(|_| rng.normal() as f32).collect();
         let (w, h, m) = (params.width as f64, params.height as f64, MARGIN as f64);
@@ -131,6 +193,9 @@ impl Phantom {
             tw,
             th,
             normals,
+            tissue_decorr,
+            tissue_oop,
+            clutter,
         }
     }
 
@@ -178,6 +243,21 @@ impl Phantom {
     /// Renders the image at `pose`, with per-frame noise drawn from
     /// `noise_seed` (pass the frame index mixed with the seed).
     pub fn render(&self, pose: Pose, noise_seed: u64, out: &mut Vec<u8>) {
+        self.render_at(pose, noise_seed, 0.0, out)
+    }
+
+    /// As `render`, at simulated time `t_s` (what the time-varying
+    /// `Conditions` depend on; ignored when they are all off).
+    pub fn render_at(&self, pose: Pose, noise_seed: u64, t_s: f64, out: &mut Vec<u8>) {
+        let c = self.params.conditions;
+        let mix = FrameMix {
+            decorr_w: (c.decorr
+                * 0.5
+                * (1.0 - (std::f64::consts::TAU * t_s / DECORR_PERIOD_S).cos()))
+                as f32,
+            oop_w: (c.oop * pose.p.abs().max(pose.q.abs())).min(1.0) as f32,
+            gain: (1.0 + c.gain * (std::f64::consts::TAU * t_s / GAIN_PERIOD_S).sin()) as f32,
+        };
         let (w, h) = (self.params.width, self.params.height);
         let (gw, gh) = (w.div_ceil(GRID) + 1, h.div_ceil(GRID) + 1);
         let mut grid = Vec::with_capacity(gw * gh);
@@ -195,13 +275,22 @@ impl Phantom {
         let half = h.div_ceil(2) * w;
         let (top, bottom) = out.split_at_mut(half);
         std::thread::scope(|s| {
-            s.spawn(|| self.render_rows(&grid, gw, 0, top, seed));
-            self.render_rows(&grid, gw, h.div_ceil(2), bottom, seed);
+            s.spawn(|| self.render_rows(&grid, gw, 0, top, seed, mix));
+            self.render_rows(&grid, gw, h.div_ceil(2), bottom, seed, mix);
         });
     }
 
-    fn render_rows(&self, grid: &[(f32, f32)], gw: usize, y0: usize, out: &mut [u8], seed: u64) {
+    fn render_rows(
+        &self,
+        grid: &[(f32, f32)],
+        gw: usize,
+        y0: usize,
+        out: &mut [u8],
+        seed: u64,
+        mix: FrameMix,
+    ) {
         let w = self.params.width;
+        let conditions = self.params.conditions.any();
         let noise = self.params.noise as f32;
         let inv = 1.0 / GRID as f32;
         let mut row = vec![(0f32, 0f32); gw];
@@ -221,7 +310,11 @@ impl Phantom {
                 let (dx, dy) = ((b.0 - a.0) * inv, (b.1 - a.1) * inv);
                 for (k, px) in cell.iter_mut().enumerate() {
                     let kf = k as f32;
-                    let mut v = self.sample(a.0 + dx * kf, a.1 + dy * kf);
+                    let (sx, sy) = (a.0 + dx * kf, a.1 + dy * kf);
+                    let mut v = Self::sample_in(&self.tissue, self.tw, self.th, sx, sy);
+                    if conditions {
+                        v = self.condition(v, sx, sy, y * w + gx * GRID + k, mix);
+                    }
                     if noise > 0.0 {
                         if nbits < NOISE_BITS {
                             bits = rng.next_u64();
@@ -238,15 +331,31 @@ impl Phantom {
         }
     }
 
-    fn sample(&self, x: f32, y: f32) -> f32 {
-        let x = x.clamp(0.0, (self.tw - 2) as f32);
-        let y = y.clamp(0.0, (self.th - 2) as f32);
+    /// The scanner-like conditions applied to one pixel (before noise).
+    fn condition(&self, mut v: f32, sx: f32, sy: f32, pixel: usize, mix: FrameMix) -> f32 {
+        if mix.decorr_w > 0.0 && !self.tissue_decorr.is_empty() {
+            let b = Self::sample_in(&self.tissue_decorr, self.tw, self.th, sx, sy);
+            v = v * (1.0 - mix.decorr_w) + b * mix.decorr_w;
+        }
+        if mix.oop_w > 0.0 && !self.tissue_oop.is_empty() {
+            let b = Self::sample_in(&self.tissue_oop, self.tw, self.th, sx, sy);
+            v = v * (1.0 - mix.oop_w) + b * mix.oop_w;
+        }
+        v *= mix.gain;
+        if let Some(c) = self.clutter.get(pixel) {
+            v += c;
+        }
+        v
+    }
+
+    fn sample_in(t: &[f32], tw: usize, th: usize, x: f32, y: f32) -> f32 {
+        let x = x.clamp(0.0, (tw - 2) as f32);
+        let y = y.clamp(0.0, (th - 2) as f32);
         let (x0, y0) = (x as usize, y as usize);
         let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-        let i = y0 * self.tw + x0;
-        let t = &self.tissue;
+        let i = y0 * tw + x0;
         (t[i] * (1.0 - fx) + t[i + 1] * fx) * (1.0 - fy)
-            + (t[i + self.tw] * (1.0 - fx) + t[i + self.tw + 1] * fx) * fy
+            + (t[i + tw] * (1.0 - fx) + t[i + tw + 1] * fx) * fy
     }
 }
 
@@ -254,7 +363,17 @@ impl Phantom {
 /// fascicles) times complex Gaussian scatterers, blurred by an anisotropic
 /// point-spread function (wider laterally than axially, as a linear probe's),
 /// envelope-detected and log-compressed to 8 bits like a B-mode image.
-fn make_tissue(tw: usize, th: usize, w: usize, h: usize, seed: u64) -> Vec<f32> {
+///
+/// `speckle_seed` draws the scatterers from another seed (the same tissue
+/// structure, another speckle pattern); `None` is the phantom's own.
+fn make_tissue(
+    tw: usize,
+    th: usize,
+    w: usize,
+    h: usize,
+    seed: u64,
+    speckle_seed: Option<u64>,
+) -> Vec<f32> {
     let mut rng = Rng::new(seed);
     let (wf, hf) = (w as f64, h as f64);
     // Fascia: three gently curved bright bands across the image.
@@ -271,6 +390,9 @@ fn make_tissue(tw: usize, th: usize, w: usize, h: usize, seed: u64) -> Vec<f32> 
         })
         .collect();
     let pennation = (12.0 + 16.0 * rng.uniform()).to_radians();
+    if let Some(s) = speckle_seed {
+        rng = Rng::new(s);
+    }
     let mut re = vec![0f32; tw * th];
     let mut im = vec![0f32; tw * th];
     for j in 0..th {
@@ -307,6 +429,18 @@ fn make_tissue(tw: usize, th: usize, w: usize, h: usize, seed: u64) -> Vec<f32> 
     env.iter()
         .map(|v| ((v - (top - 40.0)) / 40.0 * 255.0).clamp(0.0, 255.0))
         .collect()
+}
+
+/// Static clutter: white noise blurred like the speckle, scaled to `sd`
+/// grey levels, in image coordinates.
+fn make_clutter(w: usize, h: usize, seed: u64, sd: f64) -> Vec<f32> {
+    let mut rng = Rng::new(seed ^ 0xC1_u64.rotate_left(40));
+    let mut buf: Vec<f32> = (0..w * h).map(|_| rng.normal() as f32).collect();
+    blur_separable(&mut buf, w, h, 3.0, 1.5);
+    let var = buf.iter().map(|v| (v * v) as f64).sum::<f64>() / buf.len() as f64;
+    let k = (sd / var.sqrt().max(1e-12)) as f32;
+    buf.iter_mut().for_each(|v| *v *= k);
+    buf
 }
 
 fn gaussian_kernel(sigma: f64) -> Vec<f32> {
@@ -356,6 +490,7 @@ mod tests {
             seed: 5,
             amp_px: 10.0,
             noise,
+            conditions: Conditions::default(),
         })
     }
 

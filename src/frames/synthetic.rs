@@ -10,7 +10,7 @@
 
 use std::sync::Arc;
 
-use super::phantom::{Phantom, PhantomParams, Pose, Rng};
+use super::phantom::{Conditions, Phantom, PhantomParams, Pose, Rng};
 
 /// `synthetic:k=v,...` parameters, with defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +27,9 @@ pub struct SyntheticParams {
     pub noise: f64,
     /// 1 or 2: the default script moves `q` too when 2.
     pub dof: u8,
+    /// Scanner-like conditions (`decorr`, `oop`, `gain`, `clutter`), all off
+    /// by default; see `phantom::Conditions`.
+    pub conditions: Conditions,
 }
 
 impl Default for SyntheticParams {
@@ -40,6 +43,7 @@ impl Default for SyntheticParams {
             amp: 24.0,
             noise: 6.0,
             dof: 1,
+            conditions: Conditions::default(),
         }
     }
 }
@@ -94,9 +98,29 @@ impl SyntheticParams {
                         .filter(|d| *d == 1 || *d == 2)
                         .ok_or_else(|| bad("1 or 2"))?
                 }
+                "decorr" | "oop" | "gain" => {
+                    let x = v
+                        .parse()
+                        .ok()
+                        .filter(|a: &f64| (0.0..=1.0).contains(a))
+                        .ok_or_else(|| bad("a fraction from 0 to 1"))?;
+                    match k {
+                        "decorr" => p.conditions.decorr = x,
+                        "oop" => p.conditions.oop = x,
+                        _ => p.conditions.gain = x,
+                    }
+                }
+                "clutter" => {
+                    p.conditions.clutter = v
+                        .parse()
+                        .ok()
+                        .filter(|a: &f64| (0.0..=100.0).contains(a))
+                        .ok_or_else(|| bad("grey levels from 0 to 100"))?
+                }
                 _ => {
                     return Err(format!(
-                        "unknown parameter {k:?}; known: seed, fps, frames, size, amp, noise, dof"
+                        "unknown parameter {k:?}; known: seed, fps, frames, size, amp, noise, \
+                         dof, decorr, oop, gain, clutter"
                     ))
                 }
             }
@@ -104,9 +128,20 @@ impl SyntheticParams {
         Ok(p)
     }
 
-    /// The canonical `k=v,...` form, every parameter spelled out, as logged.
+    /// The canonical `k=v,...` form, every parameter spelled out, as logged
+    /// (the scanner-like conditions only when one is on, so that the plain
+    /// phantom's query reads as it always has).
     pub fn to_query(&self) -> String {
-        format!(
+        let c = &self.conditions;
+        let extra = if c.any() {
+            format!(
+                ",decorr={},oop={},gain={},clutter={}",
+                c.decorr, c.oop, c.gain, c.clutter
+            )
+        } else {
+            String::new()
+        };
+        let base = format!(
             "seed={},fps={},frames={},size={}x{},amp={},noise={},dof={}",
             self.seed,
             self.fps,
@@ -116,7 +151,8 @@ impl SyntheticParams {
             self.amp,
             self.noise,
             self.dof
-        )
+        );
+        base + &extra
     }
 
     pub fn phantom_params(&self) -> PhantomParams {
@@ -126,6 +162,7 @@ impl SyntheticParams {
             seed: self.seed,
             amp_px: self.amp,
             noise: self.noise,
+            conditions: self.conditions,
         }
     }
 }
@@ -324,7 +361,7 @@ impl SyntheticSource {
         let i = self.index;
         let t = i as f64 / self.params.fps;
         let pose = (self.script)(t);
-        self.phantom.render(pose, i, &mut self.buf);
+        self.phantom.render_at(pose, i, t, &mut self.buf);
         self.index += 1;
         Some((i, t, &self.buf))
     }
@@ -343,6 +380,16 @@ mod tests {
             (4, 60.0, 10, 64, 48)
         );
         assert_eq!(SyntheticParams::parse(&p.to_query()).unwrap(), p);
+        let c = SyntheticParams::parse("decorr=0.5,oop=0.25,gain=0.1,clutter=8").unwrap();
+        assert_eq!(
+            (c.conditions.decorr, c.conditions.oop, c.conditions.gain),
+            (0.5, 0.25, 0.1)
+        );
+        assert_eq!(SyntheticParams::parse(&c.to_query()).unwrap(), c);
+        assert!(!SyntheticParams::default().to_query().contains("decorr"));
+        assert!(SyntheticParams::parse("decorr=2")
+            .unwrap_err()
+            .contains("decorr"));
         assert!(SyntheticParams::parse("size=10x10")
             .unwrap_err()
             .contains("size"));

@@ -109,6 +109,7 @@ impl DemoConfig {
             amp: self.amp_px,
             noise: self.noise,
             dof: 1,
+            ..SyntheticParams::default()
         }
     }
 }
