@@ -2,6 +2,7 @@
 //! an exit code. Argument parsing (clap) and output formatting live here;
 //! the work is done by the library modules they call.
 
+pub mod bench;
 pub mod demo;
 pub mod display;
 pub mod run;
@@ -35,6 +36,9 @@ pub enum Command {
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
+    /// Benchmarks (tracking accuracy).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 #[derive(Debug, Subcommand)]
@@ -53,6 +57,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Track(a) => track::run(a),
         Command::Display(a) => display::run(a),
         Command::Run(a) => run::run(a),
+        Command::Bench(c) => bench::run(c),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

@@ -80,7 +80,18 @@ pub struct Conditions {
     /// Static clutter (reverberation) fixed to the image, not the tissue:
     /// a blurred noise field of this standard deviation, grey levels.
     pub clutter: f64,
+    /// Decorrelation during motion (elevational motion of the scatterers
+    /// while the muscle moves): each frame is blended with one of
+    /// `MOTION_PATTERNS` other speckle patterns, drawn per frame, by
+    /// `motion * min(1, speed / MOTION_FULL_SPEED)`. At rest the tissue
+    /// looks as it did; while moving, consecutive frames decorrelate.
+    pub motion: f64,
 }
+
+/// Speckle patterns drawn from for `Conditions::motion`.
+pub const MOTION_PATTERNS: usize = 6;
+/// Pose speed (pose units per second) at which `motion` is fully applied.
+pub const MOTION_FULL_SPEED: f64 = 2.0;
 
 /// Period of the slow speckle decorrelation, s.
 pub const DECORR_PERIOD_S: f64 = 50.0;
@@ -99,6 +110,8 @@ struct FrameMix {
     decorr_w: f32,
     oop_w: f32,
     gain: f32,
+    motion_w: f32,
+    motion_k: usize,
 }
 
 /// Margin of tissue generated outside the image, px, so that displaced
@@ -126,6 +139,7 @@ pub struct Phantom {
     tissue_decorr: Vec<f32>,
     tissue_oop: Vec<f32>,
     clutter: Vec<f32>,
+    tissue_motion: Vec<Vec<f32>>,
 }
 
 /// The deformation's trigonometric profiles, tabulated once per pixel over
@@ -172,6 +186,13 @@ impl Phantom {
         };
         let tissue_decorr = alt(c.decorr > 0.0, params.seed ^ 0xDEC0_0000_0000_0001);
         let tissue_oop = alt(c.oop > 0.0, params.seed ^ 0x00B0_0000_0000_0002);
+        let tissue_motion = if c.motion > 0.0 {
+            (0..MOTION_PATTERNS as u64)
+                .map(|k| alt(true, params.seed ^ 0x0070_0000_0000_0003 ^ (k << 32)))
+                .collect()
+        } else {
+            Vec::new()
+        };
         let clutter = if c.clutter > 0.0 {
             make_clutter(params.width, params.height, params.seed, c.clutter)
         } else {
@@ -196,6 +217,7 @@ impl Phantom {
             tissue_decorr,
             tissue_oop,
             clutter,
+            tissue_motion,
         }
     }
 
@@ -243,12 +265,13 @@ impl Phantom {
     /// Renders the image at `pose`, with per-frame noise drawn from
     /// `noise_seed` (pass the frame index mixed with the seed).
     pub fn render(&self, pose: Pose, noise_seed: u64, out: &mut Vec<u8>) {
-        self.render_at(pose, noise_seed, 0.0, out)
+        self.render_at(pose, noise_seed, 0.0, 0.0, out)
     }
 
-    /// As `render`, at simulated time `t_s` (what the time-varying
-    /// `Conditions` depend on; ignored when they are all off).
-    pub fn render_at(&self, pose: Pose, noise_seed: u64, t_s: f64, out: &mut Vec<u8>) {
+    /// As `render`, at simulated time `t_s` with the pose changing at
+    /// `speed` pose units per second (what the `Conditions` depend on;
+    /// ignored when they are all off).
+    pub fn render_at(&self, pose: Pose, noise_seed: u64, t_s: f64, speed: f64, out: &mut Vec<u8>) {
         let c = self.params.conditions;
         let mix = FrameMix {
             decorr_w: (c.decorr
@@ -257,6 +280,8 @@ impl Phantom {
                 as f32,
             oop_w: (c.oop * pose.p.abs().max(pose.q.abs())).min(1.0) as f32,
             gain: (1.0 + c.gain * (std::f64::consts::TAU * t_s / GAIN_PERIOD_S).sin()) as f32,
+            motion_w: (c.motion * (speed.abs() / MOTION_FULL_SPEED).min(1.0)) as f32,
+            motion_k: (Rng::new(noise_seed ^ 0x3A3A).next_u64() % MOTION_PATTERNS as u64) as usize,
         };
         let (w, h) = (self.params.width, self.params.height);
         let (gw, gh) = (w.div_ceil(GRID) + 1, h.div_ceil(GRID) + 1);
@@ -340,6 +365,12 @@ impl Phantom {
         if mix.oop_w > 0.0 && !self.tissue_oop.is_empty() {
             let b = Self::sample_in(&self.tissue_oop, self.tw, self.th, sx, sy);
             v = v * (1.0 - mix.oop_w) + b * mix.oop_w;
+        }
+        if mix.motion_w > 0.0 {
+            if let Some(t) = self.tissue_motion.get(mix.motion_k) {
+                let b = Self::sample_in(t, self.tw, self.th, sx, sy);
+                v = v * (1.0 - mix.motion_w) + b * mix.motion_w;
+            }
         }
         v *= mix.gain;
         if let Some(c) = self.clutter.get(pixel) {

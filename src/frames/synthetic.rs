@@ -27,7 +27,7 @@ pub struct SyntheticParams {
     pub noise: f64,
     /// 1 or 2: the default script moves `q` too when 2.
     pub dof: u8,
-    /// Scanner-like conditions (`decorr`, `oop`, `gain`, `clutter`), all off
+    /// Scanner-like conditions (`decorr`, `oop`, `gain`, `clutter`, `motion`), all off
     /// by default; see `phantom::Conditions`.
     pub conditions: Conditions,
 }
@@ -98,7 +98,7 @@ impl SyntheticParams {
                         .filter(|d| *d == 1 || *d == 2)
                         .ok_or_else(|| bad("1 or 2"))?
                 }
-                "decorr" | "oop" | "gain" => {
+                "decorr" | "oop" | "gain" | "motion" => {
                     let x = v
                         .parse()
                         .ok()
@@ -107,6 +107,7 @@ impl SyntheticParams {
                     match k {
                         "decorr" => p.conditions.decorr = x,
                         "oop" => p.conditions.oop = x,
+                        "motion" => p.conditions.motion = x,
                         _ => p.conditions.gain = x,
                     }
                 }
@@ -120,7 +121,7 @@ impl SyntheticParams {
                 _ => {
                     return Err(format!(
                         "unknown parameter {k:?}; known: seed, fps, frames, size, amp, noise, \
-                         dof, decorr, oop, gain, clutter"
+                         dof, decorr, oop, gain, clutter, motion"
                     ))
                 }
             }
@@ -135,8 +136,8 @@ impl SyntheticParams {
         let c = &self.conditions;
         let extra = if c.any() {
             format!(
-                ",decorr={},oop={},gain={},clutter={}",
-                c.decorr, c.oop, c.gain, c.clutter
+                ",decorr={},oop={},gain={},clutter={},motion={}",
+                c.decorr, c.oop, c.gain, c.clutter, c.motion
             )
         } else {
             String::new()
@@ -361,7 +362,10 @@ impl SyntheticSource {
         let i = self.index;
         let t = i as f64 / self.params.fps;
         let pose = (self.script)(t);
-        self.phantom.render_at(pose, i, t, &mut self.buf);
+        let dt = 1.0 / self.params.fps;
+        let before = (self.script)(t - dt);
+        let speed = (pose.p - before.p).abs().max((pose.q - before.q).abs()) / dt;
+        self.phantom.render_at(pose, i, t, speed, &mut self.buf);
         self.index += 1;
         Some((i, t, &self.buf))
     }

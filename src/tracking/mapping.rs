@@ -197,6 +197,12 @@ impl Mapping1 {
         })
     }
 
+    /// Per point calibrated and tracked now: its own `c_i / y_i` (the terms
+    /// eq. (1) averages), for robust combinations.
+    pub fn fractions(&self, current: &[Point], ok: &[bool]) -> Vec<f64> {
+        fractions(&self.axes, current, ok)
+    }
+
     /// Points the mapping can use at all (calibrated).
     pub fn calibrated_points(&self) -> usize {
         self.axes.iter().flatten().count()
@@ -337,6 +343,15 @@ impl Mapping2 {
         })
     }
 
+    /// Per qualifying point tracked now: its (y, x) fractions, the terms
+    /// the two means average.
+    pub fn fractions(&self, current: &[Point], ok: &[bool]) -> (Vec<f64>, Vec<f64>) {
+        (
+            fractions(&self.y_axes, current, ok),
+            fractions(&self.x_axes, current, ok),
+        )
+    }
+
     /// Points that passed the orthogonality test, and points available to it.
     pub fn qualifying(&self) -> (usize, usize) {
         (self.qualifying, self.available)
@@ -348,6 +363,13 @@ fn check_lengths(expected: usize, others: &[usize]) -> Result<(), CalibrationErr
         Some(&got) => Err(CalibrationError::LengthMismatch { expected, got }),
         None => Ok(()),
     }
+}
+
+fn fractions(axes: &[Option<Axis>], current: &[Point], ok: &[bool]) -> Vec<f64> {
+    axes.iter()
+        .zip(current.iter().zip(ok))
+        .filter_map(|(axis, (c, ok))| axis.filter(|_| *ok).map(|a| a.fraction(c)))
+        .collect()
 }
 
 fn mean_fraction(axes: &[Option<Axis>], current: &[Point], ok: &[bool]) -> (f64, usize) {

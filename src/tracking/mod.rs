@@ -3,17 +3,25 @@
 //! from point positions to cursor coordinates (`mapping`, pure geometry), the
 //! parameters of all three (`params`), and offline tracking of a whole
 //! source with calibration frames given by index (`offline`, what
-//! `smg track` runs).
+//! `smg track` runs). `robust` is the default `anchored` configuration (no
+//! drift: re-tracking from the reference frame, forward–backward checks,
+//! robust combination, One Euro filter); `tracker` puts either
+//! configuration behind one interface; `quality` is what the investigator
+//! is shown about it.
 //!
 //! Frames come from `crate::frames`; what a session does with the cursor is
 //! `crate::session`'s business.
 
+pub mod accuracy;
 pub mod lk;
 pub mod mapping;
 pub mod offline;
 pub mod params;
 pub mod pipeline;
+pub mod quality;
+pub mod robust;
 pub mod select;
+pub mod tracker;
 
 pub use mapping::{Mapping1, Mapping2, MappingParams, Point};
 pub use params::{LkParams, SelectParams, TrackerConfig, TrackingParams};

@@ -12,11 +12,13 @@ use std::time::{Duration, Instant};
 
 use opencv::prelude::*;
 
-use super::lk::LkTracker;
 use super::mapping::{CalibrationError, Mapping1, Mapping2, Point};
 use super::params::TrackingParams;
-use super::pipeline::track_frames;
+use super::pipeline::{track_frames, PyramidTracker};
+use super::quality::{FrameFigures, QualityMonitor, TrackQuality};
+use super::robust::FrameStats;
 use super::select::{select_points, SelectError, Selection};
+use super::tracker::{CursorMaker, PointTracker};
 use crate::frames::{Fault, FaultKind, FrameSource, SourceEvent};
 
 /// Frames decoded ahead of tracking (about 64 MiB at 512x512).
@@ -64,6 +66,28 @@ pub struct TrackOutput {
     /// Per frame, per point: positions (kept for tests and replays).
     pub positions: Vec<Vec<Point>>,
     pub ok: Vec<Vec<bool>>,
+    /// Per frame: the quality figures the investigator would see.
+    pub quality: Vec<TrackQuality>,
+    /// Per frame: the uncapped cursor (`raw_y`), where there is one.
+    pub raw_y: Vec<Option<f64>>,
+}
+
+/// Records the anchored tracker's figures frame by frame.
+struct Recorder<'a> {
+    t: &'a mut PointTracker,
+    stats: &'a mut Vec<(Option<FrameStats>, u64)>,
+}
+
+impl PyramidTracker for Recorder<'_> {
+    fn track_pyramid(&mut self, pyr: opencv::core::Vector<opencv::core::Mat>) -> opencv::Result<&[Point]> {
+        self.t.track_pyramid(pyr)
+    }
+    fn ok(&self) -> &[bool] {
+        self.t.ok()
+    }
+    fn after_frame(&mut self) {
+        self.stats.push((self.t.stats(), self.t.refound_total()));
+    }
 }
 
 impl TrackOutput {
@@ -118,7 +142,8 @@ pub fn track_source(
     let mut frame_ids: Vec<(u64, f64)> = Vec::new();
     let mut positions: Vec<Vec<Point>> = Vec::new();
     let mut oks: Vec<Vec<bool>> = Vec::new();
-    let mut tracker: Option<LkTracker> = None;
+    let mut tracker: Option<PointTracker> = None;
+    let mut stats: Vec<(Option<FrameStats>, u64)> = Vec::new();
     let mut selection = None;
     let mut busy = Duration::ZERO;
     let mut last_index = None;
@@ -156,7 +181,7 @@ pub fn track_source(
             let Some(first) = chunk.first() else { break };
             let (w, h) = (first.image.cols(), first.image.rows());
             let sel = select_points(&first.image, w, h, &params.select)?;
-            let t = LkTracker::new(&first.image, &sel.points, &params.lk).map_err(|err| {
+            let t = PointTracker::new(&first.image, &sel.points, params).map_err(|err| {
                 TrackError::OpenCv {
                     frame: first.index,
                     err,
@@ -165,13 +190,18 @@ pub fn track_source(
             positions.push(sel.points.clone());
             oks.push(vec![true; sel.points.len()]);
             frame_ids.push((first.index, first.t_s));
+            stats.push((t.stats(), 0));
             selection = Some(sel);
             tracker = Some(t);
             rest = &chunk[1..];
         }
         let t = tracker.as_mut().expect("set above");
         let images: Vec<&opencv::core::Mat> = rest.iter().map(|f| &f.image).collect();
-        let tracked = track_frames(t, &images, &params.lk).map_err(|err| TrackError::OpenCv {
+        let mut rec = Recorder {
+            t,
+            stats: &mut stats,
+        };
+        let tracked = track_frames(&mut rec, &images, &params.lk).map_err(|err| TrackError::OpenCv {
             frame: rest.first().map_or(0, |f| f.index),
             err,
         })?;
@@ -220,6 +250,22 @@ pub fn track_source(
         err,
     };
     let mut rows = Vec::with_capacity(frame_ids.len());
+    let mut quality = Vec::with_capacity(frame_ids.len());
+    let mut raws = Vec::with_capacity(frame_ids.len());
+    let mut maker = CursorMaker::new(params);
+    let mut monitor = QualityMonitor::new();
+    let mut assess = |k: usize, t_s: f64, used: usize, raw: Option<f64>, spread: f64| {
+        let (st, refound_total) = stats.get(k).copied().unwrap_or((None, 0));
+        monitor.update(&FrameFigures {
+            t_s,
+            points_total: n,
+            points_used: used,
+            stats: st,
+            refound_total,
+            raw,
+            spread,
+        })
+    };
     let (calibrated_points, mean_span_px, dof);
     match cal.second {
         SecondPose::Down(_) => {
@@ -235,13 +281,16 @@ pub fn track_source(
             mean_span_px = m.mean_span_px();
             dof = 1;
             for (k, &(frame, t_s)) in frame_ids.iter().enumerate() {
-                let s = m.cursor(&positions[k], &oks[k]);
+                let s = maker.cursor1(&m, t_s, &positions[k], &oks[k]);
+                let used = s.map_or(0, |s| s.points_ok);
+                quality.push(assess(k, t_s, used, s.map(|s| s.raw_y), maker.spread));
+                raws.push(s.map(|s| s.raw_y));
                 rows.push(Row {
                     frame,
                     t_s,
                     cursor_y: s.map(|s| s.cursor_y),
                     cursor_x: None,
-                    points_ok: s.map_or(0, |s| s.points_ok),
+                    points_ok: used,
                 });
             }
         }
@@ -262,13 +311,25 @@ pub fn track_source(
                 / valid.iter().filter(|v| **v).count().max(1) as f64;
             dof = 2;
             for (k, &(frame, t_s)) in frame_ids.iter().enumerate() {
-                let s = m.cursor(&positions[k], &oks[k]);
+                let s = maker.cursor2(&m, t_s, &positions[k], &oks[k]);
+                let used = s.map_or(0, |s| s.points_ok);
+                // The further of the two axes from [0, 1].
+                let raw = s.map(|s| {
+                    let off = |v: f64| (v - v.clamp(0.0, 1.0)).abs();
+                    if off(s.raw_x) > off(s.raw_y) {
+                        s.raw_x
+                    } else {
+                        s.raw_y
+                    }
+                });
+                quality.push(assess(k, t_s, used, raw, maker.spread));
+                raws.push(s.map(|s| s.raw_y));
                 rows.push(Row {
                     frame,
                     t_s,
                     cursor_y: s.map(|s| s.cursor_y),
                     cursor_x: s.map(|s| s.cursor_x),
-                    points_ok: s.map_or(0, |s| s.points_ok),
+                    points_ok: used,
                 });
             }
         }
@@ -283,5 +344,7 @@ pub fn track_source(
         dof,
         positions,
         ok: oks,
+        quality,
+        raw_y: raws,
     })
 }

@@ -11,6 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::mapping::MappingParams;
+use super::robust::RobustParams;
 
 /// Point selection (§III-B).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -90,18 +91,23 @@ impl Default for LkParams {
 }
 
 /// The named tracker configurations. `paper` is the seed paper's pipeline,
-/// unchanged: frame-to-frame LK and eq. (1) on its raw output.
+/// unchanged: frame-to-frame LK and eq. (1) on its raw output. `anchored`,
+/// the default, re-tracks every point from the reference (neutral) frame
+/// with a forward–backward check, re-finds slipped points, combines the
+/// points robustly and smooths with a One Euro filter (`robust`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum TrackerConfig {
-    #[default]
     Paper,
+    #[default]
+    Anchored,
 }
 
 impl std::fmt::Display for TrackerConfig {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             TrackerConfig::Paper => "paper",
+            TrackerConfig::Anchored => "anchored",
         })
     }
 }
@@ -113,4 +119,18 @@ pub struct TrackingParams {
     pub select: SelectParams,
     pub lk: LkParams,
     pub mapping: MappingParams,
+    /// The `anchored` configuration's own parameters (unused by `paper`;
+    /// absent from manifests written before it existed).
+    #[serde(default)]
+    pub robust: RobustParams,
+}
+
+impl TrackingParams {
+    /// The defaults of configuration `config`.
+    pub fn for_config(config: TrackerConfig) -> Self {
+        Self {
+            config,
+            ..Self::default()
+        }
+    }
 }

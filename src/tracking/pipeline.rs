@@ -9,14 +9,44 @@ use std::sync::mpsc::sync_channel;
 
 use opencv::core::Mat;
 
+use opencv::core::Vector;
+
 use super::lk::{build_pyramid_for, LkTracker};
 use super::mapping::Point;
 use super::params::LkParams;
+use super::tracker::PointTracker;
+
+/// A tracker that takes each frame as a pyramid from `build_pyramid_for`.
+pub trait PyramidTracker {
+    fn track_pyramid(&mut self, pyr: Vector<Mat>) -> opencv::Result<&[Point]>;
+    fn ok(&self) -> &[bool];
+    /// Called after each frame (the anchored tracker's figures are read
+    /// here); nothing by default.
+    fn after_frame(&mut self) {}
+}
+
+impl PyramidTracker for LkTracker {
+    fn track_pyramid(&mut self, pyr: Vector<Mat>) -> opencv::Result<&[Point]> {
+        LkTracker::track_pyramid(self, pyr)
+    }
+    fn ok(&self) -> &[bool] {
+        LkTracker::ok(self)
+    }
+}
+
+impl PyramidTracker for PointTracker {
+    fn track_pyramid(&mut self, pyr: Vector<Mat>) -> opencv::Result<&[Point]> {
+        PointTracker::track_pyramid(self, pyr)
+    }
+    fn ok(&self) -> &[bool] {
+        PointTracker::ok(self)
+    }
+}
 
 /// Tracks `tracker`'s points through `frames` in order; returns, per frame,
 /// the positions and the per-point status.
-pub fn track_frames(
-    tracker: &mut LkTracker,
+pub fn track_frames<T: PyramidTracker>(
+    tracker: &mut T,
     frames: &[&Mat],
     params: &LkParams,
 ) -> opencv::Result<Vec<(Vec<Point>, Vec<bool>)>> {
@@ -45,6 +75,7 @@ pub fn track_frames(
             })??;
             let p = tracker.track_pyramid(pyr)?.to_vec();
             out.push((p, tracker.ok().to_vec()));
+            tracker.after_frame();
         }
         Ok(())
     });

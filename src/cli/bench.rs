@@ -1,0 +1,156 @@
+//! `smg bench accuracy [--full] [--ablation] [--tracker NAME]... [--data DIR]`:
+//! the accuracy benchmark (`tracking::accuracy`). By default a short set
+//! (one 2-minute scanner-like phantom sequence and the real isometric
+//! recording, about a minute and a half); `--full` runs every sequence
+//! (clean to noisy, slow and fast, small and large, 1- and 2-DOF, 2 and 5
+//! minutes). `--ablation` adds the anchored configuration with one part
+//! switched off at a time: what each part buys. Prints one table per
+//! sequence.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Subcommand};
+
+use crate::frames::synthetic::SyntheticParams;
+use crate::tracking::accuracy::{run_isometric, run_scenario, scenarios, Motion, Scenario};
+use crate::tracking::robust::Aggregate;
+use crate::tracking::{TrackerConfig, TrackingParams};
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Tracking accuracy per tracker configuration: MAE, drift, false
+    /// saturation, added latency, time per frame.
+    Accuracy(AccuracyArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct AccuracyArgs {
+    /// Every sequence (several minutes) instead of the short default set.
+    #[arg(long)]
+    pub full: bool,
+    /// Also the anchored configuration with each part switched off.
+    #[arg(long)]
+    pub ablation: bool,
+    /// Configurations to compare (default: paper and anchored).
+    #[arg(long, value_enum)]
+    pub tracker: Vec<TrackerConfig>,
+    /// Folder of the real recordings (default ../shared/data/ultrasound,
+    /// or SMG_ULTRASOUND_DATA); skipped with a note when absent.
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
+    /// Instead of the built-in sequences, one phantom sequence with these
+    /// `synthetic:` parameters (e.g. `frames=3600,noise=30,decorr=0.5`).
+    #[arg(long, value_name = "K=V,...")]
+    pub phantom: Option<String>,
+    /// Only sequences whose name contains this.
+    #[arg(long, value_name = "TEXT")]
+    pub only: Option<String>,
+}
+
+pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
+    match c {
+        BenchCommand::Accuracy(a) => accuracy(a),
+    }
+}
+
+/// The configurations to run, named as printed.
+pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, TrackingParams)> {
+    let trackers = if trackers.is_empty() {
+        vec![TrackerConfig::Paper, TrackerConfig::Anchored]
+    } else {
+        trackers.to_vec()
+    };
+    let mut v: Vec<(String, TrackingParams)> = trackers
+        .iter()
+        .map(|c| (c.to_string(), TrackingParams::for_config(*c)))
+        .collect();
+    if ablation {
+        let a = TrackingParams::for_config(TrackerConfig::Anchored);
+        let mut add = |name: &str, f: &dyn Fn(&mut TrackingParams)| {
+            let mut p = a.clone();
+            f(&mut p);
+            v.push((name.to_string(), p));
+        };
+        add("anchored -anchor", &|p| p.robust.anchor = false);
+        add("anchored -fb", &|p| p.robust.fb_max_px = f64::INFINITY);
+        add("anchored -refind", &|p| p.robust.refind = false);
+        add("anchored mean", &|p| p.robust.aggregate = Aggregate::Mean);
+        add("anchored median", &|p| p.robust.aggregate = Aggregate::Median);
+        add("anchored -filter", &|p| p.robust.filter = None);
+    }
+    v
+}
+
+fn data_dir(arg: Option<PathBuf>) -> PathBuf {
+    arg.or_else(|| std::env::var_os("SMG_ULTRASOUND_DATA").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("../shared/data/ultrasound"))
+}
+
+fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
+    let vars = variants(&a.tracker, a.ablation);
+    let want = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
+    let list = match &a.phantom {
+        Some(q) => vec![Scenario {
+            name: format!("phantom {q}"),
+            params: SyntheticParams::parse(q)
+                .map_err(|e| anyhow::anyhow!("--phantom {q:?}: {e}"))?,
+            motion: Motion::Mixed,
+        }],
+        None => scenarios(!a.full),
+    };
+    for s in list.iter().filter(|s| want(&s.name)) {
+        println!(
+            "\n{} ({} s, synthetic:{}, motion {:?})",
+            s.name,
+            s.duration_s(),
+            s.params.to_query(),
+            s.motion
+        );
+        println!(
+            "{:<20} {:>8} {:>8} {:>9} {:>9} {:>8} {:>7}",
+            "tracker", "MAE", "drift", "sat (s)", "lag (fr)", "ms/frame", "warned"
+        );
+        for (name, p) in &vars {
+            match run_scenario(s, p) {
+                Ok(f) => println!(
+                    "{:<20} {:>8.4} {:>8.4} {:>9.2} {:>9.2} {:>8.2} {:>7}",
+                    name,
+                    f.mae,
+                    f.drift,
+                    f.false_saturation_s,
+                    f.latency_frames,
+                    f.ms_per_frame,
+                    f.warned_frames
+                ),
+                Err(e) => println!("{name:<20} failed: {e}"),
+            }
+        }
+    }
+    let dir = data_dir(a.data);
+    if !want("isometric") {
+        return Ok(ExitCode::SUCCESS);
+    }
+    if !dir.is_dir() {
+        println!(
+            "\nreal isometric recording: SKIPPED ({} not found)",
+            dir.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("\nreal isometric recording (neutral 0, up 60, down 0; cursor 1 at rest, 0 contracted)");
+    println!(
+        "{:<20} {:>7} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8}",
+        "tracker", "rest", "plateau", "after", "residual", "min points", "fb (px)", "ms/frame"
+    );
+    for (name, p) in &vars {
+        match run_isometric(&dir, p) {
+            Ok(f) => println!(
+                "{:<20} {:>7.3} {:>8.3} {:>7.3} {:>9.3} {:>10} {:>9.2} {:>8.2}",
+                name, f.rest, f.plateau, f.after, f.residual, f.min_points, f.fb_px, f.ms_per_frame
+            ),
+            Err(e) => println!("{name:<20} failed: {e:#}"),
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
