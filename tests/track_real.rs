@@ -34,6 +34,8 @@ fn isometric_contraction_rises_and_falls_back() {
             &format!("video:{}", clip.display()),
             "--roi",
             "210,43,727,578",
+            "--tracker",
+            "paper",
         ])
         .args([
             "--neutral",
