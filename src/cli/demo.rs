@@ -16,6 +16,7 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 
 use crate::session::runner::RunOutcome;
+use crate::tracking::TrackerConfig;
 use crate::sim::participant::Profile;
 use crate::sim::{self, DemoConfig, DemoReport};
 
@@ -56,6 +57,9 @@ pub struct DemoArgs {
     /// participant's motion range (e.g. 2 for tiny motions).
     #[arg(long, default_value_t = 12.0, value_parser = positive)]
     pub amp: f64,
+    /// Tracker configuration (recorded in session.json).
+    #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
+    pub tracker: TrackerConfig,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -82,6 +86,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             cfg.participant = a.participant.clone();
             cfg.speed = a.speed;
             cfg.amp_px = a.amp;
+            cfg.tracker = a.tracker;
             if a.skill == Skill::Unskilled {
                 let weak = cfg.profile.weak.clone();
                 cfg.profile = Profile {

@@ -30,7 +30,7 @@ use crate::session::engine::{Engine, EngineOptions};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
 use crate::session::store::{Manifest, NewSession, ProtocolRef, SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
-use crate::tracking::params::TrackingParams;
+use crate::tracking::params::{TrackerConfig, TrackingParams};
 use crate::tui::app::App;
 use crate::tui::runner_backend::RunnerBackend;
 use crate::tui::setup::SetupForm;
@@ -53,6 +53,10 @@ pub struct RunArgs {
     /// Continue the interrupted session in this folder.
     #[arg(long, conflicts_with_all = ["protocol", "participant"])]
     pub resume: Option<PathBuf>,
+    /// Tracker configuration (recorded in session.json; a resumed session
+    /// keeps its own).
+    #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
+    pub tracker: TrackerConfig,
 }
 
 /// Working image size for sources other than the synthetic one (the
@@ -76,7 +80,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let protocol_path = PathBuf::from(&setup.protocol);
     let protocol = Protocol::from_file(&protocol_path)?;
     let uri = resolve_source(&setup.source)?;
-    let tracking = TrackingParams::default();
+    let tracking = TrackingParams::for_config(a.tracker);
     let seed = protocol.seed();
     let mut seeds = BTreeMap::from([("trajectory".to_string(), seed)]);
     if let SourceUri::Synthetic(p) = &uri {

@@ -122,6 +122,9 @@ pub struct Status {
     /// Points still tracked, of those selected.
     pub points_tracked: usize,
     pub points_selected: usize,
+    /// Tracking quality of the newest frame (points in use, lost and
+    /// re-found, confidence, warning); `None` while nothing is tracked.
+    pub quality: Option<crate::tracking::quality::TrackQuality>,
     /// A calibrated mapping is in use (the cursor moves).
     pub mapping: bool,
     pub source: SourceState,
@@ -341,6 +344,7 @@ impl Runner {
             bad_frames: 0,
             points_tracked: 0,
             points_selected: 0,
+            quality: None,
             mapping: false,
             source: SourceState::Starting,
             source_name,
@@ -515,6 +519,7 @@ impl Runner {
                 self.live.lose();
                 self.status.points_tracked = 0;
                 self.status.points_selected = 0;
+                self.status.quality = None;
                 self.input(Input::SourceLost { reason })
             }
         }
@@ -560,6 +565,7 @@ impl Runner {
         self.status.frames += 1;
         self.status.source = SourceState::Running;
         (self.status.points_tracked, self.status.points_selected) = self.live.point_counts();
+        self.status.quality = self.live.quality();
         if self.options.preview {
             self.status.preview = Some(Arc::new(Preview {
                 width: f.image.cols().max(0) as usize,

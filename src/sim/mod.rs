@@ -64,6 +64,9 @@ pub struct DemoConfig {
     /// Keep the newest frame in the runner's status (a UI preview).
     #[serde(default)]
     pub preview: bool,
+    /// Tracker configuration (the default: `anchored`).
+    #[serde(default)]
+    pub tracker: crate::tracking::TrackerConfig,
 }
 
 impl DemoConfig {
@@ -95,6 +98,7 @@ impl DemoConfig {
             amp_px: 12.0,
             noise: 6.0,
             preview: false,
+            tracker: Default::default(),
         }
     }
 
@@ -157,7 +161,7 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     let protocol = Protocol::from_file(&cfg.protocol)?;
     let participant = Label::new(&cfg.participant)
         .with_context(|| format!("participant label {:?}", cfg.participant))?;
-    let tracking = TrackingParams::default();
+    let tracking = TrackingParams::for_config(cfg.tracker);
     let params = cfg.source_params();
     let trajectory_seed = protocol.seed();
     let new = NewSession {

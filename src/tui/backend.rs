@@ -40,6 +40,9 @@ pub struct TrackerStatus {
     pub points_total: u32,
     /// Frames the tracker could not keep up with (dropped before tracking).
     pub dropped_frames: u64,
+    /// Tracking quality (in use, lost, re-found, confidence, warning),
+    /// where the backend knows it.
+    pub quality: Option<crate::tracking::quality::TrackQuality>,
 }
 
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -407,6 +410,7 @@ impl SessionBackend for EngineBackend {
                 points_tracked: ok,
                 points_total: self.points.len() as u32,
                 dropped_frames: self.dropped_frames,
+                quality: None,
             },
             source: SourceStatus {
                 uri: self.source_uri.clone(),

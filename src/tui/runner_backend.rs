@@ -424,6 +424,7 @@ impl SessionBackend for RunnerBackend {
                 points_tracked: s.points_tracked as u32,
                 points_total: s.points_selected as u32,
                 dropped_frames: s.frames_dropped,
+                quality: s.quality,
             },
             source: SourceStatus {
                 uri: s.source_name.clone(),

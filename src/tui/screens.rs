@@ -386,13 +386,27 @@ fn tracked_line(ctx: &Ctx) -> Line<'static> {
     } else {
         ctx.theme.ok()
     };
-    Line::from(vec![
+    let mut spans = vec![
         Span::raw("points tracked: "),
         Span::styled(
             format!("{} of {}", tr.points_tracked, tr.points_total),
             style,
         ),
-    ])
+    ];
+    // Tracking quality, where the backend reports it.
+    if let Some(q) = &tr.quality {
+        spans.push(Span::raw(format!(
+            " · in use {} · lost {} · re-found {} · confidence {:.0} %",
+            q.points_used,
+            q.points_lost,
+            q.refound_total,
+            100.0 * q.confidence
+        )));
+        if let Some(w) = q.warning {
+            spans.push(Span::styled(format!(" · WARNING: {w}"), ctx.theme.error()));
+        }
+    }
+    Line::from(spans)
 }
 
 /// Mean distance between the captured up and down points (paired in

@@ -4,21 +4,28 @@
 //! accepted (`Effect::UseMapping`).
 //!
 //! One frame in, one [`Sample`] out. It knows nothing about steps beyond
-//! "select again now" and "points wanted now"; the runner says both.
+//! "select again now" and "points wanted now"; the runner says both. The
+//! tracker configuration (`paper` or the default `anchored`) comes with the
+//! tracking parameters; `quality` is the last frame's tracking quality
+//! (points in use, lost and re-found, confidence, warning).
 
 use opencv::core::Mat;
 use opencv::prelude::*;
 
 use crate::session::engine::{Calibrated, Sample, TrackedPoint};
-use crate::tracking::lk::LkTracker;
 use crate::tracking::params::TrackingParams;
+use crate::tracking::quality::{FrameFigures, QualityMonitor, TrackQuality};
 use crate::tracking::select::select_points;
+use crate::tracking::tracker::{CursorMaker, PointTracker};
 
 /// Tracking state between frames.
 pub struct LiveTracker {
     params: TrackingParams,
-    tracker: Option<LkTracker>,
+    tracker: Option<PointTracker>,
     mapping: Option<Calibrated>,
+    cursor: CursorMaker,
+    monitor: QualityMonitor,
+    quality: Option<TrackQuality>,
     /// Select points on the next frame.
     reselect: bool,
     /// The last selection failure, until a selection succeeds.
@@ -37,9 +44,12 @@ pub struct Tracked {
 impl LiveTracker {
     pub fn new(params: TrackingParams) -> LiveTracker {
         LiveTracker {
+            cursor: CursorMaker::new(&params),
             params,
             tracker: None,
             mapping: None,
+            monitor: QualityMonitor::new(),
+            quality: None,
             reselect: false,
             select_error: None,
         }
@@ -58,12 +68,19 @@ impl LiveTracker {
 
     pub fn set_mapping(&mut self, m: Calibrated) {
         self.mapping = Some(m);
+        self.cursor.reset();
     }
 
     /// The source is gone: nothing is tracked any more.
     pub fn lose(&mut self) {
         self.tracker = None;
         self.mapping = None;
+        self.quality = None;
+    }
+
+    /// The last frame's tracking quality (`None` before points are tracked).
+    pub fn quality(&self) -> Option<TrackQuality> {
+        self.quality
     }
 
     pub fn has_mapping(&self) -> bool {
@@ -107,7 +124,8 @@ impl LiveTracker {
             let (w, h) = (image.cols(), image.rows());
             match select_points(image, w, h, &self.params.select) {
                 Ok(sel) => {
-                    self.tracker = Some(LkTracker::new(image, &sel.points, &self.params.lk)?);
+                    self.tracker = Some(PointTracker::new(image, &sel.points, &self.params)?);
+                    self.monitor = QualityMonitor::new();
                     self.reselect = false;
                     self.select_error = None;
                     selected = true;
@@ -125,28 +143,48 @@ impl LiveTracker {
             t.track(image)?;
         }
         let (mut cursor_y, mut cursor_x, mut points_ok) = (None, None, 0u32);
+        let mut raw = None;
+        self.cursor.spread = 0.0;
         if let Some(t) = &self.tracker {
             points_ok = t.points_ok() as u32;
             match &self.mapping {
                 Some(Calibrated::One(m)) => {
-                    if let Some(s) = m.cursor(t.positions(), t.ok()) {
+                    if let Some(s) = self.cursor.cursor1(m, t_s, t.positions(), t.ok()) {
                         cursor_y = Some(s.cursor_y);
                         points_ok = s.points_ok as u32;
+                        raw = Some(s.raw_y);
                     } else {
                         points_ok = 0;
                     }
                 }
                 Some(Calibrated::Two(m)) => {
-                    if let Some(s) = m.cursor(t.positions(), t.ok()) {
+                    if let Some(s) = self.cursor.cursor2(m, t_s, t.positions(), t.ok()) {
                         cursor_y = Some(s.cursor_y);
                         cursor_x = Some(s.cursor_x);
                         points_ok = s.points_ok as u32;
+                        let off = |v: f64| (v - v.clamp(0.0, 1.0)).abs();
+                        raw = Some(if off(s.raw_x) > off(s.raw_y) {
+                            s.raw_x
+                        } else {
+                            s.raw_y
+                        });
                     } else {
                         points_ok = 0;
                     }
                 }
                 None => {}
             }
+            self.quality = Some(self.monitor.update(&FrameFigures {
+                t_s,
+                points_total: t.positions().len(),
+                points_used: points_ok as usize,
+                stats: t.stats(),
+                refound_total: t.refound_total(),
+                raw,
+                spread: self.cursor.spread,
+            }));
+        } else {
+            self.quality = None;
         }
         let points = (want_points && self.tracker.is_some()).then(|| self.points());
         Ok(Tracked {
