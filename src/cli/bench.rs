@@ -127,6 +127,17 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
+    if want("cost") {
+        let s = crate::tracking::accuracy::scanner_scenario(1);
+        println!("\nper-frame cost, one frame at a time as a live session tracks (512x512, {}; pyramid + tracking)", s.name);
+        println!("{:<20} {:>10} {:>10}", "tracker", "median ms", "p95 ms");
+        for (name, p) in &vars {
+            match crate::tracking::accuracy::per_frame_cost_ms(&s, p, 600) {
+                Ok((m, p95)) => println!("{name:<20} {m:>10.2} {p95:>10.2}"),
+                Err(e) => println!("{name:<20} failed: {e:#}"),
+            }
+        }
+    }
     let dir = data_dir(a.data);
     if !want("isometric") {
         return Ok(ExitCode::SUCCESS);

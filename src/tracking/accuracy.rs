@@ -422,3 +422,35 @@ pub fn run_isometric(dir: &Path, params: &TrackingParams) -> anyhow::Result<Real
         ms_per_frame: out.tracking_time.as_secs_f64() * 1e3 / out.frames().max(1) as f64,
     })
 }
+
+/// Per-frame cost of tracking one frame as a live session does (pyramid
+/// build and tracking, one thread, no pipelining) at `params`' working size:
+/// (median, 95th percentile) ms over `frames` phantom frames of `s`.
+pub fn per_frame_cost_ms(
+    s: &Scenario,
+    params: &TrackingParams,
+    frames: usize,
+) -> anyhow::Result<(f64, f64)> {
+    use super::select::select_points;
+    use super::tracker::PointTracker;
+    use opencv::prelude::MatTraitConst;
+    let mut src = SyntheticFrames(SyntheticSource::with_script(s.params.clone(), s.script()));
+    let mut images = Vec::with_capacity(frames + 1);
+    while images.len() <= frames {
+        match src.next_event() {
+            SourceEvent::Frame(f) => images.push(f.image),
+            _ => break,
+        }
+    }
+    let first = images.first().ok_or_else(|| anyhow::anyhow!("no frames"))?;
+    let sel = select_points(first, first.cols(), first.rows(), &params.select)?;
+    let mut t = PointTracker::new(first, &sel.points, params)?;
+    let mut ms: Vec<f64> = Vec::with_capacity(frames);
+    for img in &images[1..] {
+        let t0 = std::time::Instant::now();
+        t.track(img)?;
+        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    anyhow::ensure!(!ms.is_empty(), "too few frames");
+    Ok((quantile(&ms, 0.5), quantile(&ms, 0.95)))
+}

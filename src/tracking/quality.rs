@@ -17,6 +17,8 @@ pub const WARN_AFTER_S: f64 = 1.0;
 /// Interquartile range of the per-point terms above which the points are
 /// taken to disagree (a fifth of the calibrated range).
 pub const DISAGREE_SPREAD: f64 = 0.2;
+/// Confidence below which the signal is not to be trusted.
+pub const LOW_CONFIDENCE: f64 = 0.3;
 /// How far past a bound the uncapped cursor must be to count as saturated.
 pub const SATURATION_MARGIN: f64 = 0.05;
 
@@ -27,7 +29,7 @@ pub enum QualityWarning {
     /// Fewer than a third of the points (or 3) are usable.
     FewPoints,
     /// The points no longer match the reference frame, or disagree with
-    /// one another: the cursor may be drifting.
+    /// one another, or the confidence is low: the cursor may be drifting.
     Drifting,
     /// The cursor is held at a bound while the points disagree or no longer
     /// match the reference: probably not the participant's motion.
@@ -104,7 +106,7 @@ impl QualityMonitor {
         let confidence = (share * agreement).clamp(0.0, 1.0);
         let unanchored = f.stats.is_some_and(|s| s.fallback);
         let disagree = f.spread > DISAGREE_SPREAD;
-        let suspicious = unanchored || disagree;
+        let suspicious = unanchored || disagree || confidence < LOW_CONFIDENCE;
         let saturated = f
             .raw
             .is_some_and(|r| !(-SATURATION_MARGIN..=1.0 + SATURATION_MARGIN).contains(&r));
