@@ -22,7 +22,11 @@ fn default_config_does_not_drift_where_paper_does() {
     assert!(paper.drift >= 0.05, "paper drift {}", paper.drift);
     // ...and the default does not.
     assert!(default.mae < 0.01, "default MAE {}", default.mae);
-    assert!(default.drift.abs() < 0.01, "default drift {}", default.drift);
+    assert!(
+        default.drift.abs() < 0.01,
+        "default drift {}",
+        default.drift
+    );
     assert!(default.false_saturation_s < paper.false_saturation_s.max(0.5));
     // The One Euro filter's lag, measured: at most one frame.
     assert!(
@@ -31,7 +35,11 @@ fn default_config_does_not_drift_where_paper_does() {
         default.latency_frames
     );
     // The paper pipeline has no filter: no lag of its own.
-    assert!(paper.latency_frames.abs() < 0.5, "paper lag {}", paper.latency_frames);
+    assert!(
+        paper.latency_frames.abs() < 0.5,
+        "paper lag {}",
+        paper.latency_frames
+    );
 }
 
 #[test]

@@ -44,6 +44,11 @@ fn default_returns_to_rest_after_the_contraction() {
     // Its points end where a direct first-to-last track puts them (the
     // paper's slid points do not).
     assert!(default.fb_px < 3.0, "default fb {} px", default.fb_px);
-    assert!(default.fb_px < paper.fb_px, "{} vs paper {}", default.fb_px, paper.fb_px);
+    assert!(
+        default.fb_px < paper.fb_px,
+        "{} vs paper {}",
+        default.fb_px,
+        paper.fb_px
+    );
     assert!(default.min_points >= 4, "{} points", default.min_points);
 }

@@ -76,7 +76,9 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
         add("anchored -fb", &|p| p.robust.fb_max_px = f64::INFINITY);
         add("anchored -refind", &|p| p.robust.refind = false);
         add("anchored mean", &|p| p.robust.aggregate = Aggregate::Mean);
-        add("anchored median", &|p| p.robust.aggregate = Aggregate::Median);
+        add("anchored median", &|p| {
+            p.robust.aggregate = Aggregate::Median
+        });
         add("anchored -filter", &|p| p.robust.filter = None);
     }
     v
@@ -149,7 +151,9 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    println!("\nreal isometric recording (neutral 0, up 60, down 0; cursor 1 at rest, 0 contracted)");
+    println!(
+        "\nreal isometric recording (neutral 0, up 60, down 0; cursor 1 at rest, 0 contracted)"
+    );
     println!(
         "{:<20} {:>7} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8}",
         "tracker", "rest", "plateau", "after", "residual", "min points", "fb (px)", "ms/frame"

@@ -16,9 +16,9 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 
 use crate::session::runner::RunOutcome;
-use crate::tracking::TrackerConfig;
 use crate::sim::participant::Profile;
 use crate::sim::{self, DemoConfig, DemoReport};
+use crate::tracking::TrackerConfig;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Skill {

@@ -16,9 +16,9 @@ use std::sync::Arc;
 
 use super::lk::LkTracker;
 use super::mapping::{Mapping1, Mapping2, Point};
-use super::robust::quantile;
 use super::offline::{track_source, CalibrationFrames, SecondPose, TrackError, TrackOutput};
 use super::params::TrackingParams;
+use super::robust::quantile;
 use crate::frames::phantom::{Conditions, Pose, Rng};
 use crate::frames::synthetic::{
     default_calibration_frames, default_script, min_jerk, PoseFn, SyntheticParams,
@@ -163,15 +163,71 @@ pub fn scenarios(quick: bool) -> Vec<Scenario> {
     }
     vec![
         mk("clean 1-DOF 2 min", 0.0, none, 24.0, 1, Motion::Mixed, 120),
-        mk("plain (noise 6) 1-DOF 2 min", 6.0, none, 24.0, 1, Motion::Mixed, 120),
+        mk(
+            "plain (noise 6) 1-DOF 2 min",
+            6.0,
+            none,
+            24.0,
+            1,
+            Motion::Mixed,
+            120,
+        ),
         scanner_scenario(1),
         scanner_scenario(2),
-        mk("scanner 1-DOF slow 2 min", 18.0, scan, 24.0, 1, Motion::Slow, 120),
-        mk("scanner 1-DOF fast 2 min", 18.0, scan, 24.0, 1, Motion::Fast, 120),
-        mk("scanner 1-DOF small (4 px) 2 min", 18.0, scan, 4.0, 1, Motion::Mixed, 120),
-        mk("scanner 1-DOF large (40 px) 2 min", 18.0, scan, 40.0, 1, Motion::Mixed, 120),
-        mk("scanner 2-DOF 2 min", 18.0, scan, 24.0, 2, Motion::Mixed, 120),
-        mk("scanner 1-DOF 5 min", 18.0, scan, 24.0, 1, Motion::Mixed, 300),
+        mk(
+            "scanner 1-DOF slow 2 min",
+            18.0,
+            scan,
+            24.0,
+            1,
+            Motion::Slow,
+            120,
+        ),
+        mk(
+            "scanner 1-DOF fast 2 min",
+            18.0,
+            scan,
+            24.0,
+            1,
+            Motion::Fast,
+            120,
+        ),
+        mk(
+            "scanner 1-DOF small (4 px) 2 min",
+            18.0,
+            scan,
+            4.0,
+            1,
+            Motion::Mixed,
+            120,
+        ),
+        mk(
+            "scanner 1-DOF large (40 px) 2 min",
+            18.0,
+            scan,
+            40.0,
+            1,
+            Motion::Mixed,
+            120,
+        ),
+        mk(
+            "scanner 2-DOF 2 min",
+            18.0,
+            scan,
+            24.0,
+            2,
+            Motion::Mixed,
+            120,
+        ),
+        mk(
+            "scanner 1-DOF 5 min",
+            18.0,
+            scan,
+            24.0,
+            1,
+            Motion::Mixed,
+            300,
+        ),
     ]
 }
 
@@ -238,7 +294,12 @@ pub fn run_scenario(s: &Scenario, params: &TrackingParams) -> Result<Figures, Tr
             .expect("ideal 1-DOF calibration");
         out.rows
             .iter()
-            .map(|row| (im.cursor(&truth(row.frame), &all).expect("ideal").cursor_y, 0.0))
+            .map(|row| {
+                (
+                    im.cursor(&truth(row.frame), &all).expect("ideal").cursor_y,
+                    0.0,
+                )
+            })
             .collect()
     };
     Ok(score(&out, &ideal, s.params.dof, s.params.fps))
@@ -301,10 +362,11 @@ pub fn score(out: &TrackOutput, ideal: &[(f64, f64)], dof: u8, fps: f64) -> Figu
 pub fn lag_frames(got: &[f64], ideal: &[f64]) -> f64 {
     let cost = |k: i64| -> f64 {
         let (mut s, mut c) = (0.0, 0usize);
-        for t in 10..got.len().saturating_sub(10) {
+        let end = got.len().saturating_sub(10);
+        for (t, g) in got.iter().enumerate().take(end).skip(10) {
             let j = t as i64 - k;
             if j >= 0 && (j as usize) < ideal.len() {
-                s += (got[t] - ideal[j as usize]).abs();
+                s += (g - ideal[j as usize]).abs();
                 c += 1;
             }
         }
@@ -358,9 +420,8 @@ pub const ISOMETRIC_ROI: &str = "210,43,727,578";
 /// on the plateau, down = neutral) as `tests/track_real.rs` does.
 pub fn run_isometric(dir: &Path, params: &TrackingParams) -> anyhow::Result<RealFigures> {
     let clip = dir.join(ISOMETRIC_CLIP);
-    let uri = SourceUri::parse(&format!("video:{}", clip.display())).map_err(|e| {
-        anyhow::anyhow!("{}: {}", clip.display(), e.why)
-    })?;
+    let uri = SourceUri::parse(&format!("video:{}", clip.display()))
+        .map_err(|e| anyhow::anyhow!("{}: {}", clip.display(), e.why))?;
     let roi = Roi::parse(ISOMETRIC_ROI).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut src = open_working(&uri, Some(roi), 512, 512)?;
     let cal = CalibrationFrames {

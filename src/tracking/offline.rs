@@ -79,7 +79,10 @@ struct Recorder<'a> {
 }
 
 impl PyramidTracker for Recorder<'_> {
-    fn track_pyramid(&mut self, pyr: opencv::core::Vector<opencv::core::Mat>) -> opencv::Result<&[Point]> {
+    fn track_pyramid(
+        &mut self,
+        pyr: opencv::core::Vector<opencv::core::Mat>,
+    ) -> opencv::Result<&[Point]> {
         self.t.track_pyramid(pyr)
     }
     fn ok(&self) -> &[bool] {
@@ -201,10 +204,11 @@ pub fn track_source(
             t,
             stats: &mut stats,
         };
-        let tracked = track_frames(&mut rec, &images, &params.lk).map_err(|err| TrackError::OpenCv {
-            frame: rest.first().map_or(0, |f| f.index),
-            err,
-        })?;
+        let tracked =
+            track_frames(&mut rec, &images, &params.lk).map_err(|err| TrackError::OpenCv {
+                frame: rest.first().map_or(0, |f| f.index),
+                err,
+            })?;
         busy += t0.elapsed();
         for (f, (p, ok)) in rest.iter().zip(tracked) {
             positions.push(p);

@@ -40,7 +40,9 @@ impl std::fmt::Display for QualityWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             QualityWarning::FewPoints => "few points tracked",
-            QualityWarning::Drifting => "signal may be drifting (points disagree or lost the reference)",
+            QualityWarning::Drifting => {
+                "signal may be drifting (points disagree or lost the reference)"
+            }
             QualityWarning::FalseSaturation => {
                 "cursor at a bound but points disagree: probably not the participant's motion"
             }

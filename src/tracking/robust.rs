@@ -285,7 +285,12 @@ impl AnchoredTracker {
 
     fn inside(&self, q: Point2f) -> bool {
         let (w, h) = (self.size.width as f32, self.size.height as f32);
-        q.x.is_finite() && q.y.is_finite() && q.x >= 0.0 && q.y >= 0.0 && q.x <= w - 1.0 && q.y <= h - 1.0
+        q.x.is_finite()
+            && q.y.is_finite()
+            && q.x >= 0.0
+            && q.y >= 0.0
+            && q.x <= w - 1.0
+            && q.y <= h - 1.0
     }
 
     /// Anchored track from the reference starting at `guess`, with the
@@ -319,7 +324,12 @@ impl AnchoredTracker {
             return Ok(&self.positions);
         }
         let prev: Vector<Point2f> = self.positions.iter().map(|p| pf(*p)).collect();
-        let (f, st_f) = self.lk(self.prev_pyr.as_ref().unwrap_or(&self.ref_pyr), &cur, &prev, None)?;
+        let (f, st_f) = self.lk(
+            self.prev_pyr.as_ref().unwrap_or(&self.ref_pyr),
+            &cur,
+            &prev,
+            None,
+        )?;
         let mut f2f: Vec<Option<Point>> = Vec::with_capacity(n);
         for i in 0..n {
             let q = f.get(i)?;
@@ -331,11 +341,11 @@ impl AnchoredTracker {
         if !self.rp.anchor {
             // Frame-to-frame only (the paper's motion, with re-tracking of
             // points it lost from their last position).
-            for i in 0..n {
-                if let Some(p) = f2f[i] {
-                    self.positions[i] = p;
+            for (i, f) in f2f.iter().enumerate() {
+                if let Some(p) = f {
+                    self.positions[i] = *p;
                 }
-                self.ok[i] = f2f[i].is_some();
+                self.ok[i] = f.is_some();
             }
         } else {
             let guess: Vector<Point2f> = (0..n)
@@ -345,7 +355,7 @@ impl AnchoredTracker {
             let mut refound = vec![false; n];
             let passed = acc.iter().flatten().count();
             if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
-                let refs: Vec<Point> = self.ref_pts.iter().map(|p| pt(p)).collect();
+                let refs: Vec<Point> = self.ref_pts.iter().map(pt).collect();
                 let guess2: Vector<Point2f> = (0..n)
                     .map(|i| match acc[i] {
                         Some(p) => pf(p),
@@ -366,7 +376,7 @@ impl AnchoredTracker {
             stats.anchored = passed;
             stats.refound = refound.iter().filter(|r| **r).count();
             if enough {
-                let refs: Vec<Point> = self.ref_pts.iter().map(|p| pt(p)).collect();
+                let refs: Vec<Point> = self.ref_pts.iter().map(pt).collect();
                 for i in 0..n {
                     match acc[i] {
                         Some(p) => {
@@ -384,11 +394,11 @@ impl AnchoredTracker {
                 }
             } else {
                 stats.fallback = true;
-                for i in 0..n {
-                    if let Some(p) = f2f[i] {
-                        self.positions[i] = p;
+                for (i, f) in f2f.iter().enumerate() {
+                    if let Some(p) = f {
+                        self.positions[i] = *p;
                     }
-                    self.ok[i] = f2f[i].is_some();
+                    self.ok[i] = f.is_some();
                 }
             }
         }
@@ -489,7 +499,11 @@ mod tests {
 
     #[test]
     fn neighbour_guess_carries_the_neighbours_motion() {
-        let refs = [Point::new(0., 0.), Point::new(10., 0.), Point::new(500., 0.)];
+        let refs = [
+            Point::new(0., 0.),
+            Point::new(10., 0.),
+            Point::new(500., 0.),
+        ];
         let found = [None, Some(Point::new(10., 5.)), Some(Point::new(500., 50.))];
         let g = neighbour_guess(&refs, &found, 0, 20.0);
         assert!((g.y - 5.0).abs() < 1e-6, "{g:?}");
