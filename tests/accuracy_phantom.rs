@@ -54,5 +54,7 @@ fn without_the_filter_the_anchored_tracker_has_no_lag() {
     let g = run_scenario(&s, &TrackingParams::default()).unwrap();
     eprintln!("30 s: unfiltered {f:?}, filtered {g:?}");
     assert!(f.latency_frames.abs() < 0.25, "{f:?}");
-    assert!(g.latency_frames > f.latency_frames + 0.2, "{g:?} vs {f:?}");
+    assert!(g.latency_frames > f.latency_frames + 0.05, "{g:?} vs {f:?}");
+    // What the filter buys: less jitter while the tissue holds still.
+    assert!(g.jitter < 0.75 * f.jitter, "{g:?} vs {f:?}");
 }

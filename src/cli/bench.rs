@@ -80,6 +80,20 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
             p.robust.aggregate = Aggregate::Median
         });
         add("anchored -filter", &|p| p.robust.filter = None);
+        add("anchored 1Hz b4", &|p| {
+            p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
+                min_cutoff_hz: 1.0,
+                beta: 4.0,
+                d_cutoff_hz: 1.0,
+            })
+        });
+        add("anchored 2Hz b8", &|p| {
+            p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
+                min_cutoff_hz: 2.0,
+                beta: 8.0,
+                d_cutoff_hz: 1.0,
+            })
+        });
     }
     v
 }
@@ -110,18 +124,19 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
             s.motion
         );
         println!(
-            "{:<20} {:>8} {:>8} {:>9} {:>9} {:>8} {:>7}",
-            "tracker", "MAE", "drift", "sat (s)", "lag (fr)", "ms/frame", "warned"
+            "{:<20} {:>8} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7}",
+            "tracker", "MAE", "drift", "sat (s)", "lag (fr)", "jitter", "ms/frame", "warned"
         );
         for (name, p) in &vars {
             match run_scenario(s, p) {
                 Ok(f) => println!(
-                    "{:<20} {:>8.4} {:>8.4} {:>9.2} {:>9.2} {:>8.2} {:>7}",
+                    "{:<20} {:>8.4} {:>8.4} {:>9.2} {:>9.2} {:>8.4} {:>8.2} {:>7}",
                     name,
                     f.mae,
                     f.drift,
                     f.false_saturation_s,
                     f.latency_frames,
+                    f.jitter,
                     f.ms_per_frame,
                     f.warned_frames
                 ),

@@ -242,6 +242,10 @@ pub struct Figures {
     pub false_saturation_s: f64,
     /// Frames by which the cursor trails the ideal one.
     pub latency_frames: f64,
+    /// Jitter: RMS of the cursor's change from one frame to the next while
+    /// the ideal cursor holds still (what a smoothing filter removes),
+    /// fraction of the screen.
+    pub jitter: f64,
     /// Tracker time per frame, ms (selection and tracking, decode excluded).
     pub ms_per_frame: f64,
     /// Frames with a quality warning.
@@ -339,6 +343,14 @@ pub fn score(out: &TrackOutput, ideal: &[(f64, f64)], dof: u8, fps: f64) -> Figu
                 || (dof == 2 && at_bound(got[k].1) && inside(ideal[k].1))
         })
         .count();
+    let holds: Vec<f64> = (2..rows.len())
+        .filter(|&k| {
+            (ideal[k].0 - ideal[k - 1].0).abs() < 1e-5
+                && (ideal[k - 1].0 - ideal[k - 2].0).abs() < 1e-5
+        })
+        .map(|k| (got[k].0 - got[k - 1].0).powi(2))
+        .collect();
+    let jitter = (holds.iter().sum::<f64>() / holds.len().max(1) as f64).sqrt();
     let latency_frames = lag_frames(
         &got.iter().map(|g| g.0).collect::<Vec<_>>(),
         &ideal.iter().map(|g| g.0).collect::<Vec<_>>(),
@@ -348,6 +360,7 @@ pub fn score(out: &TrackOutput, ideal: &[(f64, f64)], dof: u8, fps: f64) -> Figu
         drift,
         false_saturation_s: sat as f64 / fps,
         latency_frames,
+        jitter,
         ms_per_frame: out.tracking_time.as_secs_f64() * 1e3 / out.frames().max(1) as f64,
         warned_frames: out.quality[start..]
             .iter()

@@ -97,9 +97,12 @@ pub struct OneEuroParams {
 
 impl Default for OneEuroParams {
     fn default() -> Self {
+        // Chosen by `smg bench accuracy --ablation`: against 2 Hz / 8 and
+        // 1 Hz / 4 it keeps most of the jitter reduction at rest with a
+        // quarter of the lag (README).
         Self {
-            min_cutoff_hz: 2.0,
-            beta: 8.0,
+            min_cutoff_hz: 3.0,
+            beta: 30.0,
             d_cutoff_hz: 1.0,
         }
     }
