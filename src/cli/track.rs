@@ -46,8 +46,9 @@ pub struct TrackArgs {
     /// Write the rows to this CSV file (refused if it exists) instead of stdout.
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
-    /// Tracker configuration.
-    #[arg(long, value_enum, default_value_t = TrackerConfig::Paper)]
+    /// Tracker configuration: `anchored` (default, no drift) or `paper`
+    /// (the seed paper's pipeline, unchanged).
+    #[arg(long, value_enum, default_value_t = TrackerConfig::default())]
     pub tracker: TrackerConfig,
     /// Stop after this many frames.
     #[arg(long, value_name = "N")]
