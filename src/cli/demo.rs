@@ -31,6 +31,7 @@ use crate::session::store::TRIALS_FILE;
 use crate::sim::investigator::SimInvestigator;
 use crate::sim::participant::Profile;
 use crate::sim::{self, DemoConfig, DemoReport};
+use crate::tracking::TrackerConfig;
 use crate::tui::app::{App, Modal};
 use crate::tui::runner_backend::RunnerBackend;
 use crate::tui::style::Theme;
@@ -81,6 +82,9 @@ pub struct DemoArgs {
     /// `smg replay`. Off by default: the demo stays fast.
     #[arg(long)]
     pub record: bool,
+    /// Tracker configuration (recorded in session.json).
+    #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
+    pub tracker: TrackerConfig,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -126,6 +130,7 @@ fn config(a: &DemoArgs) -> DemoConfig {
     cfg.speed = a.speed;
     cfg.amp_px = a.amp;
     cfg.record = a.record;
+    cfg.tracker = a.tracker;
     if a.skill == Skill::Unskilled {
         let weak = cfg.profile.weak.clone();
         cfg.profile = Profile {

@@ -2,6 +2,7 @@
 //! an exit code. Argument parsing (clap) and output formatting live here;
 //! the work is done by the library modules they call.
 
+pub mod bench;
 pub mod demo;
 pub mod display;
 pub mod replay;
@@ -38,6 +39,9 @@ pub enum Command {
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
+    /// Benchmarks (tracking accuracy).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 #[derive(Debug, Subcommand)]
@@ -57,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Display(a) => display::run(a),
         Command::Run(a) => run::run(a),
         Command::Replay(a) => replay::run(a),
+        Command::Bench(c) => bench::run(c),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

@@ -46,7 +46,7 @@ use crate::session::engine::{Engine, EngineOptions};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
 use crate::session::store::{Manifest, NewSession, ProtocolRef, SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
-use crate::tracking::params::TrackingParams;
+use crate::tracking::params::{TrackerConfig, TrackingParams};
 use crate::tui::app::App;
 use crate::tui::runner_backend::RunnerBackend;
 use crate::tui::setup::SetupForm;
@@ -89,6 +89,10 @@ pub struct RunArgs {
     /// recorded losslessly beside its per-frame file, for `smg replay`).
     #[arg(long)]
     pub no_record: bool,
+    /// Tracker configuration (recorded in session.json; a resumed session
+    /// keeps its own).
+    #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
+    pub tracker: TrackerConfig,
 }
 
 /// The participant's display for a session: a client (which retries on
@@ -150,7 +154,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let protocol = Protocol::from_file(&protocol_path)?;
     let uri = resolve_source(&setup.source)?;
     check_roi(roi, &uri)?;
-    let tracking = TrackingParams::default();
+    let tracking = TrackingParams::for_config(a.tracker);
     let seed = protocol.seed();
     let mut seeds = BTreeMap::from([("trajectory".to_string(), seed)]);
     if let SourceUri::Synthetic(p) = &uri {

@@ -67,6 +67,9 @@ pub struct DemoConfig {
     /// Record every trial's frames losslessly (`smg demo --record`).
     #[serde(default)]
     pub record: bool,
+    /// Tracker configuration (the default: `anchored`).
+    #[serde(default)]
+    pub tracker: crate::tracking::TrackerConfig,
 }
 
 impl DemoConfig {
@@ -99,6 +102,7 @@ impl DemoConfig {
             noise: 6.0,
             preview: false,
             record: false,
+            tracker: Default::default(),
         }
     }
 
@@ -113,6 +117,7 @@ impl DemoConfig {
             amp: self.amp_px,
             noise: self.noise,
             dof: 1,
+            ..SyntheticParams::default()
         }
     }
 }
@@ -160,7 +165,7 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     let protocol = Protocol::from_file(&cfg.protocol)?;
     let participant = Label::new(&cfg.participant)
         .with_context(|| format!("participant label {:?}", cfg.participant))?;
-    let tracking = TrackingParams::default();
+    let tracking = TrackingParams::for_config(cfg.tracker);
     let params = cfg.source_params();
     let trajectory_seed = protocol.seed();
     let new = NewSession {
