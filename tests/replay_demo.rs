@@ -42,6 +42,10 @@ fn demo(root: &Path, record: bool) -> PathBuf {
         "--protocol",
         "protocols/quick.toml",
         "--headless",
+        // Replay is exact for the paper's tracker; the anchored default's
+        // reference frame and filter state are not recorded yet.
+        "--tracker",
+        "paper",
         "--sessions",
         root.to_str().unwrap(),
     ];
@@ -221,6 +225,8 @@ fn a_recording_cut_short_by_a_killed_process_replays_as_far_as_it_goes() {
             "protocols/quick.toml",
             "--headless",
             "--record",
+            "--tracker",
+            "paper",
             "--speed",
             "4",
             "--sessions",
@@ -257,4 +263,29 @@ fn a_recording_cut_short_by_a_killed_process_replays_as_far_as_it_goes() {
     assert_eq!(r.len(), 1);
     assert!(r[0].compared >= 30, "{}", r[0].summary());
     assert_eq!(r[0].mismatches, 0, "{}", r[0].summary());
+}
+
+#[test]
+fn a_recording_made_with_the_anchored_tracker_is_refused_with_the_reason() {
+    let root = TempRoot::new("replay-anchored");
+    let o = smg(&[
+        "demo",
+        "--protocol",
+        "protocols/quick.toml",
+        "--headless",
+        "--record",
+        "--tracker",
+        "anchored",
+        "--sessions",
+        root.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let dir = root.path().join("sub-SIM01").join("ses-01");
+    let o = smg(&["replay", dir.to_str().unwrap()]);
+    let all = text(&o);
+    assert!(!o.status.success(), "replay claimed success: {all}");
+    assert!(
+        all.contains("needs the tracker configuration `paper`") && all.contains("`anchored`"),
+        "{all}"
+    );
 }

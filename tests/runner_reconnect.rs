@@ -70,6 +70,7 @@ impl Camera {
             amp: 12.0,
             noise: 6.0,
             dof: 1,
+            ..SyntheticParams::default()
         };
         let mut src = SyntheticSource::with_script(params, who.pose_fn());
         let latest: Latest = Arc::new(Mutex::new(None));
@@ -191,7 +192,8 @@ fn events(dir: &Path) -> Vec<BTreeMap<String, String>> {
 fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_redoes_it() {
     let root = TempRoot::new("reconnect");
     let protocol = Protocol::from_file(Path::new(QUICK)).unwrap();
-    let tracking = TrackingParams::default();
+    // Both runs are replayed below: exact for the paper's tracker.
+    let tracking = TrackingParams::for_config(smg::tracking::TrackerConfig::Paper);
     let seed = protocol.seed();
 
     let who = SimParticipant::new(Profile::skilled(5), 0.0);

@@ -631,7 +631,9 @@ fn a_source_that_ends_is_shown_as_a_fault_not_hidden() {
     let s = t.wait_up_to(Duration::from_secs(30), "the fault", |s| {
         s.contains("SOURCE FAULT: source lost")
     });
-    assert!(s.contains("the source ended"), "{s}");
+    // The status line wraps where it likes: compare the words.
+    let words = s.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(words.contains("the source ended"), "{s}");
     t.key("q");
     t.wait_for("Quit now?");
     t.key("y");
