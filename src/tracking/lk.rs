@@ -207,6 +207,26 @@ impl LkTracker {
     }
 }
 
+/// Builds the pyramid with OpenCV's derivative images of every level
+/// (`[img0, deriv0, img1, deriv1, ...]`), for callers of
+/// `calcOpticalFlowPyrLK` that use one frame as the "previous" image several
+/// times (the anchored tracker): the derivatives are then computed once,
+/// not inside every call.
+pub fn build_pyramid_with_derivatives(img: &Mat, params: &LkParams) -> opencv::Result<Vector<Mat>> {
+    let mut pyr = Vector::new();
+    video::build_optical_flow_pyramid(
+        img,
+        &mut pyr,
+        Size::new(params.win_size, params.win_size),
+        params.max_level,
+        true,
+        BORDER_REFLECT_101,
+        BORDER_CONSTANT,
+        true,
+    )?;
+    Ok(pyr)
+}
+
 /// Builds the pyramid (images only) that `track_pyramid` takes.
 pub fn build_pyramid_for(img: &Mat, params: &LkParams) -> opencv::Result<Vector<Mat>> {
     let mut pyr = Vector::new();

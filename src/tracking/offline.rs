@@ -91,6 +91,9 @@ impl PyramidTracker for Recorder<'_> {
     fn after_frame(&mut self) {
         self.stats.push((self.t.stats(), self.t.refound_total()));
     }
+    fn wants_derivatives(&self) -> bool {
+        PyramidTracker::wants_derivatives(&*self.t)
+    }
 }
 
 impl TrackOutput {

@@ -11,7 +11,7 @@ use opencv::core::Mat;
 
 use opencv::core::Vector;
 
-use super::lk::{build_pyramid_for, LkTracker};
+use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, LkTracker};
 use super::mapping::Point;
 use super::params::LkParams;
 use super::tracker::PointTracker;
@@ -23,6 +23,11 @@ pub trait PyramidTracker {
     /// Called after each frame (the anchored tracker's figures are read
     /// here); nothing by default.
     fn after_frame(&mut self) {}
+    /// The pyramids it takes carry derivative images
+    /// (`build_pyramid_with_derivatives`); images only by default.
+    fn wants_derivatives(&self) -> bool {
+        false
+    }
 }
 
 impl PyramidTracker for LkTracker {
@@ -41,6 +46,9 @@ impl PyramidTracker for PointTracker {
     fn ok(&self) -> &[bool] {
         PointTracker::ok(self)
     }
+    fn wants_derivatives(&self) -> bool {
+        matches!(self, PointTracker::Anchored(_))
+    }
 }
 
 /// Tracks `tracker`'s points through `frames` in order; returns, per frame,
@@ -58,11 +66,16 @@ pub fn track_frames<T: PyramidTracker>(
     // compete with the other stage.
     let threads = opencv::core::get_num_threads()?;
     opencv::core::set_num_threads(1)?;
+    let derivs = tracker.wants_derivatives();
     let result = std::thread::scope(|s| -> opencv::Result<()> {
         let (tx, rx) = sync_channel(2);
         s.spawn(move || {
             for f in frames {
-                let pyr = build_pyramid_for(f, params);
+                let pyr = if derivs {
+                    build_pyramid_with_derivatives(f, params)
+                } else {
+                    build_pyramid_for(f, params)
+                };
                 let failed = pyr.is_err();
                 if tx.send(pyr).is_err() || failed {
                     break;

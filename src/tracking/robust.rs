@@ -25,14 +25,16 @@
 //! accuracy bench measures. `quality` reports points in use, lost and
 //! re-found, a confidence figure, and warnings.
 //!
-//! This module calls OpenCV's `calcOpticalFlowPyrLK` on pyramids built by
-//! `lk::build_pyramid_for`; it does not change `lk` (the paper path).
+//! This module calls OpenCV's `calcOpticalFlowPyrLK` on pyramids built with
+//! their derivative images (`lk::build_pyramid_with_derivatives`): the
+//! reference frame's once, each frame's once although it is tracked from
+//! and to several times. It does not change `lk` (the paper path).
 
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::video;
 use serde::{Deserialize, Serialize};
 
-use super::lk::build_pyramid_for;
+use super::lk::build_pyramid_with_derivatives;
 use super::mapping::Point;
 use super::params::LkParams;
 
@@ -232,7 +234,7 @@ impl AnchoredTracker {
             lk.max_iterations,
             lk.epsilon,
         )?;
-        let ref_pyr = build_pyramid_for(first, lk)?;
+        let ref_pyr = build_pyramid_with_derivatives(first, lk)?;
         Ok(Self {
             lk: lk.clone(),
             rp: rp.clone(),
@@ -253,7 +255,7 @@ impl AnchoredTracker {
     }
 
     pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
-        let pyr = build_pyramid_for(next, &self.lk)?;
+        let pyr = build_pyramid_with_derivatives(next, &self.lk)?;
         self.track_pyramid(pyr)
     }
 
@@ -319,7 +321,9 @@ impl AnchoredTracker {
         Ok(out)
     }
 
-    /// As `track`, with the frame's pyramid built by `build_pyramid_for`.
+    /// As `track`, with the frame's pyramid built by
+    /// `build_pyramid_with_derivatives` (or `build_pyramid_for`: the same
+    /// numbers, with the derivatives computed inside each LK call).
     pub fn track_pyramid(&mut self, cur: Vector<Mat>) -> opencv::Result<&[Point]> {
         let n = self.positions.len();
         if n == 0 {
