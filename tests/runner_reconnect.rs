@@ -214,12 +214,7 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
         },
         tracking: serde_json::to_value(&tracking).unwrap(),
         seeds: BTreeMap::from([("trajectory".to_string(), seed)]),
-        trial_segments: protocol
-            .trajectory_1d(seed)
-            .segments()
-            .iter()
-            .map(|s| s.id.clone())
-            .collect(),
+        trial_segments: protocol.trial_segment_ids(seed),
         started_at: chrono::Utc::now(),
     };
     let store = Store::create(root.path(), new).unwrap();

@@ -177,12 +177,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         },
         tracking: serde_json::to_value(&tracking)?,
         seeds,
-        trial_segments: protocol
-            .trajectory_1d(seed)
-            .segments()
-            .iter()
-            .map(|s| s.id.clone())
-            .collect(),
+        trial_segments: protocol.trial_segment_ids(seed),
         started_at: chrono::Utc::now(),
     };
     std::fs::create_dir_all(&a.sessions)

@@ -146,6 +146,16 @@ impl Protocol {
     pub fn trajectory_1d(&self, seed: u64) -> Trajectory1d {
         self.one_dof.trajectory(seed)
     }
+
+    /// The segment ids of the 1-D trajectory built from `seed`, in order:
+    /// a session manifest's `trial_segments` (the `mae_<id>` columns).
+    pub fn trial_segment_ids(&self, seed: u64) -> Vec<String> {
+        self.trajectory_1d(seed)
+            .segments()
+            .iter()
+            .map(|s| s.id.clone())
+            .collect()
+    }
 }
 
 fn hex(bytes: &[u8]) -> String {

@@ -184,12 +184,7 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
             ("sim_participant".to_string(), cfg.profile.seed),
             ("sim_investigator".to_string(), cfg.investigator.seed),
         ]),
-        trial_segments: protocol
-            .trajectory_1d(trajectory_seed)
-            .segments()
-            .iter()
-            .map(|s| s.id.clone())
-            .collect(),
+        trial_segments: protocol.trial_segment_ids(trajectory_seed),
         started_at: chrono::Utc::now(),
     };
     std::fs::create_dir_all(&cfg.sessions)
