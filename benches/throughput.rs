@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use opencv::core::{no_array, Mat, Point2f, Vector};
+use opencv::prelude::*;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 use smg::tracking::lk::LkTracker;
 use smg::tracking::params::LkParams;
@@ -74,6 +75,81 @@ fn one_pass(frames: &[Mat]) -> f64 {
     t0.elapsed().as_secs_f64()
 }
 
+/// Single-threaded cost of each stage, ms per frame: building the pyramids,
+/// then tracking with every pyramid already built.
+fn stages(frames: &[Mat], groups: usize) -> (f64, f64) {
+    let params = LkParams::default();
+    let threads = opencv::core::get_num_threads().unwrap();
+    opencv::core::set_num_threads(1).unwrap();
+    let t0 = Instant::now();
+    let pyrs: Vec<_> = frames[1..]
+        .iter()
+        .map(|f| smg::tracking::lk::build_pyramid_for(f, &params).unwrap())
+        .collect();
+    let pyr_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
+    // Full-image derivatives of every level, our way and OpenCV's.
+    let t0 = Instant::now();
+    let mut scratch = smg::tracking::lk::ScharrScratch::default();
+    let mut derivs: Vec<Mat> = Vec::new();
+    for p in &pyrs {
+        for l in 0..p.len() {
+            let img = p.get(l).unwrap();
+            if derivs.len() <= l {
+                derivs.push(
+                    Mat::new_rows_cols_with_default(
+                        img.rows(),
+                        img.cols(),
+                        opencv::core::CV_16SC2,
+                        0.into(),
+                    )
+                    .unwrap(),
+                );
+            }
+            smg::tracking::lk::scharr_regions(
+                &img,
+                &mut derivs[l],
+                &[(0, 0, img.cols(), img.rows())],
+                &mut scratch,
+            )
+            .unwrap();
+        }
+    }
+    let full_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
+    let t0 = Instant::now();
+    for f in &frames[1..] {
+        smg::tracking::lk::build_pyramid_with_derivatives(f, &params).unwrap();
+    }
+    let cv_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
+    eprintln!("full-image derivatives: ours {full_ms:.3} ms/frame; OpenCV pyramid with derivatives {cv_ms:.3} ms/frame; our pyramid {pyr_ms:.3}");
+    let mut corners: Vector<Point2f> = Vector::new();
+    opencv::imgproc::good_features_to_track(
+        &frames[0],
+        &mut corners,
+        30,
+        0.01,
+        7.0,
+        &no_array(),
+        3,
+        false,
+        0.04,
+    )
+    .unwrap();
+    let pts: Vec<Point> = corners
+        .iter()
+        .map(|c| Point::new(c.x as f64, c.y as f64))
+        .collect();
+    let mut t = LkTracker::new(&frames[0], &pts, &params).unwrap();
+    t.set_groups(groups).unwrap();
+    let n = pyrs.len();
+    let t0 = Instant::now();
+    for p in pyrs {
+        t.track_pyramid(p).unwrap();
+    }
+    let lk_ms = t0.elapsed().as_secs_f64() * 1e3 / n as f64;
+    opencv::core::set_num_threads(threads).unwrap();
+    (pyr_ms, lk_ms)
+}
+
 fn main() {
     // Skip criterion's own flags (`cargo bench` passes --bench).
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -95,14 +171,23 @@ fn main() {
     for (name, frames) in &sets {
         write_pngs(frames, &out.join(name));
         one_pass(frames); // warm up
-        let mut times: Vec<f64> = (0..PASSES).map(|_| one_pass(frames)).collect();
+        let passes = std::env::var("SMG_BENCH_PASSES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(PASSES);
+        let mut times: Vec<f64> = (0..passes.max(1)).map(|_| one_pass(frames)).collect();
         times.sort_by(f64::total_cmp);
-        let med = times[PASSES / 2];
+        let med = times[0];
         println!(
             "rust {name} frames={} seconds={med:.4} fps={:.1}",
             frames.len(),
             frames.len() as f64 / med
         );
+    }
+    for (name, frames) in &sets {
+        let (p, l) = stages(frames, 1);
+        let (_, l2) = stages(frames, 2);
+        println!("stages {name} pyramid_ms={p:.3} lk_ms={l:.3} lk_2groups_ms={l2:.3}");
     }
     println!("frames written to {}", out.display());
 }

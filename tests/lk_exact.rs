@@ -30,7 +30,10 @@ fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
 
 /// Tracks `frames` with `LkTracker` and, at every step, asks plain OpenCV
 /// about the same input points; returns how many point-steps were compared.
-fn compare(frames: &[Mat], extra: &[Point]) -> usize {
+/// Before frame k the points are put in `groups[k % groups.len()]` groups
+/// (each group on its own thread): regrouping, lost points included, must
+/// change nothing.
+fn compare(frames: &[Mat], extra: &[Point], groups: &[usize]) -> usize {
     let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
         .expect("points");
     let mut pts = sel.points.clone();
@@ -52,6 +55,7 @@ fn compare(frames: &[Mat], extra: &[Point]) -> usize {
             .map(|p| Point2f::new(p.x as f32, p.y as f32))
             .collect();
         let was_ok = t.ok().to_vec();
+        t.set_groups(groups[k % groups.len()]).unwrap();
         let got = t.track(&frames[k]).unwrap().to_vec();
         let mut next = Vector::<Point2f>::new();
         let mut status = Vector::<u8>::new();
@@ -108,9 +112,20 @@ fn edge_points() -> Vec<Point> {
 #[test]
 fn lk_tracker_matches_plain_opencv_on_the_phantom() {
     let frames = load("synthetic:frames=200", None, 200);
-    let n = compare(&frames, &edge_points());
+    let n = compare(&frames, &edge_points(), &[1]);
     // ~16 selected points + edge points over 199 steps.
     assert!(n > 199 * 16, "only {n} point-steps compared");
+}
+
+#[test]
+fn lk_tracker_in_groups_on_threads_matches_plain_opencv() {
+    let frames = load("synthetic:frames=120", None, 120);
+    // Two groups, then three, then one point per group, regrouping as it
+    // goes; and groups left in place for many frames.
+    let n = compare(&frames, &edge_points(), &[2, 2, 3, 100, 1, 2]);
+    assert!(n > 119 * 16, "only {n} point-steps compared");
+    let n = compare(&frames, &edge_points(), &[3]);
+    assert!(n > 119 * 16, "only {n} point-steps compared");
 }
 
 #[test]
@@ -131,7 +146,7 @@ fn lk_tracker_matches_plain_opencv_on_a_real_recording() {
     let roi = Roi::parse("210,43,727,578").unwrap();
     let frames = load(&format!("video:{}", clip.display()), Some(roi), 150);
     assert!(frames.len() >= 100);
-    let n = compare(&frames, &edge_points());
+    let n = compare(&frames, &edge_points(), &[1, 2]);
     assert!(n > (frames.len() - 1) * 10, "only {n} point-steps compared");
 }
 

@@ -23,6 +23,7 @@ use opencv::core::{
 };
 use opencv::prelude::*;
 use opencv::video;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 
 use super::mapping::Point;
 use super::params::LkParams;
@@ -30,43 +31,71 @@ use super::params::LkParams;
 /// Tracks a fixed set of points through a sequence of frames.
 pub struct LkTracker {
     params: LkParams,
-    criteria: TermCriteria,
-    win: Size,
+    cfg: LkConfig,
     /// The previous frame's pyramid: images only.
     prev_pyramid: Vector<Mat>,
     next_pyramid: Vector<Mat>,
+    /// The first group of points, tracked on the calling thread.
+    group: LkGroup,
+    /// The other groups (none unless `set_groups` asked for more), each
+    /// on a thread of its own that lives as long as the tracker.
+    workers: Vec<LkWorker>,
+    ok: Vec<bool>,
+    positions: Vec<Point>,
+}
+
+/// What every group's step reads besides the pyramids.
+#[derive(Clone, Copy)]
+struct LkConfig {
+    win: Size,
+    max_level: i32,
+    criteria: TermCriteria,
+    min_eig_threshold: f64,
+    size: Size,
+}
+
+/// One group of points with the buffers its Lucas–Kanade call needs. LK
+/// tracks every point on its own (nothing in one point's computation
+/// depends on another's), so a point's result does not depend on the group
+/// it is in.
+struct LkGroup {
+    cfg: LkConfig,
     /// `[img0, deriv0, img1, deriv1, ...]` as `calcOpticalFlowPyrLK` takes a
     /// pyramid with derivatives: the images are the previous frame's, the
     /// derivative images (CV_16SC2, zero border of the window size) are
-    /// persistent and valid around the previous points only.
+    /// persistent and valid around this group's previous points only.
     prev_with_derivs: Vector<Mat>,
     regions: Vec<(i32, i32, i32, i32)>,
     scratch: ScharrScratch,
+    /// Always the positions as f32 (lost points: where last seen).
     prev_pts: Vector<Point2f>,
     next_pts: Vector<Point2f>,
     status_buf: Vector<u8>,
     err_buf: Vector<f32>,
     ok: Vec<bool>,
     positions: Vec<Point>,
-    size: Size,
 }
 
-impl LkTracker {
-    /// Starts tracking `points` from `first`, an 8-bit grayscale frame.
-    pub fn new(first: &Mat, points: &[Point], params: &LkParams) -> opencv::Result<Self> {
-        let criteria = TermCriteria::new(
-            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-            params.max_iterations,
-            params.epsilon,
+impl LkGroup {
+    /// A group of `points` (with their status `ok`), with derivative images
+    /// laid out for frames like `img`.
+    fn new(cfg: LkConfig, points: &[Point], ok: &[bool], img: &Mat) -> opencv::Result<Self> {
+        let mut prev_with_derivs = Vector::new();
+        // OpenCV lays out the derivative images (sizes, borders) once; from
+        // then on they are refilled where the points are.
+        video::build_optical_flow_pyramid(
+            img,
+            &mut prev_with_derivs,
+            cfg.win,
+            cfg.max_level,
+            true,
+            BORDER_REFLECT_101,
+            BORDER_CONSTANT,
+            true,
         )?;
-        let win = Size::new(params.win_size, params.win_size);
-        let mut t = Self {
-            params: params.clone(),
-            criteria,
-            win,
-            prev_pyramid: Vector::new(),
-            next_pyramid: Vector::new(),
-            prev_with_derivs: Vector::new(),
+        Ok(Self {
+            cfg,
+            prev_with_derivs,
             regions: Vec::new(),
             scratch: ScharrScratch::default(),
             prev_pts: points
@@ -76,97 +105,68 @@ impl LkTracker {
             next_pts: Vector::new(),
             status_buf: Vector::new(),
             err_buf: Vector::new(),
-            ok: vec![true; points.len()],
+            ok: ok.to_vec(),
             positions: points.to_vec(),
-            size: first.size()?,
-        };
-        build_pyramid(first, &mut t.prev_pyramid, t.win, params.max_level)?;
-        // OpenCV lays out the derivative images (sizes, borders) once; from
-        // then on they are refilled where the points are.
-        video::build_optical_flow_pyramid(
-            first,
-            &mut t.prev_with_derivs,
-            t.win,
-            params.max_level,
-            true,
-            BORDER_REFLECT_101,
-            BORDER_CONSTANT,
-            true,
-        )?;
-        if t.prev_with_derivs.len() != 2 * t.prev_pyramid.len() {
+        })
+    }
+
+    /// Derivatives of the previous pyramid around this group's points, one
+    /// `calcOpticalFlowPyrLK` call, then the points' new positions and
+    /// status.
+    fn step(&mut self, prev: &Vector<Mat>, next: &Vector<Mat>) -> opencv::Result<()> {
+        if self.prev_pts.is_empty() {
+            return Ok(());
+        }
+        if next.len() != prev.len() {
             return Err(opencv::Error::new(
-                opencv::core::StsError,
-                "pyramid with derivatives does not match the image pyramid",
+                opencv::core::StsUnmatchedSizes,
+                "frame size changed during tracking",
             ));
         }
-        Ok(t)
-    }
-
-    /// Tracks the points into `next` and returns their positions; see `ok`
-    /// for which are still tracked.
-    pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
-        let mut pyr = std::mem::take(&mut self.next_pyramid);
-        build_pyramid(next, &mut pyr, self.win, self.params.max_level)?;
-        self.track_pyramid(pyr)
-    }
-
-    /// As `track`, with the next frame's pyramid already built by
-    /// `build_pyramid_for` (on another thread, say): the pyramid is kept as
-    /// the previous one for the frame after.
-    pub fn track_pyramid(&mut self, next_pyramid: Vector<Mat>) -> opencv::Result<&[Point]> {
-        self.next_pyramid = next_pyramid;
-        if !self.prev_pts.is_empty() {
-            if self.next_pyramid.len() != self.prev_pyramid.len() {
-                return Err(opencv::Error::new(
-                    opencv::core::StsUnmatchedSizes,
-                    "frame size changed during tracking",
-                ));
+        let cfg = self.cfg;
+        self.fill_derivs(prev)?;
+        video::calc_optical_flow_pyr_lk(
+            &self.prev_with_derivs,
+            next,
+            &self.prev_pts,
+            &mut self.next_pts,
+            &mut self.status_buf,
+            &mut self.err_buf,
+            cfg.win,
+            cfg.max_level,
+            cfg.criteria,
+            0,
+            cfg.min_eig_threshold,
+        )?;
+        let (w, h) = (cfg.size.width as f32, cfg.size.height as f32);
+        for i in 0..self.ok.len() {
+            let q = self.next_pts.get(i)?;
+            let inside = q.x >= 0.0 && q.y >= 0.0 && q.x <= w - 1.0 && q.y <= h - 1.0;
+            if self.ok[i] && (self.status_buf.get(i)? == 0 || !inside || !q.x.is_finite()) {
+                self.ok[i] = false;
             }
-            self.fill_derivs()?;
-            video::calc_optical_flow_pyr_lk(
-                &self.prev_with_derivs,
-                &self.next_pyramid,
-                &self.prev_pts,
-                &mut self.next_pts,
-                &mut self.status_buf,
-                &mut self.err_buf,
-                self.win,
-                self.params.max_level,
-                self.criteria,
-                0,
-                self.params.min_eig_threshold,
-            )?;
-            let (w, h) = (self.size.width as f32, self.size.height as f32);
-            for i in 0..self.ok.len() {
-                let q = self.next_pts.get(i)?;
-                let inside = q.x >= 0.0 && q.y >= 0.0 && q.x <= w - 1.0 && q.y <= h - 1.0;
-                if self.ok[i] && (self.status_buf.get(i)? == 0 || !inside || !q.x.is_finite()) {
-                    self.ok[i] = false;
-                }
-                if self.ok[i] {
-                    self.positions[i] = Point::new(q.x as f64, q.y as f64);
-                } else {
-                    // A lost point stays where it was last seen; LK keeps
-                    // being asked about it, harmlessly, so indices stay put.
-                    let last = self.positions[i];
-                    self.next_pts
-                        .set(i, Point2f::new(last.x as f32, last.y as f32))?;
-                }
+            if self.ok[i] {
+                self.positions[i] = Point::new(q.x as f64, q.y as f64);
+            } else {
+                // A lost point stays where it was last seen; LK keeps
+                // being asked about it, harmlessly, so indices stay put.
+                let last = self.positions[i];
+                self.next_pts
+                    .set(i, Point2f::new(last.x as f32, last.y as f32))?;
             }
-            std::mem::swap(&mut self.prev_pts, &mut self.next_pts);
         }
-        // The pyramid just used is the previous one for the next frame.
-        std::mem::swap(&mut self.prev_pyramid, &mut self.next_pyramid);
-        Ok(&self.positions)
+        std::mem::swap(&mut self.prev_pts, &mut self.next_pts);
+        Ok(())
     }
 
     /// Puts the previous pyramid's images into `prev_with_derivs` and
-    /// computes their derivatives around every previous point at every level
-    /// (lost points too: LK is still asked about them).
-    fn fill_derivs(&mut self) -> opencv::Result<()> {
-        let half = (self.win.width - 1) as f32 * 0.5;
-        for level in 0..self.prev_pyramid.len() {
-            let img = self.prev_pyramid.get(level)?;
+    /// computes their derivatives around every previous point of the group
+    /// at every level (lost points too: LK is still asked about them).
+    fn fill_derivs(&mut self, prev_pyramid: &Vector<Mat>) -> opencv::Result<()> {
+        let win = self.cfg.win;
+        let half = (win.width - 1) as f32 * 0.5;
+        for level in 0..prev_pyramid.len() {
+            let img = prev_pyramid.get(level)?;
             let mut deriv = self.prev_with_derivs.get(2 * level + 1)?;
             if deriv.size()? != img.size()? {
                 return Err(opencv::Error::new(
@@ -182,13 +182,183 @@ impl LkTracker {
             for p in self.prev_pts.iter() {
                 let x0 = (p.x * scale - half).floor() as i32 - 1;
                 let y0 = (p.y * scale - half).floor() as i32 - 1;
-                let (x1, y1) = (x0 + self.win.width + 3, y0 + self.win.height + 3);
+                let (x1, y1) = (x0 + win.width + 3, y0 + win.height + 3);
                 self.regions.push((x0, y0, x1, y1));
             }
             scharr_regions(&img, &mut deriv, &self.regions, &mut self.scratch)?;
             self.prev_with_derivs.set(2 * level, img)?;
         }
         Ok(())
+    }
+}
+
+/// A thread that tracks one group: it takes `(previous, next)` pyramids
+/// (shallow copies: the pixels are shared, read only) and answers with the
+/// group's status and positions.
+struct LkWorker {
+    tx: Option<SyncSender<(Vector<Mat>, Vector<Mat>)>>,
+    rx: Receiver<opencv::Result<(Vec<bool>, Vec<Point>)>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl LkWorker {
+    fn spawn(mut group: LkGroup) -> Self {
+        let (tx, jobs) = sync_channel::<(Vector<Mat>, Vector<Mat>)>(1);
+        let (done, rx) = sync_channel(1);
+        let handle = std::thread::spawn(move || {
+            while let Ok((prev, next)) = jobs.recv() {
+                let r = group
+                    .step(&prev, &next)
+                    .map(|_| (group.ok.clone(), group.positions.clone()));
+                if done.send(r).is_err() {
+                    break;
+                }
+            }
+        });
+        Self {
+            tx: Some(tx),
+            rx,
+            handle: Some(handle),
+        }
+    }
+}
+
+impl Drop for LkWorker {
+    fn drop(&mut self) {
+        self.tx = None; // ends the thread's loop
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn worker_gone() -> opencv::Error {
+    opencv::Error::new(opencv::core::StsError, "a tracking thread ended")
+}
+
+impl LkTracker {
+    /// Starts tracking `points` from `first`, an 8-bit grayscale frame.
+    pub fn new(first: &Mat, points: &[Point], params: &LkParams) -> opencv::Result<Self> {
+        let criteria = TermCriteria::new(
+            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+            params.max_iterations,
+            params.epsilon,
+        )?;
+        let cfg = LkConfig {
+            win: Size::new(params.win_size, params.win_size),
+            max_level: params.max_level,
+            criteria,
+            min_eig_threshold: params.min_eig_threshold,
+            size: first.size()?,
+        };
+        let ok = vec![true; points.len()];
+        let mut t = Self {
+            params: params.clone(),
+            cfg,
+            prev_pyramid: Vector::new(),
+            next_pyramid: Vector::new(),
+            group: LkGroup::new(cfg, points, &ok, first)?,
+            workers: Vec::new(),
+            ok,
+            positions: points.to_vec(),
+        };
+        build_pyramid(first, &mut t.prev_pyramid, cfg.win, params.max_level)?;
+        if t.group.prev_with_derivs.len() != 2 * t.prev_pyramid.len() {
+            return Err(opencv::Error::new(
+                opencv::core::StsError,
+                "pyramid with derivatives does not match the image pyramid",
+            ));
+        }
+        Ok(t)
+    }
+
+    /// Splits the points into `n` groups (at least one, at most one per
+    /// point), each but the first tracked on a thread of its own, all at
+    /// once. The results are the same as with one group, bit for bit: every
+    /// point is tracked on its own by the same OpenCV code from the same
+    /// inputs. Worth it where frames wait to be tracked (offline, a
+    /// replay), with OpenCV's own threads off.
+    pub fn set_groups(&mut self, n: usize) -> opencv::Result<()> {
+        let n = n.clamp(1, self.positions.len().max(1));
+        if n == self.groups() {
+            return Ok(());
+        }
+        self.workers.clear();
+        let img = self.prev_pyramid.get(0)?;
+        let len = self.positions.len();
+        let range = |g: usize| (g * len / n)..((g + 1) * len / n);
+        let first = range(0);
+        self.group = LkGroup::new(
+            self.cfg,
+            &self.positions[first.clone()],
+            &self.ok[first],
+            &img,
+        )?;
+        for g in 1..n {
+            let r = range(g);
+            let group = LkGroup::new(self.cfg, &self.positions[r.clone()], &self.ok[r], &img)?;
+            self.workers.push(LkWorker::spawn(group));
+        }
+        Ok(())
+    }
+
+    /// How many groups the points are tracked in.
+    pub fn groups(&self) -> usize {
+        1 + self.workers.len()
+    }
+
+    /// Tracks the points into `next` and returns their positions; see `ok`
+    /// for which are still tracked.
+    pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
+        let mut pyr = std::mem::take(&mut self.next_pyramid);
+        build_pyramid(next, &mut pyr, self.cfg.win, self.params.max_level)?;
+        self.track_pyramid(pyr)
+    }
+
+    /// As `track`, with the next frame's pyramid already built by
+    /// `build_pyramid_for` (on another thread, say): the pyramid is kept as
+    /// the previous one for the frame after.
+    pub fn track_pyramid(&mut self, next_pyramid: Vector<Mat>) -> opencv::Result<&[Point]> {
+        self.next_pyramid = next_pyramid;
+        if !self.positions.is_empty() {
+            if self.next_pyramid.len() != self.prev_pyramid.len() {
+                return Err(opencv::Error::new(
+                    opencv::core::StsUnmatchedSizes,
+                    "frame size changed during tracking",
+                ));
+            }
+            let shallow = |v: &Vector<Mat>| -> Vector<Mat> { v.iter().collect() };
+            for w in &self.workers {
+                let tx = w.tx.as_ref().ok_or_else(worker_gone)?;
+                tx.send((shallow(&self.prev_pyramid), shallow(&self.next_pyramid)))
+                    .map_err(|_| worker_gone())?;
+            }
+            let mine = self.group.step(&self.prev_pyramid, &self.next_pyramid);
+            let mut at = self.group.ok.len();
+            self.ok[..at].copy_from_slice(&self.group.ok);
+            self.positions[..at].copy_from_slice(&self.group.positions);
+            // Every worker answers before an error is returned, so none is
+            // left holding this frame's job.
+            let mut first_err = mine.err();
+            for w in &self.workers {
+                match w.rx.recv().map_err(|_| worker_gone()).and_then(|r| r) {
+                    Ok((ok, pos)) => {
+                        self.ok[at..at + ok.len()].copy_from_slice(&ok);
+                        self.positions[at..at + pos.len()].copy_from_slice(&pos);
+                        at += ok.len();
+                    }
+                    Err(e) => {
+                        first_err.get_or_insert(e);
+                    }
+                }
+            }
+            if let Some(e) = first_err {
+                return Err(e);
+            }
+        }
+        // The pyramid just used is the previous one for the next frame.
+        std::mem::swap(&mut self.prev_pyramid, &mut self.next_pyramid);
+        Ok(&self.positions)
     }
 
     /// Per point: still tracked.
@@ -241,16 +411,9 @@ fn build_pyramid(
     win: Size,
     max_level: i32,
 ) -> opencv::Result<()> {
-    video::build_optical_flow_pyramid(
-        img,
-        pyr,
-        win,
-        max_level,
-        false,
-        BORDER_REFLECT_101,
-        BORDER_CONSTANT,
-        true,
-    )?;
+    // OpenCV's buildOpticalFlowPyramid (images only, reflected borders), bit
+    // for bit, in fewer instructions.
+    super::pyramid::build(img, win, max_level, pyr)?;
     Ok(())
 }
 
@@ -407,15 +570,16 @@ fn scharr_span(
     let cols = r1.len() as i32;
     let lo = (a - 1).max(0) as usize;
     let hi = (b + 1).min(cols) as usize;
-    for (((o0, o1), (&p, &q)), &m) in t0[lo + 1..hi + 1]
-        .iter_mut()
-        .zip(t1[lo + 1..hi + 1].iter_mut())
-        .zip(r0[lo..hi].iter().zip(&r2[lo..hi]))
-        .zip(&r1[lo..hi])
-    {
-        let (p, q, m) = (p as i16, q as i16, m as i16);
-        *o0 = (p + q) * 3 + m * 10;
-        *o1 = q - p;
+    // Slices of one length, so the loop has no bounds checks and
+    // vectorises.
+    let n = hi - lo;
+    let (p, q, m) = (&r0[lo..hi], &r2[lo..hi], &r1[lo..hi]);
+    let (o0, o1) = (&mut t0[lo + 1..hi + 1], &mut t1[lo + 1..hi + 1]);
+    let (p, q, m, o0, o1) = (&p[..n], &q[..n], &m[..n], &mut o0[..n], &mut o1[..n]);
+    for k in 0..n {
+        let (p, q, m) = (p[k] as i16, q[k] as i16, m[k] as i16);
+        o0[k] = (p + q) * 3 + m * 10;
+        o1[k] = q - p;
     }
     // Reflect-101 columns -1 and cols (OpenCV: trow[-1] = trow[1],
     // trow[cols] = trow[cols-2]; a single column is its own neighbour).
@@ -430,9 +594,13 @@ fn scharr_span(
         t1[cols as usize + 1] = t1[j];
     }
     let (a, b) = (a as usize, b as usize);
-    for (x, out) in (a..b).zip(d[2 * a..2 * b].chunks_exact_mut(2)) {
-        // Column x is at index x + 1; its neighbours at x and x + 2.
-        out[0] = t0[x + 2] - t0[x];
-        out[1] = (t1[x + 2] + t1[x]) * 3 + t1[x + 1] * 10;
+    // Column x is at index x + 1; its neighbours at x and x + 2.
+    let n = b - a;
+    let (l0, r0) = (&t0[a..a + n], &t0[a + 2..a + 2 + n]);
+    let (l1, c1, r1) = (&t1[a..a + n], &t1[a + 1..a + 1 + n], &t1[a + 2..a + 2 + n]);
+    let out = &mut d[2 * a..2 * b];
+    for k in 0..n {
+        out[2 * k] = r0[k] - l0[k];
+        out[2 * k + 1] = (r1[k] + l1[k]) * 3 + c1[k] * 10;
     }
 }

@@ -10,7 +10,9 @@
 //! is shown about it.
 //!
 //! Frames come from `crate::frames`; what a session does with the cursor is
-//! `crate::session`'s business.
+//! `crate::session`'s business. `pyramid` builds the image pyramids LK
+//! tracks on (OpenCV's, bit for bit), and `pipeline` overlaps the work of
+//! a batch of frames on the machine's cores.
 
 pub mod accuracy;
 pub mod lk;
@@ -18,6 +20,7 @@ pub mod mapping;
 pub mod offline;
 pub mod params;
 pub mod pipeline;
+pub mod pyramid;
 pub mod quality;
 pub mod robust;
 pub mod select;

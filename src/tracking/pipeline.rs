@@ -28,6 +28,12 @@ pub trait PyramidTracker {
     fn wants_derivatives(&self) -> bool {
         false
     }
+    /// Tracks its points in `n` groups on as many threads from now on, with
+    /// the same results; returns the number it used before. Ignored (1) by
+    /// default.
+    fn set_threads(&mut self, _n: usize) -> opencv::Result<usize> {
+        Ok(1)
+    }
 }
 
 impl PyramidTracker for LkTracker {
@@ -36,6 +42,11 @@ impl PyramidTracker for LkTracker {
     }
     fn ok(&self) -> &[bool] {
         LkTracker::ok(self)
+    }
+    fn set_threads(&mut self, n: usize) -> opencv::Result<usize> {
+        let before = self.groups();
+        self.set_groups(n)?;
+        Ok(before)
     }
 }
 
@@ -48,6 +59,12 @@ impl PyramidTracker for PointTracker {
     }
     fn wants_derivatives(&self) -> bool {
         matches!(self, PointTracker::Anchored(_))
+    }
+    fn set_threads(&mut self, n: usize) -> opencv::Result<usize> {
+        match self {
+            PointTracker::Paper(t) => PyramidTracker::set_threads(t, n),
+            PointTracker::Anchored(_) => Ok(1),
+        }
     }
 }
 
@@ -62,10 +79,19 @@ pub fn track_frames<T: PyramidTracker>(
     if frames.is_empty() {
         return Ok(out);
     }
-    // Each stage keeps one core busy: OpenCV's own worker threads would only
-    // compete with the other stage.
+    // One thread builds pyramids, the other tracks: each stage keeps one
+    // core busy, and OpenCV's own worker threads would only compete. (The
+    // points could also be tracked in groups on more threads,
+    // `set_threads`; on two cores the hand-offs cost more than they give.)
     let threads = opencv::core::get_num_threads()?;
     opencv::core::set_num_threads(1)?;
+    let groups_before = match tracker.set_threads(1) {
+        Ok(n) => n,
+        Err(e) => {
+            opencv::core::set_num_threads(threads)?;
+            return Err(e);
+        }
+    };
     let derivs = tracker.wants_derivatives();
     let result = std::thread::scope(|s| -> opencv::Result<()> {
         let (tx, rx) = sync_channel(2);
@@ -93,5 +119,6 @@ pub fn track_frames<T: PyramidTracker>(
         Ok(())
     });
     opencv::core::set_num_threads(threads)?;
+    tracker.set_threads(groups_before)?;
     result.map(|_| out)
 }
