@@ -11,13 +11,25 @@
 //!   arrived); video frame `k >= 1` is the trial's frame row `k - 1`.
 //! - `<stem>_frames_video.csv`: one row per video frame (`video_frame`,
 //!   `frame` — the per-frame file's `frame`, empty for the start frame —,
-//!   `t_s` since the trial start, `source_frame`, `source_t_s`), appended as
+//!   `t_s` since the trial start, `source_frame`, `source_t_s`, and
+//!   `session_t_s`, the session time the tracker was given, exactly: the
+//!   One Euro filter's step is a difference of two of them), appended as
 //!   each frame is encoded.
 //! - `<stem>_tracker.json` ([`TrackerStart`]): the tracker's state at the
 //!   start frame (point positions and status), which calibration attempt
 //!   the mapping came from (its rows are in `calibrations.csv`), the mapping
-//!   thresholds, and every tracking parameter. Written once, before the
-//!   first frame.
+//!   thresholds, and every tracking parameter. With the `anchored` tracker
+//!   also its whole state ([`AnchoredStart`]: reference points, positions,
+//!   status, last frame's figures, the One Euro filters' last samples, all
+//!   floating-point values written exactly as strings). Written once,
+//!   before the first frame.
+//! - `<stem>_reference.png` (`anchored` only): the anchored tracker's
+//!   reference frame (the one its points were selected on), lossless 8-bit
+//!   gray at the working size.
+//!
+//! Formats: `smg-tracker-start-2` (this one). `smg-tracker-start-1`
+//! recordings (no `session_t_s` column, no anchored state) still replay
+//! with the `paper` tracker; an `anchored` one of them cannot be replayed.
 //!
 //! Nothing is overwritten: each file is created new. The video is finished
 //! (its index written) when the trial ends, however it ends; a process that
@@ -37,16 +49,30 @@ use crate::session::engine::TrackedPoint;
 use crate::session::store::StoreError;
 use crate::tracking::mapping::MappingParams;
 use crate::tracking::params::TrackingParams;
+use crate::tracking::robust::{AnchoredState, GrayFrame};
+use crate::tracking::tracker::CursorFilterState;
 
 /// Suffix of per-frame files, which the recording's names replace.
 const FRAMES_CSV: &str = "_frames.csv";
 pub const VIDEO_SUFFIX: &str = "_frames.mkv";
 pub const VIDEO_INDEX_SUFFIX: &str = "_frames_video.csv";
 pub const TRACKER_SUFFIX: &str = "_tracker.json";
-/// `format` of a [`TrackerStart`].
-pub const TRACKER_FORMAT: &str = "smg-tracker-start-1";
+pub const REFERENCE_SUFFIX: &str = "_reference.png";
+/// `format` of a [`TrackerStart`] written now.
+pub const TRACKER_FORMAT: &str = "smg-tracker-start-2";
+/// The first format: no `session_t_s` column, no anchored state.
+pub const TRACKER_FORMAT_1: &str = "smg-tracker-start-1";
 
-pub const VIDEO_INDEX_HEADER: &[&str] =
+pub const VIDEO_INDEX_HEADER: &[&str] = &[
+    "video_frame",
+    "frame",
+    "t_s",
+    "source_frame",
+    "source_t_s",
+    "session_t_s",
+];
+/// The video index's header in format [`TRACKER_FORMAT_1`].
+pub const VIDEO_INDEX_HEADER_1: &[&str] =
     &["video_frame", "frame", "t_s", "source_frame", "source_t_s"];
 
 /// The names of a trial's recording files.
@@ -55,6 +81,7 @@ pub struct RecordingNames {
     pub video: String,
     pub index: String,
     pub tracker: String,
+    pub reference: String,
 }
 
 /// The recording's file names for a per-frame file name (`None` if it does
@@ -65,6 +92,7 @@ pub fn recording_names(frames_file: &str) -> Option<RecordingNames> {
         video: format!("{stem}{VIDEO_SUFFIX}"),
         index: format!("{stem}{VIDEO_INDEX_SUFFIX}"),
         tracker: format!("{stem}{TRACKER_SUFFIX}"),
+        reference: format!("{stem}{REFERENCE_SUFFIX}"),
     })
 }
 
@@ -120,6 +148,23 @@ pub struct TrackerStart {
     pub mapping_params: MappingParams,
     /// Every tracking parameter of the session.
     pub tracking: TrackingParams,
+    /// The `anchored` tracker's whole state after the start frame (format 2;
+    /// absent with `paper`, or when no points were tracked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchored: Option<AnchoredStart>,
+}
+
+/// The `anchored` tracker's state at a trial's start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnchoredStart {
+    /// The reference frame's file (`<stem>_reference.png`), beside this one.
+    pub reference_file: String,
+    /// The point tracker's state (the previous frame is the start frame,
+    /// video frame 0, unless `previous_is_reference`).
+    pub tracker: AnchoredState,
+    /// The cursor's One Euro filters.
+    pub cursor_filter: CursorFilterState,
 }
 
 /// One row of `<stem>_frames_video.csv`.
@@ -135,6 +180,10 @@ pub struct VideoIndexRow {
     pub source_frame: u64,
     /// The source's own timestamp of the frame, s.
     pub source_t_s: f64,
+    /// The session time the tracker was given with the frame, s (format 2;
+    /// empty in format 1).
+    #[serde(default)]
+    pub session_t_s: Option<f64>,
 }
 
 /// Why a recording could not be made.
@@ -170,8 +219,15 @@ pub struct TrialRecorder {
 
 impl TrialRecorder {
     /// Creates the recording files of `start.frames_file` in `dir` (none of
-    /// them may exist) and writes the tracker state.
-    pub fn create(dir: &Path, start: &TrackerStart, fps: f64) -> Result<Self, RecordError> {
+    /// them may exist) and writes the tracker state, with `reference` (the
+    /// anchored tracker's reference frame, 8-bit gray) when
+    /// `start.anchored` names its file.
+    pub fn create(
+        dir: &Path,
+        start: &TrackerStart,
+        reference: Option<&GrayFrame>,
+        fps: f64,
+    ) -> Result<Self, RecordError> {
         let video_path = dir.join(&start.video_file);
         let tracker_path = dir.join(
             recording_names(&start.frames_file)
@@ -191,6 +247,25 @@ impl TrialRecorder {
             .create_new(true)
             .open(&tracker_path)
             .map_err(io_error("create", &tracker_path))?;
+        if let Some(a) = &start.anchored {
+            let path = dir.join(&a.reference_file);
+            let Some(frame) = reference else {
+                return Err(RecordError::Video {
+                    path,
+                    what: "the anchored tracker's reference frame was not given".into(),
+                });
+            };
+            let png = encode_png(frame).map_err(|what| RecordError::Video {
+                path: path.clone(),
+                what,
+            })?;
+            OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+                .map_err(io_error("create", &path))?;
+            write_atomic(&path, &png)?;
+        }
         let mut json = serde_json::to_vec_pretty(start).map_err(|e| RecordError::Video {
             path: tracker_path.clone(),
             what: format!("cannot encode: {e}"),
@@ -234,7 +309,8 @@ impl TrialRecorder {
     }
 
     /// Encodes one frame (8-bit grayscale at the recording's size) and
-    /// appends its index row; returns its video frame number.
+    /// appends its index row; returns its video frame number. `session_t_s`
+    /// is the time the tracker was given with it.
     pub fn write(
         &mut self,
         image: &Mat,
@@ -242,6 +318,7 @@ impl TrialRecorder {
         t_s: f64,
         source_frame: u64,
         source_t_s: f64,
+        session_t_s: f64,
     ) -> Result<u64, RecordError> {
         let err = video_error(&self.video_path);
         let size = image.size().map_err(&err)?;
@@ -266,6 +343,7 @@ impl TrialRecorder {
             t_s,
             source_frame,
             source_t_s,
+            session_t_s: Some(session_t_s),
         })?;
         self.written += 1;
         Ok(n)
@@ -287,6 +365,51 @@ impl TrialRecorder {
         self.index.sync()?;
         Ok(self.written)
     }
+}
+
+/// `frame` (8-bit gray) as PNG: lossless.
+fn encode_png(frame: &GrayFrame) -> Result<Vec<u8>, String> {
+    if frame.typ != opencv::core::CV_8UC1 {
+        return Err(format!(
+            "the reference frame is of type {}, not 8-bit gray",
+            frame.typ
+        ));
+    }
+    let m = frame.to_mat().map_err(|e| e.to_string())?;
+    let mut buf = opencv::core::Vector::<u8>::new();
+    let ok = opencv::imgcodecs::imencode(".png", &m, &mut buf, &opencv::core::Vector::new())
+        .map_err(|e| e.to_string())?;
+    if !ok {
+        return Err("OpenCV cannot encode PNG".into());
+    }
+    Ok(buf.to_vec())
+}
+
+/// Reads a reference frame written by [`TrialRecorder::create`]: 8-bit gray,
+/// `width` x `height`.
+pub fn read_reference(path: &Path, width: i32, height: i32) -> Result<Mat, RecordError> {
+    let bad = |what: String| RecordError::Video {
+        path: path.to_path_buf(),
+        what,
+    };
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let m = opencv::imgcodecs::imdecode(
+        &opencv::core::Vector::<u8>::from_slice(&bytes),
+        opencv::imgcodecs::IMREAD_UNCHANGED,
+    )
+    .map_err(|e| bad(e.to_string()))?;
+    if m.empty() {
+        return Err(bad("not a PNG image OpenCV can read".into()));
+    }
+    if m.typ() != opencv::core::CV_8UC1 || m.cols() != width || m.rows() != height {
+        return Err(bad(format!(
+            "a {}x{} image of type {}, not the recording's {width}x{height} 8-bit gray",
+            m.cols(),
+            m.rows(),
+            m.typ()
+        )));
+    }
+    Ok(m)
 }
 
 /// Reads a recording's frames back, one 8-bit grayscale `Mat` each.
@@ -370,16 +493,17 @@ mod tests {
             calibration: None,
             mapping_params: MappingParams::default(),
             tracking: TrackingParams::default(),
+            anchored: None,
         };
-        let mut rec = TrialRecorder::create(&dir, &start, 30.0).unwrap();
+        let mut rec = TrialRecorder::create(&dir, &start, None, 30.0).unwrap();
         let frames: Vec<Mat> = (0..12).map(|i| noise_frame(i + 1, 96, 64)).collect();
         for (i, f) in frames.iter().enumerate() {
-            rec.write(f, Some(i as u64), i as f64 / 30.0, i as u64, 0.0)
+            rec.write(f, Some(i as u64), i as f64 / 30.0, i as u64, 0.0, 0.0)
                 .unwrap();
         }
         // A frame of the wrong size is refused, not written.
         assert!(rec
-            .write(&noise_frame(1, 32, 32), None, 0.0, 0, 0.0)
+            .write(&noise_frame(1, 32, 32), None, 0.0, 0, 0.0, 0.0)
             .is_err());
         assert_eq!(rec.finish().unwrap(), 12);
         let mut rd = VideoReader::open(&dir.join(&names.video)).unwrap();
@@ -397,7 +521,7 @@ mod tests {
         }
         assert!(rd.next_frame().unwrap().is_none());
         // A second recording of the same trial is refused.
-        assert!(TrialRecorder::create(&dir, &start, 30.0).is_err());
+        assert!(TrialRecorder::create(&dir, &start, None, 30.0).is_err());
         let back: TrackerStart =
             serde_json::from_slice(&std::fs::read(dir.join(&names.tracker)).unwrap()).unwrap();
         assert_eq!(back, start);

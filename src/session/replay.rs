@@ -21,9 +21,11 @@ use serde::de::DeserializeOwned;
 use crate::session::csvfile::read_csv;
 use crate::session::engine::{Calibrated, TrackedPoint};
 use crate::session::recording::{
-    recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT, VIDEO_INDEX_HEADER,
+    read_reference, recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT,
+    TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
 };
 use crate::session::records::{CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER};
+use crate::session::runner::live::AnchoredResume;
 use crate::session::runner::LiveTracker;
 use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
@@ -255,11 +257,27 @@ fn replay_trial(
         &fs::read(tracker_path).with_context(|| format!("read {}", tracker_path.display()))?,
     )
     .with_context(|| format!("{}: not a tracker start state", tracker_path.display()))?;
-    if start.format != TRACKER_FORMAT {
+    let format_1 = start.format == TRACKER_FORMAT_1;
+    if !format_1 && start.format != TRACKER_FORMAT {
         bail!(
-            "{}: format {:?}, this replay reads {TRACKER_FORMAT:?}",
+            "{}: format {:?}, this replay reads {TRACKER_FORMAT:?} and {TRACKER_FORMAT_1:?}",
             tracker_path.display(),
             start.format
+        );
+    }
+    let anchored = tracking.config == crate::tracking::TrackerConfig::Anchored;
+    if format_1 && anchored && !start.points.is_empty() {
+        bail!(
+            "{}: recorded in format {TRACKER_FORMAT_1:?}, which does not hold the `anchored` \
+             tracker's reference frame, point status and filter state, so this trial (tracked \
+             with `anchored`) cannot be replayed; recordings in format {TRACKER_FORMAT:?} can",
+            tracker_path.display()
+        );
+    }
+    if format_1 && start.anchored.is_some() {
+        bail!(
+            "{}: field `anchored` in a format {TRACKER_FORMAT_1:?} file",
+            tracker_path.display()
         );
     }
     let mapping = match &start.calibration {
@@ -273,11 +291,30 @@ fn replay_trial(
             })?,
         ),
     };
+    let index_path = dir.join(&start.video_index_file);
     let index: Vec<VideoIndexRow> = typed(
-        &dir.join(&start.video_index_file),
-        VIDEO_INDEX_HEADER,
+        &index_path,
+        if format_1 {
+            VIDEO_INDEX_HEADER_1
+        } else {
+            VIDEO_INDEX_HEADER
+        },
         &skip(&start.video_index_file),
     )?;
+    // The time the tracker was given with each frame: logged exactly since
+    // format 2 (the One Euro filter depends on it); format 1 replays only
+    // `paper`, which does not use it.
+    let session_t = |ix: &VideoIndexRow| -> anyhow::Result<f64> {
+        match (format_1, ix.session_t_s) {
+            (true, _) => Ok(ix.t_s),
+            (false, Some(t)) => Ok(t),
+            (false, None) => bail!(
+                "{}: video frame {} has no session_t_s",
+                index_path.display(),
+                ix.video_frame
+            ),
+        }
+    };
     let mut video = VideoReader::open(&dir.join(&start.video_file))?;
     let video_path: PathBuf = dir.join(&start.video_file);
     let mut frames = index.iter();
@@ -298,8 +335,42 @@ fn replay_trial(
     } else {
         Mat::default()
     };
-    let mut live = LiveTracker::resume(tracking.clone(), &first, &points, mapping)
-        .context("rebuild the tracker at the start frame")?;
+    let reference = match &start.anchored {
+        Some(a) if !start.points.is_empty() => {
+            let name = Path::new(&a.reference_file);
+            if a.reference_file.is_empty()
+                || name.file_name() != Some(name.as_os_str())
+                || name.parent() != Some(Path::new(""))
+            {
+                bail!(
+                    "{}: field `anchored.reference_file`: {:?} is not a file name in the session folder",
+                    tracker_path.display(),
+                    a.reference_file
+                );
+            }
+            Some(read_reference(
+                &dir.join(&a.reference_file),
+                start.width,
+                start.height,
+            )?)
+        }
+        _ => None,
+    };
+    let resume = match (&start.anchored, &reference) {
+        (Some(a), Some(r)) => Some(AnchoredResume {
+            reference: r,
+            tracker: &a.tracker,
+            filter: &a.cursor_filter,
+        }),
+        _ => None,
+    };
+    let mut live = LiveTracker::resume(tracking.clone(), &first, &points, resume, mapping)
+        .with_context(|| {
+            format!(
+                "{}: rebuild the tracker at the start frame",
+                tracker_path.display()
+            )
+        })?;
     let by_frame: BTreeMap<u64, &FrameRow> = rows.iter().map(|r| (r.frame, r)).collect();
     let mut r = TrialReplay {
         id: id.to_string(),
@@ -321,7 +392,7 @@ fn replay_trial(
             break;
         };
         let sample = live
-            .frame(&image, ix.t_s, false)
+            .frame(&image, session_t(ix)?, false)
             .with_context(|| format!("track video frame {}", ix.video_frame))?;
         let replayed = FrameValues {
             cursor_y: sample.sample.cursor_y,

@@ -43,7 +43,8 @@ use crate::session::engine::{
     Action, CalibrationAttempt, Effect, Engine, Input, Refused, SessionOutcome, TrackedPoint, View,
 };
 use crate::session::recording::{
-    recording_names, CalibrationRef, RecordError, StartPoint, TrackerStart, TrialRecorder,
+    recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
+    TrialRecorder,
     TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, Stamp};
@@ -524,6 +525,8 @@ struct Seen {
     /// Session time, s.
     t_s: f64,
     image: opencv::core::Mat,
+    /// The live tracker's state before this frame (`anchored` only).
+    before: Option<live::TrackerState>,
 }
 
 impl Runner {
@@ -880,7 +883,14 @@ impl Runner {
             }
             Effect::Frame(row) => match (&mut self.recorder, &self.current) {
                 (Some(rec), Some(f)) => rec
-                    .write(&f.image, Some(row.frame), row.t_s, f.index, f.source_t_s)
+                    .write(
+                        &f.image,
+                        Some(row.frame),
+                        row.t_s,
+                        f.index,
+                        f.source_t_s,
+                        f.t_s,
+                    )
                     .map(|_| ()),
                 _ => Ok(()),
             },
@@ -942,11 +952,32 @@ impl Runner {
             calibration,
             mapping_params,
             tracking: self.options.tracking.clone(),
+            anchored: None,
+        };
+        // The anchored tracker's state when it takes the trial's first
+        // frame: from before the frame being tracked now, or (the trial
+        // began between frames) as it is.
+        let state = match &self.current {
+            Some(f) => f.before.clone(),
+            None => self.live.state(),
+        };
+        let mut start = start;
+        let reference = match (state, &self.last) {
+            (Some(s), Some(_)) => {
+                start.anchored = Some(AnchoredStart {
+                    reference_file: names.reference,
+                    tracker: s.tracker.state,
+                    cursor_filter: s.filter,
+                });
+                Some(s.tracker.reference)
+            }
+            _ => None,
         };
         let fps = self.source_fps.unwrap_or(30.0);
-        let mut rec = TrialRecorder::create(&self.status.session_dir, &start, fps)?;
+        let mut rec =
+            TrialRecorder::create(&self.status.session_dir, &start, reference.as_ref(), fps)?;
         if let Some((f, _)) = &self.last {
-            rec.write(&f.image, None, f.t_s - t0, f.index, f.source_t_s)?;
+            rec.write(&f.image, None, f.t_s - t0, f.index, f.source_t_s, f.t_s)?;
         }
         Ok(rec)
     }
@@ -1106,6 +1137,11 @@ impl Runner {
         // The frame-to-screen latency counts from here: the frame is in
         // hand, tracking and the engine are still to come.
         let captured = Instant::now();
+        let before = if self.options.record {
+            self.live.state()
+        } else {
+            None
+        };
         let tracked = self
             .live
             .frame(&f.image, t_s, self.calibrating)
@@ -1160,6 +1196,7 @@ impl Runner {
             source_t_s: f.t_s,
             t_s,
             image: f.image,
+            before,
         });
         let r = self.input(Input::Sample(tracked.sample));
         self.last = self.current.take().map(|f| (f, self.live.points()));

@@ -13,6 +13,7 @@
 //! `crate::session`'s business.
 
 pub mod accuracy;
+pub mod exact;
 pub mod lk;
 pub mod mapping;
 pub mod offline;

@@ -34,6 +34,7 @@ use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::video;
 use serde::{Deserialize, Serialize};
 
+use super::exact::{F32, F64};
 use super::lk::build_pyramid_with_derivatives;
 use super::mapping::Point;
 use super::params::LkParams;
@@ -152,6 +153,17 @@ impl OneEuro {
     pub fn reset(&mut self) {
         self.last = None;
     }
+
+    /// What the next output depends on besides the parameters: the last
+    /// sample's `[t, x_hat, dx_hat]` (`None` before the first).
+    pub fn state(&self) -> Option<[f64; 3]> {
+        self.last.map(|(t, x, dx)| [t, x, dx])
+    }
+
+    /// Puts the filter in a state [`OneEuro::state`] gave.
+    pub fn set_state(&mut self, s: Option<[f64; 3]>) {
+        self.last = s.map(|[t, x, dx]| (t, x, dx));
+    }
 }
 
 /// Parameters of the anchored tracker. Each part can be switched off, which
@@ -193,7 +205,8 @@ impl Default for RobustParams {
 }
 
 /// What one frame of the anchored tracker did.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FrameStats {
     /// Points that passed the forward–backward check against the reference.
     pub anchored: usize,
@@ -218,6 +231,8 @@ pub struct AnchoredTracker {
     ok: Vec<bool>,
     stats: FrameStats,
     refound_total: u64,
+    /// The reference frame itself, kept for [`AnchoredTracker::snapshot`].
+    reference: GrayFrame,
 }
 
 impl AnchoredTracker {
@@ -235,6 +250,7 @@ impl AnchoredTracker {
             lk.epsilon,
         )?;
         let ref_pyr = build_pyramid_with_derivatives(first, lk)?;
+        let reference = GrayFrame::of(first)?;
         Ok(Self {
             lk: lk.clone(),
             rp: rp.clone(),
@@ -251,6 +267,7 @@ impl AnchoredTracker {
                 ..FrameStats::default()
             },
             refound_total: 0,
+            reference,
         })
     }
 
@@ -431,6 +448,223 @@ impl AnchoredTracker {
     /// Points re-found since the start.
     pub fn refound_total(&self) -> u64 {
         self.refound_total
+    }
+}
+
+/// A frame's pixels, shared: cheap to clone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GrayFrame {
+    pub width: i32,
+    pub height: i32,
+    /// OpenCV's type of the frame (`CV_8UC1` for the working frames).
+    pub typ: i32,
+    /// Row by row, no padding.
+    pub pixels: std::sync::Arc<[u8]>,
+}
+
+impl GrayFrame {
+    /// The frame as a new `Mat`.
+    pub fn to_mat(&self) -> opencv::Result<Mat> {
+        use opencv::prelude::MatTraitManual;
+        let mut m = Mat::new_rows_cols_with_default(
+            self.height,
+            self.width,
+            self.typ,
+            opencv::core::Scalar::all(0.0),
+        )?;
+        let dst = m.data_bytes_mut()?;
+        if dst.len() != self.pixels.len() {
+            return Err(opencv::Error::new(
+                opencv::core::StsUnmatchedSizes,
+                format!(
+                    "{} bytes of pixels for a {}x{} frame of type {} ({} bytes)",
+                    self.pixels.len(),
+                    self.width,
+                    self.height,
+                    self.typ,
+                    dst.len()
+                ),
+            ));
+        }
+        dst.copy_from_slice(&self.pixels);
+        Ok(m)
+    }
+}
+
+impl GrayFrame {
+    /// A copy of `m`'s pixels.
+    pub fn of(m: &Mat) -> opencv::Result<GrayFrame> {
+        use opencv::prelude::{MatTraitConst, MatTraitConstManual};
+        let pixels: std::sync::Arc<[u8]> = if m.is_continuous() {
+            m.data_bytes()?.into()
+        } else {
+            m.try_clone()?.data_bytes()?.into()
+        };
+        Ok(GrayFrame {
+            width: m.cols(),
+            height: m.rows(),
+            typ: m.typ(),
+            pixels,
+        })
+    }
+}
+
+/// Everything the anchored tracker's next outputs depend on besides its
+/// parameters, its reference frame and the previous frame: saved at a
+/// recorded trial's start (`<stem>_tracker.json`, `anchored.tracker`) and
+/// put back by [`AnchoredTracker::from_snapshot`]. Floating-point values are
+/// written exactly ([`super::exact`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnchoredState {
+    /// The points on the reference frame, `[x, y]` px, as the tracker holds
+    /// them (32-bit: OpenCV's).
+    pub reference_points: Vec<[F32; 2]>,
+    /// Each point's last position `[x, y]`, px: where the next frame's
+    /// frame-to-frame track starts from.
+    pub positions: Vec<[F64; 2]>,
+    /// Per point: passed (in the cursor) on the last frame.
+    pub ok: Vec<bool>,
+    /// No frame has been tracked since the reference: it is also the
+    /// previous frame (otherwise the previous frame is the recording's start
+    /// frame).
+    pub previous_is_reference: bool,
+    /// The last frame's figures.
+    pub stats: FrameStats,
+    /// Points re-found since the reference.
+    pub refound_total: u64,
+}
+
+/// An anchored tracker's state with its reference frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnchoredSnapshot {
+    pub reference: GrayFrame,
+    pub state: AnchoredState,
+}
+
+/// Why a saved state cannot be put back.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// A field of the saved state is inconsistent (`field` as in the JSON).
+    #[error("field `{field}`: {what}")]
+    Invalid { field: String, what: String },
+    #[error(transparent)]
+    OpenCv(#[from] opencv::Error),
+}
+
+impl StateError {
+    /// The same error with `prefix` before the field's name (where the
+    /// state sits in a larger file).
+    pub fn within(self, prefix: &str) -> StateError {
+        match self {
+            StateError::Invalid { field, what } => StateError::Invalid {
+                field: format!("{prefix}{field}"),
+                what,
+            },
+            e => e,
+        }
+    }
+}
+
+impl AnchoredTracker {
+    /// The tracker's whole state (the reference frame shared, not copied).
+    pub fn snapshot(&self) -> AnchoredSnapshot {
+        AnchoredSnapshot {
+            reference: self.reference.clone(),
+            state: AnchoredState {
+                reference_points: self.ref_pts.iter().map(|p| [F32(p.x), F32(p.y)]).collect(),
+                positions: self.positions.iter().map(|p| [F64(p.x), F64(p.y)]).collect(),
+                ok: self.ok.clone(),
+                previous_is_reference: self.prev_pyr.is_none(),
+                stats: self.stats,
+                refound_total: self.refound_total,
+            },
+        }
+    }
+
+    /// The tracker [`AnchoredTracker::snapshot`] was taken of, with
+    /// `reference` its reference frame and `previous` the last frame it
+    /// tracked (`None` only when `state.previous_is_reference`). Tracking
+    /// the same frames next gives the same positions, bit for bit.
+    pub fn from_snapshot(
+        state: &AnchoredState,
+        reference: &Mat,
+        previous: Option<&Mat>,
+        lk: &LkParams,
+        rp: &RobustParams,
+    ) -> Result<Self, StateError> {
+        use opencv::prelude::MatTraitConst;
+        let n = state.reference_points.len();
+        let bad = |field: &str, what: String| {
+            Err(StateError::Invalid {
+                field: field.to_string(),
+                what,
+            })
+        };
+        if state.positions.len() != n {
+            return bad(
+                "positions",
+                format!("{} positions for {n} reference points", state.positions.len()),
+            );
+        }
+        if state.ok.len() != n {
+            return bad(
+                "ok",
+                format!("{} entries for {n} reference points", state.ok.len()),
+            );
+        }
+        if state.stats.anchored > n || state.stats.refound > state.stats.anchored {
+            return bad(
+                "stats",
+                format!(
+                    "{} anchored and {} re-found of {n} points",
+                    state.stats.anchored, state.stats.refound
+                ),
+            );
+        }
+        if state.reference_points.iter().flatten().any(|v| !v.0.is_finite()) {
+            return bad("reference_points", "a value is not finite".into());
+        }
+        let previous = match (state.previous_is_reference, previous) {
+            (true, _) => None,
+            (false, None) => {
+                return bad(
+                    "previous_is_reference",
+                    "false, but there is no previous frame to track from".into(),
+                )
+            }
+            (false, Some(p)) => {
+                if p.size()? != reference.size()? || p.typ() != reference.typ() {
+                    return bad(
+                        "previous_is_reference",
+                        format!(
+                            "the previous frame ({}x{}) does not match the reference ({}x{})",
+                            p.cols(),
+                            p.rows(),
+                            reference.cols(),
+                            reference.rows()
+                        ),
+                    );
+                }
+                Some(build_pyramid_with_derivatives(p, lk)?)
+            }
+        };
+        let mut t = AnchoredTracker::new(reference, &[], lk, rp)?;
+        t.ref_pts = state
+            .reference_points
+            .iter()
+            .map(|[x, y]| Point2f::new(x.0, y.0))
+            .collect();
+        t.positions = state
+            .positions
+            .iter()
+            .map(|[x, y]| Point::new(x.0, y.0))
+            .collect();
+        t.ok = state.ok.clone();
+        t.stats = state.stats;
+        t.refound_total = state.refound_total;
+        t.prev_pyr = previous;
+        Ok(t)
     }
 }
 

@@ -9,7 +9,10 @@ use opencv::core::{Mat, Vector};
 use super::lk::LkTracker;
 use super::mapping::{clamp01, Mapping1, Mapping2, Point, Sample1, Sample2};
 use super::params::{TrackerConfig, TrackingParams};
-use super::robust::{quantile, AnchoredTracker, FrameStats, OneEuro};
+use serde::{Deserialize, Serialize};
+
+use super::exact::F64;
+use super::robust::{quantile, AnchoredSnapshot, AnchoredTracker, FrameStats, OneEuro, StateError};
 
 /// The points' tracker of a configuration.
 pub enum PointTracker {
@@ -75,6 +78,15 @@ impl PointTracker {
         }
     }
 
+    /// The anchored tracker's whole state (`None` for paper, whose state is
+    /// its points and the previous frame).
+    pub fn snapshot(&self) -> Option<AnchoredSnapshot> {
+        match self {
+            PointTracker::Paper(_) => None,
+            PointTracker::Anchored(t) => Some(t.snapshot()),
+        }
+    }
+
     /// Points re-found since the start (always 0 for paper: it never does).
     pub fn refound_total(&self) -> u64 {
         match self {
@@ -82,6 +94,17 @@ impl PointTracker {
             PointTracker::Anchored(t) => t.refound_total(),
         }
     }
+}
+
+/// The state of a [`CursorMaker`]'s One Euro filters: per filter, its last
+/// sample's `[t_s, value, speed]` (`None` before its first sample, or when
+/// the configuration has no filter), written exactly. The session time
+/// `t_s` matters: the filter's step is the difference of two of them.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CursorFilterState {
+    pub y: Option<[F64; 3]>,
+    pub x: Option<[F64; 3]>,
 }
 
 /// The cursor from tracked points, per configuration, with the spread of
@@ -114,6 +137,36 @@ impl CursorMaker {
         for f in [&mut self.fy, &mut self.fx].into_iter().flatten() {
             f.reset();
         }
+    }
+
+    /// What the filters' next outputs depend on.
+    pub fn filter_state(&self) -> CursorFilterState {
+        let of = |f: &Option<OneEuro>| {
+            f.as_ref()
+                .and_then(OneEuro::state)
+                .map(|s| s.map(F64))
+        };
+        CursorFilterState {
+            y: of(&self.fy),
+            x: of(&self.fx),
+        }
+    }
+
+    /// Puts the filters in the state [`CursorMaker::filter_state`] gave.
+    pub fn restore_filter(&mut self, s: &CursorFilterState) -> Result<(), StateError> {
+        for (field, f, v) in [("y", &mut self.fy, &s.y), ("x", &mut self.fx, &s.x)] {
+            match (f, v) {
+                (Some(f), v) => f.set_state(v.map(|s| s.map(|x| x.0))),
+                (None, None) => {}
+                (None, Some(_)) => {
+                    return Err(StateError::Invalid {
+                        field: field.into(),
+                        what: "a filter state, but the tracking parameters have no filter".into(),
+                    })
+                }
+            }
+        }
+        Ok(())
     }
 
     fn combine(&self, terms: &[f64]) -> Option<f64> {

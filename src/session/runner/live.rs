@@ -16,7 +16,29 @@ use crate::session::engine::{Calibrated, Sample, TrackedPoint};
 use crate::tracking::params::TrackingParams;
 use crate::tracking::quality::{FrameFigures, QualityMonitor, TrackQuality};
 use crate::tracking::select::select_points;
-use crate::tracking::tracker::{CursorMaker, PointTracker};
+use crate::tracking::robust::{AnchoredSnapshot, AnchoredState, AnchoredTracker, StateError};
+use crate::tracking::tracker::{CursorFilterState, CursorMaker, PointTracker};
+
+/// Everything a live `anchored` tracker's next samples depend on besides
+/// the parameters, the mapping and the frames: the point tracker's state
+/// with its reference frame, and the cursor filter's state. What a
+/// recording saves at a trial's start ([`LiveTracker::state`]) and a replay
+/// starts from ([`LiveTracker::resume`]). Cheap to clone: the reference
+/// frame is shared.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerState {
+    pub tracker: AnchoredSnapshot,
+    pub filter: CursorFilterState,
+}
+
+/// The saved state an `anchored` replay starts from.
+#[derive(Clone, Copy)]
+pub struct AnchoredResume<'a> {
+    /// The reference frame the points were selected on.
+    pub reference: &'a Mat,
+    pub tracker: &'a AnchoredState,
+    pub filter: &'a CursorFilterState,
+}
 
 /// Tracking state between frames.
 pub struct LiveTracker {
@@ -62,38 +84,76 @@ impl LiveTracker {
     /// A tracker in the state a live one was in after `first`: tracking
     /// `points` (those not `tracked` stay lost) with `mapping`. What a
     /// replay starts a recorded trial from; with no points nothing is
-    /// tracked.
+    /// tracked. The `anchored` configuration needs its saved state
+    /// (`anchored`, with `first` the last frame it tracked); `paper` needs
+    /// only the points.
     pub fn resume(
         params: TrackingParams,
         first: &Mat,
         points: &[TrackedPoint],
+        anchored: Option<AnchoredResume<'_>>,
         mapping: Option<Calibrated>,
-    ) -> Result<LiveTracker, opencv::Error> {
+    ) -> Result<LiveTracker, StateError> {
         let mut t = LiveTracker::new(params);
         if !points.is_empty() {
             let pos: Vec<crate::tracking::mapping::Point> = points
                 .iter()
                 .map(|p| crate::tracking::mapping::Point::new(p.x, p.y))
                 .collect();
-            if t.params.config != crate::tracking::TrackerConfig::Paper {
-                // The anchored configuration also carries its reference
-                // frame and its filter's state across the trial's start;
-                // recordings do not hold them yet.
-                return Err(opencv::Error::new(
-                    opencv::core::StsNotImplemented,
-                    format!(
-                        "replay needs the tracker configuration `paper`; this session tracked with `{}`, whose reference frame and filter state are not recorded yet",
-                        t.params.config
-                    ),
-                ));
-            }
-            t.tracker = Some(PointTracker::new(first, &pos, &t.params)?);
-            if points.iter().any(|p| !p.tracked) {
-                t.lost_at_start = points.iter().map(|p| !p.tracked).collect();
+            match (t.params.config, anchored) {
+                (crate::tracking::TrackerConfig::Paper, _) => {
+                    t.tracker = Some(PointTracker::new(first, &pos, &t.params)?);
+                    if points.iter().any(|p| !p.tracked) {
+                        t.lost_at_start = points.iter().map(|p| !p.tracked).collect();
+                    }
+                }
+                (crate::tracking::TrackerConfig::Anchored, Some(a)) => {
+                    if a.tracker.positions.len() != points.len() {
+                        return Err(StateError::Invalid {
+                            field: "points".into(),
+                            what: format!(
+                                "{} points, but the anchored state has {}",
+                                points.len(),
+                                a.tracker.positions.len()
+                            ),
+                        });
+                    }
+                    t.tracker = Some(PointTracker::Anchored(AnchoredTracker::from_snapshot(
+                        a.tracker,
+                        a.reference,
+                        Some(first),
+                        &t.params.lk,
+                        &t.params.robust,
+                    )
+                    .map_err(|e| e.within("anchored.tracker."))?));
+                    t.cursor
+                        .restore_filter(a.filter)
+                        .map_err(|e| e.within("anchored.cursor_filter."))?;
+                }
+                (config, None) => {
+                    return Err(StateError::Invalid {
+                        field: "anchored".into(),
+                        what: format!(
+                            "missing: the tracker configuration `{config}` carries its reference \
+                             frame, point status and filter state across the trial's start, and \
+                             replay needs them"
+                        ),
+                    });
+                }
             }
         }
         t.mapping = mapping;
         Ok(t)
+    }
+
+    /// The state to save at a recorded trial's start: `Some` when the
+    /// `anchored` configuration is tracking points (the `paper` one's state
+    /// is its points and the previous frame).
+    pub fn state(&self) -> Option<TrackerState> {
+        Some(TrackerState {
+            tracker: self.tracker.as_ref()?.snapshot()?,
+            filter: self.cursor.filter_state(),
+        })
     }
 
     /// Per point: tracked now.
