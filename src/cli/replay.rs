@@ -2,8 +2,9 @@
 //! offline (`crate::session::replay`) and says, one line per trial, whether
 //! the replayed cursor equals the logged one frame for frame. Exit 0 when
 //! every replayed frame matches (a recording cut short by a killed process
-//! is reported as incomplete), 1 when any differs (a bug to report) or
-//! nothing was recorded.
+//! is reported as incomplete), 1 when any differs (a bug to report), 2 when
+//! there is no verdict: nothing was recorded, or a file cannot be read or
+//! is inconsistent (the message names it, and the field).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -25,7 +26,13 @@ pub struct ReplayArgs {
 
 pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
     let started = std::time::Instant::now();
-    let trials = replay_session(&a.dir, a.trial.as_deref())?;
+    let trials = match replay_session(&a.dir, a.trial.as_deref()) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("smg replay: cannot replay: {e:#}");
+            return Ok(ExitCode::from(2));
+        }
+    };
     let mut replayed = 0;
     let mut differ = 0;
     let mut incomplete = 0;
@@ -56,7 +63,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
             "smg replay: no recorded trial in {} (smg run records by default; smg demo needs --record)",
             a.dir.display()
         );
-        return Ok(ExitCode::from(1));
+        return Ok(ExitCode::from(2));
     }
     if differ > 0 {
         eprintln!(

@@ -44,8 +44,7 @@ use crate::session::engine::{
 };
 use crate::session::recording::{
     recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
-    TrialRecorder,
-    TRACKER_FORMAT,
+    TrialRecorder, TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, Stamp};
 use crate::session::store::Store;

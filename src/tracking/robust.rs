@@ -573,7 +573,11 @@ impl AnchoredTracker {
             reference: self.reference.clone(),
             state: AnchoredState {
                 reference_points: self.ref_pts.iter().map(|p| [F32(p.x), F32(p.y)]).collect(),
-                positions: self.positions.iter().map(|p| [F64(p.x), F64(p.y)]).collect(),
+                positions: self
+                    .positions
+                    .iter()
+                    .map(|p| [F64(p.x), F64(p.y)])
+                    .collect(),
                 ok: self.ok.clone(),
                 previous_is_reference: self.prev_pyr.is_none(),
                 stats: self.stats,
@@ -604,7 +608,10 @@ impl AnchoredTracker {
         if state.positions.len() != n {
             return bad(
                 "positions",
-                format!("{} positions for {n} reference points", state.positions.len()),
+                format!(
+                    "{} positions for {n} reference points",
+                    state.positions.len()
+                ),
             );
         }
         if state.ok.len() != n {
@@ -622,7 +629,12 @@ impl AnchoredTracker {
                 ),
             );
         }
-        if state.reference_points.iter().flatten().any(|v| !v.0.is_finite()) {
+        if state
+            .reference_points
+            .iter()
+            .flatten()
+            .any(|v| !v.0.is_finite())
+        {
             return bad("reference_points", "a value is not finite".into());
         }
         let previous = match (state.previous_is_reference, previous) {

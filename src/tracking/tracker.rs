@@ -141,11 +141,7 @@ impl CursorMaker {
 
     /// What the filters' next outputs depend on.
     pub fn filter_state(&self) -> CursorFilterState {
-        let of = |f: &Option<OneEuro>| {
-            f.as_ref()
-                .and_then(OneEuro::state)
-                .map(|s| s.map(F64))
-        };
+        let of = |f: &Option<OneEuro>| f.as_ref().and_then(OneEuro::state).map(|s| s.map(F64));
         CursorFilterState {
             y: of(&self.fy),
             x: of(&self.fx),

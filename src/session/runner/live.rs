@@ -15,8 +15,8 @@ use opencv::prelude::*;
 use crate::session::engine::{Calibrated, Sample, TrackedPoint};
 use crate::tracking::params::TrackingParams;
 use crate::tracking::quality::{FrameFigures, QualityMonitor, TrackQuality};
-use crate::tracking::select::select_points;
 use crate::tracking::robust::{AnchoredSnapshot, AnchoredState, AnchoredTracker, StateError};
+use crate::tracking::select::select_points;
 use crate::tracking::tracker::{CursorFilterState, CursorMaker, PointTracker};
 
 /// Everything a live `anchored` tracker's next samples depend on besides
@@ -118,14 +118,16 @@ impl LiveTracker {
                             ),
                         });
                     }
-                    t.tracker = Some(PointTracker::Anchored(AnchoredTracker::from_snapshot(
-                        a.tracker,
-                        a.reference,
-                        Some(first),
-                        &t.params.lk,
-                        &t.params.robust,
-                    )
-                    .map_err(|e| e.within("anchored.tracker."))?));
+                    t.tracker = Some(PointTracker::Anchored(
+                        AnchoredTracker::from_snapshot(
+                            a.tracker,
+                            a.reference,
+                            Some(first),
+                            &t.params.lk,
+                            &t.params.robust,
+                        )
+                        .map_err(|e| e.within("anchored.tracker."))?,
+                    ));
                     t.cursor
                         .restore_filter(a.filter)
                         .map_err(|e| e.within("anchored.cursor_filter."))?;

@@ -1,0 +1,255 @@
+//! The anchored tracker's saved state (`AnchoredTracker::snapshot`, what a
+//! recording keeps at a trial's start) puts back a tracker that continues
+//! exactly as the original: on the phantom and on a real recording (skipped,
+//! saying so, where `../shared/data/ultrasound` is absent), the state taken
+//! at several frames goes through JSON, the reference frame through its
+//! pixels, and the rebuilt tracker then gives the original's positions,
+//! status and figures bit for bit on every later frame. Strict parameters
+//! make points fail the check, be re-found and fall back, so those paths
+//! are covered too. A state that does not fit is refused naming the field.
+
+use std::path::PathBuf;
+
+use opencv::core::Mat;
+use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
+use smg::tracking::params::LkParams;
+use smg::tracking::robust::{AnchoredState, AnchoredTracker, FrameStats, RobustParams, StateError};
+use smg::tracking::tracker::{CursorFilterState, CursorMaker};
+use smg::tracking::TrackingParams;
+
+fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
+    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
+    let mut v = vec![];
+    while v.len() < limit {
+        match src.next_event() {
+            SourceEvent::Frame(f) => v.push(f.image),
+            SourceEvent::End => break,
+            SourceEvent::Fault(f) => panic!("{f}"),
+        }
+    }
+    v
+}
+
+/// One frame's output, exactly.
+#[derive(Debug, PartialEq)]
+struct Out {
+    positions: Vec<(u64, u64)>,
+    ok: Vec<bool>,
+    stats: FrameStats,
+    refound_total: u64,
+}
+
+fn out(t: &AnchoredTracker) -> Out {
+    Out {
+        positions: t
+            .positions()
+            .iter()
+            .map(|p| (p.x.to_bits(), p.y.to_bits()))
+            .collect(),
+        ok: t.ok().to_vec(),
+        stats: t.stats(),
+        refound_total: t.refound_total(),
+    }
+}
+
+/// What the paths of the tracker did over the whole run.
+#[derive(Debug, Default)]
+struct Seen {
+    rejected: usize,
+    refound: u64,
+    fallback: usize,
+}
+
+/// Tracks `frames` from frame 0, saving the state after frames `at`; each
+/// state (through JSON) rebuilds a tracker that must continue identically.
+/// Returns what the run went through.
+fn roundtrip(frames: &[Mat], rp: &RobustParams, at: &[usize]) -> Seen {
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let lk = LkParams::default();
+    let mut t = AnchoredTracker::new(&frames[0], &sel.points, &lk, rp).unwrap();
+    let mut outs = vec![out(&t)];
+    let mut saved = Vec::new();
+    let mut seen = Seen::default();
+    for (k, f) in frames.iter().enumerate() {
+        if k > 0 {
+            t.track(f).unwrap();
+            outs.push(out(&t));
+            seen.rejected += t.ok().iter().filter(|o| !**o).count();
+            seen.fallback += usize::from(t.stats().fallback);
+        }
+        if at.contains(&k) {
+            let s = t.snapshot();
+            let json = serde_json::to_string(&s.state).unwrap();
+            let back: AnchoredState = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, s.state, "frame {k}: the state through JSON");
+            assert_eq!(s.state.previous_is_reference, k == 0);
+            saved.push((k, back, s.reference.to_mat().unwrap()));
+        }
+    }
+    seen.refound = t.refound_total();
+    for (k, state, reference) in saved {
+        let mut r = AnchoredTracker::from_snapshot(
+            &state,
+            &reference,
+            (k > 0).then(|| &frames[k]),
+            &lk,
+            rp,
+        )
+        .unwrap();
+        assert_eq!(out(&r), outs[k], "restored at frame {k}");
+        for j in k + 1..frames.len() {
+            r.track(&frames[j]).unwrap();
+            assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
+        }
+    }
+    seen
+}
+
+/// Default parameters, and stricter ones under which points fail the
+/// check, are re-found, and the tracker falls back: every path is covered.
+fn all_paths(frames: &[Mat], at: &[usize]) {
+    let mut total = Seen::default();
+    for (fb, min, frac) in [(1.0, 4, 0.3), (0.02, 4, 0.9), (0.02, 1, 0.0), (1.0, 1, 0.0)] {
+        let rp = RobustParams {
+            fb_max_px: fb,
+            min_anchored: min,
+            min_anchored_frac: frac,
+            ..RobustParams::default()
+        };
+        let s = roundtrip(frames, &rp, at);
+        eprintln!("fb_max_px {fb}, min_anchored {min}, min_anchored_frac {frac}: {s:?}");
+        total.rejected += s.rejected;
+        total.refound += s.refound;
+        total.fallback += s.fallback;
+    }
+    assert!(
+        total.rejected > 0,
+        "no point ever failed the check: {total:?}"
+    );
+    assert!(total.refound > 0, "no point was re-found: {total:?}");
+    assert!(total.fallback > 0, "never fell back: {total:?}");
+}
+
+#[test]
+fn a_restored_anchored_tracker_continues_exactly_on_the_phantom() {
+    let frames = load("synthetic:frames=160", None, 160);
+    all_paths(&frames, &[0, 1, 37, 120]);
+}
+
+#[test]
+fn a_restored_anchored_tracker_continues_exactly_on_a_real_recording() {
+    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
+        });
+    let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
+    if !clip.exists() {
+        eprintln!(
+            "SKIPPED a_restored_anchored_tracker_continues_exactly_on_a_real_recording: {} not found",
+            clip.display()
+        );
+        return;
+    }
+    let roi = Roi::parse("210,43,727,578").unwrap();
+    let frames = load(&format!("video:{}", clip.display()), Some(roi), 120);
+    assert!(frames.len() >= 100);
+    all_paths(&frames, &[0, 45, 90]);
+}
+
+#[test]
+fn the_cursor_filter_state_puts_the_filter_back_exactly() {
+    // The filters' state through JSON: a rebuilt cursor maker continues the
+    // original's outputs bit for bit (t_s in session time, as live).
+    use smg::tracking::mapping::{Mapping1, MappingParams, Point};
+    let params = TrackingParams::default();
+    let neutral: Vec<Point> = (0..8).map(|i| Point::new(40.0 * i as f64, 100.0)).collect();
+    let up: Vec<Point> = neutral
+        .iter()
+        .map(|p| Point::new(p.x, p.y - 20.0))
+        .collect();
+    let down: Vec<Point> = neutral
+        .iter()
+        .map(|p| Point::new(p.x, p.y + 20.0))
+        .collect();
+    let valid = vec![true; 8];
+    let m = Mapping1::calibrate(&neutral, &up, &down, &valid, &MappingParams::default()).unwrap();
+    let at = |k: usize| -> Vec<Point> {
+        let dy = 15.0 * (k as f64 * 0.21).sin() + 0.3 * ((k * 7919) % 13) as f64;
+        neutral.iter().map(|p| Point::new(p.x, p.y - dy)).collect()
+    };
+    let t = |k: usize| 1234.5678 + k as f64 / 29.97;
+    let mut a = CursorMaker::new(&params);
+    let mut outs = Vec::new();
+    let mut saved = None;
+    for k in 0..90 {
+        if k == 40 {
+            let s = a.filter_state();
+            assert!(s.y.is_some() && s.x.is_none(), "{s:?}");
+            saved = Some(serde_json::to_string(&s).unwrap());
+        }
+        outs.push(a.cursor1(&m, t(k), &at(k), &valid).unwrap().raw_y.to_bits());
+    }
+    let s: CursorFilterState = serde_json::from_str(&saved.unwrap()).unwrap();
+    let mut b = CursorMaker::new(&params);
+    b.restore_filter(&s).unwrap();
+    for (k, want) in outs.iter().enumerate().skip(40) {
+        let got = b.cursor1(&m, t(k), &at(k), &valid).unwrap().raw_y.to_bits();
+        assert_eq!(got, *want, "frame {k}");
+    }
+    // Without the state the filter starts afresh and the output differs.
+    let mut c = CursorMaker::new(&params);
+    assert_ne!(
+        c.cursor1(&m, t(40), &at(40), &valid)
+            .unwrap()
+            .raw_y
+            .to_bits(),
+        outs[40]
+    );
+    // A filter state where the parameters have none is refused by name.
+    let mut p = params.clone();
+    p.robust.filter = None;
+    let e = CursorMaker::new(&p).restore_filter(&s).unwrap_err();
+    assert!(e.to_string().contains("field `y`"), "{e}");
+}
+
+#[test]
+fn a_state_that_does_not_fit_is_refused_naming_the_field() {
+    let frames = load("synthetic:frames=3", None, 3);
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let (lk, rp) = (LkParams::default(), RobustParams::default());
+    let mut t = AnchoredTracker::new(&frames[0], &sel.points, &lk, &rp).unwrap();
+    t.track(&frames[1]).unwrap();
+    let s = t.snapshot();
+    let reference = s.reference.to_mat().unwrap();
+    let err = |st: &AnchoredState, prev: Option<&Mat>| -> String {
+        match AnchoredTracker::from_snapshot(st, &reference, prev, &lk, &rp) {
+            Err(e @ StateError::Invalid { .. }) => e.to_string(),
+            Err(e) => panic!("not a field error: {e}"),
+            Ok(_) => panic!("accepted"),
+        }
+    };
+    let mut st = s.state.clone();
+    st.ok.pop();
+    assert!(err(&st, Some(&frames[1])).contains("field `ok`"));
+    let mut st = s.state.clone();
+    st.positions.push(st.positions[0]);
+    assert!(err(&st, Some(&frames[1])).contains("field `positions`"));
+    let mut st = s.state.clone();
+    st.stats.anchored = st.reference_points.len() + 1;
+    assert!(err(&st, Some(&frames[1])).contains("field `stats`"));
+    assert!(err(&s.state, None).contains("field `previous_is_reference`"));
+    // Missing and mistyped fields in the JSON name the field too.
+    let mut v = serde_json::to_value(&s.state).unwrap();
+    v.as_object_mut().unwrap().remove("refound_total");
+    let e = serde_json::from_value::<AnchoredState>(v).unwrap_err();
+    assert!(
+        e.to_string().contains("missing field `refound_total`"),
+        "{e}"
+    );
+    let mut v = serde_json::to_value(&s.state).unwrap();
+    v["positions"][0][0] = serde_json::json!(1.5);
+    assert!(serde_json::from_value::<AnchoredState>(v).is_err());
+}
