@@ -2,9 +2,14 @@
 //! --record` on the quick protocol leaves a lossless recording beside every
 //! trial's per-frame file, and `smg replay` on that folder reproduces every
 //! logged cursor value exactly (compared here bit for bit, independently of
-//! the replay's own verdict). A changed value in a per-frame file is
-//! reported as a mismatch with a non-zero exit; a session without
-//! recordings, or an unknown trial, is an error. Replay writes nothing.
+//! the replay's own verdict), with the `paper` tracker and with the
+//! `anchored` default (whose saved state is used: a changed filter time
+//! changes the replay). A changed value in a per-frame file is reported as
+//! a mismatch (exit 1); a session without recordings, an unknown trial, a
+//! damaged saved state, a missing reference frame, or an `anchored` trial
+//! recorded in the first format (without the state) is an error naming the
+//! file and field (exit 2). A first-format `paper` recording still replays.
+//! Replay writes nothing.
 
 #[path = "store_support.rs"]
 mod store_support;
@@ -37,15 +42,17 @@ fn text(o: &Output) -> String {
 }
 
 fn demo(root: &Path, record: bool) -> PathBuf {
+    demo_with(root, record, "paper")
+}
+
+fn demo_with(root: &Path, record: bool, tracker: &str) -> PathBuf {
     let mut args = vec![
         "demo",
         "--protocol",
         "protocols/quick.toml",
         "--headless",
-        // Replay is exact for the paper's tracker; the anchored default's
-        // reference frame and filter state are not recorded yet.
         "--tracker",
-        "paper",
+        tracker,
         "--sessions",
         root.to_str().unwrap(),
     ];
@@ -85,6 +92,46 @@ fn column(path: &Path, name: &str) -> Vec<String> {
     let rows = csv_rows(path);
     let k = rows[0].iter().position(|h| h == name).unwrap();
     rows[1..].iter().map(|r| r[k].clone()).collect()
+}
+
+/// The offline signal of every trial, compared with the logged columns
+/// here, bit for bit.
+fn assert_every_trial_matches_bit_for_bit(dir: &Path) {
+    let replays = replay_session(dir, None).unwrap();
+    assert_eq!(replays.len(), 4);
+    for r in &replays {
+        assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
+        let path = dir.join(format!("{}_frames.csv", r.id));
+        let frame = column(&path, "frame");
+        let cy = column(&path, "cursor_y");
+        let cx = column(&path, "cursor_x");
+        assert!(frame.len() > 100, "{}: {} rows", r.id, frame.len());
+        assert_eq!(r.signal.len(), frame.len(), "{}", r.id);
+        let mut with_cursor = 0;
+        for (k, (f, v)) in r.signal.iter().enumerate() {
+            assert_eq!(frame[k], f.to_string());
+            let logged_y: Option<f64> = (!cy[k].is_empty()).then(|| cy[k].parse().unwrap());
+            let logged_x: Option<f64> = (!cx[k].is_empty()).then(|| cx[k].parse().unwrap());
+            assert_eq!(
+                logged_y.map(f64::to_bits),
+                v.cursor_y.map(f64::to_bits),
+                "{} frame {f}",
+                r.id
+            );
+            assert_eq!(
+                logged_x.map(f64::to_bits),
+                v.cursor_x.map(f64::to_bits),
+                "{} frame {f}",
+                r.id
+            );
+            with_cursor += usize::from(v.cursor_y.is_some());
+        }
+        assert!(
+            with_cursor > frame.len() * 9 / 10,
+            "{}: the cursor moved",
+            r.id
+        );
+    }
 }
 
 #[test]
@@ -128,42 +175,7 @@ fn replay_of_a_recorded_demo_reproduces_every_logged_cursor_value() {
         "replay wrote into the session folder"
     );
 
-    // The offline signal, compared with the logged columns here, bit for bit.
-    let replays = replay_session(&dir, None).unwrap();
-    assert_eq!(replays.len(), 4);
-    for r in &replays {
-        assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
-        let path = dir.join(format!("{}_frames.csv", r.id));
-        let frame = column(&path, "frame");
-        let cy = column(&path, "cursor_y");
-        let cx = column(&path, "cursor_x");
-        assert!(frame.len() > 100, "{}: {} rows", r.id, frame.len());
-        assert_eq!(r.signal.len(), frame.len(), "{}", r.id);
-        let mut with_cursor = 0;
-        for (k, (f, v)) in r.signal.iter().enumerate() {
-            assert_eq!(frame[k], f.to_string());
-            let logged_y: Option<f64> = (!cy[k].is_empty()).then(|| cy[k].parse().unwrap());
-            let logged_x: Option<f64> = (!cx[k].is_empty()).then(|| cx[k].parse().unwrap());
-            assert_eq!(
-                logged_y.map(f64::to_bits),
-                v.cursor_y.map(f64::to_bits),
-                "{} frame {f}",
-                r.id
-            );
-            assert_eq!(
-                logged_x.map(f64::to_bits),
-                v.cursor_x.map(f64::to_bits),
-                "{} frame {f}",
-                r.id
-            );
-            with_cursor += usize::from(v.cursor_y.is_some());
-        }
-        assert!(
-            with_cursor > frame.len() * 9 / 10,
-            "{}: the cursor moved",
-            r.id
-        );
-    }
+    assert_every_trial_matches_bit_for_bit(&dir);
 
     // One logged value changed in the last digits: reported, exit 1.
     let bic = files
@@ -201,6 +213,46 @@ fn replay_of_a_recorded_demo_reproduces_every_logged_cursor_value() {
         err.contains("no trial \"run-09\"") && err.contains("place-EXT"),
         "{err}"
     );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+
+    // A recording in the first format (no session_t_s column) still
+    // replays with the paper tracker.
+    let ext = files
+        .iter()
+        .find(|f| f.contains("place-EXT_motion-prescribed"))
+        .unwrap();
+    let n = recording_names(ext).unwrap();
+    to_format_1(&dir, &n.tracker, &n.index);
+    let o = smg(&[
+        "replay",
+        dir.to_str().unwrap(),
+        "--trial",
+        "place-EXT_motion-prescribed_run-01",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains(": identical: 300 of 300"),
+        "{}",
+        text(&o)
+    );
+}
+
+/// Rewrites a trial's recording as the first format wrote it: format 1,
+/// no `anchored`, no `session_t_s` column.
+fn to_format_1(dir: &Path, tracker: &str, index: &str) {
+    let path = dir.join(tracker);
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    v["format"] = "smg-tracker-start-1".into();
+    v.as_object_mut().unwrap().remove("anchored");
+    std::fs::write(&path, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    let path = dir.join(index);
+    let rows = csv_rows(&path);
+    assert_eq!(rows[0].last().unwrap(), "session_t_s");
+    let mut w = csv::Writer::from_path(&path).unwrap();
+    for r in &rows {
+        w.write_record(&r[..r.len() - 1]).unwrap();
+    }
+    w.flush().unwrap();
 }
 
 #[test]
@@ -209,7 +261,7 @@ fn a_demo_without_record_has_nothing_to_replay() {
     let dir = demo(root.path(), false);
     assert!(listing(&dir).iter().all(|(n, _)| !n.ends_with(".mkv")));
     let o = smg(&["replay", dir.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(out.matches(": not recorded").count(), 4, "{out}");
     assert!(String::from_utf8_lossy(&o.stderr).contains("no recorded trial"));
@@ -266,26 +318,141 @@ fn a_recording_cut_short_by_a_killed_process_replays_as_far_as_it_goes() {
 }
 
 #[test]
-fn a_recording_made_with_the_anchored_tracker_is_refused_with_the_reason() {
+fn replay_of_an_anchored_demo_reproduces_every_logged_cursor_value() {
     let root = TempRoot::new("replay-anchored");
+    let dir = demo_with(root.path(), true, "anchored");
+    let files = frames_files(&dir);
+    assert_eq!(files.len(), 4, "{files:?}");
+    for f in &files {
+        let n = recording_names(f).unwrap();
+        let start: TrackerStart =
+            serde_json::from_slice(&std::fs::read(dir.join(&n.tracker)).unwrap()).unwrap();
+        assert_eq!(start.format, "smg-tracker-start-2");
+        let a = start.anchored.as_ref().expect("the anchored state");
+        assert_eq!(a.reference_file, n.reference);
+        assert_eq!(a.tracker.positions.len(), start.points.len(), "{f}");
+        assert!(a.cursor_filter.y.is_some(), "{f}: the filter had run");
+        let png = opencv::imgcodecs::imread(
+            dir.join(&n.reference).to_str().unwrap(),
+            opencv::imgcodecs::IMREAD_UNCHANGED,
+        )
+        .unwrap();
+        use opencv::prelude::MatTraitConst;
+        assert_eq!((png.cols(), png.rows()), (start.width, start.height));
+        assert_eq!(png.typ(), opencv::core::CV_8UC1);
+    }
+    let before = listing(&dir);
+    let o = smg(&["replay", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.matches(": identical:").count(), 4, "{out}");
+    assert_eq!(
+        listing(&dir),
+        before,
+        "replay wrote into the session folder"
+    );
+    assert_every_trial_matches_bit_for_bit(&dir);
+
+    // Each change below is made to one trial and undone after.
+    let bic = files
+        .iter()
+        .find(|f| f.contains("place-BIC_motion-prescribed"))
+        .unwrap();
+    let n = recording_names(bic).unwrap();
+    let tracker_path = dir.join(&n.tracker);
+    let original = std::fs::read(&tracker_path).unwrap();
+    let replay_bic = || {
+        smg(&[
+            "replay",
+            dir.to_str().unwrap(),
+            "--trial",
+            "place-BIC_motion-prescribed_run-01",
+        ])
+    };
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v: serde_json::Value = serde_json::from_slice(&original).unwrap();
+        f(&mut v);
+        std::fs::write(&tracker_path, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    };
+    let error_naming = |o: &Output, what: &[&str]| {
+        assert_eq!(o.status.code(), Some(2), "{}", text(o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("cannot replay"), "{}", text(o));
+        for w in what {
+            assert!(err.contains(w), "{w:?} not in: {}", text(o));
+        }
+    };
+
+    // The saved state is what the replay starts from: the filter's last
+    // time moved by a millisecond gives other cursor values (exit 1).
+    edit(&|v| {
+        let t: f64 = v["anchored"]["cursor_filter"]["y"][0]
+            .as_str()
+            .unwrap()
+            .parse()
+            .unwrap();
+        v["anchored"]["cursor_filter"]["y"][0] = format!("{:?}", t - 1e-3).into();
+    });
+    let o = replay_bic();
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("MISMATCH"));
+
+    // A field missing, a list of the wrong length, an unreadable number:
+    // errors naming the file and the field.
+    edit(&|v| {
+        v["anchored"]["tracker"]
+            .as_object_mut()
+            .unwrap()
+            .remove("ok");
+    });
+    error_naming(&replay_bic(), &[&n.tracker, "missing field `ok`"]);
+    edit(&|v| {
+        v["anchored"]["tracker"]["ok"].as_array_mut().unwrap().pop();
+    });
+    error_naming(&replay_bic(), &[&n.tracker, "field `anchored.tracker.ok`"]);
+    edit(&|v| {
+        v["anchored"]["tracker"]["positions"][0][1] = "twelve".into();
+    });
+    error_naming(&replay_bic(), &[&n.tracker, "\"twelve\" is not a 64-bit"]);
+    edit(&|v| {
+        v.as_object_mut().unwrap().remove("anchored");
+    });
+    error_naming(&replay_bic(), &[&n.tracker, "field `anchored`", "missing"]);
+    edit(&|v| {
+        v["anchored"]["reference_file"] = "../elsewhere.png".into();
+    });
+    error_naming(&replay_bic(), &[&n.tracker, "anchored.reference_file"]);
+    std::fs::write(&tracker_path, &original).unwrap();
+
+    // The reference frame missing, or not the recording's size.
+    let png = dir.join(&n.reference);
+    let png_bytes = std::fs::read(&png).unwrap();
+    std::fs::remove_file(&png).unwrap();
+    error_naming(&replay_bic(), &[&n.reference, "cannot read"]);
+    let small = opencv::core::Mat::new_rows_cols_with_default(
+        8,
+        8,
+        opencv::core::CV_8UC1,
+        opencv::core::Scalar::all(0.0),
+    )
+    .unwrap();
+    opencv::imgcodecs::imwrite(png.to_str().unwrap(), &small, &opencv::core::Vector::new())
+        .unwrap();
+    error_naming(&replay_bic(), &[&n.reference, "8x8"]);
+    std::fs::write(&png, &png_bytes).unwrap();
+
+    // An anchored trial recorded in the first format (before the state was
+    // saved) is refused with the reason; the others still replay.
+    to_format_1(&dir, &n.tracker, &n.index);
+    error_naming(
+        &replay_bic(),
+        &[&n.tracker, "smg-tracker-start-1", "cannot be replayed"],
+    );
     let o = smg(&[
-        "demo",
-        "--protocol",
-        "protocols/quick.toml",
-        "--headless",
-        "--record",
-        "--tracker",
-        "anchored",
-        "--sessions",
-        root.path().to_str().unwrap(),
+        "replay",
+        dir.to_str().unwrap(),
+        "--trial",
+        "place-EXT_motion-prescribed_run-01",
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    let dir = root.path().join("sub-SIM01").join("ses-01");
-    let o = smg(&["replay", dir.to_str().unwrap()]);
-    let all = text(&o);
-    assert!(!o.status.success(), "replay claimed success: {all}");
-    assert!(
-        all.contains("needs the tracker configuration `paper`") && all.contains("`anchored`"),
-        "{all}"
-    );
 }
