@@ -1,9 +1,10 @@
 //! Offline replay of recorded trials (`smg replay`): each trial's frames are
 //! tracked again from its recording ([`crate::session::recording`]) with the
 //! session's logged tracking parameters, the tracker state at the trial's
-//! start frame, and the mapping rebuilt from the calibration attempt's rows
-//! in `calibrations.csv`, through the very code the live session ran
-//! ([`LiveTracker`]). The replayed cursor must equal the logged one frame
+//! start frame (for `anchored` its whole saved state, with the reference
+//! frame), the mapping rebuilt from the calibration attempt's rows in
+//! `calibrations.csv`, and each frame's logged session time, through the
+//! very code the live session ran ([`LiveTracker`]). The replayed cursor must equal the logged one frame
 //! for frame, bit for bit: the same numbers by construction, so any
 //! difference is a bug (or a damaged file) to report.
 //!

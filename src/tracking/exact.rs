@@ -5,7 +5,8 @@
 //! (serde_json's default parser may be one unit in the last place off), and
 //! it cannot hold NaN or infinities. These are written as strings in Rust's
 //! shortest round-trip form (`{:?}`: `"0.1"`, `"-3.0e-5"`, `"NaN"`), which
-//! `str::parse` reads back bit for bit.
+//! `str::parse` reads back bit for bit (a NaN comes back as NaN, without
+//! its payload bits, which no arithmetic result depends on).
 
 use serde::{de, Deserialize, Deserializer, Serialize, Serializer};
 
@@ -17,15 +18,16 @@ pub struct F64(pub f64);
 #[derive(Debug, Clone, Copy)]
 pub struct F32(pub f32);
 
-// Equal means the same bits (NaN equals NaN): what "exactly" means here.
+// Equal means the same bits (any NaN equals any NaN): what "exactly"
+// means here.
 impl PartialEq for F64 {
     fn eq(&self, o: &Self) -> bool {
-        self.0.to_bits() == o.0.to_bits()
+        self.0.to_bits() == o.0.to_bits() || (self.0.is_nan() && o.0.is_nan())
     }
 }
 impl PartialEq for F32 {
     fn eq(&self, o: &Self) -> bool {
-        self.0.to_bits() == o.0.to_bits()
+        self.0.to_bits() == o.0.to_bits() || (self.0.is_nan() && o.0.is_nan())
     }
 }
 
@@ -78,10 +80,16 @@ mod tests {
             let j = serde_json::to_string(&F64(v)).unwrap();
             let back: F64 = serde_json::from_str(&j).unwrap();
             assert_eq!(back, F64(v), "{j}");
+            if !v.is_nan() {
+                assert_eq!(back.0.to_bits(), v.to_bits(), "{j}");
+            }
             let w = v as f32;
             let j = serde_json::to_string(&F32(w)).unwrap();
             let back: F32 = serde_json::from_str(&j).unwrap();
             assert_eq!(back, F32(w), "{j}");
+            if !w.is_nan() {
+                assert_eq!(back.0.to_bits(), w.to_bits(), "{j}");
+            }
         }
         let e = serde_json::from_str::<F64>("\"zero\"").unwrap_err();
         assert!(e.to_string().contains("\"zero\" is not a 64-bit"), "{e}");
