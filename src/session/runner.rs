@@ -935,7 +935,7 @@ impl Runner {
             (Some((c, p)), true) => (Some(c.clone()), p.clone()),
             _ => (None, self.options.tracking.mapping.clone()),
         };
-        let start = TrackerStart {
+        let mut start = TrackerStart {
             format: TRACKER_FORMAT.into(),
             frames_file: frames_file.to_string(),
             video_file: names.video,
@@ -960,7 +960,6 @@ impl Runner {
             Some(f) => f.before.clone(),
             None => self.live.state(),
         };
-        let mut start = start;
         let reference = match (state, &self.last) {
             (Some(s), Some(_)) => {
                 start.anchored = Some(AnchoredStart {
@@ -1135,12 +1134,14 @@ impl Runner {
         };
         // The frame-to-screen latency counts from here: the frame is in
         // hand, tracking and the engine are still to come.
-        let captured = Instant::now();
+        // For a recording: the anchored tracker's state before this frame
+        // (cheap: the reference frame is shared), kept out of the latency.
         let before = if self.options.record {
             self.live.state()
         } else {
             None
         };
+        let captured = Instant::now();
         let tracked = self
             .live
             .frame(&f.image, t_s, self.calibrating)
