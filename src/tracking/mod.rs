@@ -15,6 +15,7 @@
 //! a batch of frames on the machine's cores.
 
 pub mod accuracy;
+pub mod exact;
 pub mod lk;
 pub mod mapping;
 pub mod offline;
