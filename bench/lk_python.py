@@ -4,7 +4,7 @@ throughput comparison with smg (benches/throughput.rs writes the frames).
 Frames are decoded into memory first; then goodFeaturesToTrack (30 corners)
 and calcOpticalFlowPyrLK frame to frame at 512x512 with a 21x21 window,
 3 pyramid levels, 30 iterations / 0.01 px. Prints
-`python NAME frames=N seconds=S fps=F` (median of passes) per folder.
+`python NAME frames=N seconds=S fps=F` (the best of SMG_BENCH_PASSES passes, default 7) per folder.
 """
 import glob
 import os

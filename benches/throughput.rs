@@ -3,16 +3,18 @@
 //! Python side to read), decoded into memory first, then
 //! `goodFeaturesToTrack` (30 corners) and Lucas–Kanade frame to frame at
 //! 512x512 with a 21x21 window, 3 pyramid levels, 30 iterations / 0.01 px.
-//! The Rust side is smg's own `LkTracker`, which builds each frame's pyramid
-//! once and keeps it for the next frame. Prints `rust NAME frames=N
-//! seconds=S fps=F` per data set (median of passes). Run by
-//! `scripts/bench-python`, or alone with `cargo bench --bench throughput`.
+//! The Rust side is smg's own `LkTracker` in batch mode
+//! (`tracking::pipeline`), which builds each frame's pyramid once and keeps
+//! it for the next frame. Prints `rust NAME frames=N seconds=S fps=F` per
+//! data set (the best of `SMG_BENCH_PASSES` passes, default 7: the least
+//! disturbed by the machine), then each stage's cost on one thread. Run by
+//! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
+//! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use opencv::core::{no_array, Mat, Point2f, Vector};
-use opencv::prelude::*;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 use smg::tracking::lk::LkTracker;
 use smg::tracking::params::LkParams;
@@ -77,7 +79,7 @@ fn one_pass(frames: &[Mat]) -> f64 {
 
 /// Single-threaded cost of each stage, ms per frame: building the pyramids,
 /// then tracking with every pyramid already built.
-fn stages(frames: &[Mat], groups: usize) -> (f64, f64) {
+fn stages(frames: &[Mat]) -> (f64, f64) {
     let params = LkParams::default();
     let threads = opencv::core::get_num_threads().unwrap();
     opencv::core::set_num_threads(1).unwrap();
@@ -87,40 +89,6 @@ fn stages(frames: &[Mat], groups: usize) -> (f64, f64) {
         .map(|f| smg::tracking::lk::build_pyramid_for(f, &params).unwrap())
         .collect();
     let pyr_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
-    // Full-image derivatives of every level, our way and OpenCV's.
-    let t0 = Instant::now();
-    let mut scratch = smg::tracking::lk::ScharrScratch::default();
-    let mut derivs: Vec<Mat> = Vec::new();
-    for p in &pyrs {
-        for l in 0..p.len() {
-            let img = p.get(l).unwrap();
-            if derivs.len() <= l {
-                derivs.push(
-                    Mat::new_rows_cols_with_default(
-                        img.rows(),
-                        img.cols(),
-                        opencv::core::CV_16SC2,
-                        0.into(),
-                    )
-                    .unwrap(),
-                );
-            }
-            smg::tracking::lk::scharr_regions(
-                &img,
-                &mut derivs[l],
-                &[(0, 0, img.cols(), img.rows())],
-                &mut scratch,
-            )
-            .unwrap();
-        }
-    }
-    let full_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
-    let t0 = Instant::now();
-    for f in &frames[1..] {
-        smg::tracking::lk::build_pyramid_with_derivatives(f, &params).unwrap();
-    }
-    let cv_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
-    eprintln!("full-image derivatives: ours {full_ms:.3} ms/frame; OpenCV pyramid with derivatives {cv_ms:.3} ms/frame; our pyramid {pyr_ms:.3}");
     let mut corners: Vector<Point2f> = Vector::new();
     opencv::imgproc::good_features_to_track(
         &frames[0],
@@ -139,7 +107,6 @@ fn stages(frames: &[Mat], groups: usize) -> (f64, f64) {
         .map(|c| Point::new(c.x as f64, c.y as f64))
         .collect();
     let mut t = LkTracker::new(&frames[0], &pts, &params).unwrap();
-    t.set_groups(groups).unwrap();
     let n = pyrs.len();
     let t0 = Instant::now();
     for p in pyrs {
@@ -185,9 +152,8 @@ fn main() {
         );
     }
     for (name, frames) in &sets {
-        let (p, l) = stages(frames, 1);
-        let (_, l2) = stages(frames, 2);
-        println!("stages {name} pyramid_ms={p:.3} lk_ms={l:.3} lk_2groups_ms={l2:.3}");
+        let (p, l) = stages(frames);
+        println!("stages {name} pyramid_ms={p:.3} lk_ms={l:.3} (one thread each)");
     }
     println!("frames written to {}", out.display());
 }

@@ -33,82 +33,117 @@ fn reflect101(mut p: i32, len: i32) -> i32 {
 /// `buildOpticalFlowPyramid` with images only and reflected borders gives.
 /// Returns the index of the top level (at most `max_level`).
 pub fn build(img: &Mat, win: Size, max_level: i32, pyr: &mut Vector<Mat>) -> opencv::Result<i32> {
+    start(img, win, pyr)?;
+    extend(win, max_level, pyr)
+}
+
+/// The first half of `build`: level 0 alone (the frame copied into a
+/// bordered buffer), which `extend` completes, on another thread if need be
+/// (the pyramid no longer refers to `img`).
+pub fn start(img: &Mat, win: Size, pyr: &mut Vector<Mat>) -> opencv::Result<()> {
     if img.typ() != CV_8UC1 || img.dims() != 2 || img.rows() < 1 || img.cols() < 1 {
         return Err(opencv::Error::new(
             opencv::core::StsBadArg,
             "pyramid: the frame must be a non-empty 8-bit one-channel image",
         ));
     }
+    check_window(win, 0)?;
+    pyr.clear();
+    pyr.push(level(win, img.size()?, |data, at, w, h| {
+        let sstep = img.mat_step()[0];
+        let src = img.data();
+        for y in 0..h {
+            // SAFETY: row y of a CV_8UC1 Mat (ROI or not) starts at
+            // data() + y * step and holds cols bytes.
+            let row = unsafe { std::slice::from_raw_parts(src.add(y * sstep), w) };
+            data[at(y)..at(y) + w].copy_from_slice(row);
+        }
+        Ok(())
+    })?);
+    Ok(())
+}
+
+/// The second half of `build`: the levels above level 0 (`pyr` holds
+/// exactly level 0, from `start`). Returns the index of the top level.
+pub fn extend(win: Size, max_level: i32, pyr: &mut Vector<Mat>) -> opencv::Result<i32> {
+    check_window(win, max_level)?;
+    if pyr.len() != 1 {
+        return Err(opencv::Error::new(
+            opencv::core::StsBadArg,
+            "pyramid: extend takes a pyramid of level 0 alone",
+        ));
+    }
+    let mut size = pyr.get(0)?.size()?;
+    let mut top = 0;
+    while top < max_level {
+        let next = Size::new((size.width + 1) / 2, (size.height + 1) / 2);
+        if next.width <= win.width || next.height <= win.height {
+            break;
+        }
+        let prev = pyr.get(top as usize)?;
+        let m = level(win, next, |data, at, w, h| {
+            let (pw, ph) = (prev.cols() as usize, prev.rows() as usize);
+            let pstep = prev.mat_step()[0];
+            let psrc = prev.data();
+            // SAFETY: the previous level is a ROI of its own buffer: rows
+            // are pstep bytes apart, each pw bytes long.
+            let prow = |y: usize| unsafe { std::slice::from_raw_parts(psrc.add(y * pstep), pw) };
+            let mut vsum = vec![0u16; pw];
+            for y in 0..h {
+                let sy = |d: i32| reflect101(2 * y as i32 + d, ph as i32) as usize;
+                let (r0, r1, r2, r3, r4) = (
+                    prow(sy(-2)),
+                    prow(sy(-1)),
+                    prow(sy(0)),
+                    prow(sy(1)),
+                    prow(sy(2)),
+                );
+                vertical(r0, r1, r2, r3, r4, &mut vsum);
+                horizontal(&vsum, &mut data[at(y)..at(y) + w]);
+            }
+            Ok(())
+        })?;
+        pyr.push(m);
+        size = next;
+        top += 1;
+    }
+    Ok(top)
+}
+
+fn check_window(win: Size, max_level: i32) -> opencv::Result<()> {
     if win.width <= 2 || win.height <= 2 || max_level < 0 {
         return Err(opencv::Error::new(
             opencv::core::StsBadArg,
             "pyramid: the window must be larger than 2x2 and max_level non-negative",
         ));
     }
-    pyr.clear();
+    Ok(())
+}
+
+/// One level of `size` in a buffer with a border of the window's size:
+/// `fill(data, row_start, w, h)` writes the pixels, the border is then
+/// reflected; returns the view of the level inside the buffer.
+fn level(
+    win: Size,
+    size: Size,
+    fill: impl FnOnce(&mut [u8], &dyn Fn(usize) -> usize, usize, usize) -> opencv::Result<()>,
+) -> opencv::Result<Mat> {
     let (bx, by) = (win.width, win.height);
-    let mut size = img.size()?;
-    let mut level = 0;
-    loop {
-        let mut buf = Mat::new_rows_cols_with_default(
-            size.height + 2 * by,
-            size.width + 2 * bx,
-            CV_8UC1,
-            0.into(),
-        )?;
-        let stride = buf.mat_step()[0];
-        let (w, h) = (size.width as usize, size.height as usize);
-        {
-            let data = buf.data_bytes_mut()?;
-            let at = |y: usize| (y + by as usize) * stride + bx as usize;
-            if level == 0 {
-                let sstep = img.mat_step()[0];
-                let src = img.data();
-                for y in 0..h {
-                    // SAFETY: row y of a CV_8UC1 Mat (ROI or not) starts at
-                    // data() + y * step and holds cols bytes.
-                    let row = unsafe { std::slice::from_raw_parts(src.add(y * sstep), w) };
-                    data[at(y)..at(y) + w].copy_from_slice(row);
-                }
-            } else {
-                let prev = pyr.get(level as usize - 1)?;
-                let (pw, ph) = (prev.cols() as usize, prev.rows() as usize);
-                let pstep = prev.mat_step()[0];
-                let psrc = prev.data();
-                // SAFETY: the previous level is a ROI of its own buffer:
-                // rows are pstep bytes apart, each pw bytes long.
-                let prow =
-                    |y: usize| unsafe { std::slice::from_raw_parts(psrc.add(y * pstep), pw) };
-                let mut vsum = vec![0u16; pw];
-                for y in 0..h {
-                    let sy = |d: i32| reflect101(2 * y as i32 + d, ph as i32) as usize;
-                    let (r0, r1, r2, r3, r4) = (
-                        prow(sy(-2)),
-                        prow(sy(-1)),
-                        prow(sy(0)),
-                        prow(sy(1)),
-                        prow(sy(2)),
-                    );
-                    vertical(r0, r1, r2, r3, r4, &mut vsum);
-                    horizontal(&vsum, &mut data[at(y)..at(y) + w]);
-                }
-            }
-            fill_border(data, stride, w, h, bx as usize, by as usize);
-        }
-        let view = buf.adjust_roi(-by, -by, -bx, -bx)?;
-        debug_assert_eq!(view.size()?, size);
-        pyr.push(view);
-        if level == max_level {
-            break;
-        }
-        let next = Size::new((size.width + 1) / 2, (size.height + 1) / 2);
-        if next.width <= win.width || next.height <= win.height {
-            break;
-        }
-        size = next;
-        level += 1;
+    let mut buf = Mat::new_rows_cols_with_default(
+        size.height + 2 * by,
+        size.width + 2 * bx,
+        CV_8UC1,
+        0.into(),
+    )?;
+    let stride = buf.mat_step()[0];
+    let (w, h) = (size.width as usize, size.height as usize);
+    {
+        let data = buf.data_bytes_mut()?;
+        let at = |y: usize| (y + by as usize) * stride + bx as usize;
+        fill(data, &at, w, h)?;
+        fill_border(data, stride, w, h, bx as usize, by as usize);
     }
-    Ok(level)
+    buf.adjust_roi(-by, -by, -bx, -bx)
 }
 
 /// Column sums `r0 + 4 r1 + 6 r2 + 4 r3 + r4` (at most 16 * 255).
