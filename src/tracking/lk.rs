@@ -576,7 +576,8 @@ fn scharr_span(
     let (p, q, m) = (&r0[lo..hi], &r2[lo..hi], &r1[lo..hi]);
     let (o0, o1) = (&mut t0[lo + 1..hi + 1], &mut t1[lo + 1..hi + 1]);
     let (p, q, m, o0, o1) = (&p[..n], &q[..n], &m[..n], &mut o0[..n], &mut o1[..n]);
-    for k in 0..n {
+    let done = simd::vertical(p, q, m, o0, o1);
+    for k in done..n {
         let (p, q, m) = (p[k] as i16, q[k] as i16, m[k] as i16);
         o0[k] = (p + q) * 3 + m * 10;
         o1[k] = q - p;
@@ -599,8 +600,106 @@ fn scharr_span(
     let (l0, r0) = (&t0[a..a + n], &t0[a + 2..a + 2 + n]);
     let (l1, c1, r1) = (&t1[a..a + n], &t1[a + 1..a + 1 + n], &t1[a + 2..a + 2 + n]);
     let out = &mut d[2 * a..2 * b];
-    for k in 0..n {
+    let done = simd::horizontal(l0, r0, l1, c1, r1, out);
+    for k in done..n {
         out[2 * k] = r0[k] - l0[k];
         out[2 * k + 1] = (r1[k] + l1[k]) * 3 + c1[k] * 10;
+    }
+}
+
+/// The two passes of `scharr_span` eight columns at a time with SSE2 (part
+/// of every x86-64 CPU), as OpenCV's own `calcSharrDeriv` does them: the
+/// same integer operations, so the same values. Each returns how many
+/// columns it did; the caller does the rest one by one.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::*;
+
+    pub fn vertical(p: &[u8], q: &[u8], m: &[u8], o0: &mut [i16], o1: &mut [i16]) -> usize {
+        let n = p
+            .len()
+            .min(q.len())
+            .min(m.len())
+            .min(o0.len())
+            .min(o1.len());
+        let full = n / 8 * 8;
+        // SAFETY: SSE2 is in the x86-64 baseline; every load and store is
+        // of 8 bytes or 8 i16 at k < full <= the length of each slice.
+        unsafe {
+            let zero = _mm_setzero_si128();
+            let (c3, c10) = (_mm_set1_epi16(3), _mm_set1_epi16(10));
+            let mut k = 0;
+            while k < full {
+                let a =
+                    _mm_unpacklo_epi8(_mm_loadl_epi64(p.as_ptr().add(k) as *const __m128i), zero);
+                let b =
+                    _mm_unpacklo_epi8(_mm_loadl_epi64(q.as_ptr().add(k) as *const __m128i), zero);
+                let c =
+                    _mm_unpacklo_epi8(_mm_loadl_epi64(m.as_ptr().add(k) as *const __m128i), zero);
+                let s = _mm_add_epi16(
+                    _mm_mullo_epi16(_mm_add_epi16(a, b), c3),
+                    _mm_mullo_epi16(c, c10),
+                );
+                _mm_storeu_si128(o0.as_mut_ptr().add(k) as *mut __m128i, s);
+                _mm_storeu_si128(o1.as_mut_ptr().add(k) as *mut __m128i, _mm_sub_epi16(b, a));
+                k += 8;
+            }
+        }
+        full
+    }
+
+    pub fn horizontal(
+        l0: &[i16],
+        r0: &[i16],
+        l1: &[i16],
+        c1: &[i16],
+        r1: &[i16],
+        out: &mut [i16],
+    ) -> usize {
+        let n = l0
+            .len()
+            .min(r0.len())
+            .min(l1.len())
+            .min(c1.len())
+            .min(r1.len())
+            .min(out.len() / 2);
+        let full = n / 8 * 8;
+        // SAFETY: as above; the stores are of 16 i16 at 2k < 2 full <=
+        // out.len().
+        unsafe {
+            let (c3, c10) = (_mm_set1_epi16(3), _mm_set1_epi16(10));
+            let ld = |s: &[i16], k: usize| _mm_loadu_si128(s.as_ptr().add(k) as *const __m128i);
+            let mut k = 0;
+            while k < full {
+                let dx = _mm_sub_epi16(ld(r0, k), ld(l0, k));
+                let dy = _mm_add_epi16(
+                    _mm_mullo_epi16(_mm_add_epi16(ld(r1, k), ld(l1, k)), c3),
+                    _mm_mullo_epi16(ld(c1, k), c10),
+                );
+                let o = out.as_mut_ptr().add(2 * k) as *mut __m128i;
+                _mm_storeu_si128(o, _mm_unpacklo_epi16(dx, dy));
+                _mm_storeu_si128(o.add(1), _mm_unpackhi_epi16(dx, dy));
+                k += 8;
+            }
+        }
+        full
+    }
+}
+
+/// Elsewhere the caller's loops do every column.
+#[cfg(not(target_arch = "x86_64"))]
+mod simd {
+    pub fn vertical(_: &[u8], _: &[u8], _: &[u8], _: &mut [i16], _: &mut [i16]) -> usize {
+        0
+    }
+    pub fn horizontal(
+        _: &[i16],
+        _: &[i16],
+        _: &[i16],
+        _: &[i16],
+        _: &[i16],
+        _: &mut [i16],
+    ) -> usize {
+        0
     }
 }
