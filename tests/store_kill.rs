@@ -76,8 +76,10 @@ fn child_writer() {
 }
 
 /// Run the child in `mode`, kill it with SIGKILL once it has acknowledged
-/// `acks` rows, and return its session folder and the last acknowledged row.
-fn run_and_kill(mode: &str, root: &Path, acks: u64) -> (PathBuf, u64) {
+/// `acks` rows, and return its session folder, the last acknowledged row
+/// read before the kill, and the last the child had acknowledged when it
+/// died (it does not wait for the reader, so it may be further on).
+fn run_and_kill(mode: &str, root: &Path, acks: u64) -> (PathBuf, u64, u64) {
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
             "child_writer",
@@ -91,10 +93,10 @@ fn run_and_kill(mode: &str, root: &Path, acks: u64) -> (PathBuf, u64) {
         .stderr(Stdio::inherit())
         .spawn()
         .unwrap();
-    let out = BufReader::new(child.stdout.take().unwrap());
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let (mut dir, mut last) = (None, None);
     let deadline = Instant::now() + Duration::from_secs(60);
-    for line in out.lines() {
+    for line in lines.by_ref() {
         let line = line.unwrap();
         if let Some(d) = line.strip_prefix("DIR ") {
             dir = Some(PathBuf::from(d));
@@ -115,10 +117,15 @@ fn run_and_kill(mode: &str, root: &Path, acks: u64) -> (PathBuf, u64) {
         Some(9),
         "the child died of SIGKILL: {status:?}"
     );
-    (
-        dir.expect("child printed its folder"),
-        last.expect("child acknowledged rows"),
-    )
+    let last = last.expect("child acknowledged rows");
+    // What it printed after the line read last, up to its death.
+    let mut printed = last;
+    for line in lines.map_while(Result::ok) {
+        if let Some(n) = line.strip_prefix("ACK ").and_then(|n| n.parse().ok()) {
+            printed = printed.max(n);
+        }
+    }
+    (dir.expect("child printed its folder"), last, printed)
 }
 
 fn csv_line(row: &FrameRow) -> String {
@@ -132,7 +139,7 @@ fn csv_line(row: &FrameRow) -> String {
 #[test]
 fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
     let root = TempRoot::new("kill-frames");
-    let (dir, last_ack) = run_and_kill("frames", root.path(), 400);
+    let (dir, last_ack, _) = run_and_kill("frames", root.path(), 400);
     let name = "sub-P07_ses-01_place-TRA_motion-prescribed_run-01_frames.csv";
     let text = fs::read_to_string(dir.join(name)).unwrap();
 
@@ -184,7 +191,7 @@ fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
 fn sigkill_during_manifest_updates_leaves_a_whole_manifest() {
     let root = TempRoot::new("kill-manifest");
     for (k, acks) in [37u64, 150, 301].into_iter().enumerate() {
-        let (dir, last_ack) = run_and_kill("manifest", root.path(), acks);
+        let (dir, last_ack, printed) = run_and_kill("manifest", root.path(), acks);
         assert!(dir.ends_with(format!("ses-{:02}", k + 1)));
         let bytes = fs::read(dir.join("session.json")).unwrap();
         let m: Manifest = serde_json::from_slice(&bytes).unwrap_or_else(|e| {
@@ -194,10 +201,12 @@ fn sigkill_during_manifest_updates_leaves_a_whole_manifest() {
             )
         });
         let step = m.current_step.unwrap().index as u64;
-        // The update acknowledged last is there; at most the one after it too.
+        // Every acknowledged update is there (the child may have gone on
+        // after the acknowledgement read last); at most the one it was
+        // writing when it died, after the last it acknowledged.
         assert!(
-            step == last_ack || step == last_ack + 1,
-            "step {step}, last ack {last_ack}"
+            step >= last_ack && step <= printed + 1,
+            "step {step}, last ack read {last_ack}, last printed {printed}"
         );
         let r = Store::open_existing(&dir).unwrap();
         assert_eq!(r.current_step.unwrap().index as u64, step);
