@@ -45,11 +45,11 @@ fn write_pngs(frames: &[Mat], dir: &Path) {
     }
 }
 
-fn one_pass(frames: &[Mat]) -> f64 {
-    let t0 = Instant::now();
+/// The paper's Python: `goodFeaturesToTrack` with 30 corners.
+fn corners(first: &Mat) -> Vec<Point> {
     let mut corners: Vector<Point2f> = Vector::new();
     opencv::imgproc::good_features_to_track(
-        &frames[0],
+        first,
         &mut corners,
         30,
         0.01,
@@ -60,10 +60,15 @@ fn one_pass(frames: &[Mat]) -> f64 {
         0.04,
     )
     .unwrap();
-    let pts: Vec<Point> = corners
+    corners
         .iter()
         .map(|c| Point::new(c.x as f64, c.y as f64))
-        .collect();
+        .collect()
+}
+
+fn one_pass(frames: &[Mat]) -> f64 {
+    let t0 = Instant::now();
+    let pts = corners(&frames[0]);
     let params = LkParams::default();
     let mut t = LkTracker::new(&frames[0], &pts, &params).unwrap();
     if std::env::var_os("SMG_BENCH_SEQUENTIAL").is_some() {
@@ -89,23 +94,7 @@ fn stages(frames: &[Mat]) -> (f64, f64) {
         .map(|f| smg::tracking::lk::build_pyramid_for(f, &params).unwrap())
         .collect();
     let pyr_ms = t0.elapsed().as_secs_f64() * 1e3 / pyrs.len() as f64;
-    let mut corners: Vector<Point2f> = Vector::new();
-    opencv::imgproc::good_features_to_track(
-        &frames[0],
-        &mut corners,
-        30,
-        0.01,
-        7.0,
-        &no_array(),
-        3,
-        false,
-        0.04,
-    )
-    .unwrap();
-    let pts: Vec<Point> = corners
-        .iter()
-        .map(|c| Point::new(c.x as f64, c.y as f64))
-        .collect();
+    let pts = corners(&frames[0]);
     let mut t = LkTracker::new(&frames[0], &pts, &params).unwrap();
     let n = pyrs.len();
     let t0 = Instant::now();

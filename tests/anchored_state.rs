@@ -8,27 +8,14 @@
 //! make points fail the check, be re-found and fall back, so those paths
 //! are covered too. A state that does not fit is refused naming the field.
 
-use std::path::PathBuf;
+mod frames_support;
 
+use frames_support::load;
 use opencv::core::Mat;
-use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 use smg::tracking::params::LkParams;
 use smg::tracking::robust::{AnchoredState, AnchoredTracker, FrameStats, RobustParams, StateError};
 use smg::tracking::tracker::{CursorFilterState, CursorMaker};
 use smg::tracking::TrackingParams;
-
-fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
-    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
-    let mut v = vec![];
-    while v.len() < limit {
-        match src.next_event() {
-            SourceEvent::Frame(f) => v.push(f.image),
-            SourceEvent::End => break,
-            SourceEvent::Fault(f) => panic!("{f}"),
-        }
-    }
-    v
-}
 
 /// One frame's output, exactly.
 #[derive(Debug, PartialEq)]
@@ -139,21 +126,12 @@ fn a_restored_anchored_tracker_continues_exactly_on_the_phantom() {
 
 #[test]
 fn a_restored_anchored_tracker_continues_exactly_on_a_real_recording() {
-    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
-        });
-    let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
-    if !clip.exists() {
-        eprintln!(
-            "SKIPPED a_restored_anchored_tracker_continues_exactly_on_a_real_recording: {} not found",
-            clip.display()
-        );
+    let Some(frames) = frames_support::real_clip(
+        "a_restored_anchored_tracker_continues_exactly_on_a_real_recording",
+        120,
+    ) else {
         return;
-    }
-    let roi = Roi::parse("210,43,727,578").unwrap();
-    let frames = load(&format!("video:{}", clip.display()), Some(roi), 120);
+    };
     assert!(frames.len() >= 100);
     all_paths(&frames, &[0, 45, 90]);
 }

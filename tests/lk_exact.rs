@@ -6,27 +6,14 @@
 //! (skipped, saying so, where `../shared/data/ultrasound` is absent), with
 //! points near and past the image edges where the derivative borders matter.
 
-use std::path::PathBuf;
+mod frames_support;
 
+use frames_support::load;
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
-use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 use smg::tracking::lk::{scharr_region, LkTracker};
 use smg::tracking::params::LkParams;
 use smg::tracking::Point;
-
-fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
-    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
-    let mut v = vec![];
-    while v.len() < limit {
-        match src.next_event() {
-            SourceEvent::Frame(f) => v.push(f.image),
-            SourceEvent::End => break,
-            SourceEvent::Fault(f) => panic!("{f}"),
-        }
-    }
-    v
-}
 
 /// Tracks `frames` with `LkTracker` and, at every step, asks plain OpenCV
 /// about the same input points; returns how many point-steps were compared.
@@ -130,21 +117,11 @@ fn lk_tracker_in_groups_on_threads_matches_plain_opencv() {
 
 #[test]
 fn lk_tracker_matches_plain_opencv_on_a_real_recording() {
-    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
-        });
-    let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
-    if !clip.exists() {
-        eprintln!(
-            "SKIPPED lk_tracker_matches_plain_opencv_on_a_real_recording: {} not found",
-            clip.display()
-        );
+    let Some(frames) =
+        frames_support::real_clip("lk_tracker_matches_plain_opencv_on_a_real_recording", 150)
+    else {
         return;
-    }
-    let roi = Roi::parse("210,43,727,578").unwrap();
-    let frames = load(&format!("video:{}", clip.display()), Some(roi), 150);
+    };
     assert!(frames.len() >= 100);
     let n = compare(&frames, &edge_points(), &[1, 2]);
     assert!(n > (frames.len() - 1) * 10, "only {n} point-steps compared");

@@ -7,11 +7,11 @@
 //! `../shared/data/ultrasound` is absent), random images of odd and tiny
 //! sizes, and a frame that is itself a ROI of a larger image.
 
-use std::path::PathBuf;
+mod frames_support;
 
+use frames_support::load;
 use opencv::core::{Mat, Point, Size, Vector, BORDER_CONSTANT, BORDER_REFLECT_101, CV_8UC1};
 use opencv::prelude::*;
-use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 use smg::tracking::pyramid;
 
 /// Every byte of `level` and of the `win`-wide border around it.
@@ -73,19 +73,6 @@ fn compare(img: &Mat, win: Size, max_level: i32, what: &str) {
     }
 }
 
-fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
-    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
-    let mut v = vec![];
-    while v.len() < limit {
-        match src.next_event() {
-            SourceEvent::Frame(f) => v.push(f.image),
-            SourceEvent::End => break,
-            SourceEvent::Fault(f) => panic!("{f}"),
-        }
-    }
-    v
-}
-
 fn random(rows: i32, cols: i32, seed: u64) -> Mat {
     let mut s = seed;
     let px: Vec<u8> = (0..rows * cols)
@@ -108,24 +95,10 @@ fn phantom_frames_match_opencv() {
 
 #[test]
 fn real_recording_matches_opencv() {
-    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
-        });
-    let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
-    if !clip.exists() {
-        eprintln!(
-            "SKIPPED real_recording_matches_opencv: {} not found",
-            clip.display()
-        );
+    let Some(frames) = frames_support::real_clip("real_recording_matches_opencv", 4) else {
         return;
-    }
-    let roi = Roi::parse("210,43,727,578").unwrap();
-    for (i, f) in load(&format!("video:{}", clip.display()), Some(roi), 4)
-        .iter()
-        .enumerate()
-    {
+    };
+    for (i, f) in frames.iter().enumerate() {
         compare(f, Size::new(21, 21), 3, &format!("clip frame {i}"));
     }
 }

@@ -1,0 +1,40 @@
+//! Frames for the exactness tests: a source read into memory at the working
+//! size, and the real recording in `../shared/data/ultrasound` (or
+//! `SMG_ULTRASOUND_DATA`), which a test skips, saying so, where it is
+//! absent.
+
+use std::path::PathBuf;
+
+use opencv::core::Mat;
+use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
+
+/// Up to `limit` frames of `uri` (cropped to `roi`) at 512x512.
+pub fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
+    let mut src = open_working(&SourceUri::parse(uri).unwrap(), roi, 512, 512).unwrap();
+    let mut v = vec![];
+    while v.len() < limit {
+        match src.next_event() {
+            SourceEvent::Frame(f) => v.push(f.image),
+            SourceEvent::End => break,
+            SourceEvent::Fault(f) => panic!("{f}"),
+        }
+    }
+    v
+}
+
+/// Up to `limit` frames of the isometric contraction clip in its muscle
+/// ROI, or None (with a SKIPPED line naming `test`) where it is absent.
+pub fn real_clip(test: &str, limit: usize) -> Option<Vec<Mat>> {
+    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
+        });
+    let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
+    if !clip.exists() {
+        eprintln!("SKIPPED {test}: {} not found", clip.display());
+        return None;
+    }
+    let roi = Roi::parse("210,43,727,578").unwrap();
+    Some(load(&format!("video:{}", clip.display()), Some(roi), limit))
+}
