@@ -9,7 +9,10 @@
 //! data set (the best of `SMG_BENCH_PASSES` passes, default 7: the least
 //! disturbed by the machine), then each stage's cost on one thread. Run by
 //! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
-//! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks).
+//! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks;
+//! `SMG_BENCH_STAGED=1`: one pyramid thread and one tracking thread;
+//! `SMG_BENCH_GROUPS=N`: the batch with the points in N groups, where the
+//! default takes one group per core).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -75,6 +78,17 @@ fn one_pass(frames: &[Mat]) -> f64 {
         for f in &frames[1..] {
             t.track(f).unwrap();
         }
+    } else if std::env::var_os("SMG_BENCH_STAGED").is_some() {
+        let rest: Vec<&Mat> = frames[1..].iter().collect();
+        opencv::core::set_num_threads(1).unwrap();
+        smg::tracking::pipeline::track_frames_staged(&mut t, &rest, &params).unwrap();
+    } else if let Some(g) = std::env::var("SMG_BENCH_GROUPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        let rest: Vec<&Mat> = frames[1..].iter().collect();
+        opencv::core::set_num_threads(1).unwrap();
+        t.track_batch(&rest, g).unwrap();
     } else {
         let rest: Vec<&Mat> = frames[1..].iter().collect();
         smg::tracking::pipeline::track_frames(&mut t, &rest, &params).unwrap();

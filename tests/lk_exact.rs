@@ -17,15 +17,16 @@ use smg::tracking::Point;
 
 /// Tracks `frames` with `LkTracker` and, at every step, asks plain OpenCV
 /// about the same input points; returns how many point-steps were compared.
-/// Before frame k the points are put in `groups[k % groups.len()]` groups
-/// (each group on its own thread): regrouping, lost points included, must
-/// change nothing.
-fn compare(frames: &[Mat], extra: &[Point], groups: &[usize]) -> usize {
+fn compare(frames: &[Mat], extra: &[Point]) -> usize {
+    compare_with(frames, extra, &LkParams::default())
+}
+
+fn compare_with(frames: &[Mat], extra: &[Point], lk: &LkParams) -> usize {
     let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
         .expect("points");
     let mut pts = sel.points.clone();
     pts.extend_from_slice(extra);
-    let lk = LkParams::default();
+    let lk = lk.clone();
     let mut t = LkTracker::new(&frames[0], &pts, &lk).unwrap();
     let criteria = TermCriteria::new(
         TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
@@ -42,7 +43,6 @@ fn compare(frames: &[Mat], extra: &[Point], groups: &[usize]) -> usize {
             .map(|p| Point2f::new(p.x as f32, p.y as f32))
             .collect();
         let was_ok = t.ok().to_vec();
-        t.set_groups(groups[k % groups.len()]).unwrap();
         let got = t.track(&frames[k]).unwrap().to_vec();
         let mut next = Vector::<Point2f>::new();
         let mut status = Vector::<u8>::new();
@@ -99,20 +99,114 @@ fn edge_points() -> Vec<Point> {
 #[test]
 fn lk_tracker_matches_plain_opencv_on_the_phantom() {
     let frames = load("synthetic:frames=200", None, 200);
-    let n = compare(&frames, &edge_points(), &[1]);
+    let n = compare(&frames, &edge_points());
     // ~16 selected points + edge points over 199 steps.
     assert!(n > 199 * 16, "only {n} point-steps compared");
 }
 
+type Steps = Vec<(Vec<Point>, Vec<bool>)>;
+
+fn frame_by_frame(frames: &[Mat], pts: &[Point]) -> Steps {
+    let mut t = LkTracker::new(&frames[0], pts, &LkParams::default()).unwrap();
+    frames[1..]
+        .iter()
+        .map(|f| (t.track(f).unwrap().to_vec(), t.ok().to_vec()))
+        .collect()
+}
+
 #[test]
-fn lk_tracker_in_groups_on_threads_matches_plain_opencv() {
+fn batches_in_groups_on_threads_match_frame_by_frame() {
+    // `track_batch` splits the points into groups, each tracked through the
+    // batch on its own thread while another builds the pyramids (into
+    // recycled buffers). Batches of several lengths, with frame-by-frame
+    // tracking between them, must give every frame's positions and status
+    // exactly as tracking frame by frame does, lost points included.
     let frames = load("synthetic:frames=120", None, 120);
-    // Two groups, then three, then one point per group, regrouping as it
-    // goes; and groups left in place for many frames.
-    let n = compare(&frames, &edge_points(), &[2, 2, 3, 100, 1, 2]);
-    assert!(n > 119 * 16, "only {n} point-steps compared");
-    let n = compare(&frames, &edge_points(), &[3]);
-    assert!(n > 119 * 16, "only {n} point-steps compared");
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let mut pts = sel.points.clone();
+    pts.extend_from_slice(&edge_points());
+    let expected = frame_by_frame(&frames, &pts);
+    let last = &expected.last().unwrap().1;
+    assert!(last.iter().any(|o| !o) && last.iter().filter(|o| **o).count() > 10);
+    for groups in [1, 2, 3, 100] {
+        let mut t = LkTracker::new(&frames[0], &pts, &LkParams::default()).unwrap();
+        let mut got: Steps = vec![];
+        for (a, b, batch) in [
+            (1, 2, true),
+            (2, 20, true),
+            (20, 25, false),
+            (25, 80, true),
+            (80, 120, true),
+        ] {
+            if batch {
+                let chunk: Vec<&Mat> = frames[a..b].iter().collect();
+                got.extend(t.track_batch(&chunk, groups).unwrap());
+            } else {
+                for f in &frames[a..b] {
+                    got.push((t.track(f).unwrap().to_vec(), t.ok().to_vec()));
+                }
+            }
+        }
+        assert_eq!(got.len(), expected.len());
+        for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
+            assert_eq!(g, e, "{groups} groups: frame {}", k + 1);
+        }
+        assert_eq!(t.positions(), &expected.last().unwrap().0[..]);
+    }
+}
+
+#[test]
+fn a_failed_batch_says_why_and_leaves_the_tracker_where_it_was() {
+    let frames = load("synthetic:frames=40", None, 40);
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let expected = frame_by_frame(&frames, &sel.points);
+    let small = Mat::new_rows_cols_with_default(300, 200, opencv::core::CV_8UC1, 0.into()).unwrap();
+    let color = Mat::new_rows_cols_with_default(512, 512, opencv::core::CV_8UC3, 0.into()).unwrap();
+    for (bad, what) in [(&small, "a smaller frame"), (&color, "a colour frame")] {
+        let mut t = LkTracker::new(&frames[0], &sel.points, &LkParams::default()).unwrap();
+        let first: Vec<&Mat> = frames[1..10].iter().collect();
+        t.track_batch(&first, 2).unwrap();
+        let mut chunk: Vec<&Mat> = frames[10..30].iter().collect();
+        chunk.insert(12, bad);
+        let err = t.track_batch(&chunk, 2).expect_err(what);
+        assert!(!err.message.contains("ended early"), "{what}: {err}");
+        // Nothing of the failed batch stayed: tracking on from frame 10
+        // gives what frame-by-frame tracking gives.
+        assert_eq!(t.positions(), &expected[8].0[..], "{what}");
+        let rest: Vec<&Mat> = frames[10..].iter().collect();
+        let got = t.track_batch(&rest, 2).unwrap();
+        assert_eq!(&got[..], &expected[9..], "{what}");
+    }
+}
+
+#[test]
+fn other_windows_levels_and_stopping_rules_match_plain_opencv() {
+    // Windows narrower than eight columns (no vector blocks), of one block
+    // and a tail, of whole blocks, wider ones; no pyramid and deep ones;
+    // few iterations and a coarse epsilon; a high eigenvalue threshold,
+    // which loses points.
+    let frames = load("synthetic:frames=40", None, 40);
+    for (win, max_level, iters, eps, min_eig) in [
+        (5, 2, 30, 0.01, 1e-4),
+        (7, 0, 30, 0.01, 1e-4),
+        (9, 3, 30, 0.01, 1e-4),
+        (15, 1, 5, 0.1, 1e-4),
+        (16, 3, 30, 0.01, 1e-4),
+        (31, 4, 30, 0.001, 1e-4),
+        (21, 3, 30, 0.01, 5e-3),
+    ] {
+        let lk = LkParams {
+            win_size: win,
+            max_level,
+            max_iterations: iters,
+            epsilon: eps,
+            min_eig_threshold: min_eig,
+        };
+        let n = compare_with(&frames, &edge_points(), &lk);
+        assert!(n > 39 * 5, "window {win}: only {n} point-steps compared");
+    }
 }
 
 #[test]
@@ -123,7 +217,7 @@ fn lk_tracker_matches_plain_opencv_on_a_real_recording() {
         return;
     };
     assert!(frames.len() >= 100);
-    let n = compare(&frames, &edge_points(), &[1, 2]);
+    let n = compare(&frames, &edge_points());
     assert!(n > (frames.len() - 1) * 10, "only {n} point-steps compared");
 }
 

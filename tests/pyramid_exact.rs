@@ -39,6 +39,11 @@ fn bordered(level: &Mat, win: Size) -> Vec<u8> {
 }
 
 fn compare(img: &Mat, win: Size, max_level: i32, what: &str) {
+    compare_into(&mut Vector::new(), img, win, max_level, what);
+}
+
+/// As `compare`, building into `ours` (which may hold an older pyramid).
+fn compare_into(ours: &mut Vector<Mat>, img: &Mat, win: Size, max_level: i32, what: &str) {
     let mut theirs = Vector::<Mat>::new();
     let top = opencv::video::build_optical_flow_pyramid(
         img,
@@ -51,8 +56,7 @@ fn compare(img: &Mat, win: Size, max_level: i32, what: &str) {
         true,
     )
     .unwrap();
-    let mut ours = Vector::<Mat>::new();
-    let our_top = pyramid::build(img, win, max_level, &mut ours).unwrap();
+    let our_top = pyramid::build(img, win, max_level, ours).unwrap();
     assert_eq!(our_top, top, "{what}: top level");
     assert_eq!(ours.len(), theirs.len(), "{what}: levels");
     for l in 0..ours.len() {
@@ -91,6 +95,45 @@ fn phantom_frames_match_opencv() {
     for (i, f) in load("synthetic:frames=5", None, 5).iter().enumerate() {
         compare(f, Size::new(21, 21), 3, &format!("phantom frame {i}"));
     }
+}
+
+#[test]
+fn a_pyramid_built_over_an_older_one_matches_opencv() {
+    // The buffers of an earlier frame's pyramid are written over in place
+    // (same geometry) or replaced (another size): either way, nothing of
+    // the older frame may show, borders included.
+    let win = Size::new(21, 21);
+    let frames = load("synthetic:frames=3", None, 3);
+    let mut ours = Vector::<Mat>::new();
+    compare_into(&mut ours, &random(512, 512, 7), win, 3, "first, fresh");
+    let before: Vec<usize> = ours.iter().map(|m| m.data() as usize).collect();
+    for (i, f) in frames.iter().enumerate() {
+        compare_into(
+            &mut ours,
+            f,
+            win,
+            3,
+            &format!("phantom frame {i} over an older one"),
+        );
+    }
+    let after: Vec<usize> = ours.iter().map(|m| m.data() as usize).collect();
+    assert_eq!(before, after, "the buffers were not reused");
+    compare_into(
+        &mut ours,
+        &random(301, 97, 8),
+        win,
+        3,
+        "another size over it",
+    );
+    compare_into(
+        &mut ours,
+        &random(97, 301, 9),
+        Size::new(15, 15),
+        4,
+        "another window",
+    );
+    compare_into(&mut ours, &frames[0], win, 2, "fewer levels");
+    compare_into(&mut ours, &frames[1], win, 3, "more levels again");
 }
 
 #[test]

@@ -10,8 +10,11 @@
 //! every pyramid level whole, [`scharr_region`] computes them, with OpenCV's
 //! own integer arithmetic and borders, only where the points' windows are,
 //! into persistent derivative images handed to `calcOpticalFlowPyrLK` as a
-//! pyramid "with derivatives". The results are those of the plain call, bit
-//! for bit (tested), for a fraction of the filtering.
+//! pyramid "with derivatives". Lucas–Kanade itself is `lkflow`, our copy of
+//! OpenCV's solver (the same arithmetic), where the platform has it. The
+//! results are those of the plain call, bit for bit (tested), for a
+//! fraction of the work. `LkTracker::track_batch` tracks frames already in
+//! memory with the points in groups on threads of their own.
 //!
 //! A point that LK loses, or that leaves the image, stays lost: frame-to-frame
 //! flow has no way to find it again. This module neither chooses the points
@@ -23,8 +26,9 @@ use opencv::core::{
 };
 use opencv::prelude::*;
 use opencv::video;
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::mpsc::sync_channel;
 
+use super::lkflow;
 use super::mapping::Point;
 use super::params::LkParams;
 
@@ -35,13 +39,10 @@ pub struct LkTracker {
     /// The previous frame's pyramid: images only.
     prev_pyramid: Vector<Mat>,
     next_pyramid: Vector<Mat>,
-    /// The first group of points, tracked on the calling thread.
+    /// All the points, tracked on the calling thread (`track_batch` splits
+    /// them into groups on threads of their own for a batch, then puts
+    /// them back here).
     group: LkGroup,
-    /// The other groups (none unless `set_groups` asked for more), each
-    /// on a thread of its own that lives as long as the tracker.
-    workers: Vec<LkWorker>,
-    ok: Vec<bool>,
-    positions: Vec<Point>,
 }
 
 /// What every group's step reads besides the pyramids.
@@ -68,43 +69,51 @@ struct LkGroup {
     regions: Vec<(i32, i32, i32, i32)>,
     scratch: ScharrScratch,
     /// Always the positions as f32 (lost points: where last seen).
-    prev_pts: Vector<Point2f>,
-    next_pts: Vector<Point2f>,
-    status_buf: Vector<u8>,
-    err_buf: Vector<f32>,
+    prev_pts: Vec<Point2f>,
+    next_pts: Vec<Point2f>,
+    status_buf: Vec<bool>,
+    solver: lkflow::Scratch,
     ok: Vec<bool>,
     positions: Vec<Point>,
 }
 
 impl LkGroup {
-    /// A group of `points` (with their status `ok`), with derivative images
-    /// laid out for frames like `img`.
-    fn new(cfg: LkConfig, points: &[Point], ok: &[bool], img: &Mat) -> opencv::Result<Self> {
+    /// A group of `points` (with their status `ok` and, as f32, `prev_pts`),
+    /// with derivative images laid out for the levels of `pyramid`.
+    fn new(
+        cfg: LkConfig,
+        points: &[Point],
+        ok: &[bool],
+        prev_pts: Vec<Point2f>,
+        pyramid: &Vector<Mat>,
+    ) -> opencv::Result<Self> {
+        // As buildOpticalFlowPyramid lays them out with derivatives: each
+        // level's derivative image inside a zero (BORDER_CONSTANT) border of
+        // the window size. They are filled where the points are, step by
+        // step; the border stays zero.
         let mut prev_with_derivs = Vector::new();
-        // OpenCV lays out the derivative images (sizes, borders) once; from
-        // then on they are refilled where the points are.
-        video::build_optical_flow_pyramid(
-            img,
-            &mut prev_with_derivs,
-            cfg.win,
-            cfg.max_level,
-            true,
-            BORDER_REFLECT_101,
-            BORDER_CONSTANT,
-            true,
-        )?;
+        for img in pyramid.iter() {
+            let sz = img.size()?;
+            let (bx, by) = (cfg.win.width, cfg.win.height);
+            let deriv = Mat::new_rows_cols_with_default(
+                sz.height + 2 * by,
+                sz.width + 2 * bx,
+                opencv::core::CV_16SC2,
+                opencv::core::Scalar::all(0.0),
+            )?
+            .adjust_roi(-by, -by, -bx, -bx)?;
+            prev_with_derivs.push(img);
+            prev_with_derivs.push(deriv);
+        }
         Ok(Self {
             cfg,
             prev_with_derivs,
             regions: Vec::new(),
             scratch: ScharrScratch::default(),
-            prev_pts: points
-                .iter()
-                .map(|p| Point2f::new(p.x as f32, p.y as f32))
-                .collect(),
-            next_pts: Vector::new(),
-            status_buf: Vector::new(),
-            err_buf: Vector::new(),
+            prev_pts,
+            next_pts: Vec::new(),
+            status_buf: Vec::new(),
+            solver: lkflow::Scratch::default(),
             ok: ok.to_vec(),
             positions: points.to_vec(),
         })
@@ -125,24 +134,12 @@ impl LkGroup {
         }
         let cfg = self.cfg;
         self.fill_derivs(prev)?;
-        video::calc_optical_flow_pyr_lk(
-            &self.prev_with_derivs,
-            next,
-            &self.prev_pts,
-            &mut self.next_pts,
-            &mut self.status_buf,
-            &mut self.err_buf,
-            cfg.win,
-            cfg.max_level,
-            cfg.criteria,
-            0,
-            cfg.min_eig_threshold,
-        )?;
+        self.solve(next)?;
         let (w, h) = (cfg.size.width as f32, cfg.size.height as f32);
         for i in 0..self.ok.len() {
-            let q = self.next_pts.get(i)?;
+            let q = self.next_pts[i];
             let inside = q.x >= 0.0 && q.y >= 0.0 && q.x <= w - 1.0 && q.y <= h - 1.0;
-            if self.ok[i] && (self.status_buf.get(i)? == 0 || !inside || !q.x.is_finite()) {
+            if self.ok[i] && (!self.status_buf[i] || !inside || !q.x.is_finite()) {
                 self.ok[i] = false;
             }
             if self.ok[i] {
@@ -151,11 +148,74 @@ impl LkGroup {
                 // A lost point stays where it was last seen; LK keeps
                 // being asked about it, harmlessly, so indices stay put.
                 let last = self.positions[i];
-                self.next_pts
-                    .set(i, Point2f::new(last.x as f32, last.y as f32))?;
+                self.next_pts[i] = Point2f::new(last.x as f32, last.y as f32);
             }
         }
         std::mem::swap(&mut self.prev_pts, &mut self.next_pts);
+        Ok(())
+    }
+
+    /// `calcOpticalFlowPyrLK(prev_with_derivs, next, prev_pts)` into
+    /// `next_pts` and `status_buf`: our copy of OpenCV's solver where there
+    /// is one (the same numbers), else OpenCV's call.
+    fn solve(&mut self, next: &Vector<Mat>) -> opencv::Result<()> {
+        let cfg = self.cfg;
+        let levels = (self.prev_with_derivs.len() / 2)
+            .min(next.len())
+            .min(cfg.max_level.max(0) as usize + 1);
+        if lkflow::available() {
+            let win = (cfg.win.width, cfg.win.height);
+            let mats: Vec<(Mat, Mat, Mat)> = (0..levels)
+                .map(|l| {
+                    Ok((
+                        self.prev_with_derivs.get(2 * l)?,
+                        self.prev_with_derivs.get(2 * l + 1)?,
+                        next.get(l)?,
+                    ))
+                })
+                .collect::<opencv::Result<_>>()?;
+            let lv = mats
+                .iter()
+                .map(|(i, d, j)| lkflow::Level::new(i, d, j, win))
+                .collect::<opencv::Result<Vec<_>>>()?;
+            let settings = lkflow::Settings::new(
+                win,
+                cfg.criteria.max_count,
+                cfg.criteria.epsilon,
+                cfg.min_eig_threshold,
+            );
+            lkflow::calc(
+                &lv,
+                &self.prev_pts,
+                &mut self.next_pts,
+                &mut self.status_buf,
+                &settings,
+                &mut self.solver,
+            );
+            return Ok(());
+        }
+        let prev: Vector<Point2f> = self.prev_pts.iter().copied().collect();
+        let mut nxt = Vector::<Point2f>::new();
+        let mut status = Vector::<u8>::new();
+        video::calc_optical_flow_pyr_lk(
+            &self.prev_with_derivs,
+            next,
+            &prev,
+            &mut nxt,
+            &mut status,
+            // No error figures: OpenCV would compute each point's mean
+            // residual at level 0 (a pass over its window) for nothing.
+            // Without them it skips one check too, of a window wholly past
+            // the image's edge, which the caller's `inside` catches anyway.
+            &mut opencv::core::no_array(),
+            cfg.win,
+            cfg.max_level,
+            cfg.criteria,
+            0,
+            cfg.min_eig_threshold,
+        )?;
+        self.next_pts = nxt.to_vec();
+        self.status_buf = status.iter().map(|s| s != 0).collect();
         Ok(())
     }
 
@@ -165,6 +225,12 @@ impl LkGroup {
     fn fill_derivs(&mut self, prev_pyramid: &Vector<Mat>) -> opencv::Result<()> {
         let win = self.cfg.win;
         let half = (win.width - 1) as f32 * 0.5;
+        if self.prev_with_derivs.len() != 2 * prev_pyramid.len() {
+            return Err(opencv::Error::new(
+                opencv::core::StsUnmatchedSizes,
+                "frame size changed during tracking",
+            ));
+        }
         for level in 0..prev_pyramid.len() {
             let img = prev_pyramid.get(level)?;
             let mut deriv = self.prev_with_derivs.get(2 * level + 1)?;
@@ -192,49 +258,8 @@ impl LkGroup {
     }
 }
 
-/// A thread that tracks one group: it takes `(previous, next)` pyramids
-/// (shallow copies: the pixels are shared, read only) and answers with the
-/// group's status and positions.
-struct LkWorker {
-    tx: Option<SyncSender<(Vector<Mat>, Vector<Mat>)>>,
-    rx: Receiver<opencv::Result<(Vec<bool>, Vec<Point>)>>,
-    handle: Option<std::thread::JoinHandle<()>>,
-}
-
-impl LkWorker {
-    fn spawn(mut group: LkGroup) -> Self {
-        let (tx, jobs) = sync_channel::<(Vector<Mat>, Vector<Mat>)>(1);
-        let (done, rx) = sync_channel(1);
-        let handle = std::thread::spawn(move || {
-            while let Ok((prev, next)) = jobs.recv() {
-                let r = group
-                    .step(&prev, &next)
-                    .map(|_| (group.ok.clone(), group.positions.clone()));
-                if done.send(r).is_err() {
-                    break;
-                }
-            }
-        });
-        Self {
-            tx: Some(tx),
-            rx,
-            handle: Some(handle),
-        }
-    }
-}
-
-impl Drop for LkWorker {
-    fn drop(&mut self) {
-        self.tx = None; // ends the thread's loop
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
-    }
-}
-
-fn worker_gone() -> opencv::Error {
-    opencv::Error::new(opencv::core::StsError, "a tracking thread ended")
-}
+/// Per frame of a batch: every point's position and status.
+pub type BatchFrame = (Vec<Point>, Vec<bool>);
 
 impl LkTracker {
     /// Starts tracking `points` from `first`, an 8-bit grayscale frame.
@@ -251,60 +276,21 @@ impl LkTracker {
             min_eig_threshold: params.min_eig_threshold,
             size: first.size()?,
         };
+        let mut prev_pyramid = Vector::new();
+        build_pyramid(first, &mut prev_pyramid, cfg.win, params.max_level)?;
         let ok = vec![true; points.len()];
-        let mut t = Self {
+        let prev_pts = points
+            .iter()
+            .map(|p| Point2f::new(p.x as f32, p.y as f32))
+            .collect();
+        let group = LkGroup::new(cfg, points, &ok, prev_pts, &prev_pyramid)?;
+        Ok(Self {
             params: params.clone(),
             cfg,
-            prev_pyramid: Vector::new(),
+            prev_pyramid,
             next_pyramid: Vector::new(),
-            group: LkGroup::new(cfg, points, &ok, first)?,
-            workers: Vec::new(),
-            ok,
-            positions: points.to_vec(),
-        };
-        build_pyramid(first, &mut t.prev_pyramid, cfg.win, params.max_level)?;
-        if t.group.prev_with_derivs.len() != 2 * t.prev_pyramid.len() {
-            return Err(opencv::Error::new(
-                opencv::core::StsError,
-                "pyramid with derivatives does not match the image pyramid",
-            ));
-        }
-        Ok(t)
-    }
-
-    /// Splits the points into `n` groups (at least one, at most one per
-    /// point), each but the first tracked on a thread of its own, all at
-    /// once. The results are the same as with one group, bit for bit: every
-    /// point is tracked on its own by the same OpenCV code from the same
-    /// inputs. Worth it where frames wait to be tracked (offline, a
-    /// replay), with OpenCV's own threads off.
-    pub fn set_groups(&mut self, n: usize) -> opencv::Result<()> {
-        let n = n.clamp(1, self.positions.len().max(1));
-        if n == self.groups() {
-            return Ok(());
-        }
-        self.workers.clear();
-        let img = self.prev_pyramid.get(0)?;
-        let len = self.positions.len();
-        let range = |g: usize| (g * len / n)..((g + 1) * len / n);
-        let first = range(0);
-        self.group = LkGroup::new(
-            self.cfg,
-            &self.positions[first.clone()],
-            &self.ok[first],
-            &img,
-        )?;
-        for g in 1..n {
-            let r = range(g);
-            let group = LkGroup::new(self.cfg, &self.positions[r.clone()], &self.ok[r], &img)?;
-            self.workers.push(LkWorker::spawn(group));
-        }
-        Ok(())
-    }
-
-    /// How many groups the points are tracked in.
-    pub fn groups(&self) -> usize {
-        1 + self.workers.len()
+            group,
+        })
     }
 
     /// Tracks the points into `next` and returns their positions; see `ok`
@@ -317,64 +303,194 @@ impl LkTracker {
 
     /// As `track`, with the next frame's pyramid already built by
     /// `build_pyramid_for` (on another thread, say): the pyramid is kept as
-    /// the previous one for the frame after.
+    /// the previous one for the frame after, and then `track` builds a later
+    /// frame's pyramid into its buffers, so it must be one nobody else reads.
     pub fn track_pyramid(&mut self, next_pyramid: Vector<Mat>) -> opencv::Result<&[Point]> {
         self.next_pyramid = next_pyramid;
-        if !self.positions.is_empty() {
+        if !self.group.positions.is_empty() {
             if self.next_pyramid.len() != self.prev_pyramid.len() {
                 return Err(opencv::Error::new(
                     opencv::core::StsUnmatchedSizes,
                     "frame size changed during tracking",
                 ));
             }
-            let shallow = |v: &Vector<Mat>| -> Vector<Mat> { v.iter().collect() };
-            for w in &self.workers {
-                let tx = w.tx.as_ref().ok_or_else(worker_gone)?;
-                tx.send((shallow(&self.prev_pyramid), shallow(&self.next_pyramid)))
-                    .map_err(|_| worker_gone())?;
-            }
-            let mine = self.group.step(&self.prev_pyramid, &self.next_pyramid);
-            let mut at = self.group.ok.len();
-            self.ok[..at].copy_from_slice(&self.group.ok);
-            self.positions[..at].copy_from_slice(&self.group.positions);
-            // Every worker answers before an error is returned, so none is
-            // left holding this frame's job.
-            let mut first_err = mine.err();
-            for w in &self.workers {
-                match w.rx.recv().map_err(|_| worker_gone()).and_then(|r| r) {
-                    Ok((ok, pos)) => {
-                        self.ok[at..at + ok.len()].copy_from_slice(&ok);
-                        self.positions[at..at + pos.len()].copy_from_slice(&pos);
-                        at += ok.len();
-                    }
-                    Err(e) => {
-                        first_err.get_or_insert(e);
-                    }
-                }
-            }
-            if let Some(e) = first_err {
-                return Err(e);
-            }
+            self.group.step(&self.prev_pyramid, &self.next_pyramid)?;
         }
         // The pyramid just used is the previous one for the next frame.
         std::mem::swap(&mut self.prev_pyramid, &mut self.next_pyramid);
-        Ok(&self.positions)
+        Ok(&self.group.positions)
+    }
+
+    /// Tracks the points through `frames`, in order, as `track` on each
+    /// would, bit for bit, and returns every frame's positions and status;
+    /// the tracker then goes on from the last frame.
+    ///
+    /// For frames already in memory (offline tracking, a replay). The
+    /// points are split into `groups` groups, each tracked through the
+    /// whole batch on a thread of its own, while one more thread builds
+    /// each frame's pyramid once and hands it (shared, read only) to every
+    /// group. No group waits for another: a group needs only the pyramids,
+    /// so on a machine with as many cores as groups the work of all threads
+    /// spreads over the cores without a hand-off per frame. LK tracks every
+    /// point on its own, so the grouping changes no number.
+    pub fn track_batch(
+        &mut self,
+        frames: &[&Mat],
+        groups: usize,
+    ) -> opencv::Result<Vec<BatchFrame>> {
+        if frames.is_empty() {
+            return Ok(Vec::new());
+        }
+        let len = self.group.positions.len();
+        if len == 0 {
+            // Nothing to track; the pyramids still move on as in `track`.
+            let mut out = Vec::with_capacity(frames.len());
+            for f in frames {
+                self.track(f)?;
+                out.push((Vec::new(), Vec::new()));
+            }
+            return Ok(out);
+        }
+        let n = groups.clamp(1, len);
+        let range = |g: usize| (g * len / n)..((g + 1) * len / n);
+        let mut parts = Vec::with_capacity(n);
+        for g in 0..n {
+            let r = range(g);
+            let pts = self.group.prev_pts[r.clone()].to_vec();
+            parts.push(LkGroup::new(
+                self.cfg,
+                &self.group.positions[r.clone()],
+                &self.group.ok[r],
+                pts,
+                &self.prev_pyramid,
+            )?);
+        }
+        let shallow = |v: &Vector<Mat>| -> Vector<Mat> { v.iter().collect() };
+        let (win, max_level) = (self.cfg.win, self.params.max_level);
+        // A few frames of pyramids ahead of the slowest group at most.
+        const AHEAD: usize = 4;
+        type GroupResult = opencv::Result<(LkGroup, Vec<BatchFrame>, Vector<Mat>)>;
+        let (built, results): (opencv::Result<()>, Vec<GroupResult>) = std::thread::scope(|s| {
+            let mut senders = Vec::with_capacity(n);
+            let mut handles = Vec::with_capacity(n);
+            // Each group hands back its copy of a pyramid it is done with
+            // (frame k's, once it has tracked into frame k + 1); when all
+            // have, the producer builds a later frame's pyramid in its
+            // buffers. (A group still holds the images of its last previous
+            // pyramid in `prev_with_derivs`, but reads them only after its
+            // next `fill_derivs` has put the new ones there.)
+            let (back_tx, back_rx) = std::sync::mpsc::channel::<(usize, Vector<Mat>)>();
+            for mut group in parts {
+                let (tx, rx) = sync_channel::<(usize, Vector<Mat>)>(AHEAD);
+                senders.push(tx);
+                let mut prev = (0, shallow(&self.prev_pyramid));
+                let back = back_tx.clone();
+                handles.push(s.spawn(move || -> GroupResult {
+                    let mut out = Vec::with_capacity(frames.len());
+                    for _ in 0..frames.len() {
+                        let next = rx
+                            .recv()
+                            .map_err(|_| opencv::Error::new(opencv::core::StsError, ENDED_EARLY))?;
+                        group.step(&prev.1, &next.1)?;
+                        out.push((group.positions.clone(), group.ok.clone()));
+                        let done = std::mem::replace(&mut prev, next);
+                        // The tracker's own previous pyramid (0) is not
+                        // reused: it stays valid if the batch fails.
+                        if done.0 > 0 {
+                            let _ = back.send(done);
+                        }
+                    }
+                    Ok((group, out, prev.1))
+                }));
+            }
+            drop(back_tx);
+            let producer = s.spawn(move || -> opencv::Result<()> {
+                let mut returned: std::collections::HashMap<usize, (Vector<Mat>, usize)> =
+                    Default::default();
+                let mut free: Vec<Vector<Mat>> = Vec::new();
+                for (i, f) in frames.iter().enumerate() {
+                    for (id, pyr) in back_rx.try_iter() {
+                        let e = returned.entry(id).or_insert((pyr, 0));
+                        e.1 += 1;
+                        if e.1 == n {
+                            // Every other copy is gone: the pixels are ours.
+                            free.extend(returned.remove(&id).map(|e| e.0));
+                        }
+                    }
+                    let mut pyr = free.pop().unwrap_or_default();
+                    build_pyramid(f, &mut pyr, win, max_level)?;
+                    for tx in &senders {
+                        if tx.send((i + 1, shallow(&pyr))).is_err() {
+                            // That group has failed; it says why.
+                            return Ok(());
+                        }
+                    }
+                }
+                Ok(())
+            });
+            let results = handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(thread_panicked())))
+                .collect();
+            let built = producer.join().unwrap_or_else(|_| Err(thread_panicked()));
+            (built, results)
+        });
+        built?;
+        let mut done = Vec::with_capacity(n);
+        let mut errors = Vec::new();
+        for r in results {
+            match r {
+                Ok(d) => done.push(d),
+                Err(e) => errors.push(e),
+            }
+        }
+        if !errors.is_empty() {
+            // A group whose pyramids stopped coming only echoes another
+            // group's failure: report the cause.
+            let cause = errors.iter().position(|e| !e.message.contains(ENDED_EARLY));
+            return Err(errors.swap_remove(cause.unwrap_or(0)));
+        }
+        let mut out: Vec<BatchFrame> = (0..frames.len())
+            .map(|_| (Vec::with_capacity(len), Vec::with_capacity(len)))
+            .collect();
+        let mut prev_pts = Vec::with_capacity(len);
+        let mut last = Vector::new();
+        for (group, frames_g, prev) in done {
+            for (o, (p, k)) in out.iter_mut().zip(frames_g) {
+                o.0.extend_from_slice(&p);
+                o.1.extend_from_slice(&k);
+            }
+            prev_pts.extend_from_slice(&group.prev_pts);
+            last = prev;
+        }
+        let (positions, ok) = out.last().cloned().expect("frames is not empty");
+        self.group.prev_pts = prev_pts;
+        self.group.positions = positions;
+        self.group.ok = ok;
+        self.prev_pyramid = last;
+        Ok(out)
     }
 
     /// Per point: still tracked.
     pub fn ok(&self) -> &[bool] {
-        &self.ok
+        &self.group.ok
     }
 
     /// Current positions (the last known position for lost points).
     pub fn positions(&self) -> &[Point] {
-        &self.positions
+        &self.group.positions
     }
 
     /// Points still tracked.
     pub fn points_ok(&self) -> usize {
-        self.ok.iter().filter(|o| **o).count()
+        self.group.ok.iter().filter(|o| **o).count()
     }
+}
+
+const ENDED_EARLY: &str = "pyramid thread ended early";
+
+fn thread_panicked() -> opencv::Error {
+    opencv::Error::new(opencv::core::StsError, "a tracking thread panicked")
 }
 
 /// Builds the pyramid with OpenCV's derivative images of every level

@@ -17,6 +17,7 @@
 pub mod accuracy;
 pub mod exact;
 pub mod lk;
+pub mod lkflow;
 pub mod mapping;
 pub mod offline;
 pub mod params;

@@ -94,6 +94,9 @@ impl PyramidTracker for Recorder<'_> {
     fn wants_derivatives(&self) -> bool {
         PyramidTracker::wants_derivatives(&*self.t)
     }
+    fn plain_lk(&mut self) -> Option<&mut crate::tracking::lk::LkTracker> {
+        self.t.plain_lk()
+    }
 }
 
 impl TrackOutput {

@@ -1,9 +1,10 @@
-//! Batch tracking of frames already in memory on two threads: one builds
-//! each frame's image pyramid while the other runs
-//! Lucas–Kanade on the previous one. The same numbers as `LkTracker::track`
-//! frame by frame, by construction (the same OpenCV calls on the same
-//! inputs); only the work is overlapped. For offline tracking and replays;
-//! a live session tracks each frame as it arrives.
+//! Batch tracking of frames already in memory, on several threads, with the
+//! same numbers as tracking frame by frame (tested). The paper's plain
+//! tracker splits its points into groups, one per core, each tracked
+//! through the whole batch on its own thread while another thread builds
+//! each frame's pyramid once for all of them (`LkTracker::track_batch`);
+//! other trackers take a pyramid thread and a tracking thread. For offline
+//! tracking and replays; a live session tracks each frame as it arrives.
 
 use std::sync::mpsc::sync_channel;
 
@@ -11,7 +12,7 @@ use opencv::core::Mat;
 
 use opencv::core::Vector;
 
-use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, LkTracker};
+use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, BatchFrame, LkTracker};
 use super::mapping::Point;
 use super::params::LkParams;
 use super::tracker::PointTracker;
@@ -28,11 +29,11 @@ pub trait PyramidTracker {
     fn wants_derivatives(&self) -> bool {
         false
     }
-    /// Tracks its points in `n` groups on as many threads from now on, with
-    /// the same results; returns the number it used before. Ignored (1) by
-    /// default.
-    fn set_threads(&mut self, _n: usize) -> opencv::Result<usize> {
-        Ok(1)
+    /// The plain frame-to-frame tracker inside, if that is what it is:
+    /// `track_frames` then tracks its points in groups on threads of their
+    /// own (`LkTracker::track_batch`). None by default.
+    fn plain_lk(&mut self) -> Option<&mut LkTracker> {
+        None
     }
 }
 
@@ -43,10 +44,8 @@ impl PyramidTracker for LkTracker {
     fn ok(&self) -> &[bool] {
         LkTracker::ok(self)
     }
-    fn set_threads(&mut self, n: usize) -> opencv::Result<usize> {
-        let before = self.groups();
-        self.set_groups(n)?;
-        Ok(before)
+    fn plain_lk(&mut self) -> Option<&mut LkTracker> {
+        Some(self)
     }
 }
 
@@ -60,10 +59,10 @@ impl PyramidTracker for PointTracker {
     fn wants_derivatives(&self) -> bool {
         matches!(self, PointTracker::Anchored(_))
     }
-    fn set_threads(&mut self, n: usize) -> opencv::Result<usize> {
+    fn plain_lk(&mut self) -> Option<&mut LkTracker> {
         match self {
-            PointTracker::Paper(t) => PyramidTracker::set_threads(t, n),
-            PointTracker::Anchored(_) => Ok(1),
+            PointTracker::Paper(t) => Some(t),
+            PointTracker::Anchored(_) => None,
         }
     }
 }
@@ -74,26 +73,39 @@ pub fn track_frames<T: PyramidTracker>(
     tracker: &mut T,
     frames: &[&Mat],
     params: &LkParams,
-) -> opencv::Result<Vec<(Vec<Point>, Vec<bool>)>> {
-    let mut out = Vec::with_capacity(frames.len());
+) -> opencv::Result<Vec<BatchFrame>> {
     if frames.is_empty() {
-        return Ok(out);
+        return Ok(Vec::new());
     }
-    // One thread builds pyramids, the other tracks: each stage keeps one
-    // core busy, and OpenCV's own worker threads would only compete. (The
-    // points could also be tracked in groups on more threads,
-    // `set_threads`; on two cores the hand-offs cost more than they give.)
+    // These threads keep the cores busy; OpenCV's own worker threads would
+    // only compete.
     let threads = opencv::core::get_num_threads()?;
     opencv::core::set_num_threads(1)?;
-    let groups_before = match tracker.set_threads(1) {
-        Ok(n) => n,
-        Err(e) => {
-            opencv::core::set_num_threads(threads)?;
-            return Err(e);
-        }
+    let result = if let Some(lk) = tracker.plain_lk() {
+        let groups = std::thread::available_parallelism().map_or(1, |n| n.get());
+        lk.track_batch(frames, groups).inspect(|out| {
+            for _ in out {
+                tracker.after_frame();
+            }
+        })
+    } else {
+        track_frames_staged(tracker, frames, params)
     };
+    opencv::core::set_num_threads(threads)?;
+    result
+}
+
+/// One thread builds pyramids, the other tracks (OpenCV's own threads as
+/// the caller set them): how `track_frames` tracks all but the plain
+/// tracker.
+pub fn track_frames_staged<T: PyramidTracker>(
+    tracker: &mut T,
+    frames: &[&Mat],
+    params: &LkParams,
+) -> opencv::Result<Vec<BatchFrame>> {
+    let mut out = Vec::with_capacity(frames.len());
     let derivs = tracker.wants_derivatives();
-    let result = std::thread::scope(|s| -> opencv::Result<()> {
+    std::thread::scope(|s| -> opencv::Result<()> {
         let (tx, rx) = sync_channel(2);
         s.spawn(move || {
             for f in frames {
@@ -117,8 +129,6 @@ pub fn track_frames<T: PyramidTracker>(
             tracker.after_frame();
         }
         Ok(())
-    });
-    opencv::core::set_num_threads(threads)?;
-    tracker.set_threads(groups_before)?;
-    result.map(|_| out)
+    })?;
+    Ok(out)
 }

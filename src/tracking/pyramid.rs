@@ -11,7 +11,8 @@
 //! Why our own: a pyramid is built for every frame, and OpenCV's `pyrDown`
 //! takes about three times the instructions of this one (which the
 //! compiler vectorises) on this platform's OpenCV build; the pixels are the
-//! same, so the tracking is too.
+//! same, so the tracking is too. A pyramid of an earlier frame of the same
+//! size is built over in place, so a pipeline needs no new memory per frame.
 
 use opencv::core::{Mat, Size, Vector, CV_8UC1};
 use opencv::prelude::*;
@@ -32,24 +33,24 @@ fn reflect101(mut p: i32, len: i32) -> i32 {
 /// Builds the pyramid of `img` (8-bit, one channel) into `pyr`: what
 /// `buildOpticalFlowPyramid` with images only and reflected borders gives.
 /// Returns the index of the top level (at most `max_level`).
+///
+/// The levels already in `pyr` are written over in place where their
+/// geometry fits (a pyramid of an earlier frame of the same size), so that a
+/// pipeline building a pyramid per frame neither allocates nor clears
+/// memory per frame: `pyr` must then be one that nobody else still reads
+/// (shallow copies share its pixels).
 pub fn build(img: &Mat, win: Size, max_level: i32, pyr: &mut Vector<Mat>) -> opencv::Result<i32> {
-    start(img, win, pyr)?;
-    extend(win, max_level, pyr)
-}
-
-/// The first half of `build`: level 0 alone (the frame copied into a
-/// bordered buffer), which `extend` completes, on another thread if need be
-/// (the pyramid no longer refers to `img`).
-pub fn start(img: &Mat, win: Size, pyr: &mut Vector<Mat>) -> opencv::Result<()> {
     if img.typ() != CV_8UC1 || img.dims() != 2 || img.rows() < 1 || img.cols() < 1 {
         return Err(opencv::Error::new(
             opencv::core::StsBadArg,
             "pyramid: the frame must be a non-empty 8-bit one-channel image",
         ));
     }
-    check_window(win, 0)?;
+    check_window(win, max_level)?;
+    let mut old: Vec<Mat> = pyr.iter().collect();
+    old.reverse(); // popped from the bottom level up
     pyr.clear();
-    pyr.push(level(win, img.size()?, |data, at, w, h| {
+    pyr.push(level(win, img.size()?, old.pop(), |data, at, w, h| {
         let sstep = img.mat_step()[0];
         let src = img.data();
         for y in 0..h {
@@ -60,35 +61,23 @@ pub fn start(img: &Mat, win: Size, pyr: &mut Vector<Mat>) -> opencv::Result<()> 
         }
         Ok(())
     })?);
-    Ok(())
-}
-
-/// The second half of `build`: the levels above level 0 (`pyr` holds
-/// exactly level 0, from `start`). Returns the index of the top level.
-pub fn extend(win: Size, max_level: i32, pyr: &mut Vector<Mat>) -> opencv::Result<i32> {
-    check_window(win, max_level)?;
-    if pyr.len() != 1 {
-        return Err(opencv::Error::new(
-            opencv::core::StsBadArg,
-            "pyramid: extend takes a pyramid of level 0 alone",
-        ));
-    }
-    let mut size = pyr.get(0)?.size()?;
+    let mut size = img.size()?;
     let mut top = 0;
+    let mut vsum = Vec::new();
     while top < max_level {
         let next = Size::new((size.width + 1) / 2, (size.height + 1) / 2);
         if next.width <= win.width || next.height <= win.height {
             break;
         }
         let prev = pyr.get(top as usize)?;
-        let m = level(win, next, |data, at, w, h| {
+        let m = level(win, next, old.pop(), |data, at, w, h| {
             let (pw, ph) = (prev.cols() as usize, prev.rows() as usize);
             let pstep = prev.mat_step()[0];
             let psrc = prev.data();
             // SAFETY: the previous level is a ROI of its own buffer: rows
             // are pstep bytes apart, each pw bytes long.
             let prow = |y: usize| unsafe { std::slice::from_raw_parts(psrc.add(y * pstep), pw) };
-            let mut vsum = vec![0u16; pw];
+            vsum.resize(pw, 0u16);
             for y in 0..h {
                 let sy = |d: i32| reflect101(2 * y as i32 + d, ph as i32) as usize;
                 let (r0, r1, r2, r3, r4) = (
@@ -120,21 +109,45 @@ fn check_window(win: Size, max_level: i32) -> opencv::Result<()> {
     Ok(())
 }
 
-/// One level of `size` in a buffer with a border of the window's size:
-/// `fill(data, row_start, w, h)` writes the pixels, the border is then
+/// The whole buffer around `m` if `m` is a level of `size` inside a buffer
+/// with a border of the window's size, as `level` makes them.
+fn reusable(m: Mat, win: Size, size: Size) -> Option<Mat> {
+    if m.typ() != CV_8UC1 || m.size().ok()? != size {
+        return None;
+    }
+    let mut whole = Size::default();
+    let mut ofs = opencv::core::Point::default();
+    m.locate_roi(&mut whole, &mut ofs).ok()?;
+    let fits = ofs == opencv::core::Point::new(win.width, win.height)
+        && whole == Size::new(size.width + 2 * win.width, size.height + 2 * win.height);
+    if !fits {
+        return None;
+    }
+    let mut m = m;
+    m.adjust_roi(win.height, win.height, win.width, win.width)
+        .ok()
+}
+
+/// One level of `size` in a buffer with a border of the window's size (the
+/// buffer of `reuse` where it fits, else a new one): `fill(data, row_start,
+/// w, h)` writes the pixels, the border is then
 /// reflected; returns the view of the level inside the buffer.
 fn level(
     win: Size,
     size: Size,
+    reuse: Option<Mat>,
     fill: impl FnOnce(&mut [u8], &dyn Fn(usize) -> usize, usize, usize) -> opencv::Result<()>,
 ) -> opencv::Result<Mat> {
     let (bx, by) = (win.width, win.height);
-    let mut buf = Mat::new_rows_cols_with_default(
-        size.height + 2 * by,
-        size.width + 2 * bx,
-        CV_8UC1,
-        0.into(),
-    )?;
+    let mut buf = match reuse.and_then(|m| reusable(m, win, size)) {
+        Some(buf) => buf,
+        None => Mat::new_rows_cols_with_default(
+            size.height + 2 * by,
+            size.width + 2 * bx,
+            CV_8UC1,
+            0.into(),
+        )?,
+    };
     let stride = buf.mat_step()[0];
     let (w, h) = (size.width as usize, size.height as usize);
     {
@@ -195,6 +208,19 @@ fn fill_border(data: &mut [u8], stride: usize, w: usize, h: usize, bx: usize, by
     let (wi, hi) = (w as i32, h as i32);
     for y in by..by + h {
         let row = &mut data[y * stride..y * stride + w + 2 * bx];
+        if w > bx + 1 {
+            // Every reflected column is inside the row: mirror images of
+            // the first and last columns but one.
+            let (left, rest) = row.split_at_mut(bx);
+            for (k, l) in left.iter_mut().enumerate() {
+                *l = rest[bx - k];
+            }
+            let (inner, right) = row.split_at_mut(bx + w);
+            for (k, r) in right.iter_mut().enumerate() {
+                *r = inner[bx + w - 2 - k];
+            }
+            continue;
+        }
         for k in 0..bx {
             let d = k as i32 - bx as i32;
             row[k] = row[bx + reflect101(d, wi) as usize];
