@@ -273,3 +273,54 @@ fn scharr_region_equals_opencvs_derivatives_everywhere() {
     assert_eq!(diff, 0, "pixels differing from OpenCV's derivatives");
     assert!(nonzero > 100_000, "derivatives are mostly zero: {nonzero}");
 }
+
+#[test]
+fn the_solver_refuses_levels_it_could_read_outside_of() {
+    // `lkflow` reads the window's border unchecked, so it takes only levels
+    // whose borders were checked for the window it is asked to use.
+    use smg::tracking::lkflow::{calc, Level, Scratch, Settings};
+    let frames = load("synthetic:frames=2", None, 2);
+    let win = Size::new(21, 21);
+    let (mut a, mut b) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+    smg::tracking::pyramid::build(&frames[0], win, 0, &mut a).unwrap();
+    smg::tracking::pyramid::build(&frames[1], win, 0, &mut b).unwrap();
+    let (prev, next) = (a.get(0).unwrap(), b.get(0).unwrap());
+    let deriv =
+        Mat::new_rows_cols_with_default(512 + 42, 512 + 42, opencv::core::CV_16SC2, 0.into())
+            .unwrap()
+            .adjust_roi(-21, -21, -21, -21)
+            .unwrap();
+    // No border at all: refused.
+    let bare = frames[0].clone();
+    let err = Level::new(&bare, &deriv, &next, (21, 21))
+        .err()
+        .expect("no border");
+    assert!(err.message.contains("border"), "{err}");
+    // A border for 21 px, a solver asked for 31: refused; for 21: solved.
+    let level = Level::new(&prev, &deriv, &next, (21, 21)).unwrap();
+    let pts = [Point2f::new(256.0, 256.0)];
+    let (mut out, mut status) = (vec![], vec![]);
+    let wide = Settings::new((31, 31), 30, 0.01, 1e-4);
+    let err = calc(
+        &[level],
+        &pts,
+        &mut out,
+        &mut status,
+        &wide,
+        &mut Scratch::default(),
+    )
+    .expect_err("another window");
+    assert!(err.message.contains("another window"), "{err}");
+    let level = Level::new(&prev, &deriv, &next, (21, 21)).unwrap();
+    let fits = Settings::new((21, 21), 30, 0.01, 1e-4);
+    calc(
+        &[level],
+        &pts,
+        &mut out,
+        &mut status,
+        &fits,
+        &mut Scratch::default(),
+    )
+    .unwrap();
+    assert_eq!(status.len(), 1);
+}

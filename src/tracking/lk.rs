@@ -191,7 +191,7 @@ impl LkGroup {
                 &mut self.status_buf,
                 &settings,
                 &mut self.solver,
-            );
+            )?;
             return Ok(());
         }
         let prev: Vector<Point2f> = self.prev_pts.iter().copied().collect();

@@ -27,6 +27,8 @@ pub struct Level<'a> {
     prev: &'a Mat,
     deriv: &'a Mat,
     next: &'a Mat,
+    /// The window whose borders were checked.
+    win: (i32, i32),
 }
 
 impl<'a> Level<'a> {
@@ -64,7 +66,12 @@ impl<'a> Level<'a> {
                 return bad("a level has no border of the window's size");
             }
         }
-        Ok(Self { prev, deriv, next })
+        Ok(Self {
+            prev,
+            deriv,
+            next,
+            win,
+        })
     }
 }
 
@@ -107,7 +114,8 @@ pub const fn available() -> bool {
 
 /// `calcOpticalFlowPyrLK` without initial flow or error figures on
 /// pyramids with derivatives: `levels[l]` is level `l`; `next_pts` and
-/// `status` are overwritten, one per point of `prev_pts`.
+/// `status` are overwritten, one per point of `prev_pts`. The levels must
+/// have been checked for the settings' window.
 pub fn calc(
     levels: &[Level],
     prev_pts: &[Point2f],
@@ -115,13 +123,19 @@ pub fn calc(
     status: &mut Vec<bool>,
     s: &Settings,
     scratch: &mut Scratch,
-) {
+) -> opencv::Result<()> {
+    if levels.iter().any(|l| l.win != s.win) {
+        return Err(opencv::Error::new(
+            opencv::core::StsBadArg,
+            "lkflow: the levels were checked for another window",
+        ));
+    }
     next_pts.clear();
     next_pts.resize(prev_pts.len(), Point2f::new(0.0, 0.0));
     status.clear();
     status.resize(prev_pts.len(), true);
     let Some(max_level) = levels.len().checked_sub(1) else {
-        return;
+        return Ok(());
     };
     let n = (s.win.0 * s.win.1) as usize;
     scratch.iwin.resize(n, 0);
@@ -150,6 +164,7 @@ pub fn calc(
             next_pts[k] = Point2f::new(next.0, next.1);
         }
     }
+    Ok(())
 }
 
 #[inline]
@@ -234,6 +249,10 @@ unsafe fn solve(
     let qdelta = _mm_set1_epi32(1 << (W_BITS1 - 5 - 1));
     let z = _mm_setzero_si128();
     let lo16 = _mm_set1_epi32(0xffff);
+    // Four i32 sums as floats into `dst[o..o + 4]`.
+    let put = |dst: &mut [f32; 8], o: usize, v: __m128i| {
+        _mm_storeu_ps(dst.as_mut_ptr().add(o), _mm_cvtepi32_ps(v));
+    };
     let mut qa11 = _mm_setzero_ps();
     let mut qa12 = _mm_setzero_ps();
     let mut qa22 = _mm_setzero_ps();
@@ -335,18 +354,9 @@ unsafe fn solve(
                 let swapped =
                     _mm_shufflehi_epi16(_mm_shufflelo_epi16(d, 0b10_11_00_01), 0b10_11_00_01);
                 let o = 4 * half;
-                _mm_storeu_ps(
-                    xx.as_mut_ptr().add(o),
-                    _mm_cvtepi32_ps(_mm_madd_epi16(vx, vx)),
-                );
-                _mm_storeu_ps(
-                    xy.as_mut_ptr().add(o),
-                    _mm_cvtepi32_ps(_mm_madd_epi16(vx, swapped)),
-                );
-                _mm_storeu_ps(
-                    yy.as_mut_ptr().add(o),
-                    _mm_cvtepi32_ps(_mm_madd_epi16(vy, vy)),
-                );
+                put(&mut xx, o, _mm_madd_epi16(vx, vx));
+                put(&mut xy, o, _mm_madd_epi16(vx, swapped));
+                put(&mut yy, o, _mm_madd_epi16(vy, vy));
             }
             for k in x - x0..8 {
                 ia11 += xx[k];
@@ -456,14 +466,8 @@ unsafe fn solve(
                         (_mm_unpackhi_epi16(diff, z), _mm_unpackhi_epi16(z, diff))
                     };
                     let o = 4 * half;
-                    _mm_storeu_ps(
-                        bx.as_mut_ptr().add(o),
-                        _mm_cvtepi32_ps(_mm_madd_epi16(ex, d)),
-                    );
-                    _mm_storeu_ps(
-                        by.as_mut_ptr().add(o),
-                        _mm_cvtepi32_ps(_mm_madd_epi16(ey, d)),
-                    );
+                    put(&mut bx, o, _mm_madd_epi16(ex, d));
+                    put(&mut by, o, _mm_madd_epi16(ey, d));
                 }
                 for k in x - x0..8 {
                     ib1 += bx[k];
