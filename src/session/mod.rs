@@ -10,6 +10,7 @@
 mod csvfile;
 pub mod engine;
 pub mod label;
+pub mod live;
 pub mod lock;
 pub mod metrics;
 pub mod recording;

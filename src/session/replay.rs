@@ -26,8 +26,8 @@ use crate::session::recording::{
     TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
 };
 use crate::session::records::{CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER};
-use crate::session::runner::live::AnchoredResume;
-use crate::session::runner::LiveTracker;
+use crate::session::live::AnchoredResume;
+use crate::session::live::LiveTracker;
 use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
 use crate::tracking::params::TrackingParams;

@@ -20,7 +20,6 @@
 
 pub mod apply;
 pub mod handle;
-pub mod live;
 pub mod reopen;
 
 use std::path::PathBuf;
@@ -35,7 +34,7 @@ use opencv::prelude::*;
 
 pub use apply::{trial_key, ApplyError, StoreSink, SIMULATED_MARK};
 pub use handle::{ChannelInvestigator, Command, RunnerHandle};
-pub use live::LiveTracker;
+pub use crate::session::live::{self, LiveTracker};
 
 use crate::frames::{FaultKind, Frame, FrameSource, SourceEvent};
 use crate::protocol::PlanKind;
