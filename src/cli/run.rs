@@ -31,7 +31,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Args;
@@ -39,7 +38,8 @@ use clap::Args;
 use crate::display::{DisplayClient, DisplayFeed, SpawnOptions};
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
 use crate::frames::{
-    self, FrameSource, Preprocess, Roi, SourceEvent, SourceUri, SyntheticFrames, WorkingSource,
+    self, FrameSource, Paced, Preprocess, Roi, SourceEvent, SourceUri, SyntheticFrames,
+    WorkingSource,
 };
 use crate::protocol::Protocol;
 use crate::session::engine::{Engine, EngineOptions};
@@ -264,7 +264,7 @@ fn session(
     let mut runner = match uri {
         // A live source that drops is opened again, by its URI, with
         // backoff; a synthetic or recorded one is not live.
-        SourceUri::Igtl { .. } | SourceUri::Capture(_) => {
+        _ if uri.is_live() => {
             let uri = uri.clone();
             let reopen: crate::session::runner::Reopen = Box::new(move || {
                 frames::open_working(&uri, roi, WORKING_SIZE, WORKING_SIZE)
@@ -416,42 +416,4 @@ fn check_roi(roi: Option<Roi>, uri: &SourceUri) -> anyhow::Result<()> {
             .map_err(|m| anyhow::anyhow!("--roi: {m}"))?;
     }
     Ok(())
-}
-
-/// A source whose frames are handed out no faster than their own frame
-/// times (from the first frame's): a recorded or synthetic source played
-/// like a live one.
-pub struct Paced {
-    inner: Box<dyn FrameSource>,
-    start: Option<(Instant, f64)>,
-}
-
-impl Paced {
-    pub fn new(inner: Box<dyn FrameSource>) -> Paced {
-        Paced { inner, start: None }
-    }
-}
-
-impl FrameSource for Paced {
-    fn next_event(&mut self) -> SourceEvent {
-        let ev = self.inner.next_event();
-        if let SourceEvent::Frame(f) = &ev {
-            let (wall, t_first) = *self.start.get_or_insert((Instant::now(), f.t_s));
-            let due = wall + Duration::from_secs_f64((f.t_s - t_first).max(0.0));
-            let now = Instant::now();
-            if due > now {
-                std::thread::sleep(due - now);
-            }
-        }
-        ev
-    }
-    fn describe(&self) -> String {
-        self.inner.describe()
-    }
-    fn fps(&self) -> Option<f64> {
-        self.inner.fps()
-    }
-    fn spacing_mm(&self) -> Option<(f64, f64)> {
-        self.inner.spacing_mm()
-    }
 }

@@ -1,5 +1,5 @@
 //! `smg track SOURCE --neutral F --up F (--down F | --right F) [--roi ...]
-//! [--out FILE.csv]`: offline tracking as DESIGN.md specifies. Rows
+//! [--out FILE.csv]`: offline tracking as the README specifies. Rows
 //! `frame,t_s,cursor_y[,cursor_x],points_ok` go to the file (never an
 //! existing one) or to stdout; the last line of stdout is always
 //! `frames=N seconds=S fps=F`, tracking time with decoding excluded.

@@ -21,7 +21,7 @@ pub const MAX_PAYLOAD_BYTES: usize = 4096 * 4096;
 
 /// One complete picture for the participant's screen. The display draws the
 /// newest state it has received and nothing else: every state stands alone.
-/// Screen coordinates are fractions, 0 at the top / left edge (DESIGN.md);
+/// Screen coordinates are fractions, 0 at the top / left edge (docs/architecture.md, Conventions);
 /// docs/display.md says how each view maps them to pixels.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]

@@ -1,4 +1,4 @@
-//! Frame sources behind one interface, named by URI (DESIGN.md): the built-in
+//! Frame sources behind one interface, named by URI (docs/architecture.md, Conventions): the built-in
 //! phantom (`synthetic`), recorded files and image sequences (`video:`),
 //! frame grabbers and cameras (`capture:`); and the preprocessing every
 //! source shares: grayscale 8-bit, an optional ROI crop, a resize to the
@@ -10,6 +10,7 @@
 //! is not this module's business.
 
 pub mod igtl;
+pub mod paced;
 pub mod phantom;
 pub mod synthetic;
 pub mod uri;
@@ -21,6 +22,7 @@ use opencv::core::{Mat, Rect, Size, CV_8UC1};
 use opencv::imgproc;
 use opencv::prelude::*;
 
+pub use paced::Paced;
 pub use synthetic::SyntheticSource;
 pub use uri::SourceUri;
 

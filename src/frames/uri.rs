@@ -1,4 +1,4 @@
-//! Source URIs as DESIGN.md names them: `synthetic[:k=v,...]`, `video:PATH`,
+//! Source URIs as docs/architecture.md (Conventions) names them: `synthetic[:k=v,...]`, `video:PATH`,
 //! `capture:N`, `igtl://HOST[:PORT]`. Parsing only; opening a source is
 //! `frames::open`'s job.
 
@@ -26,6 +26,16 @@ pub struct UriError {
 }
 
 impl SourceUri {
+    /// A live source (a scanner, a frame grabber): read on its own thread,
+    /// opened again with backoff when it drops. A file or the phantom is
+    /// not live (it is paced, [`super::Paced`], where it stands in for one).
+    pub fn is_live(&self) -> bool {
+        match self {
+            SourceUri::Igtl { .. } | SourceUri::Capture(_) => true,
+            SourceUri::Synthetic(_) | SourceUri::Video(_) => false,
+        }
+    }
+
     pub fn parse(s: &str) -> Result<Self, UriError> {
         let err = |why: String| UriError {
             uri: s.to_string(),

@@ -7,7 +7,7 @@
 //! and, for rapid transitions only, of a seed that the caller supplies and
 //! logs: the same seed always gives the same trajectory, on every platform
 //! (our own SplitMix64, no library RNG whose stream could change). Values are
-//! screen fractions, 0 at the top / left (DESIGN.md). This module does not
+//! screen fractions, 0 at the top / left (docs/architecture.md, Conventions). This module does not
 //! decide when a trial runs or how error is measured.
 
 use super::model::{OneDof, Segment, SegmentKind, Task2d};
@@ -284,7 +284,7 @@ pub(crate) fn path_length(points: &[(f64, f64)]) -> f64 {
 }
 
 /// Out-and-back legs from neutral, which the 2-DOF mapping puts at the
-/// bottom-left corner (DESIGN.md: x = 0 at neutral, y = 1 at neutral), to the
+/// bottom-left corner (docs/architecture.md, Conventions: x = 0 at neutral, y = 1 at neutral), to the
 /// screen edge along each direction (degrees counter-clockwise from right).
 pub(crate) fn workspace_points(directions_deg: &[f64]) -> Vec<(f64, f64)> {
     let origin = (0.0, 1.0);

@@ -37,7 +37,7 @@ const EPS: f64 = 1e-9;
 const CONTINUITY_EPS: f64 = 1e-6;
 
 /// Intake ids that would collect a direct identifier (participants are known
-/// by their label only; DESIGN.md, session data).
+/// by their label only; docs/codebook.md, folder and file names).
 const IDENTIFYING_FIELDS: [&str; 9] = [
     "email",
     "phone",
@@ -328,7 +328,7 @@ impl Validator<'_> {
         let mut out = Vec::new();
         for p in list.get_ref() {
             let id = p.id.get_ref();
-            // Placement ids go into BIDS-style file names (DESIGN.md).
+            // Placement ids go into BIDS-style file names (docs/codebook.md).
             if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric()) {
                 return Err(err(
                     &p.id,

@@ -6,7 +6,7 @@
 //! absolute (Euclidean) distance between target and cursor; here that number
 //! is [`ErrorStats::mae`], and the true root mean square error is
 //! [`ErrorStats::rmse`]. Both are unitless fractions of the screen (the
-//! screen height is 1), as the cursor coordinates are (DESIGN.md). On 2-D the
+//! screen height is 1), as the cursor coordinates are (docs/architecture.md, Conventions). On 2-D the
 //! error of a frame is the Euclidean distance between target and cursor.
 //!
 //! Pure functions over slices: no IO, no clock, and no knowledge of the

@@ -1,11 +1,21 @@
-//! Sessions: the data store that keeps every row of a study session on disk
-//! as it happens ([`store`], with the row types in [`records`] and the file
-//! mechanics in `csvfile`), the labels that name participants, placements
-//! and motions in file names ([`label`]), and the trial metrics ([`metrics`]).
+//! Sessions, layer 2 of `docs/architecture.md` (and the runner above it):
+//! everything a study session is made of and writes, without drawing it.
 //!
-//! The session engine (the protocol state machine) lives beside these and
-//! drives the store through its effects; nothing here decides what step
-//! comes next.
+//! - [`engine`]: the pure state machine that walks a protocol's plan
+//!   (inputs in, effects out; no IO, no clock).
+//! - [`store`]: the crash-safe writer of a session folder, with the row types
+//!   in [`records`] and the file mechanics in `csvfile`; [`lock`]: one
+//!   process at a time per session; [`label`]: the labels that name
+//!   participants, placements and motions in file names.
+//! - [`live`]: the live tracker (points, LK, mapping, quality) the runner and
+//!   replay share; [`recording`]: lossless trial recordings; [`replay`]:
+//!   re-tracking them offline, bit for bit; [`metrics`]: trial errors.
+//! - [`runner`] (layer 3): the loop that connects a source, the live
+//!   tracker, the engine and the store, and hands what happened to its
+//!   sinks.
+//!
+//! Nothing here draws a screen or decides for the investigator; the engine
+//! alone decides what step comes next.
 
 mod csvfile;
 pub mod engine;

@@ -21,13 +21,13 @@ use serde::de::DeserializeOwned;
 
 use crate::session::csvfile::read_csv;
 use crate::session::engine::{Calibrated, TrackedPoint};
+use crate::session::live::AnchoredResume;
+use crate::session::live::LiveTracker;
 use crate::session::recording::{
     read_reference, recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT,
     TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
 };
 use crate::session::records::{CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER};
-use crate::session::live::AnchoredResume;
-use crate::session::live::LiveTracker;
 use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
 use crate::tracking::params::TrackingParams;

@@ -1,6 +1,6 @@
 //! The session runner: the loop that owns an [`Engine`], a [`Store`], a frame
-//! source and the live tracker, and connects them (DESIGN.md, "Processes
-//! and threads"). Frames are tracked ([`live`]) and sent to the engine as
+//! source and the live tracker, and connects them (docs/architecture.md, "The flow of
+//! a frame"). Frames are tracked ([`live`]) and sent to the engine as
 //! samples; the engine's effects are applied to the store ([`apply`]) as
 //! they come, so every row is on disk before the next frame is read; the
 //! manifest's current step follows the engine; investigator decisions come
@@ -32,9 +32,9 @@ use std::time::{Duration, Instant};
 use chrono::Utc;
 use opencv::prelude::*;
 
+pub use crate::session::live::{self, LiveTracker};
 pub use apply::{trial_key, ApplyError, StoreSink, SIMULATED_MARK};
 pub use handle::{ChannelInvestigator, Command, RunnerHandle};
-pub use crate::session::live::{self, LiveTracker};
 
 use crate::frames::{FaultKind, Frame, FrameSource, SourceEvent};
 use crate::protocol::PlanKind;

@@ -1,7 +1,7 @@
 //! The crash-safe session data store: one folder per participant and
 //! session, `sessions/sub-<label>/ses-<NN>/`, holding `session.json` (the
 //! manifest), `events.csv`, `surveys.csv`, `calibrations.csv`, `trials.csv`
-//! and one per-frame CSV per trial (DESIGN.md, "Session data"; every column
+//! and one per-frame CSV per trial (every column
 //! is in `docs/codebook.md`).
 //!
 //! The rules it keeps: nothing is ever overwritten (files are created with

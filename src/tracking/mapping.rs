@@ -3,7 +3,7 @@
 //! cursor coordinates.
 //!
 //! Pure geometry with nalgebra, no OpenCV and no IO. Coordinates follow
-//! DESIGN.md: fractions of the screen, 0 at the top / left. 1-DOF
+//! docs/architecture.md, Conventions: fractions of the screen, 0 at the top / left. 1-DOF
 //! `cursor_y` is 0 at the up pose and 1 at the down pose; 2-DOF `cursor_y`
 //! is 0 at up and 1 at neutral, `cursor_x` is 0 at neutral and 1 at the right
 //! pose. Points that are lost (status false) are left out of the mean and the
