@@ -7,24 +7,17 @@
 //! Skips (printing SKIPPED) where the folder is absent; SMG_ULTRASOUND_DATA
 //! points elsewhere.
 
-use std::path::PathBuf;
+mod support;
+
 
 use smg::tracking::accuracy::run_isometric;
 use smg::tracking::{TrackerConfig, TrackingParams};
 
-fn data_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("SMG_ULTRASOUND_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
-        });
-    d.is_dir().then_some(d)
-}
-
 #[test]
 fn default_returns_to_rest_after_the_contraction() {
-    let Some(dir) = data_dir() else {
-        eprintln!("SKIPPED default_returns_to_rest_after_the_contraction: ../shared/data/ultrasound not found");
+    let Some(dir) =
+        support::ultrasound_dir_or_skip("default_returns_to_rest_after_the_contraction")
+    else {
         return;
     };
     let paper = run_isometric(&dir, &TrackingParams::for_config(TrackerConfig::Paper)).unwrap();

@@ -9,6 +9,8 @@
 //!
 //! Skipped, loudly, when tmux or Xvfb is not installed.
 
+mod support;
+
 mod display_support;
 
 use std::path::{Path, PathBuf};
@@ -100,7 +102,7 @@ fn tmux_available(test: &str) -> bool {
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok {
-        eprintln!("SKIPPED {test}: tmux is not installed (apt-get install tmux)");
+        support::skip(test, "tmux is not installed (apt-get install tmux)");
     }
     ok
 }

@@ -4,6 +4,9 @@
 //! screenshot tool is needed), and `smg display` started on it.
 #![allow(dead_code)]
 
+#[path = "support/mod.rs"]
+mod support;
+
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -44,8 +47,9 @@ impl Xvfb {
         let mut child = match spawned {
             Ok(c) => c,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                eprintln!(
-                    "SKIPPED {test}: the Xvfb binary is not installed (apt-get install xvfb)"
+                support::skip(
+                    test,
+                    "the Xvfb binary is not installed (apt-get install xvfb)",
                 );
                 let _ = std::fs::remove_dir_all(&dir);
                 return None;

@@ -3,7 +3,8 @@
 //! `SMG_ULTRASOUND_DATA`), which a test skips, saying so, where it is
 //! absent.
 
-use std::path::PathBuf;
+#[path = "support/mod.rs"]
+mod support;
 
 use opencv::core::Mat;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
@@ -25,14 +26,10 @@ pub fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
 /// Up to `limit` frames of the isometric contraction clip in its muscle
 /// ROI, or None (with a SKIPPED line naming `test`) where it is absent.
 pub fn real_clip(test: &str, limit: usize) -> Option<Vec<Mat>> {
-    let dir = std::env::var_os("SMG_ULTRASOUND_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
-        });
+    let dir = support::ultrasound_dir_or_skip(test)?;
     let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
     if !clip.exists() {
-        eprintln!("SKIPPED {test}: {} not found", clip.display());
+        support::skip(test, &format!("{} not found", clip.display()));
         return None;
     }
     let roi = Roi::parse("210,43,727,578").unwrap();

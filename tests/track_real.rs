@@ -4,22 +4,14 @@
 //! the folder is absent, as in a user's own clone, the test says SKIPPED on
 //! stderr and passes. Set SMG_ULTRASOUND_DATA to point elsewhere.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod support;
 
-fn data_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("SMG_ULTRASOUND_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ultrasound")
-        });
-    d.is_dir().then_some(d)
-}
+use std::process::Command;
 
 #[test]
 fn isometric_contraction_rises_and_falls_back() {
-    let Some(dir) = data_dir() else {
-        eprintln!("SKIPPED isometric_contraction_rises_and_falls_back: ../shared/data/ultrasound not found");
+    let Some(dir) = support::ultrasound_dir_or_skip("isometric_contraction_rises_and_falls_back")
+    else {
         return;
     };
     let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
@@ -100,8 +92,9 @@ fn isometric_contraction_rises_and_falls_back() {
 
 #[test]
 fn points_are_found_inside_the_muscle_of_the_scanner_image() {
-    let Some(dir) = data_dir() else {
-        eprintln!("SKIPPED points_are_found_inside_the_muscle_of_the_scanner_image: ../shared/data/ultrasound not found");
+    let Some(dir) =
+        support::ultrasound_dir_or_skip("points_are_found_inside_the_muscle_of_the_scanner_image")
+    else {
         return;
     };
     use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};

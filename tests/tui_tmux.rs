@@ -10,6 +10,8 @@
 //!
 //! Skipped, loudly, only when tmux is not installed.
 
+mod support;
+
 mod tui_tmux_support;
 
 use std::path::PathBuf;
@@ -19,7 +21,10 @@ use tui_tmux_support::*;
 #[test]
 fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
     if !tmux_available() {
-        eprintln!("\n*** SKIPPED smg_run_records_a_session_in_tmux: tmux is not installed ***\n");
+        support::skip(
+            "smg_run_records_a_session_in_tmux",
+            "tmux is not installed (apt-get install tmux)",
+        );
         return;
     }
     let root: PathBuf = std::env::temp_dir().join(format!("smg-tui-tmux-{}", std::process::id()));

@@ -14,6 +14,8 @@
 //!
 //! Skipped, loudly, only when tmux is not installed.
 
+mod support;
+
 mod tui_tmux_support;
 
 use std::collections::BTreeMap;
@@ -345,7 +347,10 @@ fn temp_root(name: &str) -> PathBuf {
 #[test]
 fn the_quick_protocol_is_completed_in_tmux_by_the_screen_with_a_quit_and_resume_half_way() {
     if !tmux_available() {
-        eprintln!("\n*** SKIPPED the_quick_protocol_in_tmux: tmux is not installed ***\n");
+        support::skip(
+            "the_quick_protocol_in_tmux",
+            "tmux is not installed (apt-get install tmux)",
+        );
         return;
     }
     let started = Instant::now();
@@ -552,7 +557,10 @@ fn program_pid(t: &Tmux) -> u32 {
 #[test]
 fn a_killed_session_resumes_saying_its_process_did_not_stop_cleanly() {
     if !tmux_available() {
-        eprintln!("\n*** SKIPPED a_killed_session_resumes: tmux is not installed ***\n");
+        support::skip(
+            "a_killed_session_resumes",
+            "tmux is not installed (apt-get install tmux)",
+        );
         return;
     }
     let root = temp_root("tmux-kill");
@@ -613,7 +621,10 @@ fn a_killed_session_resumes_saying_its_process_did_not_stop_cleanly() {
 #[test]
 fn a_source_that_ends_is_shown_as_a_fault_not_hidden() {
     if !tmux_available() {
-        eprintln!("\n*** SKIPPED a_source_that_ends_is_shown: tmux is not installed ***\n");
+        support::skip(
+            "a_source_that_ends_is_shown",
+            "tmux is not installed (apt-get install tmux)",
+        );
         return;
     }
     let root = temp_root("tmux-fault");
