@@ -9,7 +9,6 @@
 
 mod support;
 
-
 use smg::tracking::accuracy::run_isometric;
 use smg::tracking::{TrackerConfig, TrackingParams};
 
