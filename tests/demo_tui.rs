@@ -9,9 +9,8 @@
 //!
 //! Skipped, loudly, when tmux or Xvfb is not installed.
 
-mod support;
-
 mod display_support;
+use display_support::support;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

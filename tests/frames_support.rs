@@ -4,7 +4,7 @@
 //! absent.
 
 #[path = "support/mod.rs"]
-mod support;
+pub mod support;
 
 use opencv::core::Mat;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};

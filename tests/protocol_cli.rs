@@ -4,6 +4,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+mod support;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -33,13 +35,7 @@ fn shipped_scripts_check_ok() {
 
 #[test]
 fn every_invalid_script_fails_with_its_expected_error() {
-    let dir = root().join("tests/protocols/invalid");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
+    let (_dir, files) = support::invalid_protocols();
     assert!(files.len() >= 10);
     for f in &files {
         let expected = std::fs::read_to_string(f.with_extension("expected")).unwrap();

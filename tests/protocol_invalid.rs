@@ -1,23 +1,18 @@
-//! Every script in `tests/protocols/invalid/` is rejected with the error its
-//! sibling `NAME.expected` names (a substring including `:LINE:`), and never
-//! with a panic; `check` reports them one line each and returns false.
+//! Every fixture in `tests/protocols/invalid/` (the shipped
+//! `protocols/quick.toml` with one patch, `NAME.patch`) is rejected with the
+//! error its sibling `NAME.expected` names (a substring including `:LINE:`),
+//! and never with a panic; `check` reports them one line each and returns
+//! false.
 
 use std::path::{Path, PathBuf};
 
 use smg::protocol::{check, ErrorKind, Protocol, ProtocolError};
 
-fn invalid_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/protocols/invalid")
-}
+mod support;
 
-fn invalid_scripts() -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(invalid_dir())
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    v.sort();
-    v
+/// The fixtures, written out (kept while the returned guard lives).
+fn invalid_scripts() -> (support::TempDir, Vec<PathBuf>) {
+    support::invalid_protocols()
 }
 
 /// Loads a script, turning a panic into a test failure that names the file.
@@ -30,7 +25,7 @@ fn load(path: &Path) -> Result<Protocol, ProtocolError> {
 
 #[test]
 fn every_invalid_script_gives_its_expected_error_with_a_line_number() {
-    let scripts = invalid_scripts();
+    let (_dir, scripts) = invalid_scripts();
     assert!(
         scripts.len() >= 10,
         "only {} invalid scripts",
@@ -81,7 +76,7 @@ fn every_invalid_script_gives_its_expected_error_with_a_line_number() {
 
 #[test]
 fn check_reports_each_invalid_script_on_one_line_and_fails() {
-    let scripts = invalid_scripts();
+    let (_dir, scripts) = invalid_scripts();
     let mut out = Vec::new();
     assert!(!check(&scripts, &mut out));
     let out = String::from_utf8(out).unwrap();
@@ -92,9 +87,10 @@ fn check_reports_each_invalid_script_on_one_line_and_fails() {
 #[test]
 fn check_fails_when_any_one_of_several_is_invalid() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (dir, _) = invalid_scripts();
     let paths = vec![
         root.join("protocols/quick.toml"),
-        invalid_dir().join("zero_trial_length.toml"),
+        dir.path().join("zero_trial_length.toml"),
         root.join("protocols/paper.toml"),
     ];
     let mut out = Vec::new();
@@ -109,7 +105,8 @@ fn check_fails_when_any_one_of_several_is_invalid() {
 
 #[test]
 fn a_missing_file_is_an_io_error_naming_the_path() {
-    let path = invalid_dir().join("does_not_exist.toml");
+    let (dir, _) = invalid_scripts();
+    let path = dir.path().join("does_not_exist.toml");
     let e = Protocol::from_file(&path).unwrap_err();
     assert!(matches!(e, ProtocolError::Io { .. }));
     assert!(e.to_string().starts_with(&path.display().to_string()));
@@ -119,7 +116,8 @@ fn a_missing_file_is_an_io_error_naming_the_path() {
 
 #[test]
 fn errors_say_which_stage_rejected_the_script() {
-    let kind = |name: &str| load(&invalid_dir().join(name)).unwrap_err().kind();
+    let (dir, _) = invalid_scripts();
+    let kind = |name: &str| load(&dir.path().join(name)).unwrap_err().kind();
     assert_eq!(kind("syntax_error.toml"), Some(ErrorKind::Syntax));
     assert_eq!(kind("unknown_key.toml"), Some(ErrorKind::Schema));
     assert_eq!(kind("wrong_type.toml"), Some(ErrorKind::Schema));
@@ -128,4 +126,22 @@ fn errors_say_which_stage_rejected_the_script() {
         Some(ErrorKind::Semantic)
     );
     assert_eq!(kind("overlapping_segments.toml"), Some(ErrorKind::Semantic));
+}
+
+#[test]
+fn a_patch_applies_to_the_shipped_script_and_a_stale_one_is_named() {
+    let quick = "a = 1\nb = 2\nc = 3\nd = 4\n";
+    let patch = "breaks b\n--- q\n+++ q\n@@ -1,3 +1,3 @@\n a = 1\n-b = 2\n+b = \"two\"\n c = 3\n";
+    assert_eq!(
+        support::patch::apply(quick, patch).unwrap(),
+        "a = 1\nb = \"two\"\nc = 3\nd = 4\n"
+    );
+    // Lines moved by an edit above the hunk still match.
+    let moved = format!("# new\n{quick}");
+    assert!(support::patch::apply(&moved, patch)
+        .unwrap()
+        .contains("b = \"two\""));
+    // A script whose hunk lines changed is named, not silently patched.
+    let err = support::patch::apply("a = 1\nb = 5\nc = 3\n", patch).unwrap_err();
+    assert!(err.contains("hunk 1"), "{err}");
 }

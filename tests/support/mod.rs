@@ -62,3 +62,64 @@ pub fn tool_or_skip(test: &str, program: &str, arg: &str, install: &str) -> bool
     }
     ok
 }
+
+pub mod patch;
+
+/// A folder of the test's own under the system temp folder, removed when
+/// dropped (also when the test fails, so reruns start clean).
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    /// A new, empty folder named after `what`, this process and a counter.
+    pub fn new(what: &str) -> TempDir {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static N: AtomicU32 = AtomicU32::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "smg-{what}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+    pub fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The invalid protocol fixtures written out: `protocols/quick.toml` with
+/// each `tests/protocols/invalid/NAME.patch` applied, as `NAME.toml` in a
+/// temp folder (with its `NAME.expected` beside it), sorted by name. A patch
+/// that no longer applies fails the test, naming it.
+pub fn invalid_protocols() -> (TempDir, Vec<PathBuf>) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let quick = std::fs::read_to_string(root.join("protocols/quick.toml")).unwrap();
+    let src = root.join("tests/protocols/invalid");
+    let dir = TempDir::new("invalid-protocols");
+    let mut out = vec![];
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&src)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "patch"))
+        .collect();
+    names.sort();
+    for p in names {
+        let patch = std::fs::read_to_string(&p).unwrap();
+        let text = patch::apply(&quick, &patch).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let stem = p.file_stem().unwrap();
+        let toml = dir.path().join(stem).with_extension("toml");
+        std::fs::write(&toml, text).unwrap();
+        if let Ok(e) = std::fs::read(p.with_extension("expected")) {
+            std::fs::write(toml.with_extension("expected"), e).unwrap();
+        }
+        out.push(toml);
+    }
+    (dir, out)
+}
