@@ -57,7 +57,14 @@ fn empty_trace_has_no_stats_and_mismatched_lengths_are_errors() {
             right: 1
         }
     );
-    assert!(error_stats_2d(&[v(0.0, 0.0)], &[]).is_err());
+    assert_eq!(
+        error_stats_2d(&[v(0.0, 0.0)], &[]).unwrap_err(),
+        MetricsError::LengthMismatch {
+            what: "target and cursor positions",
+            left: 1,
+            right: 0
+        }
+    );
 }
 
 #[test]
@@ -181,5 +188,8 @@ fn coverage_on_the_default_grid() {
 #[test]
 fn zero_cell_grid_is_an_error() {
     assert_eq!(CoverageGrid::new(0).unwrap_err(), MetricsError::EmptyGrid);
-    assert!(workspace_coverage(&[v(0.5, 0.5)], 0).is_err());
+    assert_eq!(
+        workspace_coverage(&[v(0.5, 0.5)], 0).unwrap_err(),
+        MetricsError::EmptyGrid
+    );
 }

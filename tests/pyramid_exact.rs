@@ -188,10 +188,17 @@ fn a_roi_frame_matches_opencv() {
 fn bad_frames_are_errors() {
     let mut pyr = Vector::<Mat>::new();
     let empty = Mat::default();
-    assert!(pyramid::build(&empty, Size::new(21, 21), 3, &mut pyr).is_err());
+    let why = |img: &Mat, win: Size, levels: i32, pyr: &mut Vector<Mat>| {
+        pyramid::build(img, win, levels, pyr).unwrap_err().message
+    };
+    let frame = "the frame must be a non-empty 8-bit one-channel image";
+    let window = "the window must be larger than 2x2 and max_level non-negative";
+    assert!(why(&empty, Size::new(21, 21), 3, &mut pyr).contains(frame));
     let color = Mat::new_rows_cols_with_default(10, 10, opencv::core::CV_8UC3, 0.into()).unwrap();
-    assert!(pyramid::build(&color, Size::new(21, 21), 3, &mut pyr).is_err());
+    assert!(why(&color, Size::new(21, 21), 3, &mut pyr).contains(frame));
     let gray = Mat::new_rows_cols_with_default(10, 10, CV_8UC1, 0.into()).unwrap();
-    assert!(pyramid::build(&gray, Size::new(2, 21), 3, &mut pyr).is_err());
-    assert!(pyramid::build(&gray, Size::new(21, 21), -1, &mut pyr).is_err());
+    assert!(why(&gray, Size::new(2, 21), 3, &mut pyr).contains(window));
+    assert!(why(&gray, Size::new(21, 21), -1, &mut pyr).contains(window));
+    // The same frame with good settings builds: the refusals were for cause.
+    assert!(pyramid::build(&gray, Size::new(21, 21), 3, &mut pyr).is_ok());
 }

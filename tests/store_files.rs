@@ -158,13 +158,22 @@ fn labels_that_could_leave_the_sessions_root_are_refused_with_the_rule() {
                 "the message names the label: {e}"
             );
         }
-        assert!(TrialKey::new(bad, "prescribed").is_err());
-        assert!(TrialKey::new("BIC", bad).is_err());
-        assert!(bic().with_task(bad).is_err());
+        // Each part of a trial key is checked as a label, with that reason.
+        for e in [
+            TrialKey::new(bad, "prescribed").unwrap_err(),
+            TrialKey::new("BIC", bad).unwrap_err(),
+            bic().with_task(bad).unwrap_err(),
+        ] {
+            assert!(
+                e.to_string().contains("ASCII letters and digits"),
+                "{bad:?}: {e}"
+            );
+        }
     }
     // Labels are validated even when they come from a file.
     let json = r#""../../etc""#;
-    assert!(serde_json::from_str::<Label>(json).is_err());
+    let e = serde_json::from_str::<Label>(json).unwrap_err().to_string();
+    assert!(e.contains("ASCII letters and digits"), "{e}");
 }
 
 #[test]

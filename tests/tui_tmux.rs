@@ -157,7 +157,18 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
         "the intake's age is in surveys.csv: {surveys}"
     );
     let calibrations = read(&dir.join("calibrations.csv"));
-    assert!(calibrations.lines().next().is_some(), "calibrations.csv");
+    // The codebook's columns; the attempt left half-way (one pose captured)
+    // was never accepted.
+    let mut lines = calibrations.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t_s,wall_time,placement,motion,attempt,pose,point,x,y,tracked,accepted,reason"),
+        "calibrations.csv: {calibrations}"
+    );
+    assert!(
+        lines.all(|r| r.split(',').nth(10) != Some("true")),
+        "no attempt was accepted before the quit: {calibrations}"
+    );
 
     // Resume: the same step.
     t.start("resume", &format!("{BIN} run --resume {}", dir.display()));
