@@ -10,96 +10,20 @@
 //! Skipped, loudly, when tmux or Xvfb is not installed.
 
 mod display_support;
+mod tui_tmux_support;
 use display_support::support;
+use tui_tmux_support::Tmux;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use display_support::{Shot, Xvfb, SMG};
 
 /// The display's cursor colour (docs/display.md).
 const YELLOW: [u8; 3] = [0, 230, 255];
 
-/// A private tmux server; killed on drop, failure included.
-struct Tmux {
-    socket: String,
-    session: String,
-}
-
-impl Tmux {
-    fn new(tag: &str) -> Tmux {
-        Tmux {
-            socket: format!("smg-demo-{tag}-{}", std::process::id()),
-            session: "demo".into(),
-        }
-    }
-
-    fn cmd(&self, args: &[&str]) -> std::process::Output {
-        Command::new("tmux")
-            .arg("-L")
-            .arg(&self.socket)
-            .args(args)
-            .output()
-            .expect("run tmux")
-    }
-
-    /// Starts `shell` in a detached 110x32 pane in the repository's folder;
-    /// the pane stays after it ends, with its exit status printed.
-    fn start(&self, shell: &str) {
-        let line = format!("{shell}; echo SMG-EXITED $?; sleep 600");
-        let out = self.cmd(&[
-            "new-session",
-            "-d",
-            "-s",
-            &self.session,
-            "-x",
-            "110",
-            "-y",
-            "32",
-            "-c",
-            env!("CARGO_MANIFEST_DIR"),
-            &line,
-        ]);
-        assert!(
-            out.status.success(),
-            "tmux new-session: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-
-    fn screen(&self) -> String {
-        let out = self.cmd(&["capture-pane", "-p", "-J", "-t", &self.session]);
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    }
-
-    fn wait(&self, what: &str, timeout: Duration, pred: impl Fn(&str) -> bool) -> String {
-        let end = Instant::now() + timeout;
-        loop {
-            let s = self.screen();
-            if pred(&s) {
-                return s;
-            }
-            assert!(
-                Instant::now() < end,
-                "timed out waiting for {what}; the screen:\n{s}"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = self.cmd(&["kill-server"]);
-    }
-}
-
 fn tmux_available(test: &str) -> bool {
-    let ok = Command::new("tmux")
-        .arg("-V")
-        .output()
-        .is_ok_and(|o| o.status.success());
+    let ok = tui_tmux_support::tmux_available();
     if !ok {
         support::skip(test, "tmux is not installed (apt-get install tmux)");
     }
@@ -143,19 +67,24 @@ fn the_demo_runs_in_the_terminal_ui_with_the_participants_display() {
         return;
     };
     let root = temp_root("x");
-    let t = Tmux::new("x");
-    t.start(&format!(
-        "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --speed 3 --sessions {}",
-        x.display,
-        root.display()
-    ));
+    let mut t = Tmux::new("x");
+    t.start_sized(
+        "demo",
+        &format!(
+            "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --speed 3 --sessions {}",
+            x.display,
+            root.display()
+        ),
+        110,
+        32,
+    );
     // The investigator's UI, live, with the display connected.
-    t.wait("the terminal UI", Duration::from_secs(60), |s| {
+    t.wait_up_to(Duration::from_secs(60), "the terminal UI", |s| {
         s.contains("sub-SIM01") && s.contains("points")
     });
-    t.wait(
-        "the display connected in the status line",
+    t.wait_up_to(
         Duration::from_secs(60),
+        "the display connected in the status line",
         |s| s.contains("display ok"),
     );
     // The participant's screen shows the demo's cursor (practice or a
@@ -166,7 +95,7 @@ fn the_demo_runs_in_the_terminal_ui_with_the_participants_display() {
         cursor_on_screen,
     );
     // No key is pressed: the UI closes by itself and prints the summary.
-    let end = t.wait("the demo's end", Duration::from_secs(180), |s| {
+    let end = t.wait_up_to(Duration::from_secs(180), "the demo's end", |s| {
         s.contains("SMG-EXITED")
     });
     assert!(end.contains("SMG-EXITED 0"), "{end}");
@@ -197,12 +126,17 @@ fn without_an_x_display_the_demo_runs_in_the_ui_and_says_why() {
         return;
     }
     let root = temp_root("nox");
-    let t = Tmux::new("nox");
-    t.start(&format!(
-        "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --sessions {}",
-        root.display()
-    ));
-    let end = t.wait("the demo's end", Duration::from_secs(180), |s| {
+    let mut t = Tmux::new("nox");
+    t.start_sized(
+        "demo",
+        &format!(
+            "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --sessions {}",
+            root.display()
+        ),
+        110,
+        32,
+    );
+    let end = t.wait_up_to(Duration::from_secs(180), "the demo's end", |s| {
         s.contains("SMG-EXITED")
     });
     assert!(end.contains("SMG-EXITED 0"), "{end}");

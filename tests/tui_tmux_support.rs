@@ -42,16 +42,22 @@ impl Tmux {
     /// repository's folder. The pane stays after the command ends, with its
     /// exit status printed.
     pub fn start(&mut self, name: &str, shell: &str) {
+        self.start_sized(name, shell, 100, 30)
+    }
+
+    /// [`Tmux::start`] in a pane of `cols` x `rows`.
+    pub fn start_sized(&mut self, name: &str, shell: &str, cols: u16, rows: u16) {
         let line = format!("{shell}; echo SMG-EXITED $?; sleep 600");
+        let (cols, rows) = (cols.to_string(), rows.to_string());
         let out = self.cmd(&[
             "new-session",
             "-d",
             "-s",
             name,
             "-x",
-            "100",
+            &cols,
             "-y",
-            "30",
+            &rows,
             "-c",
             env!("CARGO_MANIFEST_DIR"),
             &line,
