@@ -90,7 +90,9 @@ fn trials_log_latency_and_a_display_killed_mid_trial_loses_nothing_and_comes_bac
     client
         .wait_connected(T)
         .unwrap_or_else(|s| panic!("the display never came up: {s}"));
-    runner.set_display(DisplayFeed::new(client.clone()));
+    runner
+        .add_sink(Box::new(DisplayFeed::new(client.clone())))
+        .unwrap();
     let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
     let h = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
 

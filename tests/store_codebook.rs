@@ -150,6 +150,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
         TrialEnd,
         TrialInterrupted,
         NotViable,
+        ClockSync,
     ];
     for k in &all {
         match k {
@@ -165,7 +166,8 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
             | TrialStart
             | TrialEnd
             | TrialInterrupted
-            | NotViable => {}
+            | NotViable
+            | ClockSync => {}
         }
     }
     all

@@ -181,7 +181,7 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
         Err(why) => format!("terminal UI, no participant's display: {why}"),
     };
     if let Ok(client) = &display {
-        runner.set_display(DisplayFeed::new(client.clone()));
+        runner.add_sink(Box::new(DisplayFeed::new(client.clone())))?;
     }
     let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
     let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));

@@ -288,7 +288,7 @@ fn session(
         runner.set_view_hook(Box::new(move |v| who.observe(v)));
     }
     if let Ok(client) = &display {
-        runner.set_display(DisplayFeed::new(client.clone()));
+        runner.add_sink(Box::new(DisplayFeed::new(client.clone())))?;
     }
     let backend = RunnerBackend::new(protocol, &manifest, RunnerHandle::spawn(runner));
     let backend = match display {

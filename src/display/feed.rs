@@ -1,13 +1,14 @@
 //! From the engine's views to the participant's screen: [`state_for`] turns
 //! an engine [`Display`] into a wire [`DisplayState`] (with the ultrasound
-//! image for the calibration view), and [`DisplayFeed`] is what a session
-//! runner holds: after every input it hands over the newest view, and the
-//! source frame behind it when there is one (its capture time, for the
-//! frame-to-screen latency, and its pixels during a calibration). States
-//! driven by a frame are timed ([`DisplayClient::send`]); others go untimed
-//! and only when they change ([`DisplayClient::show`]). Trials bracket the
-//! latency tally: [`DisplayFeed::trial_begins`] discards what came before,
-//! [`DisplayFeed::trial_ends`] returns the trial's figures.
+//! image for the calibration view), and [`DisplayFeed`] is one of a session
+//! runner's sinks ([`RunnerSink`]): after every input the runner hands it
+//! the newest view, and the source frame behind it when there is one (its
+//! arrival time, for the frame-to-screen latency, and its pixels during a
+//! calibration). States driven by a frame are timed
+//! ([`DisplayClient::send`]); others go untimed and only when they change
+//! ([`DisplayClient::show`]). Trials bracket the latency tally: a trial's
+//! beginning discards what came before, its end returns the trial's
+//! figures (for its `trials.csv` row).
 //!
 //! Nothing here blocks: the client's mailbox takes the state and its worker
 //! thread does the writing.
@@ -20,15 +21,7 @@ use super::latency::LatencyStats;
 use super::message::{CalibrationPoint, DisplayState, GrayImage, PointRole};
 use crate::protocol::Pose;
 use crate::session::engine::{Display, PointColour, View};
-
-/// The source frame behind a view.
-#[derive(Debug, Clone)]
-pub struct FeedFrame {
-    /// When the runner received the frame from the source.
-    pub captured: Instant,
-    /// Its pixels, when the view needs them (calibration).
-    pub image: Option<GrayImage>,
-}
+use crate::session::runner::{LatencyFigures, RunnerSink, SinkFrame};
 
 /// A runner's link to the participant's display. See the module docs.
 pub struct DisplayFeed {
@@ -56,9 +49,12 @@ impl DisplayFeed {
 
     /// Shows `view`; `frame` is the source frame it was computed from, if
     /// it was computed from one.
-    pub fn update(&mut self, view: &View, frame: Option<FeedFrame>) {
-        let captured = frame.as_ref().map(|f| f.captured);
-        if let Some(img) = frame.and_then(|f| f.image) {
+    pub fn update(&mut self, view: &View, frame: Option<&SinkFrame>) {
+        let captured: Option<Instant> = frame.map(|f| f.arrived);
+        let image = frame
+            .and_then(|f| f.image.as_ref())
+            .and_then(|i| GrayImage::new(i.width, i.height, i.pixels.clone()).ok());
+        if let Some(img) = image {
             self.image = Some(img);
         }
         if !matches!(view.display, Display::Calibration { .. }) {
@@ -92,6 +88,24 @@ impl DisplayFeed {
     /// A trial ends: the latency of the states drawn since it began.
     pub fn trial_ends(&mut self) -> LatencyStats {
         self.client.take_latency()
+    }
+}
+
+impl RunnerSink for DisplayFeed {
+    fn view(&mut self, view: &View, frame: Option<&SinkFrame>) {
+        self.update(view, frame);
+    }
+
+    fn trial_began(&mut self) {
+        self.trial_begins();
+    }
+
+    fn trial_ended(&mut self) -> Option<LatencyFigures> {
+        let l = self.trial_ends();
+        Some(LatencyFigures {
+            median_ms: l.median_ms,
+            p99_ms: l.p99_ms,
+        })
     }
 }
 

@@ -16,7 +16,7 @@ pub mod server;
 pub mod xserver;
 
 pub use client::{ClientCounters, DisplayClient, DisplayStatus, DisplayTarget, SpawnOptions};
-pub use feed::{DisplayFeed, FeedFrame};
+pub use feed::DisplayFeed;
 pub use latency::LatencyStats;
 pub use layout::Screen;
 pub use message::{

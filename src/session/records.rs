@@ -91,6 +91,11 @@ pub enum EventKind {
     TrialInterrupted,
     /// A placement–motion combination was recorded as not viable.
     NotViable,
+    /// Another clock read together with the session clock (the Lab
+    /// Streaming Layer's, when `--lsl` streams), at the start and after a
+    /// resume: `clock=lsl lsl_s=… session_t_s=…`, to align the session's
+    /// files with a recording of the streams.
+    ClockSync,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in

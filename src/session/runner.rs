@@ -1,6 +1,5 @@
 //! The session runner: the loop that owns an [`Engine`], a [`Store`], a frame
-//! source and the live tracker, and connects them (DESIGN.md, "Processes
-//! and threads"). Frames are tracked ([`live`]) and sent to the engine as
+//! source and the live tracker, and connects them (docs/architecture.md). Frames are tracked ([`live`]) and sent to the engine as
 //! samples; the engine's effects are applied to the store ([`apply`]) as
 //! they come, so every row is on disk before the next frame is read; the
 //! manifest's current step follows the engine; investigator decisions come
@@ -14,14 +13,19 @@
 //! frames that find it full are dropped and counted). Source faults become
 //! [`Input::SourceLost`] and events; bad frames are counted and logged.
 //!
-//! Not here: drawing anything (the terminal UI and the participant's display
-//! read [`Snapshot`]s), what an investigator decides, or the protocol's
-//! rules (the engine's).
+//! What the runner hands out goes to its [`RunnerSink`]s (the participant's
+//! display, the output streams): every view with its frame, trial begin and
+//! end, one sample per tracked frame, every `events.csv` row ([`sink`]).
+//!
+//! Not here: drawing or sending anything (the terminal UI reads
+//! [`Snapshot`]s; the sinks do their own IO), what an investigator decides,
+//! or the protocol's rules (the engine's).
 
 pub mod apply;
 pub mod handle;
 pub mod live;
 pub mod reopen;
+pub mod sink;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -36,6 +40,7 @@ use opencv::prelude::*;
 pub use apply::{trial_key, ApplyError, StoreSink, SIMULATED_MARK};
 pub use handle::{ChannelInvestigator, Command, RunnerHandle};
 pub use live::LiveTracker;
+pub use sink::{FrameImage, LatencyFigures, RunnerSink, SinkFrame, SinkStats, TrackedSample};
 
 use crate::frames::{FaultKind, Frame, FrameSource, SourceEvent};
 use crate::protocol::PlanKind;
@@ -46,7 +51,7 @@ use crate::session::recording::{
     recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
     TrialRecorder, TRACKER_FORMAT,
 };
-use crate::session::records::{EventKind, Stamp};
+use crate::session::records::{EventKind, EventRow, Stamp};
 use crate::session::store::Store;
 use crate::tracking::mapping::MappingParams;
 use crate::tracking::params::TrackingParams;
@@ -468,7 +473,7 @@ pub type ViewHook = Box<dyn FnMut(&View) + Send>;
 
 /// The counters at the start of a stretch the `frame_stats` event reports
 /// on (a trial, or this process's run).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Counts {
     t_s: f64,
     wall: Instant,
@@ -477,6 +482,8 @@ struct Counts {
     dropped: u64,
     bad: u64,
     redraws: Option<u64>,
+    /// The streaming sinks' totals.
+    streams: Vec<SinkStats>,
 }
 
 /// One session's loop. See the module documentation.
@@ -495,10 +502,15 @@ pub struct Runner {
     /// The current step is a calibration: samples carry point positions.
     calibrating: bool,
     source_lost: bool,
-    /// The participant's display, when the session has one.
-    display: Option<crate::display::DisplayFeed>,
-    /// The frame behind the input being applied, for the display.
-    display_frame: Option<crate::display::FeedFrame>,
+    /// Who is told what happens (display, streams).
+    sinks: Vec<Box<dyn RunnerSink>>,
+    /// The frame behind the input being applied, for the sinks' views.
+    sink_frame: Option<SinkFrame>,
+    /// The per-frame row the input being applied made, if any.
+    frame_row: Option<crate::session::records::FrameRow>,
+    /// `events.csv` rows written before the first frame, for sinks added
+    /// later (the session's start or resume).
+    backlog: Vec<EventRow>,
     /// Counters when this process's run began, and when the running trial
     /// began (with its per-frame file name).
     run_counts: Counts,
@@ -605,6 +617,7 @@ impl Runner {
             dropped: 0,
             bad: 0,
             redraws: options.redraws.as_ref().map(|c| c.load(Ordering::Relaxed)),
+            streams: Vec::new(),
         };
         let mut r = Runner {
             engine,
@@ -619,8 +632,10 @@ impl Runner {
             wall_start: Instant::now(),
             calibrating: false,
             source_lost: false,
-            display: None,
-            display_frame: None,
+            sinks: Vec::new(),
+            sink_frame: None,
+            frame_row: None,
+            backlog: Vec::new(),
             run_counts,
             trial_counts: None,
             source_fps,
@@ -641,12 +656,56 @@ impl Runner {
         self.hook = Some(hook);
     }
 
-    /// Shows every view on the participant's display from now on (and the
-    /// current one now), and times each trial's frame-to-screen latency
-    /// into its `trials.csv` row.
-    pub fn set_display(&mut self, mut feed: crate::display::DisplayFeed) {
-        feed.update(&self.view, None);
-        self.display = Some(feed);
+    /// Tells `sink` everything from now on: the current view now, the
+    /// `events.csv` rows this process wrote so far (when no frame has come
+    /// yet), then every view, trial, tracked frame and event. The first
+    /// sink that answers a trial's end with latency figures fills its
+    /// `trials.csv` columns. A sink with a clock of its own gets a
+    /// `clock_sync` event pairing it with the session clock.
+    pub fn add_sink(&mut self, mut sink: Box<dyn RunnerSink>) -> Result<(), RunnerError> {
+        self.forward_events();
+        sink.view(&self.view, None);
+        for row in &self.backlog {
+            sink.event(row);
+        }
+        let now = Instant::now();
+        let clock = sink.clock(now);
+        self.sinks.push(sink);
+        if let Some((name, reading)) = clock {
+            let t_s = match self.options.clock {
+                ClockMode::Real => self.real_now().max(self.view.t_s),
+                ClockMode::Simulated { .. } => self.view.t_s,
+            };
+            let step = self.view.prompt.step_id.clone();
+            let at = self.stamp(t_s);
+            self.sink.event(
+                at,
+                EventKind::ClockSync,
+                &step,
+                format!("clock={name} {name}_s={reading:.6} session_t_s={t_s:.6}"),
+            )?;
+            self.forward_events();
+        }
+        Ok(())
+    }
+
+    /// Hands the `events.csv` rows written since the last call to the
+    /// sinks (before any frame, also to the backlog for sinks added later).
+    fn forward_events(&mut self) {
+        let rows = self.sink.store_mut().take_events();
+        if rows.is_empty() {
+            return;
+        }
+        for s in &mut self.sinks {
+            for row in &rows {
+                s.event(row);
+            }
+        }
+        if self.status.frames == 0 {
+            self.backlog.extend(rows);
+        } else {
+            self.backlog = Vec::new();
+        }
     }
 
     pub fn view(&self) -> &View {
@@ -678,11 +737,13 @@ impl Runner {
     pub fn log_event(&mut self, kind: EventKind, detail: &str) -> Result<(), RunnerError> {
         let step = self.view.prompt.step_id.clone();
         let at = self.stamp(self.view.t_s);
-        Ok(self.sink.event(at, kind, &step, detail)?)
+        self.sink.event(at, kind, &step, detail)?;
+        self.forward_events();
+        Ok(())
     }
 
     /// The counters now, at session time `t_s`.
-    fn counts(&self, t_s: f64) -> Counts {
+    fn counts(&mut self, t_s: f64) -> Counts {
         Counts {
             t_s,
             wall: Instant::now(),
@@ -695,6 +756,7 @@ impl Runner {
                 .redraws
                 .as_ref()
                 .map(|c| c.load(Ordering::Relaxed)),
+            streams: self.sinks.iter_mut().filter_map(|s| s.stats()).collect(),
         }
     }
 
@@ -706,11 +768,12 @@ impl Runner {
         trial: Option<(Counts, &str)>,
     ) -> Result<(), RunnerError> {
         let now = self.counts(t_s);
+        let is_trial = trial.is_some();
         let (since, scope) = match trial {
             Some((c, file)) => (c, format!("scope=trial file={file}")),
-            None => (self.run_counts, "scope=run".to_string()),
+            None => (self.run_counts.clone(), "scope=run".to_string()),
         };
-        let detail = format!("{scope} {}", frame_stats(&since, &now));
+        let detail = format!("{scope} {}", frame_stats(&since, &now, is_trial));
         let step = self.view.prompt.step_id.clone();
         let at = self.stamp(t_s);
         Ok(self.sink.event(at, EventKind::FrameStats, &step, detail)?)
@@ -724,6 +787,7 @@ impl Runner {
             ClockMode::Simulated { .. } => self.view.t_s,
         };
         self.log_frame_stats(t_s, None)?;
+        self.forward_events();
         let step = self.view.prompt.step_id.clone();
         let number = self
             .view
@@ -737,6 +801,7 @@ impl Runner {
             &step,
             format!("stopped at step {number} ({step}): {why}; the session stays in progress"),
         )?;
+        self.forward_events();
         Ok(self.sink.store().sync().map_err(ApplyError::from)?)
     }
 
@@ -784,15 +849,22 @@ impl Runner {
                 }
                 Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
                 Effect::BeginTrial { .. } => {
-                    if let Some(d) = &mut self.display {
-                        d.trial_begins();
+                    for s in &mut self.sinks {
+                        s.trial_began();
                     }
                 }
                 Effect::FinishTrial(_) => {
-                    if let Some(d) = &mut self.display {
-                        let l = d.trial_ends();
+                    let mut figures = None;
+                    for s in &mut self.sinks {
+                        let l = s.trial_ended();
+                        figures = figures.or(l);
+                    }
+                    if let Some(l) = figures {
                         self.sink.set_trial_latency(l.median_ms, l.p99_ms);
                     }
+                }
+                Effect::Frame(row) if !self.sinks.is_empty() => {
+                    self.frame_row = Some(row.clone());
                 }
                 Effect::SessionEnd { t_s, .. } => {
                     // Before the store closes the session with its end.
@@ -814,7 +886,8 @@ impl Runner {
                         .sink
                         .trial()
                         .map_or_else(String::new, |w| w.file_name().to_string());
-                    self.trial_counts = Some((self.counts(*t_s), file));
+                    let counts = self.counts(*t_s);
+                    self.trial_counts = Some((counts, file));
                 }
                 Effect::FinishTrial(s) => {
                     if let Some((since, file)) = self.trial_counts.take() {
@@ -834,9 +907,11 @@ impl Runner {
         if let Some(h) = &mut self.hook {
             h(&self.view);
         }
-        if let Some(d) = &mut self.display {
-            d.update(&self.view, self.display_frame.take());
+        let frame = self.sink_frame.take();
+        for s in &mut self.sinks {
+            s.view(&self.view, frame.as_ref());
         }
+        self.forward_events();
         Ok(())
     }
 
@@ -1173,23 +1248,35 @@ impl Runner {
                 t_s,
             }));
         }
-        if self.display.is_some() {
+        let sample = (!self.sinks.is_empty()).then(|| TrackedSample {
+            arrived: captured,
+            t_s,
+            cursor_y: tracked.sample.cursor_y,
+            cursor_x: tracked.sample.cursor_x,
+            target_y: None,
+            target_x: None,
+            points_in_use: tracked.sample.points_ok,
+            confidence: self.status.quality.as_ref().map(|q| q.confidence),
+        });
+        if sample.is_some() {
             let image = if self.calibrating {
-                f.image.data_bytes().ok().and_then(|b| {
-                    crate::display::GrayImage::new(
-                        f.image.cols().max(0) as u32,
-                        f.image.rows().max(0) as u32,
-                        b.to_vec(),
-                    )
-                    .ok()
+                f.image.data_bytes().ok().map(|b| FrameImage {
+                    width: f.image.cols().max(0) as u32,
+                    height: f.image.rows().max(0) as u32,
+                    pixels: b.to_vec(),
                 })
             } else {
                 None
             };
-            self.display_frame = Some(crate::display::FeedFrame { captured, image });
+            self.sink_frame = Some(SinkFrame {
+                arrived: captured,
+                image,
+            });
         }
         if !self.options.record {
-            return self.input(Input::Sample(tracked.sample));
+            let r = self.input(Input::Sample(tracked.sample));
+            self.publish_sample(sample);
+            return r;
         }
         self.current = Some(Seen {
             index: f.index,
@@ -1199,8 +1286,28 @@ impl Runner {
             before,
         });
         let r = self.input(Input::Sample(tracked.sample));
+        self.publish_sample(sample);
         self.last = self.current.take().map(|f| (f, self.live.points()));
         r
+    }
+
+    /// Gives the sinks the tracked frame's sample, with the target (and
+    /// the row's values) when the frame made a per-frame row.
+    fn publish_sample(&mut self, sample: Option<TrackedSample>) {
+        let row = self.frame_row.take();
+        let Some(mut sample) = sample else {
+            return;
+        };
+        if let Some(row) = row {
+            sample.cursor_y = row.cursor_y;
+            sample.cursor_x = row.cursor_x;
+            sample.target_y = row.target_y;
+            sample.target_x = row.target_x;
+            sample.points_in_use = row.points_ok;
+        }
+        for s in &mut self.sinks {
+            s.sample(&sample);
+        }
     }
 
     /// Runs until the session ends, the investigator stops, or an error.
@@ -1265,7 +1372,7 @@ impl Runner {
 }
 
 /// The `key=value` figures of a `frame_stats` event between two counters.
-fn frame_stats(since: &Counts, now: &Counts) -> String {
+fn frame_stats(since: &Counts, now: &Counts, trial: bool) -> String {
     let wall_s = now.wall.duration_since(since.wall).as_secs_f64();
     let session_s = (now.t_s - since.t_s).max(0.0);
     let tracked = now.tracked.saturating_sub(since.tracked);
@@ -1282,6 +1389,22 @@ fn frame_stats(since: &Counts, now: &Counts) -> String {
         let n = b.saturating_sub(a);
         let hz = if wall_s > 0.0 { n as f64 / wall_s } else { 0.0 };
         s.push_str(&format!(" ui_redraws={n} ui_redraw_hz={hz:.1}"));
+    }
+    for n in &now.streams {
+        let before = since.streams.iter().find(|b| b.name == n.name);
+        let (sent0, dropped0) = before.map_or((0, 0), |b| (b.sent, b.dropped));
+        let name = &n.name;
+        s.push_str(&format!(
+            " {name}_sent={} {name}_dropped={}",
+            n.sent.saturating_sub(sent0),
+            n.dropped.saturating_sub(dropped0)
+        ));
+        if trial {
+            match n.median_ms {
+                Some(m) => s.push_str(&format!(" {name}_median_ms={m:.3}")),
+                None => s.push_str(&format!(" {name}_median_ms=")),
+            }
+        }
     }
     s
 }

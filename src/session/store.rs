@@ -466,7 +466,13 @@ pub struct Store {
     trials: Appender,
     /// Held while the store is open (`.lock` in the folder).
     lock: SessionLock,
+    /// `events.csv` rows written since [`Store::take_events`] was last
+    /// called (the newest [`KEPT_EVENTS`] at most).
+    written: Vec<EventRow>,
 }
+
+/// Events a store keeps for [`Store::take_events`] when nobody takes them.
+pub const KEPT_EVENTS: usize = 4096;
 
 impl Store {
     /// Create the next session of `new.participant` under `root`
@@ -523,6 +529,7 @@ impl Store {
             calibrations,
             trials,
             lock,
+            written: Vec::new(),
         };
         store.write_manifest()?;
         let start = Stamp {
@@ -604,8 +611,7 @@ impl Store {
         detail: String,
     ) -> Result<(), StoreError> {
         let step = self.current_step_id();
-        self.events
-            .serialize(&EventRow::new(at, kind, &step, detail))
+        self.log_event(&EventRow::new(at, kind, &step, detail))
     }
 
     /// Move to `step`: a `step` event, and the manifest's current step (for
@@ -618,7 +624,18 @@ impl Store {
     }
 
     pub fn log_event(&mut self, row: &EventRow) -> Result<(), StoreError> {
-        self.events.serialize(row)
+        self.events.serialize(row)?;
+        if self.written.len() >= KEPT_EVENTS {
+            self.written.remove(0);
+        }
+        self.written.push(row.clone());
+        Ok(())
+    }
+
+    /// The `events.csv` rows written since the last call, in order (for
+    /// the runner's sinks, e.g. an output stream's markers).
+    pub fn take_events(&mut self) -> Vec<EventRow> {
+        std::mem::take(&mut self.written)
     }
 
     pub fn log_survey(&mut self, row: &SurveyRow) -> Result<(), StoreError> {
@@ -906,6 +923,7 @@ impl Store {
             calibrations,
             trials,
             lock,
+            written: Vec::new(),
         };
         store.write_manifest()?;
 
