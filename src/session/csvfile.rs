@@ -261,6 +261,29 @@ pub(crate) fn read_csv(
     header: &[impl AsRef<str>],
     skip: &[Range<u64>],
 ) -> Result<ReadBack, StoreError> {
+    read_csv_collecting(path, header, skip, None)
+}
+
+/// [`read_csv`] for a reader that must not stop at a bad row: a row that
+/// does not parse or has the wrong number of cells goes into `bad` as
+/// (1-based line, what is wrong) and is left out; reading goes on. The file
+/// as a whole (missing, header wrong, damaged ranges that do not fit) is
+/// still an error.
+pub(crate) fn read_csv_lenient(
+    path: &Path,
+    header: &[impl AsRef<str>],
+    skip: &[Range<u64>],
+    bad: &mut Vec<(u64, String)>,
+) -> Result<ReadBack, StoreError> {
+    read_csv_collecting(path, header, skip, Some(bad))
+}
+
+fn read_csv_collecting(
+    path: &Path,
+    header: &[impl AsRef<str>],
+    skip: &[Range<u64>],
+    mut bad: Option<&mut Vec<(u64, String)>>,
+) -> Result<ReadBack, StoreError> {
     let bytes = fs::read(path).map_err(io_error("read", path))?;
     let lines = Lines::new(&bytes);
     let mut skip: Vec<Range<usize>> = skip
@@ -341,19 +364,26 @@ pub(crate) fn read_csv(
     let mut records = Vec::new();
     for r in it {
         let line = lines.of(r.start);
-        let rec = parse_record(path, line, &bytes[r])?;
-        if rec.len() != expected.len() {
-            return Err(StoreError::BadRow {
-                path: path.to_path_buf(),
-                line,
-                message: format!(
-                    "{} cells, but the header has {} columns",
-                    rec.len(),
-                    expected.len()
-                ),
-            });
+        let rec = parse_record(path, line, &bytes[r]).and_then(|rec| {
+            if rec.len() == expected.len() {
+                Ok(rec)
+            } else {
+                Err(StoreError::BadRow {
+                    path: path.to_path_buf(),
+                    line,
+                    message: format!(
+                        "{} cells, but the header has {} columns",
+                        rec.len(),
+                        expected.len()
+                    ),
+                })
+            }
+        });
+        match (rec, bad.as_deref_mut()) {
+            (Ok(rec), _) => records.push((line, rec)),
+            (Err(StoreError::BadRow { message, .. }), Some(bad)) => bad.push((line, message)),
+            (Err(e), _) => return Err(e),
         }
-        records.push((line, rec));
     }
     Ok(ReadBack {
         records,

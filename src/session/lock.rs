@@ -223,6 +223,37 @@ impl Drop for SessionLock {
     }
 }
 
+/// What a lock file found in a session folder says, for a reader that
+/// never takes the lock ([`crate::session::folder`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LockState {
+    /// Its owner runs on this host: the session is in progress.
+    Live(LockOwner),
+    /// Its owner is gone (a crash, SIGKILL, a power cut).
+    Stale(LockOwner),
+    /// Taken on another host, which cannot be checked from here.
+    OtherHost(LockOwner),
+    /// Not a lock smg wrote.
+    Unreadable(String),
+}
+
+/// The state of the lock in the session folder `dir`, `None` when there is
+/// no lock file. Reads only.
+pub fn lock_state(dir: &Path) -> Option<LockState> {
+    let path = dir.join(LOCK_FILE);
+    fs::symlink_metadata(&path).ok()?;
+    let text = match fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) => return Some(LockState::Unreadable(e.to_string())),
+    };
+    Some(match LockOwner::parse(&text) {
+        None => LockState::Unreadable(format!("{:?}", text.chars().take(80).collect::<String>())),
+        Some(o) if o.host != hostname() => LockState::OtherHost(o),
+        Some(o) if o.alive() => LockState::Live(o),
+        Some(o) => LockState::Stale(o),
+    })
+}
+
 fn hostname() -> String {
     fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|s| s.trim().to_string())

@@ -9,6 +9,7 @@
 
 mod csvfile;
 pub mod engine;
+pub mod folder;
 pub mod label;
 pub mod lock;
 pub mod metrics;
