@@ -19,6 +19,7 @@
 
 mod csvfile;
 pub mod engine;
+pub mod folder;
 pub mod label;
 pub mod live;
 pub mod lock;
