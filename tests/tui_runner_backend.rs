@@ -149,3 +149,64 @@ fn the_trial_log_is_what_trials_csv_holds_and_running_trials_are_followed() {
     drop(b);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue #15 item 1: a review page is committed all or nothing. Age 12 is
+/// refused at commit; corrected to 34 and committed again, `surveys.csv`
+/// holds one `cohort` row and one `age` row, not the refused page's too.
+#[test]
+fn a_refused_intake_commit_records_nothing_and_the_corrected_one_records_each_item_once() {
+    use ratatui::crossterm::event::{KeyCode, KeyEvent};
+    use smg::session::store::SURVEYS_FILE;
+    use smg::tui::app::App;
+    use smg::tui::style::Theme;
+
+    let dir = root("commit");
+    let cfg = DemoConfig::new(QUICK, &dir, 5);
+    let (runner, protocol) = new_demo_runner(&cfg).unwrap();
+    let manifest = runner.store().manifest().clone();
+    let b = RunnerBackend::new(&protocol, &manifest, RunnerHandle::spawn(runner));
+    let mut app = App::new(b, "SIM01", Some("uninjured".into()), Theme { color: false });
+    let wait_for = |app: &mut App<RunnerBackend>, step: &str| {
+        let start = Instant::now();
+        while app.snap.view.prompt.step_id != step {
+            assert!(start.elapsed() < Duration::from_secs(10), "never at {step}");
+            app.backend.poll();
+            app.refresh();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    let key = |app: &mut App<RunnerBackend>, k: KeyCode| {
+        app.event(KeyEvent::from(k));
+    };
+    let type_age = |app: &mut App<RunnerBackend>, age: &str| {
+        // Focus is on age (the cohort came from setup): Enter types it.
+        key(app, KeyCode::Down);
+        key(app, KeyCode::Enter);
+        for _ in 0..4 {
+            key(app, KeyCode::Backspace);
+        }
+        for c in age.chars() {
+            key(app, KeyCode::Char(c));
+        }
+        key(app, KeyCode::Enter);
+        key(app, KeyCode::Char('r'));
+        key(app, KeyCode::Enter);
+    };
+    app.backend.send(Action::Confirm).unwrap();
+    wait_for(&mut app, "intake");
+    type_age(&mut app, "12");
+    let (is_err, msg) = app.message.clone().expect("the commit is refused");
+    assert!(is_err && msg.contains("12 is outside"), "{msg}");
+    assert_eq!(app.snap.view.prompt.step_id, "intake");
+    type_age(&mut app, "34");
+    wait_for(&mut app, "intake_sam.sam");
+    let dir_s = app.snap.session_dir.clone().unwrap();
+    assert_eq!(app.backend.stop().unwrap(), Some(RunOutcome::Stopped));
+    let rows = read_table(&PathBuf::from(dir_s).join(SURVEYS_FILE)).unwrap();
+    let items: Vec<(&str, &str)> = rows
+        .iter()
+        .map(|r| (r["item"].as_str(), r["response"].as_str()))
+        .collect();
+    assert_eq!(items, [("cohort", "uninjured"), ("age", "34")], "{rows:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

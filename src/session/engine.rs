@@ -806,7 +806,8 @@ impl Engine {
                 self.event(EventKind::Decision, &sid, detail);
                 self.advance();
             }
-            Action::SurveyAnswer { item, value } => self.answer(&sid, item, value)?,
+            Action::SurveyAnswer { item, value } => self.answer(&sid, vec![(item, value)])?,
+            Action::SurveyAnswers { answers } => self.answer(&sid, answers)?,
             Action::Choose { value } => {
                 let step = step.expect("allowed only at a step");
                 let value = value.trim().to_string();
@@ -924,36 +925,44 @@ impl Engine {
         *n
     }
 
-    fn answer(&mut self, sid: &str, item: String, value: String) -> Result<(), String> {
+    /// Checks every answer against the step's answers so far plus the
+    /// earlier ones of this batch, then records them all, or none.
+    fn answer(&mut self, sid: &str, batch: Vec<(String, String)>) -> Result<(), String> {
         let step = self.step().clone();
         let StepState::Answering(a) = &self.state else {
             unreachable!("allowed only while answering")
         };
-        let (instrument, code) = match &step.kind {
-            PlanKind::Intake => (
-                "intake".to_string(),
-                answers::check_intake(self.protocol.intake(), a, &item, &value)?,
-            ),
-            PlanKind::Survey { instrument } => {
-                let ins = self.protocol.instrument(instrument).expect("validated");
-                (
-                    instrument.clone(),
-                    answers::check_survey(ins, a, &item, &value)?,
-                )
-            }
-            _ => unreachable!("answering only in intake and surveys"),
-        };
-        if let StepState::Answering(a) = &mut self.state {
-            a.insert(item.clone(), code.clone());
+        let mut trial = a.clone();
+        let mut checked = Vec::with_capacity(batch.len());
+        for (item, value) in batch {
+            let (instrument, code) = match &step.kind {
+                PlanKind::Intake => (
+                    "intake".to_string(),
+                    answers::check_intake(self.protocol.intake(), &trial, &item, &value)?,
+                ),
+                PlanKind::Survey { instrument } => {
+                    let ins = self.protocol.instrument(instrument).expect("validated");
+                    (
+                        instrument.clone(),
+                        answers::check_survey(ins, &trial, &item, &value)?,
+                    )
+                }
+                _ => unreachable!("answering only in intake and surveys"),
+            };
+            trial.insert(item.clone(), code.clone());
+            checked.push((instrument, item, code));
         }
-        self.out.push(Effect::Survey {
-            t_s: self.now,
-            step: sid.to_string(),
-            placement: step.placement.clone().unwrap_or_default(),
-            instrument,
-            item,
-            response: code,
-        });
+        self.state = StepState::Answering(trial);
+        for (instrument, item, response) in checked {
+            self.out.push(Effect::Survey {
+                t_s: self.now,
+                step: sid.to_string(),
+                placement: step.placement.clone().unwrap_or_default(),
+                instrument,
+                item,
+                response,
+            });
+        }
         Ok(())
     }
 

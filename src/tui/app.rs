@@ -269,16 +269,11 @@ impl<B: SessionBackend> App<B> {
         match msg {
             Msg::Send(a) => self.send(a),
             Msg::Commit(answers) => {
-                let mut ok = true;
-                for (item, value) in answers {
-                    if let Err(e) = self.backend.send(Action::SurveyAnswer { item, value }) {
-                        self.message = Some((true, e));
-                        ok = false;
-                        break;
-                    }
-                }
-                if ok {
-                    self.send(Action::Confirm);
+                // One action for the whole page: a refusal records nothing,
+                // so correcting and committing again leaves one row per item.
+                match self.backend.send(Action::SurveyAnswers { answers }) {
+                    Err(e) => self.message = Some((true, e)),
+                    Ok(()) => self.send(Action::Confirm),
                 }
                 if let Screen::Form(f) = &mut self.screen {
                     f.reopen();

@@ -1,7 +1,8 @@
 //! Survey and intake forms that are quick with the keyboard alone: a digit
 //! answers a scale, choice or rank and moves on, `x` marks a placement
 //! "never", Enter types a text or number. Answers stay a draft in the form
-//! until the review page commits them (the engine then checks each one);
+//! until the review page commits them (the engine checks them all and
+//! records all or none);
 //! nothing reaches `surveys.csv` before that.
 //!
 //! This file knows the shapes of the protocol's instruments (SAM with its

@@ -65,6 +65,12 @@ pub enum Action {
         item: String,
         value: String,
     },
+    /// A review page's answers committed together: every one is checked
+    /// (in order, so an intake condition can depend on an earlier answer)
+    /// before any is recorded; one refusal records none of them.
+    SurveyAnswers {
+        answers: Vec<(String, String)>,
+    },
     /// The self-selected motion, or the 2-DOF placement.
     Choose {
         value: String,
@@ -101,7 +107,9 @@ impl Action {
             Action::Skip { .. } => ActionKind::Skip,
             Action::Abort { .. } => ActionKind::Abort,
             Action::Note { .. } => ActionKind::Note,
-            Action::SurveyAnswer { .. } => ActionKind::SurveyAnswer,
+            Action::SurveyAnswer { .. } | Action::SurveyAnswers { .. } => {
+                ActionKind::SurveyAnswer
+            }
             Action::Choose { .. } => ActionKind::Choose,
         }
     }
