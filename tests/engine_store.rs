@@ -85,6 +85,8 @@ impl Sink {
                         item: item.clone(),
                         response: response.clone(),
                         simulated: true,
+                        status: smg::session::records::SurveyStatus::Answered,
+                        reason: String::new(),
                     })
                     .unwrap(),
                 Effect::Calibration(c) => {
@@ -113,6 +115,38 @@ impl Sink {
                         .record_not_viable(&key(id), at(*t_s), reason)
                         .unwrap();
                 }
+                Effect::TrialSkipped {
+                    t_s,
+                    id,
+                    motion_description,
+                    reason,
+                } => {
+                    self.store
+                        .record_skipped(&key(id), at(*t_s), motion_description, reason)
+                        .unwrap();
+                }
+                Effect::SurveySkipped {
+                    t_s,
+                    step,
+                    placement,
+                    instrument,
+                    item,
+                    reason,
+                } => self
+                    .store
+                    .log_survey(&SurveyRow {
+                        t_s: *t_s,
+                        wall_time: at(*t_s).wall,
+                        step: step.clone(),
+                        placement: placement.clone(),
+                        instrument: instrument.clone(),
+                        item: item.clone(),
+                        response: String::new(),
+                        simulated: true,
+                        status: smg::session::records::SurveyStatus::Skipped,
+                        reason: reason.clone(),
+                    })
+                    .unwrap(),
                 Effect::SessionEnd { t_s, outcome } => {
                     let status = match outcome {
                         SessionOutcome::Completed => SessionStatus::Completed,
@@ -255,4 +289,76 @@ fn a_crash_mid_trial_resumes_with_the_redo_under_the_stores_next_run() {
         })
         .collect();
     assert_eq!(attempts, [2]);
+}
+
+/// Issue #15 item 3: what a skip leaves out has rows, so a merge of
+/// `trials.csv` / `surveys.csv` files shows it: a skipped trial is a
+/// `trials.csv` row with status `skipped` and the reason (no run, no
+/// frames); a survey skipped part way gets `skipped` rows for the items not
+/// answered, after its answered ones.
+#[test]
+fn skipped_trials_and_survey_items_get_rows_with_the_reason() {
+    let root = TempRoot::new("engine-skips");
+    let p = protocol("quick.toml");
+    let store = Store::create(root.path(), new_session("P02")).unwrap();
+    let dir = store.dir().to_path_buf();
+    let mut sink = Sink::new(store);
+    let mut d = Driver::new(&p);
+    run(&mut d, &mut sink, |d| d.step_id() == "intake_sam.sam");
+    d.act(Action::SurveyAnswer {
+        item: "valence".into(),
+        value: "6".into(),
+    });
+    d.act(Action::Skip {
+        reason: "participant tired".into(),
+    });
+    run(&mut d, &mut sink, |d| {
+        d.step_id() == "one_dof.BIC.prescribed.trial1.trial"
+    });
+    d.act(Action::Skip {
+        reason: "BIC cramp".into(),
+    });
+    run(&mut d, &mut sink, |_| false);
+    drop(sink);
+
+    let r = Store::open_existing(&dir).unwrap();
+    let sam: Vec<(&str, &str, &str, &str)> = r
+        .surveys
+        .iter()
+        .filter(|s| s.step == "intake_sam.sam")
+        .map(|s| {
+            (
+                s.item.as_str(),
+                s.response.as_str(),
+                match s.status {
+                    smg::session::records::SurveyStatus::Answered => "answered",
+                    smg::session::records::SurveyStatus::Skipped => "skipped",
+                },
+                s.reason.as_str(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        sam,
+        [
+            ("valence", "6", "answered", ""),
+            ("arousal", "", "skipped", "participant tired"),
+            ("dominance", "", "skipped", "participant tired"),
+        ]
+    );
+    let bic: Vec<_> = r
+        .trials
+        .iter()
+        .filter(|t| t.placement == "BIC" && t.task.is_empty())
+        .collect();
+    assert_eq!(bic.len(), 1, "{bic:?}");
+    assert_eq!(bic[0].status, TrialStatus::Skipped);
+    assert_eq!(bic[0].reason, "BIC cramp");
+    assert_eq!(bic[0].run, None);
+    assert_eq!(bic[0].frames, 0);
+    assert_eq!(bic[0].motion, "prescribed");
+    assert!(!bic[0].motion_description.is_empty(), "{:?}", bic[0]);
+    // The file's own text says `skipped`.
+    let text = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+    assert!(text.contains(",skipped,"), "{text}");
 }

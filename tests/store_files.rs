@@ -330,6 +330,8 @@ fn rows_read_back_exactly_including_awkward_text() {
         item: "comments".into(),
         response: "tape itched, a bit;\r\n\"ok\" otherwise".into(),
         simulated: true,
+        status: smg::session::records::SurveyStatus::Answered,
+        reason: String::new(),
     };
     store.log_survey(&survey).unwrap();
     let cal = CalibrationRow {

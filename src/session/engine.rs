@@ -85,6 +85,9 @@ pub const CHOSEN_MOTION_EVENT: &str = "self-selected motion at ";
 
 /// Motion label of the 2-DOF phase in trial ids.
 const TWO_DOF_MOTION: &str = "two_dof";
+/// The placement of a skipped 2-DOF task's `trials.csv` row when the skip
+/// came before the 2-DOF placement was chosen.
+pub const SKIPPED_UNCHOSEN_PLACEMENT: &str = "none";
 
 /// The walk through one session.
 #[derive(Debug, Clone)]
@@ -604,12 +607,77 @@ impl Engine {
 
     /// Leaves out the steps `self.index..to`, each with an event saying why,
     /// and enters `to`.
-    fn skip_to(&mut self, to: usize, why: &str) {
+    /// Leave out steps `index..to`, each with a decision event. With
+    /// `rows`, a skipped trial gets its `trials.csv` row and a skipped
+    /// survey's unanswered items their `surveys.csv` rows (status
+    /// `skipped`), so merged tables show what was left out and why; a
+    /// not-viable combination has its own row instead.
+    fn skip_to(&mut self, to: usize, why: &str, rows: bool) {
         for i in self.index..to {
             let id = self.plan[i].id.clone();
             self.event(EventKind::Decision, &id, format!("skipped: {why}"));
+            if rows {
+                self.skipped_rows(i, why);
+            }
         }
         self.enter(to);
+    }
+
+    fn skipped_rows(&mut self, i: usize, why: &str) {
+        let step = self.plan[i].clone();
+        let answered = match (&self.state, i == self.index) {
+            (StepState::Answering(a), true) => a.clone(),
+            _ => Answers::new(),
+        };
+        let items: Vec<(String, String)> = match &step.kind {
+            PlanKind::Intake => answers::unanswered_intake(self.protocol.intake(), &answered)
+                .into_iter()
+                .map(|f| ("intake".to_string(), f))
+                .collect(),
+            PlanKind::Survey { instrument } => answers::unanswered_survey(
+                self.protocol.instrument(instrument).expect("validated"),
+                &answered,
+            )
+            .into_iter()
+            .map(|it| (instrument.clone(), it))
+            .collect(),
+            PlanKind::Trial { .. } => {
+                let id = self.trial_id_1d(&step);
+                let motion_description = self.motion_description(&step);
+                self.out.push(Effect::TrialSkipped {
+                    t_s: self.now,
+                    id,
+                    motion_description,
+                    reason: why.to_string(),
+                });
+                Vec::new()
+            }
+            PlanKind::Task2d { task, .. } => {
+                let mut id = self.trial_id_2d(Some(task));
+                if id.placement.is_empty() {
+                    // Skipped before the 2-DOF placement was chosen.
+                    id.placement = SKIPPED_UNCHOSEN_PLACEMENT.to_string();
+                }
+                self.out.push(Effect::TrialSkipped {
+                    t_s: self.now,
+                    id,
+                    motion_description: String::new(),
+                    reason: why.to_string(),
+                });
+                Vec::new()
+            }
+            _ => Vec::new(),
+        };
+        for (instrument, item) in items {
+            self.out.push(Effect::SurveySkipped {
+                t_s: self.now,
+                step: step.id.clone(),
+                placement: step.placement.clone().unwrap_or_default(),
+                instrument,
+                item,
+                reason: why.to_string(),
+            });
+        }
     }
 
     /// The end (exclusive) of the run of steps a skip at the current step
@@ -673,7 +741,7 @@ impl Engine {
             id,
             reason: reason.clone(),
         });
-        self.skip_to(end, &format!("not viable ({reason})"));
+        self.skip_to(end, &format!("not viable ({reason})"), false);
     }
 
     /// What the motion of a 1-D step is: the placement's prescribed motion,
@@ -790,7 +858,7 @@ impl Engine {
             Action::Skip { reason } => {
                 let reason = nonempty(reason, "a skip needs a reason")?;
                 let to = self.skip_span();
-                self.skip_to(to, &reason);
+                self.skip_to(to, &reason, true);
             }
             Action::Confirm => {
                 let step = step.expect("allowed only at a step");

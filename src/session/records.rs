@@ -143,6 +143,19 @@ pub struct SurveyRow {
     pub response: String,
     /// True when the answer came from the simulated participant (demo).
     pub simulated: bool,
+    /// `answered`, or `skipped` for an item of a step skipped before it
+    /// was answered (then `response` is empty).
+    pub status: SurveyStatus,
+    /// Why it was skipped (the investigator's reason); empty when answered.
+    pub reason: String,
+}
+
+/// Whether a `surveys.csv` row is an answer or a skipped item.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SurveyStatus {
+    Answered,
+    Skipped,
 }
 
 pub const SURVEYS_HEADER: &[&str] = &[
@@ -154,6 +167,8 @@ pub const SURVEYS_HEADER: &[&str] = &[
     "item",
     "response",
     "simulated",
+    "status",
+    "reason",
 ];
 
 /// A calibration pose (paper §III-C, §III-D).
@@ -263,6 +278,9 @@ pub enum TrialStatus {
     Complete,
     Interrupted,
     NotViable,
+    /// The investigator skipped the trial before it ran (no run, no frames;
+    /// the reason in `reason`).
+    Skipped,
 }
 
 impl TrialStatus {
@@ -271,6 +289,7 @@ impl TrialStatus {
             TrialStatus::Complete => "complete",
             TrialStatus::Interrupted => "interrupted",
             TrialStatus::NotViable => "not_viable",
+            TrialStatus::Skipped => "skipped",
         }
     }
 
@@ -279,6 +298,7 @@ impl TrialStatus {
             TrialStatus::Complete,
             TrialStatus::Interrupted,
             TrialStatus::NotViable,
+            TrialStatus::Skipped,
         ]
         .into_iter()
         .find(|st| st.as_str() == s)
@@ -546,6 +566,8 @@ mod tests {
             item: String::new(),
             response: String::new(),
             simulated: false,
+            status: SurveyStatus::Answered,
+            reason: String::new(),
         };
         assert_eq!(serde_header(&survey), SURVEYS_HEADER);
         let cal = CalibrationRow {

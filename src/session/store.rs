@@ -806,6 +806,33 @@ impl Store {
         Ok(record)
     }
 
+    /// Record a trial skipped before it ran: a `trials.csv` row with status
+    /// `skipped`, no run and no frames, and the reason (the skip's decision
+    /// events are in `events.csv` already).
+    pub fn record_skipped(
+        &mut self,
+        key: &TrialKey,
+        at: Stamp,
+        motion_description: &str,
+        reason: &str,
+    ) -> Result<TrialRecord, StoreError> {
+        let record = TrialRecord {
+            ended_at: Some(at.wall),
+            end_t_s: Some(at.t_s),
+            motion_description: motion_description.to_owned(),
+            reason: reason.to_owned(),
+            ..blank_record(
+                &self.manifest.participant,
+                self.manifest.session,
+                key,
+                None,
+                TrialStatus::Skipped,
+            )
+        };
+        self.append_trial(&record)?;
+        Ok(record)
+    }
+
     /// End the session: status and end time in the manifest, a
     /// `session_end` event, every file fsynced.
     pub fn finish_session(&mut self, status: SessionStatus, at: Stamp) -> Result<(), StoreError> {

@@ -95,6 +95,8 @@ pub struct TrialLog {
     pub running: Option<RunningTrial>,
     pub finished: Vec<FinishedTrial>,
     pub not_viable: Vec<(TrialId, String)>,
+    /// Trials skipped before they ran, with the reason.
+    pub skipped: Vec<(TrialId, String)>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -176,6 +178,9 @@ impl TrialLog {
             }
             Effect::NotViable { id, reason, .. } => {
                 self.not_viable.push((id.clone(), reason.clone()))
+            }
+            Effect::TrialSkipped { id, reason, .. } => {
+                self.skipped.push((id.clone(), reason.clone()))
             }
             _ => {}
         }

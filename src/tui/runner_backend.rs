@@ -167,7 +167,14 @@ impl RunnerBackend {
             motion: r.motion.clone(),
             task: (!r.task.is_empty()).then(|| r.task.clone()),
         };
-        if r.status == TrialStatus::NotViable {
+        if r.status == TrialStatus::Skipped {
+            self.trials.apply(&Effect::TrialSkipped {
+                id,
+                motion_description: r.motion_description.clone(),
+                reason: r.reason.clone(),
+                t_s: r.end_t_s.unwrap_or(0.0),
+            });
+        } else if r.status == TrialStatus::NotViable {
             self.trials.apply(&Effect::NotViable {
                 id,
                 reason: r.reason.clone(),

@@ -328,6 +328,7 @@ fn status_word(s: TrialStatus) -> &'static str {
         TrialStatus::Complete => "complete",
         TrialStatus::Interrupted => "interrupted",
         TrialStatus::NotViable => "not viable",
+        TrialStatus::Skipped => "skipped",
     }
 }
 

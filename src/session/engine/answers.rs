@@ -189,6 +189,33 @@ pub fn check_intake(
     }
 }
 
+/// Items (ranking: options) of `ins` not answered, required or not: what a
+/// skip leaves out.
+pub fn unanswered_survey(ins: &Instrument, answers: &Answers) -> Vec<String> {
+    match &ins.kind {
+        InstrumentKind::Ranking { options, .. } => options
+            .iter()
+            .filter(|o| !answers.contains_key(&o.id))
+            .map(|o| o.id.clone())
+            .collect(),
+        _ => ins
+            .items
+            .iter()
+            .filter(|i| !answers.contains_key(&i.id))
+            .map(|i| i.id.clone())
+            .collect(),
+    }
+}
+
+/// Intake fields that apply and are not answered, required or not.
+pub fn unanswered_intake(fields: &[IntakeField], answers: &Answers) -> Vec<String> {
+    fields
+        .iter()
+        .filter(|f| applies(f, answers) && !answers.contains_key(&f.id))
+        .map(|f| f.id.clone())
+        .collect()
+}
+
 /// Required intake fields that apply and are not answered yet.
 pub fn missing_intake(fields: &[IntakeField], answers: &Answers) -> Vec<String> {
     fields

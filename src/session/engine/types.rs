@@ -107,9 +107,7 @@ impl Action {
             Action::Skip { .. } => ActionKind::Skip,
             Action::Abort { .. } => ActionKind::Abort,
             Action::Note { .. } => ActionKind::Note,
-            Action::SurveyAnswer { .. } | Action::SurveyAnswers { .. } => {
-                ActionKind::SurveyAnswer
-            }
+            Action::SurveyAnswer { .. } | Action::SurveyAnswers { .. } => ActionKind::SurveyAnswer,
             Action::Choose { .. } => ActionKind::Choose,
         }
     }
@@ -369,6 +367,24 @@ pub enum Effect {
     Frame(FrameRow),
     /// Close the running trial with its `trials.csv` row.
     FinishTrial(TrialSummary),
+    /// A survey or intake item left unanswered by a skip: a `surveys.csv`
+    /// row with status `skipped`.
+    SurveySkipped {
+        t_s: f64,
+        step: String,
+        placement: String,
+        instrument: String,
+        item: String,
+        reason: String,
+    },
+    /// A trial skipped before it ran: a `trials.csv` row with status
+    /// `skipped`.
+    TrialSkipped {
+        t_s: f64,
+        id: TrialId,
+        motion_description: String,
+        reason: String,
+    },
     /// A placement–motion(–task) combination is not viable.
     NotViable {
         t_s: f64,

@@ -11,7 +11,7 @@
 use chrono::{DateTime, Utc};
 
 use crate::session::engine::{Effect, SessionOutcome, TrialId};
-use crate::session::records::{EventKind, EventRow, Stamp, SurveyRow};
+use crate::session::records::{EventKind, EventRow, Stamp, SurveyRow, SurveyStatus};
 use crate::session::store::{
     SessionStatus, Store, StoreError, TrialKey, TrialOutcome, TrialWriter,
 };
@@ -159,7 +159,37 @@ impl StoreSink {
                 item: item.clone(),
                 response: response.clone(),
                 simulated: self.simulated,
+                status: SurveyStatus::Answered,
+                reason: String::new(),
             })?,
+            Effect::SurveySkipped {
+                t_s,
+                step,
+                placement,
+                instrument,
+                item,
+                reason,
+            } => self.store.log_survey(&SurveyRow {
+                t_s: *t_s,
+                wall_time: wall,
+                step: step.clone(),
+                placement: placement.clone(),
+                instrument: instrument.clone(),
+                item: item.clone(),
+                response: String::new(),
+                simulated: self.simulated,
+                status: SurveyStatus::Skipped,
+                reason: reason.clone(),
+            })?,
+            Effect::TrialSkipped {
+                t_s,
+                id,
+                motion_description,
+                reason,
+            } => {
+                self.store
+                    .record_skipped(&trial_key(id)?, at(*t_s), motion_description, reason)?;
+            }
             Effect::Calibration(c) => {
                 for row in c.rows(wall) {
                     self.store.log_calibration(&row)?;
