@@ -367,3 +367,47 @@ fn the_resume_says_where_it_continues_and_whether_the_last_process_stopped_clean
         "{last:?}"
     );
 }
+
+/// Issue #15 item 4: a trial found unfinished on resume says which way the
+/// previous process left it: stopped cleanly by the investigator (with the
+/// stop's reason from `events.csv`), or ended without stopping.
+#[test]
+fn an_unfinished_trial_says_whether_the_session_was_stopped_cleanly_or_the_process_ended() {
+    for clean in [true, false] {
+        let root = TempRoot::new(if clean { "stop-clean" } else { "stop-killed" });
+        let mut store = Store::create(root.path(), new_session("P04")).unwrap();
+        let mut t = store.begin_trial(bic(), at(100.0)).unwrap();
+        for i in 0..5 {
+            t.write_frame(&frame(i)).unwrap();
+        }
+        if clean {
+            store
+                .log_event(&EventRow::new(
+                    at(101.0),
+                    EventKind::SessionStop,
+                    "BIC.prescribed.trial1",
+                    "stopped at step 9 (BIC.prescribed.trial1): the investigator quit (q); \
+                     the session stays in progress",
+                ))
+                .unwrap();
+        }
+        let dir = store.dir().to_path_buf();
+        drop(t);
+        drop(store);
+        let r = Store::open_existing_at(&dir, now()).unwrap();
+        let reason = &r.interrupted[0].reason;
+        if clean {
+            assert_eq!(
+                reason,
+                "the session was stopped cleanly during the trial (the investigator quit (q)); \
+                 its row was written on resume"
+            );
+        } else {
+            assert!(
+                reason.contains("without stopping cleanly")
+                    && !reason.contains("stopped cleanly during"),
+                "{reason}"
+            );
+        }
+    }
+}

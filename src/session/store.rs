@@ -949,6 +949,7 @@ impl Store {
             }
         }
         let mut interrupted = Vec::new();
+        let why_unfinished = unfinished_reason(&events_rows);
         for (name, f) in unfinished {
             let path = dir.join(&name);
             let back = read_csv(&path, FRAMES_HEADER, &[])?;
@@ -986,7 +987,7 @@ impl Store {
                 end_t_s: start.zip(last_frame_t).map(|(e, t)| e.t_s + t),
                 frames: back.records.len() as u64,
                 frames_file: name,
-                reason: "the session's process ended during the trial; found on resume".into(),
+                reason: why_unfinished.clone(),
                 ..blank_record(
                     &f.participant,
                     f.session,
@@ -1051,19 +1052,50 @@ fn continues_at(step: Option<&StepRef>) -> String {
     }
 }
 
-/// How the previous process left the session, from its events: the
-/// `session_stop` it logged after its last start or resume, or, when there
-/// is none (the process was killed or crashed), its last event.
-fn previous_stop(events: &[EventRow]) -> String {
+/// The `session_stop` the previous process logged after its last start or
+/// resume, if it stopped cleanly.
+fn clean_stop(events: &[EventRow]) -> Option<&EventRow> {
     let since = events
         .iter()
         .rposition(|e| matches!(e.kind, EventKind::SessionStart | EventKind::SessionResume))
         .map_or(0, |i| i + 1);
-    if let Some(stop) = events[since..]
+    events[since..]
         .iter()
         .rev()
         .find(|e| e.kind == EventKind::SessionStop)
-    {
+}
+
+/// Why a trial found unfinished on resume has no row: the previous process
+/// stopped cleanly during it (the investigator quit; its reason from the
+/// `session_stop` event), or it ended without stopping (killed, power lost,
+/// crashed).
+fn unfinished_reason(events: &[EventRow]) -> String {
+    match clean_stop(events) {
+        Some(stop) => {
+            // `stopped at step N (<id>): <why>; the session stays in progress`
+            let why = stop
+                .detail
+                .split_once("): ")
+                .map_or(stop.detail.as_str(), |(_, w)| w);
+            let why = why
+                .split_once("; the session stays")
+                .map_or(why, |(w, _)| w);
+            format!(
+                "the session was stopped cleanly during the trial ({why}); its row was written \
+                 on resume"
+            )
+        }
+        None => "the session's process ended during the trial without stopping cleanly \
+                 (killed, power lost or crashed); found on resume"
+            .into(),
+    }
+}
+
+/// How the previous process left the session, from its events: the
+/// `session_stop` it logged after its last start or resume, or, when there
+/// is none (the process was killed or crashed), its last event.
+fn previous_stop(events: &[EventRow]) -> String {
+    if let Some(stop) = clean_stop(events) {
         return format!(
             "the previous process stopped cleanly at {:.3} s in step {}",
             stop.t_s, stop.step
