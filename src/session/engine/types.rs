@@ -65,6 +65,12 @@ pub enum Action {
         item: String,
         value: String,
     },
+    /// A review page's answers committed together: every one is checked
+    /// (in order, so an intake condition can depend on an earlier answer)
+    /// before any is recorded; one refusal records none of them.
+    SurveyAnswers {
+        answers: Vec<(String, String)>,
+    },
     /// The self-selected motion, or the 2-DOF placement.
     Choose {
         value: String,
@@ -101,7 +107,7 @@ impl Action {
             Action::Skip { .. } => ActionKind::Skip,
             Action::Abort { .. } => ActionKind::Abort,
             Action::Note { .. } => ActionKind::Note,
-            Action::SurveyAnswer { .. } => ActionKind::SurveyAnswer,
+            Action::SurveyAnswer { .. } | Action::SurveyAnswers { .. } => ActionKind::SurveyAnswer,
             Action::Choose { .. } => ActionKind::Choose,
         }
     }
@@ -361,6 +367,24 @@ pub enum Effect {
     Frame(FrameRow),
     /// Close the running trial with its `trials.csv` row.
     FinishTrial(TrialSummary),
+    /// A survey or intake item left unanswered by a skip: a `surveys.csv`
+    /// row with status `skipped`.
+    SurveySkipped {
+        t_s: f64,
+        step: String,
+        placement: String,
+        instrument: String,
+        item: String,
+        reason: String,
+    },
+    /// A trial skipped before it ran: a `trials.csv` row with status
+    /// `skipped`.
+    TrialSkipped {
+        t_s: f64,
+        id: TrialId,
+        motion_description: String,
+        reason: String,
+    },
     /// A placement–motion(–task) combination is not viable.
     NotViable {
         t_s: f64,
