@@ -7,6 +7,7 @@ pub mod demo;
 pub mod display;
 pub mod replay;
 pub mod run;
+pub mod source;
 pub mod track;
 
 use std::process::ExitCode;
@@ -39,6 +40,9 @@ pub enum Command {
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
+    /// Frame sources (check one before a session).
+    #[command(subcommand)]
+    Source(source::SourceCommand),
     /// Benchmarks (tracking accuracy).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -62,6 +66,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(a) => run::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Bench(c) => bench::run(c),
+        Command::Source(c) => source::run(c),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

@@ -9,6 +9,7 @@
 //! stream, and the caller decides what the session does about it. Tracking
 //! is not this module's business.
 
+pub mod check;
 pub mod igtl;
 pub mod phantom;
 pub mod synthetic;

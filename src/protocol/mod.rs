@@ -26,6 +26,7 @@ pub use error::{ErrorKind, Position, ProtocolError};
 pub use model::*;
 pub use plan::{PlanKind, PlanStep, Prompts};
 pub use trajectory::Trajectory1d;
+pub use validate::DEFAULT_FRAME_RATE_HZ;
 
 /// A validated study script. It cannot hold an inconsistent study: the only
 /// way to get one is [`Protocol::from_str`] or [`Protocol::from_file`].
@@ -35,6 +36,7 @@ pub struct Protocol {
     sha256_hex: String,
     meta: Meta,
     seed: u64,
+    frame_rate_hz: f64,
     consent_text: String,
     intake: Vec<IntakeField>,
     instruments: Vec<Instrument>,
@@ -68,6 +70,7 @@ impl Protocol {
             sha256_hex: hex(&Sha256::digest(text.as_bytes())),
             meta: v.meta,
             seed: v.seed,
+            frame_rate_hz: v.frame_rate_hz,
             consent_text: v.consent_text,
             intake: v.intake,
             instruments: v.instruments,
@@ -98,6 +101,13 @@ impl Protocol {
     /// session may override it, and logs whichever it used.
     pub fn seed(&self) -> u64 {
         self.seed
+    }
+
+    /// Frames per second the source must deliver (`[protocol]
+    /// frame_rate_hz`; 30, the paper's rate, when the script names none).
+    /// `smg source check` calls a slower source degraded.
+    pub fn frame_rate_hz(&self) -> f64 {
+        self.frame_rate_hz
     }
 
     pub fn consent_text(&self) -> &str {

@@ -42,6 +42,8 @@ pub(crate) struct RawMeta {
     #[serde(default)]
     pub description: String,
     pub seed: Option<S<i64>>,
+    /// Frames per second the source must deliver (`smg source check`).
+    pub frame_rate_hz: Option<S<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

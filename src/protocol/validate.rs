@@ -20,6 +20,7 @@ type R<T> = Result<T, SpanError>;
 pub(crate) struct Validated {
     pub meta: Meta,
     pub seed: u64,
+    pub frame_rate_hz: f64,
     pub consent_text: String,
     pub intake: Vec<IntakeField>,
     pub instruments: Vec<Instrument>,
@@ -29,6 +30,10 @@ pub(crate) struct Validated {
     pub steps: Vec<Step>,
     pub prompts: super::plan::Prompts,
 }
+
+/// The source frame rate a script asks for when it names none: the seed
+/// paper's 30 Hz (section III-A: 512 x 512 px at 30 Hz).
+pub const DEFAULT_FRAME_RATE_HZ: f64 = 30.0;
 
 /// Tolerance for comparing times and trajectory values written as decimals.
 const EPS: f64 = 1e-9;
@@ -60,6 +65,19 @@ pub(crate) fn validate(raw: RawProtocol, text: &str) -> R<Validated> {
         }
         Some(s) => *s.get_ref() as u64,
     };
+    let frame_rate_hz = match &raw.protocol.frame_rate_hz {
+        None => DEFAULT_FRAME_RATE_HZ,
+        Some(r) if !(r.get_ref().is_finite() && (1.0..=1000.0).contains(r.get_ref())) => {
+            return Err(err(
+                r,
+                format!(
+                    "frame_rate_hz must be from 1 to 1000 frames per second, found {}",
+                    r.get_ref()
+                ),
+            ))
+        }
+        Some(r) => *r.get_ref(),
+    };
     let consent_text = v.nonblank(&raw.consent.text, "consent text")?;
     let intake = v.intake(&raw.intake_field)?;
     let placements = v.placements(&raw.placement)?;
@@ -74,6 +92,7 @@ pub(crate) fn validate(raw: RawProtocol, text: &str) -> R<Validated> {
     Ok(Validated {
         meta,
         seed,
+        frame_rate_hz,
         consent_text,
         intake,
         instruments,

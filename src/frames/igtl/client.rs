@@ -61,6 +61,21 @@ pub struct IgtlStatus {
     pub frames: u64,
     /// How the connection ended, once it has.
     pub ended: Option<String>,
+    /// What the last IMAGE delivered said about itself.
+    pub last_image: Option<ImageMeta>,
+}
+
+/// The header fields of the last IMAGE delivered (for `smg source check`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageMeta {
+    pub device_name: String,
+    /// `int8`, `uint8`, `int16` or `uint16`, as sent.
+    pub scalar: &'static str,
+    pub width: u16,
+    pub height: u16,
+    /// The header timestamp in seconds (PlusServer: seconds since 1970), or
+    /// None when the sender left it 0.
+    pub timestamp_s: Option<f64>,
 }
 
 /// How `t_s` is measured, decided on the first frame.
@@ -187,6 +202,14 @@ impl IgtlSource {
             img.paint(&mut self.canvas);
         }
         self.spacing = img.spacing_mm;
+        let meta = ImageMeta {
+            device_name: header.device_name.clone(),
+            scalar: img.scalar.name(),
+            width: w,
+            height: h,
+            timestamp_s: (header.timestamp != 0).then(|| header.timestamp_s()),
+        };
+        self.with_status(|s| s.last_image = Some(meta));
         match mat_from_gray(&self.canvas, w as i32, h as i32) {
             Ok(image) => {
                 self.with_status(|s| s.frames += 1);

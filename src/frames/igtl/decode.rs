@@ -354,6 +354,14 @@ impl ScalarType {
             ScalarType::Uint16 => 5,
         }
     }
+    pub fn name(self) -> &'static str {
+        match self {
+            ScalarType::Int8 => "int8",
+            ScalarType::Uint8 => "uint8",
+            ScalarType::Int16 => "int16",
+            ScalarType::Uint16 => "uint16",
+        }
+    }
     pub fn bytes(self) -> usize {
         match self {
             ScalarType::Int8 | ScalarType::Uint8 => 1,

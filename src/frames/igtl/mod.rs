@@ -10,5 +10,5 @@
 pub mod client;
 pub mod decode;
 
-pub use client::{IgtlConfig, IgtlSource, IgtlStatus};
+pub use client::{IgtlConfig, IgtlSource, IgtlStatus, ImageMeta};
 pub use decode::{DecodeStats, Reject, RejectReason, StreamDecoder};
