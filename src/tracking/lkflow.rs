@@ -124,6 +124,28 @@ pub fn calc(
     s: &Settings,
     scratch: &mut Scratch,
 ) -> opencv::Result<()> {
+    calc_from(levels, prev_pts, None, next_pts, status, s, scratch)
+}
+
+/// As [`calc`], and with `guess` (one per point) as
+/// `OPTFLOW_USE_INITIAL_FLOW` takes `nextPts`: the search at the top level
+/// starts at the guess scaled to that level instead of at the point itself.
+#[allow(clippy::too_many_arguments)]
+pub fn calc_from(
+    levels: &[Level],
+    prev_pts: &[Point2f],
+    guess: Option<&[Point2f]>,
+    next_pts: &mut Vec<Point2f>,
+    status: &mut Vec<bool>,
+    s: &Settings,
+    scratch: &mut Scratch,
+) -> opencv::Result<()> {
+    if guess.is_some_and(|g| g.len() != prev_pts.len()) {
+        return Err(opencv::Error::new(
+            opencv::core::StsUnmatchedSizes,
+            "lkflow: one guess per point",
+        ));
+    }
     if levels.iter().any(|l| l.win != s.win) {
         return Err(opencv::Error::new(
             opencv::core::StsBadArg,
@@ -148,7 +170,11 @@ pub fn calc(
             let scale = (1.0 / (1u32 << level) as f64) as f32;
             let prev = (p.x * scale, p.y * scale);
             let mut next = if level == max_level {
-                prev
+                match guess {
+                    // OpenCV: nextPts[ptidx] * (float)(1. / (1 << level)).
+                    Some(g) => (g[k].x * scale, g[k].y * scale),
+                    None => prev,
+                }
             } else {
                 (next_pts[k].x * 2.0, next_pts[k].y * 2.0)
             };

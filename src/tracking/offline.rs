@@ -91,9 +91,6 @@ impl PyramidTracker for Recorder<'_> {
     fn after_frame(&mut self) {
         self.stats.push((self.t.stats(), self.t.refound_total()));
     }
-    fn wants_derivatives(&self) -> bool {
-        PyramidTracker::wants_derivatives(&*self.t)
-    }
     fn plain_lk(&mut self) -> Option<&mut crate::tracking::lk::LkTracker> {
         self.t.plain_lk()
     }

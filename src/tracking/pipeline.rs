@@ -12,7 +12,7 @@ use opencv::core::Mat;
 
 use opencv::core::Vector;
 
-use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, BatchFrame, LkTracker};
+use super::lk::{build_pyramid_for, BatchFrame, LkTracker};
 use super::mapping::Point;
 use super::params::LkParams;
 use super::tracker::PointTracker;
@@ -24,11 +24,6 @@ pub trait PyramidTracker {
     /// Called after each frame (the anchored tracker's figures are read
     /// here); nothing by default.
     fn after_frame(&mut self) {}
-    /// The pyramids it takes carry derivative images
-    /// (`build_pyramid_with_derivatives`); images only by default.
-    fn wants_derivatives(&self) -> bool {
-        false
-    }
     /// The plain frame-to-frame tracker inside, if that is what it is:
     /// `track_frames` then tracks its points in groups on threads of their
     /// own (`LkTracker::track_batch`). None by default.
@@ -55,9 +50,6 @@ impl PyramidTracker for PointTracker {
     }
     fn ok(&self) -> &[bool] {
         PointTracker::ok(self)
-    }
-    fn wants_derivatives(&self) -> bool {
-        matches!(self, PointTracker::Anchored(_))
     }
     fn plain_lk(&mut self) -> Option<&mut LkTracker> {
         match self {
@@ -104,16 +96,11 @@ pub fn track_frames_staged<T: PyramidTracker>(
     params: &LkParams,
 ) -> opencv::Result<Vec<BatchFrame>> {
     let mut out = Vec::with_capacity(frames.len());
-    let derivs = tracker.wants_derivatives();
     std::thread::scope(|s| -> opencv::Result<()> {
         let (tx, rx) = sync_channel(2);
         s.spawn(move || {
             for f in frames {
-                let pyr = if derivs {
-                    build_pyramid_with_derivatives(f, params)
-                } else {
-                    build_pyramid_for(f, params)
-                };
+                let pyr = build_pyramid_for(f, params);
                 let failed = pyr.is_err();
                 if tx.send(pyr).is_err() || failed {
                     break;

@@ -25,17 +25,23 @@
 //! accuracy bench measures. `quality` reports points in use, lost and
 //! re-found, a confidence figure, and warnings.
 //!
-//! This module calls OpenCV's `calcOpticalFlowPyrLK` on pyramids built with
-//! their derivative images (`lk::build_pyramid_with_derivatives`): the
-//! reference frame's once, each frame's once although it is tracked from
-//! and to several times. It does not change `lk` (the paper path).
+//! Every solve is `lkflow`, the project's copy of OpenCV's
+//! `calcOpticalFlowPyrLK` (the same numbers, bit for bit:
+//! `tests/anchored_exact.rs` runs this tracker against itself on OpenCV's
+//! calls). The reference frame's pyramid and derivatives are computed once
+//! per calibration and kept; each frame's pyramid is built once, and its
+//! derivatives only around the windows solved from it: the backward check's
+//! and the next frame's chained step's, mostly the same ones, computed
+//! once. No error figures. It does not change `lk` (the paper path).
 
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::prelude::{MatTrait, VectorToVec};
 use opencv::video;
 use serde::{Deserialize, Serialize};
 
 use super::exact::{F32, F64};
-use super::lk::build_pyramid_with_derivatives;
+use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, scharr_regions, ScharrScratch};
+use super::lkflow;
 use super::mapping::Point;
 use super::params::LkParams;
 
@@ -216,24 +222,185 @@ pub struct FrameStats {
     pub fallback: bool,
 }
 
+/// Which Lucas–Kanade does the solving.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// `lkflow` (the same arithmetic as OpenCV's) where the platform has
+    /// it, on our pyramids with derivatives kept per frame; OpenCV's call
+    /// elsewhere.
+    Own,
+    /// OpenCV's `calcOpticalFlowPyrLK` on OpenCV's pyramids with
+    /// derivatives, with error figures, as this tracker did before it had
+    /// its own: the reference `tests/anchored_exact.rs` compares `Own` with.
+    OpenCv,
+}
+
+/// One frame as the tracker solves from and to it: its pyramid and, per
+/// level, the Scharr derivatives LK reads around the points it starts
+/// from. The reference frame's are computed whole, once per calibration;
+/// a tracked frame's only around the points solved from it (the backward
+/// check's, then the next frame's chained step's, which are mostly the
+/// same windows: a window already computed on this frame is not computed
+/// again).
+struct Frame {
+    /// The levels' images (`pyramid::build`: borders reflected).
+    pyr: Vector<Mat>,
+    /// The same levels, as `Mat` headers sharing `pyr`'s pixels.
+    imgs: Vec<Mat>,
+    /// Per level: CV_16SC2, inside a zero border of the window's size.
+    derivs: Vec<Mat>,
+    /// Per level: the regions `(x0, y0, x1, y1)` whose derivatives are
+    /// this frame's (`whole`: all of them).
+    valid: Vec<Vec<(i32, i32, i32, i32)>>,
+    whole: bool,
+    /// `Solver::OpenCv`: OpenCV's pyramid with derivatives.
+    cv: Option<Vector<Mat>>,
+}
+
+impl Frame {
+    /// The frame of pyramid `pyr`, with the derivative buffers of `reuse`
+    /// where they fit (a frame of the same size that nobody reads any more).
+    fn new(
+        pyr: Vector<Mat>,
+        reuse: Option<Vec<Mat>>,
+        win: Size,
+        solver: Solver,
+        lk: &LkParams,
+    ) -> opencv::Result<Self> {
+        use opencv::prelude::MatTraitConst;
+        let imgs: Vec<Mat> = pyr.iter().collect();
+        let sizes = imgs
+            .iter()
+            .map(|m| m.size())
+            .collect::<opencv::Result<Vec<_>>>()?;
+        let fits = reuse.as_ref().is_some_and(|d| {
+            d.len() == sizes.len() && d.iter().zip(&sizes).all(|(m, s)| m.size().ok() == Some(*s))
+        });
+        let derivs = match reuse {
+            Some(d) if fits => d,
+            _ => sizes
+                .iter()
+                .map(|sz| {
+                    Mat::new_rows_cols_with_default(
+                        sz.height + 2 * win.height,
+                        sz.width + 2 * win.width,
+                        opencv::core::CV_16SC2,
+                        opencv::core::Scalar::all(0.0),
+                    )?
+                    .adjust_roi(
+                        -win.height,
+                        -win.height,
+                        -win.width,
+                        -win.width,
+                    )
+                })
+                .collect::<opencv::Result<_>>()?,
+        };
+        let cv = match solver {
+            Solver::Own if lkflow::available() => None,
+            _ => Some(build_pyramid_with_derivatives(&imgs[0], lk)?),
+        };
+        Ok(Self {
+            valid: vec![Vec::new(); imgs.len()],
+            pyr,
+            imgs,
+            derivs,
+            whole: false,
+            cv,
+        })
+    }
+
+    /// The derivatives of every level, whole (the reference frame).
+    fn derive_all(&mut self, scratch: &mut ScharrScratch) -> opencv::Result<()> {
+        use opencv::prelude::MatTraitConst;
+        if self.cv.is_none() {
+            for (img, d) in self.imgs.iter().zip(self.derivs.iter_mut()) {
+                scharr_regions(img, d, &[(0, 0, img.cols(), img.rows())], scratch)?;
+            }
+        }
+        self.whole = true;
+        Ok(())
+    }
+
+    /// The derivatives around windows starting from `pts` at each of the
+    /// first `levels` levels, where this frame does not have them yet.
+    fn derive_around(
+        &mut self,
+        pts: &[Point2f],
+        win: Size,
+        levels: usize,
+        regions: &mut Vec<(i32, i32, i32, i32)>,
+        scratch: &mut ScharrScratch,
+    ) -> opencv::Result<()> {
+        if self.whole || self.cv.is_some() {
+            return Ok(());
+        }
+        let (hx, hy) = ((win.width - 1) as f32 * 0.5, (win.height - 1) as f32 * 0.5);
+        for level in 0..levels.min(self.imgs.len()) {
+            // As LKTrackerInvoker (and `LkTracker`): the window's corner at
+            // this level is floor(pt / 2^level - half); it reads win + 1
+            // pixels from there (bilinear); one more each side.
+            let scale = (1.0 / (1u32 << level) as f64) as f32;
+            regions.clear();
+            let valid = &self.valid[level];
+            for p in pts {
+                let x0 = (p.x * scale - hx).floor() as i32 - 1;
+                let y0 = (p.y * scale - hy).floor() as i32 - 1;
+                let r = (x0, y0, x0 + win.width + 3, y0 + win.height + 3);
+                let inside =
+                    |v: &(i32, i32, i32, i32)| v.0 <= r.0 && v.1 <= r.1 && v.2 >= r.2 && v.3 >= r.3;
+                if !valid.iter().any(inside) && !regions.iter().any(inside) {
+                    regions.push(r);
+                }
+            }
+            if !regions.is_empty() {
+                scharr_regions(&self.imgs[level], &mut self.derivs[level], regions, scratch)?;
+                self.valid[level].extend_from_slice(regions);
+            }
+        }
+        Ok(())
+    }
+
+    /// The pyramid's buffers and the derivative buffers, for a later frame.
+    fn into_buffers(self) -> (Vector<Mat>, Vec<Mat>) {
+        drop(self.imgs);
+        (self.pyr, self.derivs)
+    }
+}
+
+/// Buffers reused from solve to solve and frame to frame.
+#[derive(Default)]
+struct Work {
+    solver: lkflow::Scratch,
+    scharr: ScharrScratch,
+    regions: Vec<(i32, i32, i32, i32)>,
+    /// A retired frame's pyramid and derivative buffers.
+    spare: Option<(Vector<Mat>, Vec<Mat>)>,
+}
+
 /// The anchored tracker (see the module docs).
 pub struct AnchoredTracker {
     lk: LkParams,
     rp: RobustParams,
+    solver: Solver,
     criteria: TermCriteria,
     win: Size,
     size: Size,
-    ref_pyr: Vector<Mat>,
-    ref_pts: Vector<Point2f>,
-    /// The previous frame's pyramid (`None`: the reference is the previous).
-    prev_pyr: Option<Vector<Mat>>,
+    reference_frame: Frame,
+    ref_pts: Vec<Point2f>,
+    /// The previous frame (`None`: the reference is the previous).
+    prev: Option<Frame>,
     positions: Vec<Point>,
     ok: Vec<bool>,
     stats: FrameStats,
     refound_total: u64,
     /// The reference frame itself, kept for [`AnchoredTracker::snapshot`].
     reference: GrayFrame,
+    work: Work,
 }
+
+/// One solve's output: positions and status per point.
+type Solved = (Vec<Point2f>, Vec<bool>);
 
 impl AnchoredTracker {
     /// Starts from `first` (the reference frame) with `points` on it.
@@ -243,22 +410,38 @@ impl AnchoredTracker {
         lk: &LkParams,
         rp: &RobustParams,
     ) -> opencv::Result<Self> {
+        Self::with_solver(first, points, lk, rp, Solver::Own)
+    }
+
+    /// As `new`, solving with `solver` (`Solver::OpenCv`: the reference the
+    /// exactness test compares with).
+    pub fn with_solver(
+        first: &Mat,
+        points: &[Point],
+        lk: &LkParams,
+        rp: &RobustParams,
+        solver: Solver,
+    ) -> opencv::Result<Self> {
         use opencv::prelude::MatTraitConst;
         let criteria = TermCriteria::new(
             TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
             lk.max_iterations,
             lk.epsilon,
         )?;
-        let ref_pyr = build_pyramid_with_derivatives(first, lk)?;
+        let win = Size::new(lk.win_size, lk.win_size);
+        let mut work = Work::default();
+        let mut reference_frame = Frame::new(build_pyramid_for(first, lk)?, None, win, solver, lk)?;
+        reference_frame.derive_all(&mut work.scharr)?;
         let reference = GrayFrame::of(first)?;
         Ok(Self {
             lk: lk.clone(),
             rp: rp.clone(),
+            solver,
             criteria,
-            win: Size::new(lk.win_size, lk.win_size),
+            win,
             size: first.size()?,
-            prev_pyr: None,
-            ref_pyr,
+            prev: None,
+            reference_frame,
             ref_pts: points.iter().map(|p| pf(*p)).collect(),
             positions: points.to_vec(),
             ok: vec![true; points.len()],
@@ -268,39 +451,66 @@ impl AnchoredTracker {
             },
             refound_total: 0,
             reference,
+            work,
         })
     }
 
+    /// Tracks the points into `next`: its pyramid is built into a retired
+    /// frame's buffers.
     pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
-        let pyr = build_pyramid_with_derivatives(next, &self.lk)?;
+        let mut pyr = self
+            .work
+            .spare
+            .as_mut()
+            .map(|s| std::mem::take(&mut s.0))
+            .unwrap_or_default();
+        super::pyramid::build(next, self.win, self.lk.max_level, &mut pyr)?;
         self.track_pyramid(pyr)
     }
 
-    fn lk(
-        &self,
-        from: &Vector<Mat>,
-        to: &Vector<Mat>,
-        pts: &Vector<Point2f>,
-        guess: Option<&Vector<Point2f>>,
-    ) -> opencv::Result<(Vector<Point2f>, Vector<u8>)> {
-        let mut next = guess.cloned().unwrap_or_default();
-        let (mut status, mut err) = (Vector::<u8>::new(), Vector::<f32>::new());
-        video::calc_optical_flow_pyr_lk(
-            from,
-            to,
+    /// LK from `from` to `to` for `pts` (starting at `guess` where given):
+    /// positions and status. No error figures: nothing reads them (OpenCV
+    /// clears a point's status with them when its final window lies wholly
+    /// past the image's edge; such a point fails `inside` or the
+    /// forward–backward distance anyway).
+    #[allow(clippy::too_many_arguments)]
+    fn solve(
+        work: &mut Work,
+        solver_cfg: (&LkParams, TermCriteria, Size),
+        from: &mut Frame,
+        to: &Frame,
+        pts: &[Point2f],
+        guess: Option<&[Point2f]>,
+    ) -> opencv::Result<Solved> {
+        let (lk, criteria, win) = solver_cfg;
+        if let (Some(a), Some(b)) = (&from.cv, &to.cv) {
+            return opencv_lk(a, b, pts, guess, lk, criteria, win);
+        }
+        let levels = from
+            .imgs
+            .len()
+            .min(to.imgs.len())
+            .min(lk.max_level.max(0) as usize + 1);
+        from.derive_around(pts, win, levels, &mut work.regions, &mut work.scharr)?;
+        let w = (win.width, win.height);
+        let lv = (0..levels)
+            .map(|l| lkflow::Level::new(&from.imgs[l], &from.derivs[l], &to.imgs[l], w))
+            .collect::<opencv::Result<Vec<_>>>()?;
+        let s = lkflow::Settings::new(
+            w,
+            criteria.max_count,
+            criteria.epsilon,
+            lk.min_eig_threshold,
+        );
+        let (mut next, mut status) = (Vec::new(), Vec::new());
+        lkflow::calc_from(
+            &lv,
             pts,
+            guess,
             &mut next,
             &mut status,
-            &mut err,
-            self.win,
-            self.lk.max_level,
-            self.criteria,
-            if guess.is_some() {
-                video::OPTFLOW_USE_INITIAL_FLOW
-            } else {
-                0
-            },
-            self.lk.min_eig_threshold,
+            &s,
+            &mut work.solver,
         )?;
         Ok((next, status))
     }
@@ -318,49 +528,66 @@ impl AnchoredTracker {
     /// Anchored track from the reference starting at `guess`, with the
     /// forward–backward check; per point, the position if it passed.
     fn anchored(
-        &self,
-        cur: &Vector<Mat>,
-        guess: &Vector<Point2f>,
+        &mut self,
+        cur: &mut Frame,
+        guess: &[Point2f],
     ) -> opencv::Result<Vec<Option<Point>>> {
-        let (a, st_a) = self.lk(&self.ref_pyr, cur, &self.ref_pts, Some(guess))?;
-        let (b, st_b) = self.lk(cur, &self.ref_pyr, &a, None)?;
+        let cfg = (&self.lk, self.criteria, self.win);
+        let (a, st_a) = Self::solve(
+            &mut self.work,
+            cfg,
+            &mut self.reference_frame,
+            cur,
+            &self.ref_pts,
+            Some(guess),
+        )?;
+        let (b, st_b) = Self::solve(&mut self.work, cfg, cur, &self.reference_frame, &a, None)?;
         let mut out = Vec::with_capacity(a.len());
         for i in 0..a.len() {
-            let (ai, bi, r) = (a.get(i)?, b.get(i)?, self.ref_pts.get(i)?);
+            let (ai, bi, r) = (a[i], b[i], self.ref_pts[i]);
             let fb = ((bi.x - r.x).powi(2) + (bi.y - r.y).powi(2)).sqrt() as f64;
-            let pass = st_a.get(i)? != 0
-                && st_b.get(i)? != 0
-                && self.inside(ai)
-                && fb.is_finite()
-                && fb <= self.rp.fb_max_px;
+            let pass =
+                st_a[i] && st_b[i] && self.inside(ai) && fb.is_finite() && fb <= self.rp.fb_max_px;
             out.push(pass.then(|| Point::new(ai.x as f64, ai.y as f64)));
         }
         Ok(out)
     }
 
-    /// As `track`, with the frame's pyramid built by
-    /// `build_pyramid_with_derivatives` (or `build_pyramid_for`: the same
-    /// numbers, with the derivatives computed inside each LK call).
-    pub fn track_pyramid(&mut self, cur: Vector<Mat>) -> opencv::Result<&[Point]> {
+    /// As `track`, with the frame's pyramid built by `lk::build_pyramid_for`
+    /// (images only); the tracker keeps it as the previous frame, and
+    /// builds a later frame's pyramid into its buffers, so nobody else may
+    /// still read it.
+    pub fn track_pyramid(&mut self, pyr: Vector<Mat>) -> opencv::Result<&[Point]> {
+        use opencv::prelude::MatTraitConst;
+        if pyr.len() != self.reference_frame.imgs.len() || pyr.get(0)?.size()? != self.size {
+            return Err(opencv::Error::new(
+                opencv::core::StsUnmatchedSizes,
+                "frame size changed during tracking",
+            ));
+        }
+        let reuse = self.work.spare.take().map(|s| s.1);
+        let mut cur = Frame::new(pyr, reuse, self.win, self.solver, &self.lk)?;
+        let result = self.step(&mut cur);
+        // The frame before is retired: its buffers serve a later frame.
+        if let Some(old) = self.prev.replace(cur) {
+            self.work.spare = Some(old.into_buffers());
+        }
+        result?;
+        Ok(&self.positions)
+    }
+
+    fn step(&mut self, cur: &mut Frame) -> opencv::Result<()> {
         let n = self.positions.len();
         if n == 0 {
-            self.prev_pyr = Some(cur);
-            return Ok(&self.positions);
+            return Ok(());
         }
-        let prev: Vector<Point2f> = self.positions.iter().map(|p| pf(*p)).collect();
-        let (f, st_f) = self.lk(
-            self.prev_pyr.as_ref().unwrap_or(&self.ref_pyr),
-            &cur,
-            &prev,
-            None,
-        )?;
-        let mut f2f: Vec<Option<Point>> = Vec::with_capacity(n);
-        for i in 0..n {
-            let q = f.get(i)?;
-            f2f.push(
-                (st_f.get(i)? != 0 && self.inside(q)).then(|| Point::new(q.x as f64, q.y as f64)),
-            );
-        }
+        let prev: Vec<Point2f> = self.positions.iter().map(|p| pf(*p)).collect();
+        let cfg = (&self.lk, self.criteria, self.win);
+        let from = self.prev.as_mut().unwrap_or(&mut self.reference_frame);
+        let (f, st_f) = Self::solve(&mut self.work, cfg, from, cur, &prev, None)?;
+        let f2f: Vec<Option<Point>> = (0..n)
+            .map(|i| (st_f[i] && self.inside(f[i])).then(|| pt(f[i])))
+            .collect();
         let mut stats = FrameStats::default();
         if !self.rp.anchor {
             // Frame-to-frame only (the paper's motion, with re-tracking of
@@ -372,21 +599,21 @@ impl AnchoredTracker {
                 self.ok[i] = f.is_some();
             }
         } else {
-            let guess: Vector<Point2f> = (0..n)
+            let guess: Vec<Point2f> = (0..n)
                 .map(|i| pf(f2f[i].unwrap_or(self.positions[i])))
                 .collect();
-            let mut acc = self.anchored(&cur, &guess)?;
+            let mut acc = self.anchored(cur, &guess)?;
             let mut refound = vec![false; n];
             let passed = acc.iter().flatten().count();
+            let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
             if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
-                let refs: Vec<Point> = self.ref_pts.iter().map(pt).collect();
-                let guess2: Vector<Point2f> = (0..n)
+                let guess2: Vec<Point2f> = (0..n)
                     .map(|i| match acc[i] {
                         Some(p) => pf(p),
                         None => pf(neighbour_guess(&refs, &acc, i, self.rp.neighbour_sigma_px)),
                     })
                     .collect();
-                let again = self.anchored(&cur, &guess2)?;
+                let again = self.anchored(cur, &guess2)?;
                 for i in 0..n {
                     if acc[i].is_none() && again[i].is_some() {
                         acc[i] = again[i];
@@ -400,7 +627,6 @@ impl AnchoredTracker {
             stats.anchored = passed;
             stats.refound = refound.iter().filter(|r| **r).count();
             if enough {
-                let refs: Vec<Point> = self.ref_pts.iter().map(pt).collect();
                 for i in 0..n {
                     match acc[i] {
                         Some(p) => {
@@ -428,8 +654,7 @@ impl AnchoredTracker {
         }
         self.refound_total += stats.refound as u64;
         self.stats = stats;
-        self.prev_pyr = Some(cur);
-        Ok(&self.positions)
+        Ok(())
     }
 
     pub fn positions(&self) -> &[Point] {
@@ -451,6 +676,41 @@ impl AnchoredTracker {
     }
 }
 
+/// OpenCV's `calcOpticalFlowPyrLK` on pyramids with derivatives, with
+/// error figures (`Solver::OpenCv`).
+fn opencv_lk(
+    from: &Vector<Mat>,
+    to: &Vector<Mat>,
+    pts: &[Point2f],
+    guess: Option<&[Point2f]>,
+    lk: &LkParams,
+    criteria: TermCriteria,
+    win: Size,
+) -> opencv::Result<Solved> {
+    let pts: Vector<Point2f> = pts.iter().copied().collect();
+    let mut next: Vector<Point2f> = guess
+        .map(|g| g.iter().copied().collect())
+        .unwrap_or_default();
+    let (mut status, mut err) = (Vector::<u8>::new(), Vector::<f32>::new());
+    video::calc_optical_flow_pyr_lk(
+        from,
+        to,
+        &pts,
+        &mut next,
+        &mut status,
+        &mut err,
+        win,
+        lk.max_level,
+        criteria,
+        if guess.is_some() {
+            video::OPTFLOW_USE_INITIAL_FLOW
+        } else {
+            0
+        },
+        lk.min_eig_threshold,
+    )?;
+    Ok((next.to_vec(), status.iter().map(|s| s != 0).collect()))
+}
 /// A frame's pixels, shared: cheap to clone.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GrayFrame {
@@ -579,7 +839,7 @@ impl AnchoredTracker {
                     .map(|p| [F64(p.x), F64(p.y)])
                     .collect(),
                 ok: self.ok.clone(),
-                previous_is_reference: self.prev_pyr.is_none(),
+                previous_is_reference: self.prev.is_none(),
                 stats: self.stats,
                 refound_total: self.refound_total,
             },
@@ -658,7 +918,7 @@ impl AnchoredTracker {
                         ),
                     );
                 }
-                Some(build_pyramid_with_derivatives(p, lk)?)
+                Some(build_pyramid_for(p, lk)?)
             }
         };
         let mut t = AnchoredTracker::new(reference, &[], lk, rp)?;
@@ -675,7 +935,9 @@ impl AnchoredTracker {
         t.ok = state.ok.clone();
         t.stats = state.stats;
         t.refound_total = state.refound_total;
-        t.prev_pyr = previous;
+        if let Some(pyr) = previous {
+            t.prev = Some(Frame::new(pyr, None, t.win, t.solver, lk)?);
+        }
         Ok(t)
     }
 }

@@ -1,0 +1,122 @@
+//! The anchored tracker solves with `lkflow` (our copy of OpenCV's LK) on
+//! its own pyramids, the reference frame's derivatives kept and each
+//! frame's computed only around the windows solved from it; these tests
+//! check it against the same tracker on OpenCV's calls and pyramids
+//! (`Solver::OpenCv`, what it was before): every frame's positions bit for
+//! bit, the same status and the same figures, on the phantom and on a real
+//! recording (skipped, saying so, where `../shared/data/ultrasound` is
+//! absent), with the re-finding and the frame-to-frame fallback exercised;
+//! and the batch (`pipeline::track_frames`) against frame by frame.
+
+mod frames_support;
+
+use frames_support::{load, real_clip};
+use opencv::core::Mat;
+use smg::tracking::params::LkParams;
+use smg::tracking::pipeline::track_frames;
+use smg::tracking::robust::{AnchoredTracker, FrameStats, RobustParams, Solver};
+use smg::tracking::tracker::PointTracker;
+use smg::tracking::{Point, TrackerConfig, TrackingParams};
+
+fn points(first: &Mat) -> Vec<Point> {
+    let mut pts = smg::tracking::select::select_points(first, 512, 512, &Default::default())
+        .expect("points")
+        .points;
+    // Near the edges, where the windows read borders.
+    pts.extend([
+        Point::new(1.0, 1.0),
+        Point::new(510.5, 3.25),
+        Point::new(4.0, 509.0),
+        Point::new(11.5, 200.0),
+    ]);
+    pts
+}
+
+/// Tracks `frames` both ways; returns the figures summed over the frames.
+fn compare(frames: &[Mat], rp: &RobustParams, what: &str) -> (usize, usize, usize) {
+    let pts = points(&frames[0]);
+    let lk = LkParams::default();
+    let mut own = AnchoredTracker::new(&frames[0], &pts, &lk, rp).unwrap();
+    let mut cv = AnchoredTracker::with_solver(&frames[0], &pts, &lk, rp, Solver::OpenCv).unwrap();
+    let (mut anchored, mut refound, mut fallback) = (0, 0, 0);
+    for (k, f) in frames.iter().enumerate().skip(1) {
+        let a = own.track(f).unwrap().to_vec();
+        let b = cv.track(f).unwrap().to_vec();
+        for i in 0..pts.len() {
+            assert_eq!(
+                (a[i].x.to_bits(), a[i].y.to_bits()),
+                (b[i].x.to_bits(), b[i].y.to_bits()),
+                "{what}: frame {k} point {i}: {:?} vs OpenCV's {:?}",
+                a[i],
+                b[i]
+            );
+        }
+        assert_eq!(own.ok(), cv.ok(), "{what}: frame {k}: status");
+        assert_eq!(own.stats(), cv.stats(), "{what}: frame {k}: figures");
+        let s: FrameStats = own.stats();
+        anchored += s.anchored;
+        refound += s.refound;
+        fallback += s.fallback as usize;
+    }
+    (anchored, refound, fallback)
+}
+
+/// A check strict enough that points fail it and are looked for again, and
+/// on some frames too few pass.
+fn strict() -> RobustParams {
+    RobustParams {
+        fb_max_px: 0.02,
+        min_anchored_frac: 0.6,
+        ..RobustParams::default()
+    }
+}
+
+#[test]
+fn anchored_on_lkflow_matches_opencv_on_the_phantom() {
+    let frames = load("synthetic:frames=150", None, 150);
+    let (anchored, _, _) = compare(&frames, &RobustParams::default(), "phantom");
+    assert!(anchored > 149 * 10, "only {anchored} anchored point-frames");
+    let (_, refound, fallback) = compare(&frames, &strict(), "phantom, strict");
+    assert!(
+        refound > 0 && fallback > 0,
+        "refound {refound}, fallback {fallback}: not exercised"
+    );
+}
+
+#[test]
+fn anchored_on_lkflow_matches_opencv_on_a_real_recording() {
+    let Some(frames) = real_clip("anchored_on_lkflow_matches_opencv_on_a_real_recording", 120)
+    else {
+        return;
+    };
+    // The contraction decorrelates the tissue from the reference: few
+    // points pass the check here, so the fallback is what is compared most.
+    let (anchored, _, fallback) = compare(&frames, &RobustParams::default(), "recording");
+    eprintln!("recording: {anchored} anchored point-frames, {fallback} fallback frames");
+    assert!(anchored > 0, "no point passed the check on any frame");
+    let (_, refound, fallback) = compare(&frames, &strict(), "recording, strict");
+    assert!(
+        refound > 0 || fallback > 0,
+        "neither re-finding nor fallback exercised"
+    );
+}
+
+#[test]
+fn anchored_batch_matches_frame_by_frame() {
+    let frames = load("synthetic:frames=120", None, 120);
+    let pts = points(&frames[0]);
+    let params = TrackingParams {
+        config: TrackerConfig::Anchored,
+        robust: strict(),
+        ..TrackingParams::default()
+    };
+    let mut t = PointTracker::new(&frames[0], &pts, &params).unwrap();
+    let one: Vec<_> = frames[1..]
+        .iter()
+        .map(|f| (t.track(f).unwrap().to_vec(), t.ok().to_vec()))
+        .collect();
+    let mut b = PointTracker::new(&frames[0], &pts, &params).unwrap();
+    let rest: Vec<&Mat> = frames[1..].iter().collect();
+    let batch = track_frames(&mut b, &rest, &params.lk).unwrap();
+    assert_eq!(batch, one);
+}
