@@ -7,7 +7,10 @@
 //! (`tracking::pipeline`), which builds each frame's pyramid once and keeps
 //! it for the next frame. Prints `rust NAME frames=N seconds=S fps=F` per
 //! data set (the best of `SMG_BENCH_PASSES` passes, default 7: the least
-//! disturbed by the machine), then each stage's cost on one thread. Run by
+//! disturbed by the machine), and `rust anchored-NAME ...` for the default
+//! `anchored` tracker on the same corners and frames (which
+//! `scripts/bench-python` sets against the Python paper pipeline), then
+//! each stage's cost on one thread. Run by
 //! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
 //! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks;
 //! `SMG_BENCH_STAGED=1`: one pyramid thread and one tracking thread;
@@ -67,6 +70,25 @@ fn corners(first: &Mat) -> Vec<Point> {
         .iter()
         .map(|c| Point::new(c.x as f64, c.y as f64))
         .collect()
+}
+
+/// The default `anchored` tracker on the same corners, as `smg track`
+/// runs it in a batch (`pipeline::track_frames`: a pyramid thread and a
+/// tracking thread), or frame by frame with `SMG_BENCH_SEQUENTIAL`.
+fn one_pass_anchored(frames: &[Mat]) -> f64 {
+    let t0 = Instant::now();
+    let pts = corners(&frames[0]);
+    let params = smg::tracking::TrackingParams::default();
+    let mut t = smg::tracking::tracker::PointTracker::new(&frames[0], &pts, &params).unwrap();
+    if std::env::var_os("SMG_BENCH_SEQUENTIAL").is_some() {
+        for f in &frames[1..] {
+            t.track(f).unwrap();
+        }
+    } else {
+        let rest: Vec<&Mat> = frames[1..].iter().collect();
+        smg::tracking::pipeline::track_frames(&mut t, &rest, &params.lk).unwrap();
+    }
+    t0.elapsed().as_secs_f64()
 }
 
 fn one_pass(frames: &[Mat]) -> f64 {
@@ -140,19 +162,25 @@ fn main() {
     }
     for (name, frames) in &sets {
         write_pngs(frames, &out.join(name));
-        one_pass(frames); // warm up
         let passes = std::env::var("SMG_BENCH_PASSES")
             .ok()
             .and_then(|v| v.parse().ok())
             .unwrap_or(PASSES);
-        let mut times: Vec<f64> = (0..passes.max(1)).map(|_| one_pass(frames)).collect();
-        times.sort_by(f64::total_cmp);
-        let med = times[0];
-        println!(
-            "rust {name} frames={} seconds={med:.4} fps={:.1}",
-            frames.len(),
-            frames.len() as f64 / med
-        );
+        for (row, pass) in [
+            (name.to_string(), one_pass as fn(&[Mat]) -> f64),
+            (format!("anchored-{name}"), one_pass_anchored),
+        ] {
+            pass(frames); // warm up
+            // Alternating, so that both rows see the same machine.
+            let mut times: Vec<f64> = (0..passes.max(1)).map(|_| pass(frames)).collect();
+            times.sort_by(f64::total_cmp);
+            let best = times[0];
+            println!(
+                "rust {row} frames={} seconds={best:.4} fps={:.1}",
+                frames.len(),
+                frames.len() as f64 / best
+            );
+        }
     }
     for (name, frames) in &sets {
         let (p, l) = stages(frames);

@@ -1,14 +1,17 @@
 //! Per-frame costs at the paper's working size (512x512, 30 Hz): the
 //! tracker's frame-to-frame step with up to 30 points (what must stay far
 //! below the 33 ms frame interval), point selection, and the phantom's
-//! rendering (what synthetic sessions and tests pay per frame).
+//! rendering (what synthetic sessions and tests pay per frame); the default
+//! `anchored` tracker's step with its per-frame median, p95 and p99.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use smg::frames::mat_from_gray;
 use smg::frames::phantom::{Phantom, Pose};
 use smg::frames::synthetic::SyntheticParams;
 use smg::tracking::lk::LkTracker;
-use smg::tracking::params::{LkParams, SelectParams};
+use smg::tracking::params::{LkParams, SelectParams, TrackingParams};
+use smg::tracking::robust::{AnchoredTracker, Solver};
+use smg::tracking::tracker::PointTracker;
 use smg::tracking::select::select_points;
 
 fn frames(n: usize) -> Vec<opencv::core::Mat> {
@@ -59,6 +62,71 @@ fn bench(c: &mut Criterion) {
                 let i = k % 126;
                 let idx = if i < 64 { i } else { 126 - i };
                 tracker.track(&fr[idx.min(63)]).unwrap().len()
+            })
+        },
+    );
+    // The default `anchored` tracker's live step (three solves, the
+    // reference's pyramid kept). Criterion gives the mean; a live session
+    // cares about the slow frames too, so first each of 2000 frames is
+    // timed on its own and the median, p95 and p99 printed.
+    let params = TrackingParams::default();
+    let mut anchored = PointTracker::new(&fr[0], &sel.points, &params).unwrap();
+    let idx = |k: usize| {
+        let i = k % 126;
+        (if i < 64 { i } else { 126 - i }).min(63)
+    };
+    // `paper` frame by frame alongside, so that both see the same machine.
+    let mut paper = PointTracker::new(
+        &fr[0],
+        &sel.points,
+        &TrackingParams::for_config(smg::tracking::TrackerConfig::Paper),
+    )
+    .unwrap();
+    // And the anchored tracker on OpenCV's calls and pyramids (what it was
+    // before `lkflow`; the same numbers).
+    let mut before = AnchoredTracker::with_solver(
+        &fr[0],
+        &sel.points,
+        &params.lk,
+        &params.robust,
+        Solver::OpenCv,
+    )
+    .unwrap();
+    let (mut per_a, mut per_p, mut per_b) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 1..=2000 {
+        let f = &fr[idx(k)];
+        let t0 = std::time::Instant::now();
+        anchored.track(f).unwrap();
+        per_a.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = std::time::Instant::now();
+        paper.track(f).unwrap();
+        per_p.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = std::time::Instant::now();
+        before.track(f).unwrap();
+        per_b.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    for (name, mut v) in [
+        ("anchored", per_a),
+        ("paper", per_p),
+        ("anchored-on-opencv-calls", per_b),
+    ] {
+        v.sort_by(f64::total_cmp);
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        println!(
+            "{name}_track_frame_512_{}pts per frame: median {:.3} ms, p95 {:.3} ms, p99 {:.3} ms (2000 frames, alternating)",
+            sel.points.len(),
+            q(0.5),
+            q(0.95),
+            q(0.99)
+        );
+    }
+    let mut k = 0usize;
+    c.bench_function(
+        &format!("anchored_track_frame_512_{}pts", sel.points.len()),
+        |b| {
+            b.iter(|| {
+                k += 1;
+                anchored.track(&fr[idx(k)]).unwrap().len()
             })
         },
     );
