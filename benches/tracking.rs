@@ -10,7 +10,7 @@ use smg::frames::phantom::{Phantom, Pose};
 use smg::frames::synthetic::SyntheticParams;
 use smg::tracking::lk::LkTracker;
 use smg::tracking::params::{LkParams, SelectParams, TrackingParams};
-use smg::tracking::robust::{AnchoredTracker, Solver};
+use smg::tracking::robust::{AnchoredTracker, RobustParams, Solver};
 use smg::tracking::tracker::PointTracker;
 use smg::tracking::select::select_points;
 
@@ -92,23 +92,50 @@ fn bench(c: &mut Criterion) {
         Solver::OpenCv,
     )
     .unwrap();
-    let (mut per_a, mut per_p, mut per_b) = (Vec::new(), Vec::new(), Vec::new());
+    // What each solve costs: without re-finding (chained step, anchored
+    // solve, backward check), and the chained step alone (no anchoring).
+    let part = |rp: RobustParams| AnchoredTracker::new(&fr[0], &sel.points, &params.lk, &rp);
+    let mut no_refind = part(RobustParams {
+        refind: false,
+        ..RobustParams::default()
+    })
+    .unwrap();
+    let mut chained = part(RobustParams {
+        anchor: false,
+        ..RobustParams::default()
+    })
+    .unwrap();
+    let mut per: [Vec<f64>; 5] = Default::default();
+    let time = |out: &mut Vec<f64>, f: &mut dyn FnMut()| {
+        let t0 = std::time::Instant::now();
+        f();
+        out.push(t0.elapsed().as_secs_f64() * 1e3);
+    };
     for k in 1..=2000 {
         let f = &fr[idx(k)];
-        let t0 = std::time::Instant::now();
-        anchored.track(f).unwrap();
-        per_a.push(t0.elapsed().as_secs_f64() * 1e3);
-        let t0 = std::time::Instant::now();
-        paper.track(f).unwrap();
-        per_p.push(t0.elapsed().as_secs_f64() * 1e3);
-        let t0 = std::time::Instant::now();
-        before.track(f).unwrap();
-        per_b.push(t0.elapsed().as_secs_f64() * 1e3);
+        time(&mut per[0], &mut || {
+            anchored.track(f).unwrap();
+        });
+        time(&mut per[1], &mut || {
+            paper.track(f).unwrap();
+        });
+        time(&mut per[2], &mut || {
+            before.track(f).unwrap();
+        });
+        time(&mut per[3], &mut || {
+            no_refind.track(f).unwrap();
+        });
+        time(&mut per[4], &mut || {
+            chained.track(f).unwrap();
+        });
     }
+    let [per_a, per_p, per_b, per_n, per_c] = per;
     for (name, mut v) in [
         ("anchored", per_a),
         ("paper", per_p),
         ("anchored-on-opencv-calls", per_b),
+        ("anchored-without-refinding", per_n),
+        ("anchored-chained-step-only", per_c),
     ] {
         v.sort_by(f64::total_cmp);
         let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
