@@ -6,8 +6,10 @@
 //!
 //! Layers, bottom up: `frames` and `protocol` (0; neither uses the other),
 //! `tracking` (1), `session` without its runner (2), `session::runner`,
-//! `display`, `sim` and `streams` (3; of these only `sim` may use the runner,
-//! which it drives), `tui` (4), `cli` (5). `lib.rs` and `main.rs` sit on top.
+//! `display`, `streams`, `sim` and `dataset` (3; these may use the runner —
+//! its sink trait, its loop — but the runner uses none of them, and they do
+//! not use each other), `tui` (4), `cli` (5). `lib.rs` and `main.rs` sit on
+//! top.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -40,7 +42,12 @@ fn allowed(from: (&str, u8), to: (&str, u8)) -> bool {
     if to.1 > from.1 {
         return false;
     }
-    matches!((from.0, to.0), ("sim", "runner") | ("dataset", "runner"))
+    // The runner's siblings may use the runner (its sink trait, its loop);
+    // the runner uses none of them, and they do not use each other.
+    matches!(
+        (from.0, to.0),
+        ("sim" | "dataset" | "display" | "streams", "runner")
+    )
 }
 
 /// The module path of a source file: `src/session/runner/live.rs` →
@@ -218,6 +225,8 @@ fn the_scanner_reads_grouped_imports_and_ignores_comments() {
         "let x = crate::cli::f(); "
     );
     assert!(!allowed(("runner", 3), ("display", 3)));
+    assert!(allowed(("display", 3), ("runner", 3)));
+    assert!(!allowed(("display", 3), ("sim", 3)));
     assert!(allowed(("sim", 3), ("runner", 3)));
     assert!(!allowed(("session", 2), ("runner", 3)));
     assert!(!allowed(("frames", 0), ("protocol", 0)));

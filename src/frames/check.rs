@@ -416,7 +416,11 @@ mod tests {
         let f = feed((0..50).map(|i| i as f64 / 25.0)).figures();
         let v = f.verdict(true);
         assert_eq!(v.word(), "degraded");
-        assert!(v.reason().contains("25.0 Hz delivered, below the protocol's 30 Hz"), "{v}");
+        assert!(
+            v.reason()
+                .contains("25.0 Hz delivered, below the protocol's 30 Hz"),
+            "{v}"
+        );
         // 29 Hz is within the 5 % tolerance.
         let f = feed((0..59).map(|i| i as f64 / 29.0)).figures();
         assert_eq!(f.verdict(true), Verdict::Ok);
@@ -429,7 +433,10 @@ mod tests {
         let f = feed(times).figures();
         assert_eq!(f.gaps, 1);
         let longest = f.longest_gap_ms.unwrap();
-        assert!((longest - (1500.0 - 29000.0 / 30.0)).abs() < 1e-6, "{longest}");
+        assert!(
+            (longest - (1500.0 - 29000.0 / 30.0)).abs() < 1e-6,
+            "{longest}"
+        );
         // p99 of 59 intervals (nearest rank 59) is the gap itself.
         assert!((f.interval_p99_ms.unwrap() - longest).abs() < 1e-9);
         let v = f.verdict(true);
@@ -466,7 +473,10 @@ mod tests {
         let f = c.figures();
         assert_eq!(f.size_changes, vec![(6, (512, 512), (256, 512))]);
         let v = f.verdict(true);
-        assert!(v.reason().contains("from 512x512 to 256x512 at frame 6"), "{v}");
+        assert!(
+            v.reason().contains("from 512x512 to 256x512 at frame 6"),
+            "{v}"
+        );
         assert_eq!(v.word(), "failed");
     }
 
@@ -474,7 +484,11 @@ mod tests {
     fn rejected_frames_degrade_and_lags_are_reported_only_when_plausible() {
         let mut c = SourceCheck::new(30.0);
         for i in 0..31 {
-            let lag = if i < 30 { 0.010 + i as f64 * 1e-4 } else { 3600.0 };
+            let lag = if i < 30 {
+                0.010 + i as f64 * 1e-4
+            } else {
+                3600.0
+            };
             c.frame(&Arrival {
                 sender_lag_s: Some(lag),
                 ..arrival(i as f64 / 30.0)
@@ -485,7 +499,10 @@ mod tests {
         assert_eq!((f.lag_frames, f.implausible_lags), (30, 1));
         assert!((f.lag_median_ms.unwrap() - 11.4).abs() < 1e-9);
         assert!((f.lag_p99_ms.unwrap() - 12.9).abs() < 1e-9);
-        assert_eq!(f.verdict(true), Verdict::Degraded("1 frame(s) rejected".into()));
+        assert_eq!(
+            f.verdict(true),
+            Verdict::Degraded("1 frame(s) rejected".into())
+        );
         assert!(f.report_lines().iter().any(|l| l.contains("1 implausible")));
     }
 
