@@ -16,9 +16,12 @@
 //!   connects a source, the tracker, the engine and the store.
 //! - Beside the runner: [`display`] (the participant's screen) and [`sim`]
 //!   (the simulated participant and investigator of `smg demo`).
+//! - [`dataset`]: what data managers make from many session folders
+//!   (exports).
 //! - [`tui`]: the investigator's terminal UI; [`cli`]: the subcommands of
 //!   the `smg` binary, a thin command line over the rest.
 pub mod cli;
+pub mod dataset;
 pub mod display;
 pub mod frames;
 pub mod protocol;

@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod demo;
 pub mod display;
+pub mod export;
 pub mod replay;
 pub mod run;
 pub mod source;
@@ -43,6 +44,9 @@ pub enum Command {
     /// Frame sources (check one before a session).
     #[command(subcommand)]
     Source(source::SourceCommand),
+    /// Standard exports of session data (REDCap).
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Benchmarks (tracking accuracy).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -67,6 +71,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(a) => replay::run(a),
         Command::Bench(c) => bench::run(c),
         Command::Source(c) => source::run(c),
+        Command::Export(c) => export::run(c),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {
