@@ -171,7 +171,7 @@ fn main() {
             (format!("anchored-{name}"), one_pass_anchored),
         ] {
             pass(frames); // warm up
-            // Alternating, so that both rows see the same machine.
+                          // Alternating, so that both rows see the same machine.
             let mut times: Vec<f64> = (0..passes.max(1)).map(|_| pass(frames)).collect();
             times.sort_by(f64::total_cmp);
             let best = times[0];

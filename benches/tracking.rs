@@ -11,8 +11,8 @@ use smg::frames::synthetic::SyntheticParams;
 use smg::tracking::lk::LkTracker;
 use smg::tracking::params::{LkParams, SelectParams, TrackingParams};
 use smg::tracking::robust::{AnchoredTracker, RobustParams, Solver};
-use smg::tracking::tracker::PointTracker;
 use smg::tracking::select::select_points;
+use smg::tracking::tracker::PointTracker;
 
 fn frames(n: usize) -> Vec<opencv::core::Mat> {
     let p = SyntheticParams::default();

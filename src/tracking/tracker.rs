@@ -14,7 +14,9 @@ use serde::{Deserialize, Serialize};
 use super::exact::F64;
 use super::robust::{quantile, AnchoredSnapshot, AnchoredTracker, FrameStats, OneEuro, StateError};
 
-/// The points' tracker of a configuration.
+/// The points' tracker of a configuration. One per session, long-lived:
+/// the variants' difference in size costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 pub enum PointTracker {
     Paper(LkTracker),
     Anchored(AnchoredTracker),
