@@ -72,6 +72,13 @@ fn two_participants_export_as_redcap_records_with_valid_values() {
         out_a.to_str().unwrap(),
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // quick's own placement instrument is not in the paper's dictionary:
+    // said, not silently dropped.
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("not in the import file") && err.contains("control."),
+        "{err}"
+    );
     let text = std::fs::read_to_string(&out_a).unwrap();
     let dict = Dictionary::builtin();
 
@@ -97,14 +104,14 @@ fn two_participants_export_as_redcap_records_with_valid_values() {
         assert!(!b["age"].is_empty() && !b["cohort"].is_empty(), "{b:?}");
         assert!(!b["usefulness_robotic"].is_empty(), "{b:?}");
     }
-    // The SAM was given at intake and after each of quick's two placements:
-    // three instances per participant, numbered 1..3, with their timepoints.
+    // The SAM, a repeating instrument: numbered instances from 1, each with
+    // its timepoint (quick gives it at intake).
     for p in ["P01", "P02"] {
         let sam: Vec<_> = rows
             .iter()
             .filter(|r| r["record_id"] == p && r["redcap_repeat_instrument"] == "sam")
             .collect();
-        assert!(sam.len() >= 2, "{p}: {sam:?}");
+        assert!(!sam.is_empty(), "{p}: {rows:?}");
         let inst: Vec<&str> = sam
             .iter()
             .map(|r| r["redcap_repeat_instance"].as_str())

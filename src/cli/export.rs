@@ -12,7 +12,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::dataset::redcap::{check_import, import_file, Dictionary};
+use crate::dataset::redcap::{check_import, import_file, unmapped, Dictionary};
 use crate::session::folder::{discover, SessionFolder};
 
 #[derive(Debug, Subcommand)]
@@ -93,6 +93,16 @@ fn redcap(a: RedcapArgs) -> anyhow::Result<ExitCode> {
     let dict = Dictionary::builtin();
     let refs: Vec<&SessionFolder> = taken.iter().collect();
     let text = import_file(&dict, &refs).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let extra = unmapped(&dict, &refs);
+    if !extra.is_empty() {
+        let names: Vec<String> = extra.iter().map(|(i, t)| format!("{i}.{t}")).collect();
+        eprintln!(
+            "not in the import file: {} item(s) the data dictionary has no field for ({}); \
+             they stay in surveys.csv",
+            names.len(),
+            names.join(", ")
+        );
+    }
     let problems = check_import(&dict, &text);
     if !problems.is_empty() {
         anyhow::bail!(

@@ -483,6 +483,26 @@ pub fn import_file(dict: &Dictionary, sessions: &[&SessionFolder]) -> Result<Str
         .map_err(|e| ExportError(e.to_string()))
 }
 
+/// The `(instrument, item)` pairs answered in `sessions` that no field of
+/// the dictionary takes (a protocol's own instruments): not in the import
+/// file, so the caller says so.
+pub fn unmapped(dict: &Dictionary, sessions: &[&SessionFolder]) -> BTreeSet<(String, String)> {
+    let mapped: BTreeSet<(&str, &str)> = dict
+        .fields
+        .iter()
+        .filter_map(|f| match &f.source {
+            Source::Answer { instrument, item } => Some((instrument.as_str(), item.as_str())),
+            _ => None,
+        })
+        .collect();
+    sessions
+        .iter()
+        .flat_map(|s| s.surveys.values())
+        .filter(|r| !mapped.contains(&(r.instrument.as_str(), r.item.as_str())))
+        .map(|r| (r.instrument.clone(), r.item.clone()))
+        .collect()
+}
+
 /// Every value of an import file that its field would refuse (type,
 /// choices, validation, min and max), one line each.
 pub fn check_import(dict: &Dictionary, text: &str) -> Vec<String> {
