@@ -11,5 +11,6 @@ pub mod frames;
 pub mod protocol;
 pub mod session;
 pub mod sim;
+pub mod streams;
 pub mod tracking;
 pub mod tui;

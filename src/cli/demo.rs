@@ -44,6 +44,8 @@ pub enum Skill {
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
+    #[command(flatten)]
+    pub streams: super::streams::StreamArgs,
     /// Protocol script.
     #[arg(long, default_value = "protocols/paper.toml")]
     pub protocol: PathBuf,
@@ -95,16 +97,22 @@ fn positive(s: &str) -> Result<f64, String> {
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    // A missing liblsl is one line before anything else happens.
+    let outputs = a.streams.load()?;
     let headless_why = if a.headless {
         "headless, as asked"
     } else if !std::io::stdout().is_terminal() {
         "headless: stdout is not a terminal"
     } else {
-        return run_tui(a);
+        return run_tui(a, &outputs);
     };
     let report = match &a.resume {
         Some(dir) => {
-            sim::resume_demo(dir, a.speed).with_context(|| format!("resume {}", dir.display()))?
+            let (mut runner, protocol, cfg) = sim::resume_demo_runner(dir, a.speed)
+                .with_context(|| format!("resume {}", dir.display()))?;
+            outputs.attach(&mut runner)?;
+            sim::drive(runner, &protocol, &cfg, &mut |_| false)
+                .with_context(|| format!("resume {}", dir.display()))?
         }
         None => {
             let cfg = config(&a);
@@ -113,7 +121,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 a.protocol.display(),
                 cfg.profile.name
             );
-            sim::run_demo(&cfg)?
+            let (mut runner, protocol) = sim::new_demo_runner(&cfg)?;
+            outputs.attach(&mut runner)?;
+            sim::drive(runner, &protocol, &cfg, &mut |_| false)?
         }
     };
     print!("{}", summary(&report, headless_why));
@@ -158,7 +168,7 @@ fn demo_display(no_display: bool) -> Result<Arc<DisplayClient>, String> {
 
 /// The demo in the terminal UI, with the participant's display when one
 /// is available.
-fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
+fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let (mut runner, protocol, cfg): (Runner, Protocol, DemoConfig) = match &a.resume {
         Some(dir) => sim::resume_demo_runner(dir, a.speed)
@@ -183,6 +193,7 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
     if let Ok(client) = &display {
         runner.add_sink(Box::new(DisplayFeed::new(client.clone())))?;
     }
+    outputs.attach(&mut runner)?;
     let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
     let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
     let backend = RunnerBackend::new(&protocol, &manifest, handle);

@@ -54,6 +54,8 @@ use crate::tui::style::Theme;
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
+    #[command(flatten)]
+    pub streams: super::streams::StreamArgs,
     /// The study script (protocols/*.toml).
     #[arg(long, required_unless_present = "resume")]
     pub protocol: Option<PathBuf>,
@@ -129,6 +131,8 @@ const WORKING_SIZE: i32 = 512;
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let record = !a.no_record;
+    // A missing liblsl is one line before anything else happens.
+    let outputs = a.streams.load()?;
     let display = || {
         open_display(
             a.no_display,
@@ -137,7 +141,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         )
     };
     if let Some(dir) = &a.resume {
-        return resume(dir, display(), record);
+        return resume(dir, display(), record, &outputs);
     }
     let protocol = a.protocol.expect("required by clap");
     let participant = a.participant.expect("required by clap");
@@ -195,6 +199,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         Some(setup.cohort),
         display(),
         record,
+        &outputs,
     )
 }
 
@@ -205,6 +210,7 @@ fn resume(
     dir: &Path,
     display: Result<Arc<DisplayClient>, String>,
     record: bool,
+    outputs: &super::streams::Outputs,
 ) -> anyhow::Result<ExitCode> {
     let crate::session::runner::reopen::Reopened {
         resumed: r,
@@ -231,6 +237,7 @@ fn resume(
         Some(m.cohort.clone()),
         display,
         record,
+        outputs,
     )
 }
 
@@ -246,6 +253,7 @@ fn session(
     cohort: Option<String>,
     display: Result<Arc<DisplayClient>, String>,
     record: bool,
+    outputs: &super::streams::Outputs,
 ) -> anyhow::Result<ExitCode> {
     let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
@@ -290,6 +298,7 @@ fn session(
     if let Ok(client) = &display {
         runner.add_sink(Box::new(DisplayFeed::new(client.clone())))?;
     }
+    outputs.attach(&mut runner)?;
     let backend = RunnerBackend::new(protocol, &manifest, RunnerHandle::spawn(runner));
     let backend = match display {
         Ok(client) => backend.with_display(client),

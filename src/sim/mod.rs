@@ -233,7 +233,10 @@ fn build_runner(
     Ok(runner)
 }
 
-fn drive(
+/// Runs `runner` (from [`new_demo_runner`] or [`resume_demo_runner`],
+/// perhaps with sinks added) with the simulated investigator to the end,
+/// or until `stop` says so.
+pub fn drive(
     mut runner: Runner,
     protocol: &Protocol,
     cfg: &DemoConfig,

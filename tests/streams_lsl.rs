@@ -1,0 +1,178 @@
+//! `smg demo --lsl` against a real LSL peer: pylsl from PyPI, in a virtual
+//! environment the test creates once under `target/pylsl-venv`; the liblsl
+//! its wheel bundles is also the one smg loads (`SMG_LIBLSL`). The inlet
+//! (tests/peers/lsl_inlet.py) resolves both outlets by name and receives
+//! every sample of a quick-protocol demo: one per tracked frame, those
+//! during the trials equal (as float32) to the per-frame CSVs' rows, the
+//! markers equal to `events.csv`'s rows, timestamps increasing. Without
+//! python3's venv or PyPI the test skips (fails under SMG_REQUIRE_ALL=1).
+
+#[path = "streams_support.rs"]
+mod support;
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use support::*;
+
+const TEST: &str = "streams_lsl";
+
+/// The venv's python with pylsl, and pylsl's liblsl; created on first use.
+fn venv() -> Result<(PathBuf, PathBuf), String> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pylsl-venv");
+    let py = dir.join("bin/python");
+    let lib = |py: &Path| -> Option<PathBuf> {
+        let o = Command::new(py)
+            .args([
+                "-c",
+                "import os, pylsl; print(os.path.join(os.path.dirname(pylsl.__file__), 'lib', 'liblsl.so'))",
+            ])
+            .output()
+            .ok()?;
+        let p = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+        (o.status.success() && p.exists()).then_some(p)
+    };
+    if let Some(l) = lib(&py) {
+        return Ok((py, l));
+    }
+    let run = |cmd: &mut Command, what: &str| -> Result<(), String> {
+        let o = cmd.output().map_err(|e| format!("{what}: cannot run it: {e}"))?;
+        if o.status.success() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{what} failed ({}): {}",
+                o.status,
+                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+            ))
+        }
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    run(
+        Command::new("python3").args(["-m", "venv"]).arg(&dir),
+        "python3 -m venv target/pylsl-venv (Debian: apt-get install python3-venv)",
+    )?;
+    run(
+        Command::new(dir.join("bin/pip")).args([
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "pylsl>=1.16,<2",
+        ]),
+        "pip install pylsl (into target/pylsl-venv; needs PyPI)",
+    )?;
+    lib(&py)
+        .map(|l| (py, l))
+        .ok_or_else(|| "target/pylsl-venv: pylsl has no bundled liblsl.so".to_string())
+}
+
+#[test]
+fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
+    let (py, liblsl) = match venv() {
+        Ok(v) => v,
+        Err(why) => return skip_or_fail(TEST, &why),
+    };
+    let root = std::env::temp_dir().join(format!("smg-streams-lsl-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let mut inlet = Command::new(&py)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/lsl_inlet.py"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .env("SMG_LIBLSL", &liblsl)
+        .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
+        .arg("--sessions")
+        .arg(&root)
+        .args(["--lsl", "--lsl-wait", "30"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    writeln!(inlet.stdin.take().unwrap(), "END").unwrap();
+    let lines: Vec<String> = BufReader::new(inlet.stdout.take().unwrap())
+        .lines()
+        .map(Result::unwrap)
+        .collect();
+    assert!(inlet.wait().unwrap().success(), "{lines:?}");
+    assert_eq!(lines.first().map(String::as_str), Some("READY"), "{lines:?}");
+    let got: serde_json::Value = serde_json::from_str(lines.last().unwrap()).unwrap();
+
+    let dir = session_dir(&root);
+    let events = events(&dir);
+    let ses = dir.file_name().unwrap().to_str().unwrap();
+
+    // The signal stream's description.
+    let info = &got["control"]["info"];
+    assert_eq!(info["type"], "Control");
+    assert_eq!(info["nominal_srate"], 30.0);
+    assert_eq!(info["channel_count"], 6, "quick.toml has 2-DOF tasks");
+    assert_eq!(
+        info["labels"],
+        serde_json::json!([
+            "cursor_y",
+            "cursor_x",
+            "target_y",
+            "target_x",
+            "points_in_use",
+            "confidence"
+        ])
+    );
+    assert_eq!(info["participant"], "SIM01");
+    assert_eq!(info["session"], ses);
+    assert_eq!(info["source_id"], format!("smg-sub-SIM01-{ses}-control"));
+    assert_eq!(got["markers"]["info"]["type"], "Markers");
+
+    // Every tracked frame, timestamps increasing.
+    let samples = got["control"]["samples"].as_array().unwrap();
+    let tracked = run_stat(&events, "frames_tracked");
+    assert_eq!(run_stat(&events, "lsl_dropped"), 0);
+    assert_eq!(samples.len() as u64, tracked, "one sample per tracked frame");
+    let f = |x: &serde_json::Value| x.as_f64().map_or(f32::NAN, |v| v as f32);
+    let mut last = f64::NEG_INFINITY;
+    let mut in_trials = Vec::new();
+    for s in samples {
+        let t = s[0].as_f64().unwrap();
+        assert!(t > last, "timestamps increase: {t} after {last}");
+        last = t;
+        let v: Vec<f32> = s[1].as_array().unwrap().iter().map(f).collect();
+        if !v[2].is_nan() {
+            // target_y, cursor_y, target_x, cursor_x, points_ok
+            in_trials.push([v[2], v[0], v[3], v[1], v[4]]);
+        }
+    }
+    let rows = frame_rows(&dir, &events);
+    assert!(rows.len() > 500, "{} rows", rows.len());
+    assert_eq!(in_trials.len(), rows.len(), "samples with a target = rows");
+    for (i, (a, b)) in in_trials.iter().zip(&rows).enumerate() {
+        let same32 = |x: f32, y: f64| (x.is_nan() && y.is_nan()) || x == y as f32;
+        assert!(
+            a.iter().zip(b).all(|(x, y)| same32(*x, *y)),
+            "row {i}: sample {a:?} vs csv {b:?}"
+        );
+    }
+
+    // The markers are events.csv's rows, in order, stamped increasingly.
+    let markers = got["markers"]["samples"].as_array().unwrap();
+    assert_eq!(markers.len(), events.len());
+    let mut last = f64::NEG_INFINITY;
+    for (m, e) in markers.iter().zip(&events) {
+        let t = m[0].as_f64().unwrap();
+        assert!(t >= last);
+        last = t;
+        let v: serde_json::Value = serde_json::from_str(m[1][0].as_str().unwrap()).unwrap();
+        assert_eq!(v["kind"], e.kind.as_str());
+        assert_eq!(v["step"], e.step.as_str());
+        assert_eq!(v["detail"], e.detail.as_str());
+        assert!((v["t_s"].as_f64().unwrap() - e.t_s).abs() < 1e-9);
+    }
+    let sync = events.iter().find(|e| e.kind == "clock_sync").unwrap();
+    assert!(sync.detail.starts_with("clock=lsl lsl_s="), "{}", sync.detail);
+    let _ = std::fs::remove_dir_all(&root);
+}
