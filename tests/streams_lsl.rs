@@ -37,14 +37,19 @@ fn venv() -> Result<(PathBuf, PathBuf), String> {
         return Ok((py, l));
     }
     let run = |cmd: &mut Command, what: &str| -> Result<(), String> {
-        let o = cmd.output().map_err(|e| format!("{what}: cannot run it: {e}"))?;
+        let o = cmd
+            .output()
+            .map_err(|e| format!("{what}: cannot run it: {e}"))?;
         if o.status.success() {
             Ok(())
         } else {
             Err(format!(
                 "{what} failed ({}): {}",
                 o.status,
-                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
             ))
         }
     };
@@ -101,7 +106,11 @@ fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
         .map(Result::unwrap)
         .collect();
     assert!(inlet.wait().unwrap().success(), "{lines:?}");
-    assert_eq!(lines.first().map(String::as_str), Some("READY"), "{lines:?}");
+    assert_eq!(
+        lines.first().map(String::as_str),
+        Some("READY"),
+        "{lines:?}"
+    );
     let got: serde_json::Value = serde_json::from_str(lines.last().unwrap()).unwrap();
 
     let dir = session_dir(&root);
@@ -133,7 +142,11 @@ fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
     let samples = got["control"]["samples"].as_array().unwrap();
     let tracked = run_stat(&events, "frames_tracked");
     assert_eq!(run_stat(&events, "lsl_dropped"), 0);
-    assert_eq!(samples.len() as u64, tracked, "one sample per tracked frame");
+    assert_eq!(
+        samples.len() as u64,
+        tracked,
+        "one sample per tracked frame"
+    );
     let f = |x: &serde_json::Value| x.as_f64().map_or(f32::NAN, |v| v as f32);
     let mut last = f64::NEG_INFINITY;
     let mut in_trials = Vec::new();
@@ -173,6 +186,35 @@ fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
         assert!((v["t_s"].as_f64().unwrap() - e.t_s).abs() < 1e-9);
     }
     let sync = events.iter().find(|e| e.kind == "clock_sync").unwrap();
-    assert!(sync.detail.starts_with("clock=lsl lsl_s="), "{}", sync.detail);
+    assert!(
+        sync.detail.starts_with("clock=lsl lsl_s="),
+        "{}",
+        sync.detail
+    );
     let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn without_liblsl_lsl_is_one_line_before_anything_is_made() {
+    let root = std::env::temp_dir().join(format!("smg-streams-nolsl-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let out = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .env("SMG_LIBLSL", "/nonexistent/liblsl.so")
+        .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
+        .arg("--sessions")
+        .arg(&root)
+        .arg("--lsl")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("SMG_LIBLSL=/nonexistent/liblsl.so") && err.contains("pip install pylsl"),
+        "{err}"
+    );
+    assert!(
+        !root.exists(),
+        "no session folder without the streams asked for"
+    );
 }

@@ -21,8 +21,18 @@ pub struct Event {
 pub type Row = [f64; 5];
 
 pub fn session_dir(root: &Path) -> PathBuf {
-    let sub = std::fs::read_dir(root).unwrap().next().unwrap().unwrap().path();
-    std::fs::read_dir(sub).unwrap().next().unwrap().unwrap().path()
+    let sub = std::fs::read_dir(root)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    std::fs::read_dir(sub)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path()
 }
 
 pub fn events(dir: &Path) -> Vec<Event> {

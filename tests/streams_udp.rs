@@ -79,10 +79,15 @@ fn every_tracked_frame_is_one_datagram_and_the_trials_match_the_csvs() {
         .collect();
     let rows = frame_rows(&dir, &events);
     assert!(rows.len() > 500, "{} rows", rows.len());
-    assert_eq!(in_trials.len(), rows.len(), "datagrams with a target = rows");
+    assert_eq!(
+        in_trials.len(),
+        rows.len(),
+        "datagrams with a target = rows"
+    );
     // serde_json's default parser may read a float one ulp off (it lacks
     // the float_roundtrip feature), so equal here is within two ulps.
-    let close = |x: f64, y: f64| same(x, y) || (x - y).abs() <= 2.0 * f64::EPSILON * x.abs().max(y.abs());
+    let close =
+        |x: f64, y: f64| same(x, y) || (x - y).abs() <= 2.0 * f64::EPSILON * x.abs().max(y.abs());
     for (i, (a, b)) in in_trials.iter().zip(&rows).enumerate() {
         assert!(
             a.iter().zip(b).all(|(x, y)| close(*x, *y)),

@@ -333,7 +333,8 @@ impl RunnerSink for LslSink {
     }
 
     fn event(&mut self, row: &EventRow) {
-        self.sender.push(LslMsg::Marker(marker(row), Instant::now()));
+        self.sender
+            .push(LslMsg::Marker(marker(row), Instant::now()));
     }
 
     fn clock(&self, at: Instant) -> Option<(String, f64)> {
@@ -393,7 +394,10 @@ mod tests {
         drop(gate_tx);
         let tally = s.tally.clone();
         drop(s);
-        assert_eq!(tally.sent.load(Ordering::Relaxed) + dropped, QUEUE as u64 + 50);
+        assert_eq!(
+            tally.sent.load(Ordering::Relaxed) + dropped,
+            QUEUE as u64 + 50
+        );
     }
 
     #[test]

@@ -111,6 +111,9 @@ mod tests {
             "127.0.0.1:9001".parse().unwrap()
         );
         let e = parse_target("nonsense").unwrap_err();
-        assert!(e.starts_with("--udp \"nonsense\"") && !e.contains('\n'), "{e}");
+        assert!(
+            e.starts_with("--udp \"nonsense\"") && !e.contains('\n'),
+            "{e}"
+        );
     }
 }
