@@ -71,7 +71,7 @@ pub struct Lsl {
 pub enum LslError {
     #[error("--lsl: liblsl not found ({tried}); {HOW_TO_GET}")]
     NotFound { tried: String },
-    #[error("--lsl: {path} is not a usable liblsl: {why}")]
+    #[error("--lsl: {path} is not a usable liblsl: {why}; {HOW_TO_GET}")]
     Unusable { path: String, why: String },
     #[error("--lsl: liblsl could not create the outlet {name:?}")]
     Outlet { name: String },
