@@ -9,6 +9,7 @@ pub mod export;
 pub mod replay;
 pub mod run;
 pub mod source;
+pub mod streams;
 pub mod track;
 
 use std::process::ExitCode;
