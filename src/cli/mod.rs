@@ -3,6 +3,7 @@
 //! the work is done by the library modules they call.
 
 pub mod bench;
+pub mod data;
 pub mod demo;
 pub mod display;
 pub mod replay;
@@ -36,6 +37,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Track recorded trials again and check the logged signal is reproduced.
     Replay(replay::ReplayArgs),
+    /// Verify session folders: one line per session or per problem.
+    Check(data::CheckArgs),
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
@@ -62,6 +65,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(a) => run::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Bench(c) => bench::run(c),
+        Command::Check(a) => data::check(a),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

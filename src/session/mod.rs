@@ -7,6 +7,7 @@
 //! drives the store through its effects; nothing here decides what step
 //! comes next.
 
+pub mod check;
 mod csvfile;
 pub mod engine;
 pub mod folder;
