@@ -102,3 +102,106 @@ pub fn check(a: CheckArgs) -> anyhow::Result<ExitCode> {
         ExitCode::SUCCESS
     })
 }
+
+#[derive(Debug, Args)]
+pub struct CollectArgs {
+    /// Session folders: a sessions root, a `sub-*` folder or one `ses-*`.
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// The dataset folder to create (must not exist).
+    #[arg(long, value_name = "DATASET")]
+    pub out: PathBuf,
+    /// Also take sessions that fail `smg check` (or are in progress).
+    #[arg(long)]
+    pub include_damaged: bool,
+}
+
+/// The data dictionary written beside the tables.
+pub const DICTIONARY: &str = include_str!("collect_dictionary.md");
+
+pub fn collect(a: CollectArgs) -> anyhow::Result<ExitCode> {
+    use anyhow::Context;
+    if std::fs::symlink_metadata(&a.out).is_ok() {
+        eprintln!(
+            "smg collect: {} exists; a dataset is never overwritten, name a new folder",
+            a.out.display()
+        );
+        return Ok(ExitCode::from(2));
+    }
+    let s = survey(&a.dirs, false);
+    for p in s.path_problems.iter().chain(&s.unreadable) {
+        println!("left out: {p}");
+    }
+    let mut taken = Vec::new();
+    let mut left_out = s.unreadable.len();
+    for (f, c) in s.checked {
+        let bad = !c.problems.is_empty() || c.in_progress;
+        if bad && !a.include_damaged {
+            left_out += 1;
+            println!(
+                "left out: {} ({}; `smg check` says why; --include-damaged takes it)",
+                c.name,
+                if c.in_progress {
+                    "in progress".to_string()
+                } else {
+                    format!("{} problem(s)", c.problems.len())
+                }
+            );
+            continue;
+        }
+        if bad {
+            println!("included although damaged: {}", c.name);
+        }
+        taken.push(f);
+    }
+    if taken.is_empty() {
+        eprintln!("smg collect: no session to collect");
+        return Ok(ExitCode::from(2));
+    }
+    let mut groups: BTreeMap<&str, usize> = BTreeMap::new();
+    for f in &taken {
+        *groups
+            .entry(f.manifest.protocol.sha256.as_str())
+            .or_default() += 1;
+    }
+    if groups.len() > 1 {
+        println!(
+            "{} protocol versions (sha256) among the sessions: trials.csv names each row's protocol_id and protocol_sha256",
+            groups.len()
+        );
+    }
+    let d = crate::session::collect::collect(&taken);
+    std::fs::create_dir(&a.out).with_context(|| format!("create {}", a.out.display()))?;
+    for (name, t) in [
+        ("participants.csv", &d.participants),
+        ("trials.csv", &d.trials),
+        ("surveys.csv", &d.surveys),
+        ("calibrations.csv", &d.calibrations),
+    ] {
+        write_new(&a.out.join(name), &crate::session::collect::to_csv(t))?;
+    }
+    write_new(&a.out.join("dictionary.md"), DICTIONARY.as_bytes())?;
+    println!(
+        "wrote {}: {} session(s), {} participant(s), {} trial row(s), {} survey answer(s), {} calibration attempt(s); {left_out} session(s) left out",
+        a.out.display(),
+        taken.len(),
+        d.participants.rows.len(),
+        d.trials.rows.len(),
+        d.surveys.rows.len(),
+        d.calibrations.rows.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn write_new(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use anyhow::Context;
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .with_context(|| format!("create {}", path.display()))?;
+    f.write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .with_context(|| format!("write {}", path.display()))
+}

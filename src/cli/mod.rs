@@ -39,6 +39,8 @@ pub enum Command {
     Replay(replay::ReplayArgs),
     /// Verify session folders: one line per session or per problem.
     Check(data::CheckArgs),
+    /// Collect session folders into one dataset of tidy CSV tables.
+    Collect(data::CollectArgs),
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
@@ -66,6 +68,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(a) => replay::run(a),
         Command::Bench(c) => bench::run(c),
         Command::Check(a) => data::check(a),
+        Command::Collect(a) => data::collect(a),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

@@ -173,10 +173,13 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
     if let (Some(pr), SessionStatus::Completed) = (&protocol, m.status) {
         for pl in pr.placements() {
             for mo in &pr.one_dof().motions {
+                let label = super::label::Label::from_id(mo.id())
+                    .map(|l| l.to_string())
+                    .unwrap_or_default();
                 let ran = f
                     .trials
                     .values()
-                    .any(|t| t.placement == pl.id && t.motion == mo.id() && t.task.is_empty());
+                    .any(|t| t.placement == pl.id && t.motion == label && t.task.is_empty());
                 let prefix = format!("one_dof.{}.{}.", pl.id, mo.id());
                 let attach = format!("one_dof.{}.attach", pl.id);
                 let skip = skipped

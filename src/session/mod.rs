@@ -8,6 +8,7 @@
 //! comes next.
 
 pub mod check;
+pub mod collect;
 mod csvfile;
 pub mod engine;
 pub mod folder;
