@@ -217,7 +217,7 @@ fn check_and_collect_real_and_damaged_sessions() {
     let mut p = fs::read_to_string(b2.join("protocol.toml")).unwrap();
     p.push_str("# changed\n");
     fs::write(b2.join("protocol.toml"), p).unwrap();
-    std::os::unix::fs::symlink(&root.join("sub-P01"), bad.join("sub-P09")).unwrap();
+    std::os::unix::fs::symlink(root.join("sub-P01"), bad.join("sub-P09")).unwrap();
     let o = smg(&["check", bad.to_str().unwrap()]);
     let out = text(&o);
     assert_eq!(o.status.code(), Some(1), "{out}");

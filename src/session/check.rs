@@ -52,15 +52,12 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
     }
     match &f.lock {
         None => {}
-        Some(LockState::Live(o)) => {
-            if m.status != SessionStatus::InProgress {
-                p.push(format!(
-                    ".lock: held by pid {} but session.json says {}",
-                    o.pid,
-                    status_name(m.status)
-                ));
-            }
-        }
+        Some(LockState::Live(o)) if m.status != SessionStatus::InProgress => p.push(format!(
+            ".lock: held by pid {} but session.json says {}",
+            o.pid,
+            status_name(m.status)
+        )),
+        Some(LockState::Live(_)) => {}
         Some(LockState::Stale(o)) => p.push(format!(
             ".lock: stale (pid {} on {} since {} is gone); the session's process ended without releasing it",
             o.pid, o.host, o.since

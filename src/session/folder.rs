@@ -716,7 +716,8 @@ mod tests {
         let mut text = fs::read_to_string(&ev).unwrap();
         let good_rows = text.lines().count() - 1;
         text.push_str("not,a,row\n");
-        text.push_str(&text.lines().nth(1).unwrap().to_string());
+        let first_row = text.lines().nth(1).unwrap().to_owned();
+        text.push_str(&first_row);
         text.push('\n');
         text.push_str("2026-01-02T03:04:05.000Z,1.0,note,s1,\"cut");
         fs::write(&ev, text).unwrap();
