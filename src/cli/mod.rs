@@ -3,6 +3,7 @@
 //! the work is done by the library modules they call.
 
 pub mod bench;
+pub mod data;
 pub mod demo;
 pub mod display;
 pub mod export;
@@ -39,6 +40,10 @@ pub enum Command {
     Run(run::RunArgs),
     /// Track recorded trials again and check the logged signal is reproduced.
     Replay(replay::ReplayArgs),
+    /// Verify session folders: one line per session or per problem.
+    Check(data::CheckArgs),
+    /// Collect session folders into one dataset of tidy CSV tables.
+    Collect(data::CollectArgs),
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
@@ -73,6 +78,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(c) => bench::run(c),
         Command::Source(c) => source::run(c),
         Command::Export(c) => export::run(c),
+        Command::Check(a) => data::check(a),
+        Command::Collect(a) => data::collect(a),
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

@@ -17,6 +17,8 @@
 //! Nothing here draws a screen or decides for the investigator; the engine
 //! alone decides what step comes next.
 
+pub mod check;
+pub mod collect;
 mod csvfile;
 pub mod engine;
 pub mod folder;
