@@ -14,6 +14,11 @@ use std::fmt;
 
 /// An inter-arrival longer than this many times the median is a gap.
 pub const GAP_FACTOR: f64 = 3.0;
+/// A gap this long (s) or longer degrades the source: at 30 Hz it is 7
+/// frames missing, a jump the tracker sees as fast motion. Shorter gaps are
+/// counted and reported but not held against the source (a busy sender PC
+/// drops a frame now and then).
+pub const GAP_DEGRADES_S: f64 = 0.25;
 /// A rate below this fraction of the expected one is `degraded`.
 pub const RATE_TOLERANCE: f64 = 0.95;
 /// A sender-to-arrival time outside this range (s) is taken for two clocks
@@ -237,8 +242,9 @@ pub fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
 impl Figures {
     /// The verdict, first reason that applies: `failed` for no frames, a
     /// lost connection, a configuration fault or a size change; `degraded`
-    /// for a rate under `RATE_TOLERANCE` x the expected one, gaps, or
-    /// rejected frames; `ok` otherwise. `live` says whether a source that
+    /// for a rate under `RATE_TOLERANCE` x the expected one,
+    /// a gap of `GAP_DEGRADES_S` or more, or rejected frames; `ok`
+    /// otherwise. `live` says whether a source that
     /// finished (end of file) should have gone on (a live sender).
     pub fn verdict(&self, live: bool) -> Verdict {
         use Verdict::*;
@@ -284,12 +290,12 @@ impl Figures {
             )),
             Some(_) => {}
         }
-        if self.gaps > 0 {
-            why.push(format!(
-                "{} gap(s) over {GAP_FACTOR:.0}x the median interval, longest {:.0} ms",
+        match self.longest_gap_ms {
+            Some(l) if l >= GAP_DEGRADES_S * 1000.0 => why.push(format!(
+                "{} gap(s) over {GAP_FACTOR:.0}x the median interval, longest {l:.0} ms",
                 self.gaps,
-                self.longest_gap_ms.unwrap_or(0.0)
-            ));
+            )),
+            _ => {}
         }
         if self.bad_frames > 0 {
             why.push(format!("{} frame(s) rejected", self.bad_frames));
@@ -416,7 +422,11 @@ mod tests {
         let f = feed((0..50).map(|i| i as f64 / 25.0)).figures();
         let v = f.verdict(true);
         assert_eq!(v.word(), "degraded");
-        assert!(v.reason().contains("25.0 Hz delivered, below the protocol's 30 Hz"), "{v}");
+        assert!(
+            v.reason()
+                .contains("25.0 Hz delivered, below the protocol's 30 Hz"),
+            "{v}"
+        );
         // 29 Hz is within the 5 % tolerance.
         let f = feed((0..59).map(|i| i as f64 / 29.0)).figures();
         assert_eq!(f.verdict(true), Verdict::Ok);
@@ -429,12 +439,21 @@ mod tests {
         let f = feed(times).figures();
         assert_eq!(f.gaps, 1);
         let longest = f.longest_gap_ms.unwrap();
-        assert!((longest - (1500.0 - 29000.0 / 30.0)).abs() < 1e-6, "{longest}");
+        assert!(
+            (longest - (1500.0 - 29000.0 / 30.0)).abs() < 1e-6,
+            "{longest}"
+        );
         // p99 of 59 intervals (nearest rank 59) is the gap itself.
         assert!((f.interval_p99_ms.unwrap() - longest).abs() < 1e-9);
         let v = f.verdict(true);
         assert_eq!(v.word(), "degraded");
         assert!(v.reason().contains("1 gap(s)"), "{v}");
+        // A 100 ms hiccup is a gap, reported, but not held against the source.
+        let mut times: Vec<f64> = (0..30).map(|i| i as f64 / 30.0).collect();
+        times.extend((0..30).map(|i| 1.1 + i as f64 / 30.0));
+        let f = feed(times).figures();
+        assert_eq!(f.gaps, 1);
+        assert_eq!(f.verdict(true), Verdict::Ok);
     }
 
     #[test]
@@ -466,7 +485,10 @@ mod tests {
         let f = c.figures();
         assert_eq!(f.size_changes, vec![(6, (512, 512), (256, 512))]);
         let v = f.verdict(true);
-        assert!(v.reason().contains("from 512x512 to 256x512 at frame 6"), "{v}");
+        assert!(
+            v.reason().contains("from 512x512 to 256x512 at frame 6"),
+            "{v}"
+        );
         assert_eq!(v.word(), "failed");
     }
 
@@ -474,7 +496,11 @@ mod tests {
     fn rejected_frames_degrade_and_lags_are_reported_only_when_plausible() {
         let mut c = SourceCheck::new(30.0);
         for i in 0..31 {
-            let lag = if i < 30 { 0.010 + i as f64 * 1e-4 } else { 3600.0 };
+            let lag = if i < 30 {
+                0.010 + i as f64 * 1e-4
+            } else {
+                3600.0
+            };
             c.frame(&Arrival {
                 sender_lag_s: Some(lag),
                 ..arrival(i as f64 / 30.0)
@@ -485,7 +511,10 @@ mod tests {
         assert_eq!((f.lag_frames, f.implausible_lags), (30, 1));
         assert!((f.lag_median_ms.unwrap() - 11.4).abs() < 1e-9);
         assert!((f.lag_p99_ms.unwrap() - 12.9).abs() < 1e-9);
-        assert_eq!(f.verdict(true), Verdict::Degraded("1 frame(s) rejected".into()));
+        assert_eq!(
+            f.verdict(true),
+            Verdict::Degraded("1 frame(s) rejected".into())
+        );
         assert!(f.report_lines().iter().any(|l| l.contains("1 implausible")));
     }
 

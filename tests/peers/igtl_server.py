@@ -10,6 +10,15 @@ optionally a STRING message after every K-th frame (which smg must skip),
 then closes the connection and exits 0, printing "SENT <n>" (or "CLIENT
 GONE after <i> frames" if the client hung up first).
 
+For `smg source check` (tests/source_check.rs) it can also behave like a
+live scanner and misbehave: --pace sends at RATE frames/s of wall time,
+--count N sends N frames cycling through the file, --stamp-wall stamps each
+frame with the wall clock at sending, --stall-after I --stall-s S pauses S
+seconds before frame I, --hangup-after I closes the connection after I
+frames ("HUNG UP after <i> frames"), --resize-after I crops every frame
+from I on to its left half. With --pace it prints "SPAN <s>" before its
+last line: the seconds from the first frame written to the last.
+
 Used by tests/igtl_pyigtl.rs; loopback only.
 """
 
@@ -47,6 +56,13 @@ def main():
     ap.add_argument("--rate", type=float, default=30.0, help="timestamp rate, frames/s")
     ap.add_argument("--string-every", type=int, default=0, help="a STRING after every K-th frame")
     ap.add_argument("--connect-timeout", type=float, default=30.0)
+    ap.add_argument("--pace", action="store_true", help="send at RATE frames/s of wall time")
+    ap.add_argument("--count", type=int, default=0, help="frames to send, cycling the file")
+    ap.add_argument("--stamp-wall", action="store_true", help="timestamp = wall clock at sending")
+    ap.add_argument("--stall-after", type=int, default=-1, help="pause before this frame")
+    ap.add_argument("--stall-s", type=float, default=0.0, help="length of the pause, s")
+    ap.add_argument("--hangup-after", type=int, default=-1, help="close after this many frames")
+    ap.add_argument("--resize-after", type=int, default=-1, help="half-width frames from here")
     a = ap.parse_args()
 
     dtype = np.dtype("<u2") if a.dtype == "uint16" else np.dtype("u1")
@@ -68,22 +84,45 @@ def main():
             sys.exit("igtl_server: no client connected")
         time.sleep(0.01)
 
-    for i, frame in enumerate(frames):
+    count = a.count or len(frames)
+    t0 = time.monotonic()
+    sent_at = []
+    for i in range(count):
+        frame = frames[i % len(frames)]
+        if i == a.hangup_after:
+            if a.pace and len(sent_at) > 1:
+                print(f"SPAN {sent_at[-1] - sent_at[0]:.6f}", flush=True)
+            server.stop()
+            print(f"HUNG UP after {i} frames", flush=True)
+            return
+        if i == a.stall_after:
+            time.sleep(a.stall_s)
+            t0 += a.stall_s
+        if a.pace:
+            wait = t0 + i / a.rate - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        if a.resize_after >= 0 and i >= a.resize_after:
+            frame = np.ascontiguousarray(frame[:, : a.width // 2])
+        stamp = time.time() if a.stamp_wall else a.start + i / a.rate
         # pyigtl takes (k, j, i) arrays; a 2-D array would be sent as a
         # 1-pixel-wide volume, so the slice axis is made explicit.
         msg = pyigtl.ImageMessage(frame[np.newaxis, :, :], ijk_to_world_matrix=matrix,
-                                  timestamp=a.start + i / a.rate, device_name="Image_Reference")
+                                  timestamp=stamp, device_name="Image_Reference")
         msg.header_version = a.header_version
         if a.header_version > 1:
             msg.metadata = {"Sender": "pyigtl test peer", "FrameIndex": str(i)}
         sent = send(server, msg)
+        sent_at.append(time.monotonic())
         if sent and a.string_every and (i + 1) % a.string_every == 0:
             sent = send(server, pyigtl.StringMessage(f"frame {i} sent", device_name="Log"))
         if not sent:
             print(f"CLIENT GONE after {i} frames", flush=True)
             break
     else:
-        print(f"SENT {len(frames)}", flush=True)
+        if a.pace and len(sent_at) > 1:
+            print(f"SPAN {sent_at[-1] - sent_at[0]:.6f}", flush=True)
+        print(f"SENT {count}", flush=True)
     server.stop()
 
 
