@@ -2,28 +2,19 @@
 //! say, before a participant sits down, whether it delivers: a line per
 //! second on stderr while it runs, then the figures of
 //! `crate::frames::check` on stdout and, last, `source=ok|degraded|failed
-//! reason="..."`.
-//!
-//! This module is the IO around those statistics: it opens the source (an
-//! `igtl://` source with the session's timeouts, so a stall is found the
-//! way a session finds it), reads it on a thread of its own and stamps each
-//! frame's arrival on the monotonic clock there, compares the sender's
-//! OpenIGTLink timestamp with the wall clock, and paces files and the
-//! phantom at their own frame times (a live source paces itself). The
-//! numbers and the verdict are not computed here. See docs/scanner.md.
+//! reason="..."`. Argument parsing and printing only: the reading is
+//! `crate::frames::live_check`, the statistics `crate::frames::check`.
+//! See docs/scanner.md.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::mpsc::{self, RecvTimeoutError};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use clap::{Args, Subcommand};
-use opencv::prelude::*;
 
-use crate::frames::check::{Arrival, Ending, SourceCheck, Verdict};
-use crate::frames::igtl::{IgtlConfig, IgtlSource, IgtlStatus};
-use crate::frames::{self, FaultKind, FrameSource, Roi, SourceEvent, SourceUri};
+use crate::frames::check::Verdict;
+use crate::frames::live_check::LiveCheck;
+use crate::frames::{Roi, SourceUri};
 use crate::protocol::{Protocol, DEFAULT_FRAME_RATE_HZ};
 
 #[derive(Debug, Subcommand)]
@@ -69,67 +60,33 @@ pub fn run(c: SourceCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// What the reading thread sends.
-enum Event {
-    Frame(Arrival),
-    Bad,
-    End(Ending),
-}
-
 fn check(a: CheckArgs) -> anyhow::Result<ExitCode> {
     let uri = SourceUri::parse(&a.uri)?;
     let expected_hz = match &a.protocol {
         Some(p) => Protocol::from_file(p)?.frame_rate_hz(),
         None => DEFAULT_FRAME_RATE_HZ,
     };
-    let live = matches!(uri, SourceUri::Igtl { .. } | SourceUri::Capture(_));
-    let mut status: Option<Arc<Mutex<IgtlStatus>>> = None;
-    let opened: Result<Box<dyn FrameSource>, String> = match &uri {
-        SourceUri::Igtl { host, port } => {
-            let cfg = IgtlConfig {
-                stall_timeout: Duration::from_secs_f64(a.stall_timeout),
-                ..IgtlConfig::default()
-            };
-            IgtlSource::connect(host, *port, cfg)
-                .map(|s| {
-                    status = Some(s.status_handle());
-                    Box::new(s) as Box<dyn FrameSource>
-                })
-                .map_err(|e| e.to_string())
-        }
-        other => frames::open(other).map_err(|e| e.to_string()),
-    };
     println!("source: {uri}");
-    let mut tally = SourceCheck::new(expected_hz);
-    let source = match opened {
-        Ok(s) => s,
-        Err(why) => {
-            tally.end(Ending::Lost(why));
-            return Ok(finish(&tally, live, None));
-        }
-    };
-    let (tx, rx) = mpsc::channel();
     let start = Instant::now();
-    let pace = !live;
-    let roi = a.roi;
-    let thread_status = status.clone();
-    std::thread::Builder::new()
-        .name("source-check".into())
-        .spawn(move || read(source, start, pace, roi, thread_status, tx))?;
-
+    let mut c = LiveCheck::start(
+        &uri,
+        a.roi,
+        expected_hz,
+        Duration::from_secs_f64(a.stall_timeout),
+    );
     let deadline = start + Duration::from_secs_f64(a.seconds);
     let mut next_report = start + Duration::from_secs(1);
     let mut last_reported = 0u64;
     loop {
         let now = Instant::now();
-        if now >= deadline || a.frames.is_some_and(|n| tally.frames() >= n) {
+        if now >= deadline || a.frames.is_some_and(|n| c.frames() >= n) {
             break;
         }
         if now >= next_report {
-            let f = tally.figures();
+            let f = c.figures();
             eprintln!(
                 "t={:.0} s +{} {}",
-                start.elapsed().as_secs_f64(),
+                c.elapsed_s(),
                 f.frames - last_reported,
                 f.summary_line()
             );
@@ -137,116 +94,35 @@ fn check(a: CheckArgs) -> anyhow::Result<ExitCode> {
             next_report += Duration::from_secs(1);
             continue;
         }
-        match rx.recv_timeout(next_report.min(deadline) - now) {
-            Ok(Event::Frame(arr)) => tally.frame(&arr),
-            Ok(Event::Bad) => tally.bad_frame(),
-            Ok(Event::End(e)) => {
-                tally.end(e);
-                break;
-            }
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+        // Short polls, so --frames N stops close to the N-th frame.
+        let wait = (next_report.min(deadline) - now).min(Duration::from_millis(5));
+        if !c.poll(wait) {
+            break;
         }
     }
-    // The reading thread may be blocked in a read; it ends with the process.
-    let meta = status.map(|s| s.lock().map(|s| s.clone()).unwrap_or_default());
-    Ok(finish(&tally, live, meta))
+    // A reading thread blocked in a read ends with the process.
+    Ok(finish(&c))
 }
 
 /// Prints the report and the verdict line; the exit code.
-fn finish(tally: &SourceCheck, live: bool, igtl: Option<IgtlStatus>) -> ExitCode {
-    let f = tally.figures();
-    if let Some(s) = &igtl {
+fn finish(c: &LiveCheck) -> ExitCode {
+    if let Some((sx, sy)) = c.spacing_mm() {
+        println!("spacing: {sx:.4} x {sy:.4} mm/px (columns x rows)");
+    }
+    if let Some(s) = c.igtl_status() {
         if let Some(m) = &s.last_image {
             println!("device: {}", m.device_name);
         }
         println!("decoded: {}", s.stats);
     }
-    for line in f.report_lines() {
+    for line in c.figures().report_lines() {
         println!("{line}");
     }
-    let verdict = f.verdict(live);
+    let verdict = c.verdict();
     println!("{verdict}");
     match verdict {
         Verdict::Ok => ExitCode::SUCCESS,
         Verdict::Degraded(_) => ExitCode::from(3),
         Verdict::Failed(_) => ExitCode::from(1),
-    }
-}
-
-/// The reading thread: every event of the source, stamped on arrival.
-fn read(
-    mut source: Box<dyn FrameSource>,
-    start: Instant,
-    pace: bool,
-    roi: Option<Roi>,
-    status: Option<Arc<Mutex<IgtlStatus>>>,
-    tx: mpsc::Sender<Event>,
-) {
-    let mut first_t: Option<f64> = None;
-    let mut spacing_said = false;
-    loop {
-        let ev = match source.next_event() {
-            SourceEvent::Frame(f) => {
-                if pace {
-                    // Files and the phantom at their own frame times.
-                    let t0 = *first_t.get_or_insert(f.t_s);
-                    let due = start + Duration::from_secs_f64((f.t_s - t0).max(0.0));
-                    if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                        std::thread::sleep(wait);
-                    }
-                }
-                let t_s = start.elapsed().as_secs_f64();
-                let wall = SystemTime::now()
-                    .duration_since(UNIX_EPOCH)
-                    .map_or(0.0, |d| d.as_secs_f64());
-                let (w, h) = (f.image.cols(), f.image.rows());
-                let meta = status
-                    .as_ref()
-                    .and_then(|s| s.lock().ok().and_then(|s| s.last_image.clone()));
-                let pixel = match &meta {
-                    Some(m) => m.scalar.to_string(),
-                    None => opencv::core::type_to_string(f.image.typ())
-                        .unwrap_or_else(|_| format!("type {}", f.image.typ())),
-                };
-                if !spacing_said {
-                    spacing_said = true;
-                    if let Some((sx, sy)) = source.spacing_mm() {
-                        println!("spacing: {sx:.4} x {sy:.4} mm/px (columns x rows)");
-                    }
-                }
-                if let Some(r) = roi {
-                    if let Err(why) = r.check_inside(w, h) {
-                        let _ = tx.send(Event::End(Ending::Config(why)));
-                        return;
-                    }
-                }
-                Event::Frame(Arrival {
-                    t_s,
-                    width: w as u32,
-                    height: h as u32,
-                    pixel,
-                    sender_lag_s: meta.and_then(|m| m.timestamp_s).map(|ts| wall - ts),
-                })
-            }
-            SourceEvent::Fault(f) => match f.kind {
-                FaultKind::BadFrame => Event::Bad,
-                FaultKind::Disconnected => Event::End(Ending::Lost(f.message)),
-                FaultKind::Config => Event::End(Ending::Config(f.message)),
-            },
-            SourceEvent::End => {
-                let why = status
-                    .as_ref()
-                    .and_then(|s| s.lock().ok().and_then(|s| s.ended.clone()));
-                Event::End(match why {
-                    Some(why) => Ending::Lost(why),
-                    None => Ending::Finished,
-                })
-            }
-        };
-        let last = matches!(ev, Event::End(_));
-        if tx.send(ev).is_err() || last {
-            return;
-        }
     }
 }

@@ -25,6 +25,10 @@ pub const RATE_TOLERANCE: f64 = 0.95;
 /// that disagree, not for a latency, and is not reported as one.
 pub const PLAUSIBLE_LAG_S: std::ops::Range<f64> = -0.05..60.0;
 
+/// A frame-size change: the frame number (from 1) of the first frame at
+/// the new size, the old size and the new (width, height).
+pub type SizeChange = (u64, (u32, u32), (u32, u32));
+
 /// One frame as it arrived.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arrival {
@@ -66,7 +70,7 @@ pub struct SourceCheck {
     first_size: Option<(u32, u32)>,
     last_size: Option<(u32, u32)>,
     /// (frame number from 1, old size, new size) of each change.
-    size_changes: Vec<(u64, (u32, u32), (u32, u32))>,
+    size_changes: Vec<SizeChange>,
     pixel: Option<String>,
     bad_frames: u64,
     ending: Ending,
@@ -89,7 +93,7 @@ pub struct Figures {
     pub longest_gap_ms: Option<f64>,
     /// Size of the first frame, and every change after it.
     pub size: Option<(u32, u32)>,
-    pub size_changes: Vec<(u64, (u32, u32), (u32, u32))>,
+    pub size_changes: Vec<SizeChange>,
     pub pixel: Option<String>,
     /// Frames the source had to reject (decode, CRC, ...).
     pub bad_frames: u64,

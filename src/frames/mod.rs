@@ -11,6 +11,7 @@
 
 pub mod check;
 pub mod igtl;
+pub mod live_check;
 pub mod phantom;
 pub mod synthetic;
 pub mod uri;
