@@ -14,11 +14,20 @@ use std::fmt;
 
 /// An inter-arrival longer than this many times the median is a gap.
 pub const GAP_FACTOR: f64 = 3.0;
+/// A gap this long (s) or longer degrades the source: at 30 Hz it is 7
+/// frames missing, a jump the tracker sees as fast motion. Shorter gaps are
+/// counted and reported but not held against the source (a busy sender PC
+/// drops a frame now and then).
+pub const GAP_DEGRADES_S: f64 = 0.25;
 /// A rate below this fraction of the expected one is `degraded`.
 pub const RATE_TOLERANCE: f64 = 0.95;
 /// A sender-to-arrival time outside this range (s) is taken for two clocks
 /// that disagree, not for a latency, and is not reported as one.
 pub const PLAUSIBLE_LAG_S: std::ops::Range<f64> = -0.05..60.0;
+
+/// A frame-size change: the frame number (from 1) of the first frame at
+/// the new size, the old size and the new (width, height).
+pub type SizeChange = (u64, (u32, u32), (u32, u32));
 
 /// One frame as it arrived.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,7 +70,7 @@ pub struct SourceCheck {
     first_size: Option<(u32, u32)>,
     last_size: Option<(u32, u32)>,
     /// (frame number from 1, old size, new size) of each change.
-    size_changes: Vec<(u64, (u32, u32), (u32, u32))>,
+    size_changes: Vec<SizeChange>,
     pixel: Option<String>,
     bad_frames: u64,
     ending: Ending,
@@ -84,7 +93,7 @@ pub struct Figures {
     pub longest_gap_ms: Option<f64>,
     /// Size of the first frame, and every change after it.
     pub size: Option<(u32, u32)>,
-    pub size_changes: Vec<(u64, (u32, u32), (u32, u32))>,
+    pub size_changes: Vec<SizeChange>,
     pub pixel: Option<String>,
     /// Frames the source had to reject (decode, CRC, ...).
     pub bad_frames: u64,
@@ -237,8 +246,9 @@ pub fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
 impl Figures {
     /// The verdict, first reason that applies: `failed` for no frames, a
     /// lost connection, a configuration fault or a size change; `degraded`
-    /// for a rate under `RATE_TOLERANCE` x the expected one, gaps, or
-    /// rejected frames; `ok` otherwise. `live` says whether a source that
+    /// for a rate under `RATE_TOLERANCE` x the expected one,
+    /// a gap of `GAP_DEGRADES_S` or more, or rejected frames; `ok`
+    /// otherwise. `live` says whether a source that
     /// finished (end of file) should have gone on (a live sender).
     pub fn verdict(&self, live: bool) -> Verdict {
         use Verdict::*;
@@ -284,12 +294,12 @@ impl Figures {
             )),
             Some(_) => {}
         }
-        if self.gaps > 0 {
-            why.push(format!(
-                "{} gap(s) over {GAP_FACTOR:.0}x the median interval, longest {:.0} ms",
+        match self.longest_gap_ms {
+            Some(l) if l >= GAP_DEGRADES_S * 1000.0 => why.push(format!(
+                "{} gap(s) over {GAP_FACTOR:.0}x the median interval, longest {l:.0} ms",
                 self.gaps,
-                self.longest_gap_ms.unwrap_or(0.0)
-            ));
+            )),
+            _ => {}
         }
         if self.bad_frames > 0 {
             why.push(format!("{} frame(s) rejected", self.bad_frames));
@@ -442,6 +452,12 @@ mod tests {
         let v = f.verdict(true);
         assert_eq!(v.word(), "degraded");
         assert!(v.reason().contains("1 gap(s)"), "{v}");
+        // A 100 ms hiccup is a gap, reported, but not held against the source.
+        let mut times: Vec<f64> = (0..30).map(|i| i as f64 / 30.0).collect();
+        times.extend((0..30).map(|i| 1.1 + i as f64 / 30.0));
+        let f = feed(times).figures();
+        assert_eq!(f.gaps, 1);
+        assert_eq!(f.verdict(true), Verdict::Ok);
     }
 
     #[test]

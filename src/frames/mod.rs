@@ -12,6 +12,7 @@
 pub mod check;
 pub mod igtl;
 pub mod paced;
+pub mod live_check;
 pub mod phantom;
 pub mod synthetic;
 pub mod uri;
