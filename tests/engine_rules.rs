@@ -10,8 +10,8 @@ mod engine_support;
 use engine_support::*;
 use smg::protocol::{Pose, Protocol};
 use smg::session::engine::{
-    Action, ActionKind, Display, Effect, Engine, Input, PointColour, SessionOutcome, TrackedPoint,
-    TrialSummary,
+    Action, ActionKind, Display, Effect, Engine, HoldCue, Input, PointColour, SessionOutcome,
+    TrackedPoint, TrialSummary,
 };
 use smg::session::records::{EventKind, TrialRecord, TrialStatus};
 
@@ -255,9 +255,211 @@ fn a_lost_source_interrupts_the_trial_and_the_redo_is_a_new_run() {
         ["source lost: igtl disconnected"]
     );
     assert_eq!(d.step_id(), "one_dof.BIC.prescribed.trial1.trial");
+    // The old calibration belongs to the lost stream: no trial, however
+    // the source comes back, until a new calibration is accepted.
+    d.sample(Some(0.5), None, Some(points(0.0, 0.0)));
+    let e = d.refused(Action::StartTrial);
+    assert!(
+        e.reason.contains("source was lost (igtl disconnected)")
+            && e.reason.contains("recalibrate"),
+        "{e}"
+    );
+    assert!(!e.allowed.contains(&ActionKind::StartTrial));
+    assert!(d
+        .engine
+        .view()
+        .prompt
+        .status
+        .contains("recalibrate before any trial or practice"));
+    d.act(Action::Recalibrate);
+    assert_eq!(d.step_id(), "one_dof.BIC.prescribed.trial1.calibrate");
+    d.default_step(&p);
+    // Practice on the new calibration, then the redo.
+    assert_eq!(d.step_id(), "one_dof.BIC.prescribed.trial1.practice");
+    d.act(Action::Confirm);
     let redo = d.run_trial(|_| (Some(0.5), None));
     assert_eq!((redo.run, redo.status), (2, TrialStatus::Complete));
     assert_eq!(redo.frames, 10 * 32);
+}
+
+#[test]
+fn a_lost_source_stops_practice_and_voids_poses_captured_before_it() {
+    let p = quick();
+    let mut d = Driver::new(&p);
+    d.advance_to(&p, "one_dof.BIC.prescribed.trial1.practice");
+    d.input(Input::SourceLost {
+        reason: "frames stopped".into(),
+    });
+    let e = d.refused(Action::Confirm);
+    assert!(e.reason.contains("source was lost (frames stopped)"), "{e}");
+    // The practice time limit still ends the step; the trial is refused.
+    d.tick(6.0);
+    assert_eq!(d.step_id(), "one_dof.BIC.prescribed.trial1.trial");
+    let e = d.refused(Action::StartTrial);
+    assert!(e.reason.contains("recalibrate"), "{e}");
+    d.act(Action::Recalibrate);
+    // A pose captured before a second loss is not mixed with later ones.
+    d.capture(Pose::Neutral, pose_points(Pose::Neutral));
+    let out = d.input(Input::SourceLost {
+        reason: "again".into(),
+    });
+    let voided = out
+        .iter()
+        .find_map(|e| match e {
+            Effect::Calibration(c) => Some(c.clone()),
+            _ => None,
+        })
+        .expect("the attempt's rows");
+    assert!(!voided.accepted && voided.reason == "source lost: again");
+    assert!(d.engine.view().prompt.status.contains("captured: none"));
+    // Not counted against the limit: this is still attempt 2 of 2.
+    assert!(
+        d.engine.view().prompt.status.starts_with("attempt 2 of 2"),
+        "{}",
+        d.engine.view().prompt.status
+    );
+    d.default_step(&p);
+    assert_eq!(d.step_id(), "one_dof.BIC.prescribed.trial1.practice");
+    d.act(Action::Confirm);
+    let s = d.run_trial(|_| (Some(0.5), None));
+    assert_eq!((s.run, s.status), (1, TrialStatus::Complete));
+}
+
+#[test]
+fn an_interrupted_second_two_dof_attempt_can_be_recalibrated_while_the_limit_allows() {
+    // quick.toml: 2 attempts per task, 2 recalibrations in 2-DOF (3
+    // calibrations in all).
+    let p = quick();
+    let mut d = Driver::new(&p);
+    d.advance_to(&p, "two_dof.task.workspace");
+    d.run_trial(|_| (Some(0.5), Some(0.5)));
+    let s = d.interrupt_trial(
+        1.0,
+        Input::SourceLost {
+            reason: "cable".into(),
+        },
+    );
+    assert_eq!((s.run, s.status), (2, TrialStatus::Interrupted));
+    // After a completion, recalibrating is allowed while the limit is not
+    // spent, and counts: calibrations 2 and 3 of 3.
+    for attempt in [2, 3] {
+        d.act(Action::Recalibrate);
+        assert_eq!(d.step_id(), "two_dof.calibrate");
+        assert!(
+            d.engine
+                .view()
+                .prompt
+                .status
+                .starts_with(&format!("attempt {attempt} of 3")),
+            "{}",
+            d.engine.view().prompt.status
+        );
+        d.default_step(&p);
+        d.act(Action::Confirm);
+        assert_eq!(d.step_id(), "two_dof.task.workspace");
+    }
+    // The task's completed attempt still counts: one more completes it
+    // (2 attempts), and with the limit spent a recalibration is refused
+    // rather than making a task that has run "not viable".
+    assert!(d.engine.view().prompt.status.starts_with("1 complete"));
+    let e = d.refused(Action::Recalibrate);
+    assert!(
+        e.reason
+            .contains("recalibration limit is spent (3 of 3 attempts used)"),
+        "{e}"
+    );
+    let s = d.run_trial(|_| (Some(0.5), Some(0.5)));
+    assert_eq!((s.run, s.status), (3, TrialStatus::Complete));
+    assert_eq!(d.step_id(), "two_dof.task.letter_u");
+}
+
+#[test]
+fn a_pose_is_captured_from_a_steady_hold_and_refused_when_the_participant_moved() {
+    let p = quick();
+    let mut d = Driver::new(&p);
+    d.advance_to(&p, "one_dof.BIC.prescribed.trial1.calibrate");
+    d.sample(None, None, Some(points(0.0, 0.0)));
+    d.act(Action::CapturePose(Pose::Neutral));
+    // The countdown: 3 2 1, seen by the participant and the investigator.
+    let mut seen = Vec::new();
+    while d.holding() {
+        if let Display::Calibration {
+            hold: Some(HoldCue::Holding { left, .. }),
+            ..
+        } = d.engine.view().display
+        {
+            if seen.last() != Some(&left) {
+                seen.push(left);
+                assert!(
+                    d.engine
+                        .view()
+                        .prompt
+                        .status
+                        .contains(&format!("holding neutral: {left} s")),
+                    "{}",
+                    d.engine.view().prompt.status
+                );
+            }
+        }
+        // Capturing again while holding is refused.
+        if seen.len() == 1 {
+            let e = d.refused(Action::CapturePose(Pose::Neutral));
+            assert!(e.reason.contains("is being held"), "{e}");
+        }
+        // Jitter of a tenth of a pixel: steady.
+        let j = if (d.t * 32.0) as i64 % 2 == 0 {
+            0.1
+        } else {
+            -0.1
+        };
+        d.sample(None, None, Some(points(j, 0.0)));
+    }
+    assert_eq!(seen, [3, 2, 1]);
+    let Display::Calibration { hold, awaiting, .. } = d.engine.view().display else {
+        panic!()
+    };
+    assert_eq!(hold, Some(HoldCue::Captured(Pose::Neutral)));
+    assert_eq!(awaiting, Some(Pose::Up));
+    assert!(d
+        .engine
+        .view()
+        .prompt
+        .status
+        .contains("neutral captured from a steady hold"));
+    // The participant drifts 6 px during the up hold: refused, with why.
+    let out = d.hold(Pose::Up, |s| points(0.0, -10.0 + 2.0 * s));
+    let why = events(&out, EventKind::Decision);
+    assert!(
+        why.iter().any(
+            |w| w.starts_with("up pose not captured: the participant moved")
+                && w.contains("more than the 2 px of a steady hold")
+        ),
+        "{why:?}"
+    );
+    let Display::Calibration { hold, awaiting, .. } = d.engine.view().display else {
+        panic!()
+    };
+    assert!(matches!(hold, Some(HoldCue::Moved { pose: Pose::Up, .. })));
+    assert_eq!(awaiting, Some(Pose::Up));
+    // Held still, the pose is the mean of the hold's frames.
+    d.capture(Pose::Up, points(0.0, -10.0));
+    d.capture(Pose::Down, points(0.0, 10.0));
+    d.act(Action::AcceptCalibration);
+    let rows = d
+        .effects
+        .iter()
+        .find_map(|e| match e {
+            Effect::Calibration(c) => Some(c.clone()),
+            _ => None,
+        })
+        .unwrap();
+    let neutral0 = rows
+        .points
+        .iter()
+        .find(|p| p.pose == Pose::Neutral)
+        .unwrap();
+    assert!((neutral0.x - 100.0).abs() < 0.01, "{neutral0:?}");
+    assert_eq!(d.step_id(), "one_dof.BIC.prescribed.trial1.practice");
 }
 
 #[test]
@@ -373,6 +575,7 @@ fn the_right_pose_is_guided_by_qualifying_points_and_needs_half_of_them() {
         awaiting,
         points: shown,
         qualifying,
+        ..
     } = d.engine.view().display
     else {
         panic!("calibration display")
@@ -386,7 +589,7 @@ fn the_right_pose_is_guided_by_qualifying_points_and_needs_half_of_them() {
         .collect();
     assert_eq!(live[..5], [PointColour::Qualifying; 5]);
     assert_eq!(live[5..], [PointColour::NotQualifying; 7]);
-    d.act(Action::CapturePose(Pose::Right));
+    d.capture(Pose::Right, right_pose(5));
     let e = d.refused(Action::AcceptCalibration);
     assert!(
         e.reason.contains("only 5 of 12 points") && e.reason.contains("6 needed"),
@@ -425,8 +628,8 @@ fn two_dof_tasks_end_after_their_attempts() {
     assert!(e.reason.contains("has not run yet"), "{e}");
     d.run_trial(|_| (Some(0.5), Some(0.5)));
     assert_eq!(d.step_id(), "two_dof.task.workspace");
-    let e = d.refused(Action::Recalibrate);
-    assert!(e.reason.contains("has run already"), "{e}");
+    // The limit is not spent: recalibrating is allowed after a completion.
+    assert!(d.engine.allowed().contains(&ActionKind::Recalibrate));
     let s = d.run_trial(|_| (Some(1.0), Some(0.0)));
     assert_eq!((s.run, s.id.task.as_deref()), (2, Some("workspace")));
     assert_eq!(d.step_id(), "two_dof.task.letter_u");

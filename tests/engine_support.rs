@@ -6,7 +6,8 @@
 
 use smg::protocol::{InstrumentKind, IntakeKind, PlanKind, PlanStep, Pose, Protocol};
 use smg::session::engine::{
-    Action, Effect, Engine, EngineOptions, Input, Refused, Sample, TrackedPoint, TrialSummary,
+    Action, Display, Effect, Engine, EngineOptions, HoldCue, Input, Refused, Sample, TrackedPoint,
+    TrialSummary,
 };
 
 /// 32 Hz: a power of two, so simulated times add up exactly.
@@ -116,10 +117,35 @@ impl Driver {
             .map_or_else(|| "(over)".into(), |s| s.id)
     }
 
-    /// Shows the tracker at `pts`, then captures `pose`.
+    /// Shows the tracker at `pts`, then captures `pose`: the participant
+    /// holds still at `pts` until the hold is over.
     pub fn capture(&mut self, pose: Pose, pts: Vec<TrackedPoint>) -> Vec<Effect> {
-        self.sample(None, None, Some(pts));
-        self.act(Action::CapturePose(pose))
+        self.hold(pose, |_| pts.clone())
+    }
+
+    /// Captures `pose` with the tracker at `at(seconds into the hold)` on
+    /// every sample until the hold is over.
+    pub fn hold(&mut self, pose: Pose, at: impl Fn(f64) -> Vec<TrackedPoint>) -> Vec<Effect> {
+        self.sample(None, None, Some(at(0.0)));
+        let t0 = self.t;
+        let mut out = self.act(Action::CapturePose(pose));
+        while self.holding() {
+            let pts = at(self.t + DT - t0);
+            out.extend(self.sample(None, None, Some(pts)));
+            assert!(self.t < t0 + 60.0, "the hold never ended");
+        }
+        out
+    }
+
+    /// A calibration pose is being held.
+    pub fn holding(&self) -> bool {
+        matches!(
+            self.engine.view().display,
+            Display::Calibration {
+                hold: Some(HoldCue::Holding { .. }),
+                ..
+            }
+        )
     }
 
     pub fn calibrate_1d(&mut self) {

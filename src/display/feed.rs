@@ -19,7 +19,7 @@ use super::client::DisplayClient;
 use super::latency::LatencyStats;
 use super::message::{CalibrationPoint, DisplayState, GrayImage, PointRole};
 use crate::protocol::Pose;
-use crate::session::engine::{Display, PointColour, View};
+use crate::session::engine::{Display, HoldCue, PointColour, View};
 
 /// The source frame behind a view.
 #[derive(Debug, Clone)]
@@ -96,14 +96,31 @@ impl DisplayFeed {
 }
 
 /// The line above the calibration image.
-fn calibration_text(awaiting: Option<Pose>) -> String {
-    match awaiting {
-        Some(Pose::Neutral) => "Hold your neutral pose".into(),
-        Some(Pose::Up) => "Hold your up pose".into(),
-        Some(Pose::Down) => "Hold your down pose".into(),
-        Some(Pose::Right) => "Hold your right pose".into(),
+fn calibration_text(awaiting: Option<Pose>, hold: Option<&HoldCue>) -> String {
+    let ask = match awaiting {
+        Some(p) => format!("Hold your {} pose", p.id()),
         None => "Relax: the calibration is being checked".into(),
+    };
+    match hold {
+        // "hold… 3 2 1 — captured"
+        Some(HoldCue::Holding { pose, left }) => {
+            format!("Hold your {} pose still… {left}", pose.id())
+        }
+        Some(HoldCue::Captured(pose)) => format!("{} pose captured. {ask}", capital(pose.id())),
+        Some(HoldCue::Moved { pose, .. }) => {
+            format!(
+                "You moved: hold your {} pose still and try again",
+                pose.id()
+            )
+        }
+        None => ask,
     }
+}
+
+fn capital(s: &str) -> String {
+    let mut c = s.chars();
+    c.next()
+        .map_or_else(String::new, |f| f.to_uppercase().chain(c).collect())
 }
 
 /// The wire state for an engine display. The calibration view needs the
@@ -129,9 +146,12 @@ pub fn state_for(display: &Display, image: Option<&GrayImage>) -> DisplayState {
             path: path.iter().map(|&(x, y)| [x, y]).collect(),
         },
         Display::Calibration {
-            awaiting, points, ..
+            awaiting,
+            points,
+            hold,
+            ..
         } => {
-            let text = calibration_text(*awaiting);
+            let text = calibration_text(*awaiting, hold.as_ref());
             match image {
                 Some(img) => DisplayState::Calibration {
                     image: img.clone(),
@@ -197,6 +217,10 @@ mod tests {
                 },
             ],
             qualifying: None,
+            hold: Some(HoldCue::Holding {
+                pose: Pose::Up,
+                left: 2,
+            }),
         };
         match state_for(&cal, Some(&img)) {
             DisplayState::Calibration {
@@ -209,14 +233,14 @@ mod tests {
                     points.iter().map(|p| p.role).collect::<Vec<_>>(),
                     vec![PointRole::Neutral, PointRole::Current]
                 );
-                assert_eq!(text.as_deref(), Some("Hold your up pose"));
+                assert_eq!(text.as_deref(), Some("Hold your up pose still… 2"));
             }
             s => panic!("{s:?}"),
         }
         assert_eq!(
             state_for(&cal, None),
             DisplayState::Instruction {
-                text: "Hold your up pose".into(),
+                text: "Hold your up pose still… 2".into(),
                 detail: None,
                 countdown_s: None
             }

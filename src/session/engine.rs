@@ -34,6 +34,7 @@ use crate::session::records::{
     CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, SIMULATED_MARK,
 };
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
+use crate::tracking::params::PoseHoldParams;
 use answers::Answers;
 
 /// Settings of an engine that are not in the protocol.
@@ -45,6 +46,8 @@ pub struct EngineOptions {
     /// Seconds of "get ready" countdown between StartTrial and the trial's
     /// first frame.
     pub countdown_s: f64,
+    /// How a calibration pose is held before it is captured.
+    pub hold: PoseHoldParams,
 }
 
 impl EngineOptions {
@@ -53,6 +56,7 @@ impl EngineOptions {
     pub fn from_tracking(tracking: &crate::tracking::params::TrackingParams) -> Self {
         EngineOptions {
             mapping: tracking.mapping.clone(),
+            hold: tracking.hold.clone(),
             ..EngineOptions::default()
         }
     }
@@ -63,6 +67,7 @@ impl Default for EngineOptions {
         EngineOptions {
             mapping: MappingParams::default(),
             countdown_s: 3.0,
+            hold: PoseHoldParams::default(),
         }
     }
 }
@@ -100,6 +105,9 @@ pub struct Engine {
     now: f64,
     /// Highest run begun per trial id.
     runs: HashMap<TrialId, u32>,
+    /// Complete runs per trial id: a task's attempts count across a
+    /// recalibration (the protocol's `attempts` are per task).
+    completions: HashMap<TrialId, u32>,
     /// Calibration attempts finished per calibrate step (index), so that
     /// coming back from practice keeps counting.
     attempts_used: HashMap<usize, u32>,
@@ -111,6 +119,11 @@ pub struct Engine {
     placement_2d: Option<String>,
     /// Mean up–down point distance of the calibration in use (1-DOF).
     updown_px: Option<f64>,
+    /// Why no trial or practice may run until a calibration is accepted:
+    /// the source was lost (and came back, or will), so the tracker's points
+    /// and the mapping belong to a stream that is gone. `None` once a
+    /// calibration made after the loss is accepted.
+    stale_mapping: Option<String>,
     newest_points: Option<Vec<TrackedPoint>>,
     newest_cursor: (Option<f64>, Option<f64>),
     shown_display: Option<Display>,
@@ -139,6 +152,19 @@ struct Cal {
     captured: Vec<(Pose, Vec<TrackedPoint>)>,
     /// Once every pose is captured: the mapping, or why there is none.
     result: Option<Result<Calibrated, String>>,
+    /// A pose being held for capture.
+    hold: Option<Hold>,
+    /// How the last hold ended (shown until the next one starts).
+    cue: Option<HoldCue>,
+}
+
+/// A pose held for capture: the tracker's points of every sample until
+/// `until`.
+#[derive(Debug, Clone, PartialEq)]
+struct Hold {
+    pose: Pose,
+    until: f64,
+    frames: Vec<Vec<TrackedPoint>>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -243,12 +269,14 @@ impl Engine {
             outcome: None,
             now: t_s,
             runs: HashMap::new(),
+            completions: HashMap::new(),
             attempts_used: HashMap::new(),
             attempt_numbers: HashMap::new(),
             repositionings: 0,
             chosen_motion: HashMap::new(),
             placement_2d: None,
             updown_px: None,
+            stale_mapping: None,
             newest_points: None,
             newest_cursor: (None, None),
             shown_display: None,
@@ -344,17 +372,18 @@ impl Engine {
                 PlanKind::Calibrate { poses, .. } | PlanKind::Calibrate2d { poses, .. },
                 StepState::Calibrating(cal),
             ) => {
+                let can_capture = self.newest_points.is_some() && cal.hold.is_none();
                 if let Some(next) = poses.get(cal.captured.len()) {
-                    if self.newest_points.is_some() {
+                    if can_capture {
                         v.push(ActionKind::CapturePose(*next));
                     }
                 }
                 if let Some((last, _)) = cal.captured.last() {
-                    if self.newest_points.is_some() {
+                    if can_capture {
                         v.push(ActionKind::CapturePose(*last));
                     }
                 }
-                if matches!(cal.result, Some(Ok(_))) {
+                if matches!(cal.result, Some(Ok(_))) && cal.hold.is_none() {
                     v.push(ActionKind::AcceptCalibration);
                 }
                 if !cal.captured.is_empty() {
@@ -366,7 +395,10 @@ impl Engine {
                 v.push(ActionKind::Skip);
             }
             (PlanKind::Practice { .. } | PlanKind::Practice2d { .. }, _) => {
-                v.extend([ActionKind::Confirm, ActionKind::Recalibrate]);
+                if self.stale_mapping.is_none() {
+                    v.push(ActionKind::Confirm);
+                }
+                v.push(ActionKind::Recalibrate);
                 if self.can_reposition(step) {
                     v.push(ActionKind::Reposition);
                 }
@@ -377,15 +409,22 @@ impl Engine {
                 StepState::Trial { phase, completed },
             ) => match phase {
                 TrialPhase::Ready => {
-                    v.push(ActionKind::StartTrial);
+                    if self.stale_mapping.is_none() {
+                        v.push(ActionKind::StartTrial);
+                    }
                     if matches!(step.kind, PlanKind::Task2d { .. }) && *completed > 0 {
                         v.push(ActionKind::Confirm);
                     }
-                    if *completed == 0 {
+                    // Before the first completion a spent limit makes the
+                    // combination not viable (§IV-C); after it, and after a
+                    // lost source, recalibrating is a new attempt as long as
+                    // the protocol's limit allows one.
+                    if *completed == 0 || self.stale_mapping.is_some() || self.recalibration_left()
+                    {
                         v.push(ActionKind::Recalibrate);
-                        if self.can_reposition(step) {
-                            v.push(ActionKind::Reposition);
-                        }
+                    }
+                    if *completed == 0 && self.can_reposition(step) {
+                        v.push(ActionKind::Reposition);
                     }
                     v.push(ActionKind::Skip);
                 }
@@ -396,6 +435,16 @@ impl Engine {
         v.push(ActionKind::Abort);
         v.push(ActionKind::Note);
         v
+    }
+
+    /// Whether the calibrate step the current step goes back to has an
+    /// attempt left under the protocol's recalibration limit (attempts =
+    /// the first calibration plus the recalibrations, accepted or not).
+    fn recalibration_left(&self) -> bool {
+        self.calibrate_step_before().is_some_and(|cal| {
+            let used = self.attempts_used.get(&cal).copied().unwrap_or(0);
+            self.max_attempts(cal).allows(used + 1)
+        })
     }
 
     fn can_reposition(&self, step: &PlanStep) -> bool {
@@ -446,6 +495,26 @@ impl Engine {
                 let step = self.step_id();
                 self.event(EventKind::Fault, &step, format!("source lost: {reason}"));
                 self.interrupt(&format!("source lost: {reason}"));
+                // Poses captured from the old stream cannot be mixed with
+                // poses of the new one: the attempt ends, not counted
+                // against the limit (nobody judged it).
+                if let StepState::Calibrating(cal) = &mut self.state {
+                    if let Some(h) = cal.hold.take() {
+                        cal.cue = Some(HoldCue::Moved {
+                            pose: h.pose,
+                            reason: format!("source lost: {reason}"),
+                        });
+                    }
+                }
+                if let StepState::Calibrating(cal) = &self.state {
+                    if !cal.captured.is_empty() {
+                        self.finish_attempt(false, format!("source lost: {reason}"));
+                        self.enter(self.index);
+                    }
+                }
+                if self.outcome.is_none() {
+                    self.stale_mapping = Some(reason);
+                }
             }
         }
         self.refresh();
@@ -469,6 +538,17 @@ impl Engine {
         match (kind, &self.state) {
             (_, StepState::Trial { phase, .. }) if !matches!(phase, TrialPhase::Ready) => {
                 "a trial is running; it ends by itself, or abort it".into()
+            }
+            (
+                ActionKind::CapturePose(_) | ActionKind::AcceptCalibration,
+                StepState::Calibrating(cal),
+            ) if cal.hold.is_some() => {
+                let h = cal.hold.as_ref().expect("holding");
+                format!(
+                    "the {} pose is being held ({:.0} s left)",
+                    h.pose.id(),
+                    (h.until - self.now).max(0.0).ceil()
+                )
             }
             (ActionKind::CapturePose(p), StepState::Calibrating(cal)) => {
                 if self.newest_points.is_none() {
@@ -533,11 +613,32 @@ impl Engine {
                     "repositioning is part of the 2-DOF phase only".into()
                 }
             }
+            (
+                ActionKind::StartTrial | ActionKind::Confirm,
+                StepState::Trial { .. } | StepState::Practising { .. },
+            ) if self.stale_mapping.is_some() => self.stale_reason(),
             (ActionKind::Recalibrate, StepState::Trial { .. }) => {
-                "this task has run already; recalibrating would change its conditions".into()
+                match self.calibrate_step_before() {
+                    Some(cal) => format!(
+                    "the recalibration limit is spent ({} of {} attempts used) and this task has \
+                     run already",
+                    self.attempts_used.get(&cal).copied().unwrap_or(0),
+                    self.max_attempts(cal)
+                ),
+                    None => "no calibration step to go back to".into(),
+                }
             }
             _ => format!("not part of a {name} step"),
         }
+    }
+
+    /// Why a trial or practice cannot run after a lost source.
+    fn stale_reason(&self) -> String {
+        format!(
+            "the source was lost ({}): the tracker's points and the calibration belong to the \
+             old stream; recalibrate on the new one first",
+            self.stale_mapping.as_deref().unwrap_or_default()
+        )
     }
 
     fn step_id(&self) -> String {
@@ -585,14 +686,24 @@ impl Engine {
                 StepState::Calibrating(Cal {
                     captured: Vec::new(),
                     result: None,
+                    hold: None,
+                    cue: None,
                 })
             }
             PlanKind::Practice { .. } | PlanKind::Practice2d { .. } => {
                 StepState::Practising { since: self.now }
             }
-            PlanKind::Trial { .. } | PlanKind::Task2d { .. } => StepState::Trial {
+            PlanKind::Trial { .. } => StepState::Trial {
                 phase: TrialPhase::Ready,
                 completed: 0,
+            },
+            PlanKind::Task2d { ref task, .. } => StepState::Trial {
+                phase: TrialPhase::Ready,
+                completed: self
+                    .completions
+                    .get(&self.trial_id_2d(Some(task)))
+                    .copied()
+                    .unwrap_or(0),
             },
             _ => StepState::Waiting,
         };
@@ -957,23 +1068,96 @@ impl Engine {
         Ok(())
     }
 
+    /// CapturePose: the hold begins (or, with no hold time, the newest
+    /// points are the pose).
     fn capture(&mut self, pose: Pose) -> Result<(), String> {
         let points = self.newest_points.clone().ok_or("no point positions yet")?;
-        let step = self.step().clone();
-        let StepState::Calibrating(cal) = &mut self.state else {
+        self.check_point_count(points.len())?;
+        let hold_s = self.options.hold.hold_s;
+        if !(hold_s > 0.0) {
+            return self.take_pose(pose, points, String::new());
+        }
+        let until = self.now + hold_s;
+        let sid = self.step_id();
+        if let StepState::Calibrating(cal) = &mut self.state {
+            cal.hold = Some(Hold {
+                pose,
+                until,
+                frames: Vec::new(),
+            });
+            cal.cue = None;
+        }
+        self.event(
+            EventKind::Decision,
+            &sid,
+            format!("hold {} pose for {hold_s} s", pose.id()),
+        );
+        Ok(())
+    }
+
+    fn check_point_count(&self, n: usize) -> Result<(), String> {
+        let StepState::Calibrating(cal) = &self.state else {
             unreachable!("allowed only while calibrating")
         };
         if let Some((_, first)) = cal.captured.first() {
-            if first.len() != points.len() {
+            if first.len() != n {
                 return Err(format!(
-                    "the tracker now has {} points but {} were captured at {}; reposition or \
+                    "the tracker now has {n} points but {} were captured at {}; reposition or \
                      reject and start again",
-                    points.len(),
                     first.len(),
                     cal.captured[0].0.id()
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The hold is over: the pose is captured from its frames if it was
+    /// steady, else refused with the reason (the pose can be held again).
+    fn finish_hold(&mut self) {
+        let StepState::Calibrating(cal) = &mut self.state else {
+            return;
+        };
+        let Some(hold) = cal.hold.take() else {
+            return;
+        };
+        let pose = hold.pose;
+        let sid = self.step_id();
+        let outcome = steady_pose(&hold.frames, self.options.hold.steady_px)
+            .and_then(|(pts, how)| self.check_point_count(pts.len()).map(|()| (pts, how)));
+        match outcome {
+            Ok((points, how)) => {
+                self.take_pose(pose, points, format!(" ({how})"))
+                    .expect("counts checked");
+                if let StepState::Calibrating(cal) = &mut self.state {
+                    cal.cue = Some(HoldCue::Captured(pose));
+                }
+            }
+            Err(reason) => {
+                self.event(
+                    EventKind::Decision,
+                    &sid,
+                    format!("{} pose not captured: {reason}", pose.id()),
+                );
+                if let StepState::Calibrating(cal) = &mut self.state {
+                    cal.cue = Some(HoldCue::Moved { pose, reason });
+                }
+            }
+        }
+    }
+
+    /// `points` are pose `pose` (retaking the last pose replaces it).
+    fn take_pose(
+        &mut self,
+        pose: Pose,
+        points: Vec<TrackedPoint>,
+        how: String,
+    ) -> Result<(), String> {
+        self.check_point_count(points.len())?;
+        let step = self.step().clone();
+        let StepState::Calibrating(cal) = &mut self.state else {
+            unreachable!("allowed only while calibrating")
+        };
         if cal.captured.last().is_some_and(|(last, _)| *last == pose) {
             cal.captured.pop();
         }
@@ -995,7 +1179,7 @@ impl Engine {
         self.event(
             EventKind::Decision,
             &sid,
-            format!("captured {} pose", pose.id()),
+            format!("captured {} pose{how}", pose.id()),
         );
         Ok(())
     }
@@ -1078,6 +1262,7 @@ impl Engine {
         self.event(EventKind::Decision, &sid, "accept calibration");
         self.finish_attempt(true, why);
         self.bump_attempts(self.index);
+        self.stale_mapping = None;
         self.out.push(Effect::UseMapping(mapping));
         self.advance();
     }
@@ -1164,6 +1349,9 @@ impl Engine {
         }
         loop {
             match &self.state {
+                StepState::Calibrating(Cal { hold: Some(h), .. }) if self.now >= h.until => {
+                    self.finish_hold()
+                }
                 StepState::Trial {
                     phase: TrialPhase::Countdown { until },
                     ..
@@ -1239,6 +1427,7 @@ impl Engine {
         };
         if status == TrialStatus::Complete {
             *completed += 1;
+            *self.completions.entry(run.id.clone()).or_insert(0) += 1;
         }
         let completed = *completed;
         let is_2d = matches!(step.kind, PlanKind::Task2d { .. });
@@ -1304,6 +1493,9 @@ impl Engine {
     fn sample(&mut self, s: Sample) {
         if let Some(p) = &s.points {
             self.newest_points = Some(p.clone());
+            if let StepState::Calibrating(Cal { hold: Some(h), .. }) = &mut self.state {
+                h.frames.push(p.clone());
+            }
         }
         self.newest_cursor = (s.cursor_y, s.cursor_x);
         let Some(step) = self.plan.get(self.index) else {
@@ -1472,10 +1664,18 @@ impl Engine {
                 },
             }));
         }
+        let hold = match &cal.hold {
+            Some(h) => Some(HoldCue::Holding {
+                pose: h.pose,
+                left: (h.until - self.now).ceil().max(1.0) as u32,
+            }),
+            None => cal.cue.clone(),
+        };
         Display::Calibration {
             awaiting,
             points,
             qualifying,
+            hold,
         }
     }
 
@@ -1533,6 +1733,16 @@ impl Engine {
     }
 
     fn status(&self, step: &PlanStep) -> String {
+        let s = self.step_status(step);
+        match (&self.state, &self.stale_mapping) {
+            (StepState::Practising { .. } | StepState::Trial { .. }, Some(why)) => {
+                format!("{s}; source lost ({why}): recalibrate before any trial or practice")
+            }
+            _ => s,
+        }
+    }
+
+    fn step_status(&self, step: &PlanStep) -> String {
         match &self.state {
             StepState::Answering(a) => {
                 let missing = match &step.kind {
@@ -1566,6 +1776,20 @@ impl Engine {
                         captured.join(", ")
                     }
                 );
+                match (&cal.hold, &cal.cue) {
+                    (Some(h), _) => s.push_str(&format!(
+                        "; holding {}: {:.0} s",
+                        h.pose.id(),
+                        (h.until - self.now).ceil().max(1.0)
+                    )),
+                    (None, Some(HoldCue::Captured(p))) => {
+                        s.push_str(&format!("; {} captured from a steady hold", p.id()))
+                    }
+                    (None, Some(HoldCue::Moved { pose, reason })) => {
+                        s.push_str(&format!("; {} not captured: {reason}", pose.id()))
+                    }
+                    (None, Some(HoldCue::Holding { .. }) | None) => {}
+                }
                 match &cal.result {
                     Some(Ok(_)) => s.push_str("; calibration usable"),
                     Some(Err(e)) => s.push_str(&format!("; cannot be used: {e}")),
@@ -1602,6 +1826,71 @@ impl Engine {
             StepState::Over => String::new(),
         }
     }
+}
+
+/// The pose of a hold's frames: each point's mean position (tracked if it
+/// was in every frame), and how steady the hold was; or why the hold was
+/// not steady (see [`PoseHoldParams`]).
+fn steady_pose(
+    frames: &[Vec<TrackedPoint>],
+    steady_px: f64,
+) -> Result<(Vec<TrackedPoint>, String), String> {
+    let Some(first) = frames.first() else {
+        return Err("no frame from the tracker during the hold".into());
+    };
+    let n = first.len();
+    if frames.iter().any(|f| f.len() != n) {
+        return Err("the tracker's points changed during the hold".into());
+    }
+    let k = frames.len() as f64;
+    let mut points = Vec::with_capacity(n);
+    let mut excursions = Vec::new();
+    for i in 0..n {
+        let tracked = frames.iter().all(|f| f[i].tracked);
+        if !tracked {
+            let last = frames[frames.len() - 1][i];
+            points.push(TrackedPoint {
+                tracked: false,
+                ..last
+            });
+            continue;
+        }
+        let x = frames.iter().map(|f| f[i].x).sum::<f64>() / k;
+        let y = frames.iter().map(|f| f[i].y).sum::<f64>() / k;
+        let far = frames
+            .iter()
+            .map(|f| (f[i].x - x).hypot(f[i].y - y))
+            .fold(0.0, f64::max);
+        excursions.push(far);
+        points.push(TrackedPoint {
+            x,
+            y,
+            tracked: true,
+        });
+    }
+    if excursions.is_empty() {
+        return Err("no point was tracked throughout the hold".into());
+    }
+    excursions.sort_by(f64::total_cmp);
+    let m = excursions.len();
+    let median = if m % 2 == 1 {
+        excursions[m / 2]
+    } else {
+        (excursions[m / 2 - 1] + excursions[m / 2]) / 2.0
+    };
+    if median > steady_px {
+        return Err(format!(
+            "the participant moved: the points moved {median:.2} px during the hold (median \
+             largest distance from their mean), more than the {steady_px} px of a steady hold"
+        ));
+    }
+    Ok((
+        points,
+        format!(
+            "steady hold of {} frames, points within {median:.2} px",
+            frames.len()
+        ),
+    ))
 }
 
 fn is_2d_kind(kind: &PlanKind) -> bool {

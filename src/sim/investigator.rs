@@ -21,7 +21,7 @@ use crate::protocol::{InstrumentKind, IntakeKind, PlanKind, Pose, Protocol};
 use crate::session::engine::{
     Action, ActionKind, Display, DisplayPoint, PointColour, Refused, View,
 };
-use crate::session::runner::{Decision, Investigator, Status};
+use crate::session::runner::{Decision, Investigator, SourceState, Status};
 
 /// The simulated investigator's habits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -214,6 +214,7 @@ impl SimInvestigator {
             awaiting,
             points,
             qualifying,
+            ..
         } = &view.display
         else {
             return Decision::Wait;
@@ -348,6 +349,14 @@ impl Investigator for SimInvestigator {
                 min_qualifying_fraction,
                 ..
             } => self.calibrate(view, &allowed, Some(*min_qualifying_fraction)),
+            PlanKind::Practice { .. } | PlanKind::Practice2d { .. }
+                if !allowed.contains(&ActionKind::Confirm)
+                    && allowed.contains(&ActionKind::Recalibrate) =>
+            {
+                // The engine refuses practice on a stale mapping (the
+                // source was lost): calibrate again on the new stream.
+                Decision::Act(Action::Recalibrate)
+            }
             PlanKind::Practice { .. } | PlanKind::Practice2d { .. } => {
                 if t - self.since >= self.params.practice_s {
                     Decision::Act(Action::Confirm)
@@ -356,10 +365,12 @@ impl Investigator for SimInvestigator {
                 }
             }
             PlanKind::Trial { .. } | PlanKind::Task2d { .. }
-                if !status.mapping && allowed.contains(&ActionKind::Recalibrate) =>
+                if status.source == SourceState::Running
+                    && !allowed.contains(&ActionKind::StartTrial)
+                    && allowed.contains(&ActionKind::Recalibrate) =>
             {
-                // The tracker has no mapping (its source was lost and came
-                // back): a trial now would have no cursor.
+                // The engine refuses trials on a stale mapping (the source
+                // was lost and came back): calibrate on the new stream.
                 Decision::Act(Action::Recalibrate)
             }
             PlanKind::Trial { .. } => {

@@ -112,6 +112,31 @@ impl std::fmt::Display for TrackerConfig {
     }
 }
 
+/// How a calibration pose is captured: the participant holds it for
+/// `hold_s` seconds and the pose is the mean of the tracked points over the
+/// hold, if the hold was steady. Steady: the median over the points tracked
+/// throughout the hold of each point's largest distance from its mean
+/// position during the hold is at most `steady_px` (the tracking jitter of
+/// a still image is well under a pixel; a pose being reached or left moves
+/// the points by several).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseHoldParams {
+    /// Seconds a pose is held before it is captured (0: captured at once
+    /// from the newest frame, no steadiness check).
+    pub hold_s: f64,
+    /// Largest median excursion, px, of a steady hold.
+    pub steady_px: f64,
+}
+
+impl Default for PoseHoldParams {
+    fn default() -> Self {
+        Self {
+            hold_s: 3.0,
+            steady_px: 2.0,
+        }
+    }
+}
+
 /// All tracking parameters together, as logged.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrackingParams {
@@ -123,6 +148,20 @@ pub struct TrackingParams {
     /// absent from manifests written before it existed).
     #[serde(default)]
     pub robust: RobustParams,
+    /// How calibration poses are held and captured (absent from manifests
+    /// written before the hold existed: those captured at once).
+    #[serde(default = "PoseHoldParams::at_once")]
+    pub hold: PoseHoldParams,
+}
+
+impl PoseHoldParams {
+    /// Capture from the newest frame, as sessions did before the hold.
+    pub fn at_once() -> Self {
+        Self {
+            hold_s: 0.0,
+            ..Self::default()
+        }
+    }
 }
 
 impl TrackingParams {

@@ -452,6 +452,7 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
         awaiting,
         points,
         qualifying,
+        ..
     } = &view.display
     else {
         return;

@@ -288,6 +288,8 @@ pub enum Display {
         points: Vec<DisplayPoint>,
         /// 2-DOF right pose: (qualifying, available) points now.
         qualifying: Option<(usize, usize)>,
+        /// The pose-hold cue: counting down, captured, or not (moved).
+        hold: Option<HoldCue>,
     },
     Task1d {
         /// `None` in practice: the cursor moves freely.
@@ -300,6 +302,18 @@ pub enum Display {
         /// The task's path, drawn faintly; empty in practice.
         path: Vec<(f64, f64)>,
     },
+}
+
+/// The cue of a calibration pose being held ("hold… 3 2 1 — captured").
+#[derive(Debug, Clone, PartialEq)]
+pub enum HoldCue {
+    /// `pose` is being held: whole seconds left (3, 2, 1).
+    Holding { pose: Pose, left: u32 },
+    /// `pose` was captured from a steady hold.
+    Captured(Pose),
+    /// The hold of `pose` was not steady (or the source was lost): why. The
+    /// pose can be held again.
+    Moved { pose: Pose, reason: String },
 }
 
 /// What the investigator reads, and the actions allowed now (a help bar is
