@@ -13,6 +13,8 @@
 //! recalibrate, every reconnection attempt is an event, the source is opened again by
 //! its URI, and the trial is redone as run 02 after a new calibration and
 //! completes; both runs' recordings replay to their logged cursor exactly.
+//! An investigator who tries to start the trial right after the reconnect
+//! is refused by the engine (the mapping belongs to the lost stream).
 
 #[path = "store_support.rs"]
 mod store_support;
@@ -29,12 +31,14 @@ use std::time::{Duration, Instant};
 use smg::frames::igtl::decode::encode::{message, timestamp, ImageSpec};
 use smg::frames::synthetic::{SyntheticParams, SyntheticSource};
 use smg::frames::{self, FrameSource, SourceUri};
+use smg::protocol::PlanKind;
 use smg::protocol::Protocol;
+use smg::session::engine::{Action, ActionKind, Refused, View};
 use smg::session::engine::{Engine, EngineOptions};
 use smg::session::replay::{replay_session, Verdict};
 use smg::session::runner::{
-    Backoff, ClockMode, Reconnect, Reopen, RunOutcome, Runner, RunnerHandle, RunnerOptions,
-    Snapshot, SourceState,
+    Backoff, ClockMode, Decision, Investigator, Reconnect, Reopen, RunOutcome, Runner,
+    RunnerHandle, RunnerOptions, Snapshot, SourceState, Status,
 };
 use smg::session::store::{NewSession, ProtocolRef, SourceRef, Store};
 use smg::session::Label;
@@ -176,6 +180,40 @@ impl Drop for Sender {
     }
 }
 
+/// The simulated investigator, except that right after the reconnect, at
+/// the interrupted trial, it tries to start the trial before anything
+/// else: the engine must refuse (the mapping belongs to the lost stream).
+struct Impatient {
+    inner: SimInvestigator,
+    tried: bool,
+    refusal: Arc<Mutex<Option<String>>>,
+}
+
+impl Investigator for Impatient {
+    fn decide(&mut self, view: &View, status: &Status) -> Decision {
+        let at_trial = matches!(
+            view.step.as_ref().map(|s| &s.kind),
+            Some(PlanKind::Trial { .. })
+        );
+        if !self.tried
+            && at_trial
+            && status.reconnects >= 1
+            && status.source == SourceState::Running
+        {
+            self.tried = true;
+            return Decision::Act(Action::StartTrial);
+        }
+        self.inner.decide(view, status)
+    }
+
+    fn refused(&mut self, r: &Refused) {
+        if r.action == ActionKind::StartTrial {
+            *self.refusal.lock().unwrap() = Some(r.to_string());
+        }
+        self.inner.refused(r);
+    }
+}
+
 fn wait_for(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool) {
     let until = Instant::now() + timeout;
     while !ok() {
@@ -251,7 +289,12 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     .unwrap();
     let w = who.clone();
     runner.set_view_hook(Box::new(move |v| w.observe(v)));
-    let inv = SimInvestigator::new(&protocol, InvestigatorParams::default());
+    let refusal = Arc::new(Mutex::new(None));
+    let inv = Impatient {
+        inner: SimInvestigator::new(&protocol, InvestigatorParams::default()),
+        tried: false,
+        refusal: refusal.clone(),
+    };
     // The terminal UI's backend over the runner: what the investigator
     // sees (its fault line) is collected on every look.
     let mut ui = RunnerBackend::new(
@@ -388,6 +431,35 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     assert!(details("decision")
         .iter()
         .any(|d| d.starts_with("recalibrate")));
+    // The engine, not only the UI, refused a trial on the old mapping.
+    let refused = refusal.lock().unwrap().clone().expect("StartTrial refused");
+    assert!(
+        refused.contains("start trial refused")
+            && refused.contains("the source was lost")
+            && refused.contains("recalibrate"),
+        "{refused}"
+    );
+    // Only one start of the first trial before the new calibration was
+    // accepted: run 01's.
+    let decisions: Vec<&String> = ev
+        .iter()
+        .filter(|e| e["kind"] == "decision")
+        .map(|e| &e["detail"])
+        .collect();
+    let recal = decisions
+        .iter()
+        .position(|d| d.starts_with("recalibrate"))
+        .unwrap();
+    let accepted = recal
+        + decisions[recal..]
+            .iter()
+            .position(|d| d.starts_with("accept calibration"))
+            .expect("a new calibration accepted");
+    let starts_before = decisions[..accepted]
+        .iter()
+        .filter(|d| d.starts_with("start trial"))
+        .count();
+    assert_eq!(starts_before, 1, "{decisions:#?}");
 
     // Both runs were recorded, and replay to their logged cursor exactly.
     for run in ["run-01", "run-02"] {

@@ -266,7 +266,7 @@ fn rows_to_stdout_end_with_the_summary_line() {
     let lines: Vec<&str> = s.lines().collect();
     assert_eq!(lines[0], "frame,t_s,cursor_y,points_ok");
     assert_eq!(lines.len(), 1 + 200 + 1);
-    assert!(lines[1].starts_with("0,0.0000,"));
+    assert!(lines[1].starts_with("0,0,"), "{}", lines[1]);
     let last = lines.last().unwrap();
     let parts: Vec<&str> = last.split(' ').collect();
     assert_eq!(parts.len(), 3, "{last}");

@@ -16,6 +16,7 @@ use clap::Args;
 
 use crate::frames::igtl::{IgtlConfig, IgtlSource, IgtlStatus};
 use crate::frames::{self, parse_size, FrameSource, Preprocess, Roi, SourceUri, WorkingSource};
+use crate::session::number;
 use crate::tracking::offline::{track_source, CalibrationFrames, Row, SecondPose, TrackOutput};
 use crate::tracking::{TrackerConfig, TrackingParams};
 
@@ -173,7 +174,7 @@ pub fn write_rows(out: &mut dyn Write, o: &TrackOutput) -> csv::Result<()> {
     } else {
         w.write_record(["frame", "t_s", "cursor_y", "points_ok"])?;
     }
-    let f = |v: Option<f64>| v.map(|v| format!("{v:.6}")).unwrap_or_default();
+    let f = |v: Option<f64>| v.map(number::format).unwrap_or_default();
     for Row {
         frame,
         t_s,
@@ -182,7 +183,7 @@ pub fn write_rows(out: &mut dyn Write, o: &TrackOutput) -> csv::Result<()> {
         points_ok,
     } in &o.rows
     {
-        let mut rec = vec![frame.to_string(), format!("{t_s:.4}"), f(*cursor_y)];
+        let mut rec = vec![frame.to_string(), number::format(*t_s), f(*cursor_y)];
         if o.dof == 2 {
             rec.push(f(*cursor_x));
         }

@@ -12,6 +12,7 @@ pub mod engine;
 pub mod label;
 pub mod lock;
 pub mod metrics;
+pub mod number;
 pub mod recording;
 pub mod records;
 pub mod replay;

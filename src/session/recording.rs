@@ -175,14 +175,16 @@ pub struct VideoIndexRow {
     /// The per-frame file's `frame`; empty for the start frame.
     pub frame: Option<u64>,
     /// Seconds since the trial started (negative for the start frame).
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub t_s: f64,
     /// The frame's index in its source.
     pub source_frame: u64,
     /// The source's own timestamp of the frame, s.
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub source_t_s: f64,
     /// The session time the tracker was given with the frame, s (format 2;
     /// empty in format 1).
-    #[serde(default)]
+    #[serde(default, serialize_with = "crate::session::number::ser_opt")]
     pub session_t_s: Option<f64>,
 }
 

@@ -100,6 +100,7 @@ pub const SIMULATED_MARK: &str = " [simulated]";
 /// One row of `events.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRow {
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub t_s: f64,
     #[serde(with = "wall_serde")]
     pub wall_time: DateTime<Utc>,
@@ -126,6 +127,7 @@ impl EventRow {
 /// One row of `surveys.csv`: one answer to one item (long format).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SurveyRow {
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub t_s: f64,
     #[serde(with = "wall_serde")]
     pub wall_time: DateTime<Utc>,
@@ -170,6 +172,7 @@ pub enum Pose {
 /// calibration attempt.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationRow {
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub t_s: f64,
     #[serde(with = "wall_serde")]
     pub wall_time: DateTime<Utc>,
@@ -182,7 +185,9 @@ pub struct CalibrationRow {
     /// Index of the point in the tracked set, from 0.
     pub point: u32,
     /// Image position in working-image pixels (x right, y down).
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub x: f64,
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub y: f64,
     /// Whether optical flow still tracked the point at this pose.
     pub tracked: bool,
@@ -214,10 +219,15 @@ pub struct FrameRow {
     /// Frame index within the trial, from 0.
     pub frame: u64,
     /// Seconds since the trial started.
+    #[serde(serialize_with = "crate::session::number::ser")]
     pub t_s: f64,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
     pub target_y: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
     pub cursor_y: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
     pub target_x: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
     pub cursor_x: Option<f64>,
     /// Points the cursor was computed from in this frame.
     pub points_ok: u32,
