@@ -1074,7 +1074,7 @@ impl Engine {
         let points = self.newest_points.clone().ok_or("no point positions yet")?;
         self.check_point_count(points.len())?;
         let hold_s = self.options.hold.hold_s;
-        if !(hold_s > 0.0) {
+        if hold_s.is_nan() || hold_s <= 0.0 {
             return self.take_pose(pose, points, String::new());
         }
         let until = self.now + hold_s;
