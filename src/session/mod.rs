@@ -26,6 +26,7 @@ pub mod label;
 pub mod live;
 pub mod lock;
 pub mod metrics;
+pub mod number;
 pub mod recording;
 pub mod records;
 pub mod replay;
