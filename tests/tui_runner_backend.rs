@@ -83,6 +83,12 @@ fn the_trial_log_is_what_trials_csv_holds_and_running_trials_are_followed() {
         );
         b.poll();
         let s = b.snapshot();
+        if let (Some(r), Some((id, run))) = (&s.trials.running, &b.runner_snapshot().view.running) {
+            // One run number everywhere: the live panel's is the engine's
+            // (the per-frame file's), with the elected 2-D placement.
+            assert_eq!((&r.id, r.run), (id, *run));
+            assert!(!r.id.placement.is_empty(), "{r:?}");
+        }
         if let Some(r) = &s.trials.running {
             if r.id.task.is_none() && r.frames > 1 {
                 assert!(!r.segment.is_empty(), "a 1-D frame has a segment: {r:?}");

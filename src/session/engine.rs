@@ -77,6 +77,9 @@ pub struct View {
     pub outcome: Option<SessionOutcome>,
     /// The engine's clock: the latest time seen in a tick or sample.
     pub t_s: f64,
+    /// The running trial and its run number (the store's, the per-frame
+    /// file's), so a UI never has to guess it.
+    pub running: Option<(TrialId, u32)>,
 }
 
 /// Start of the decision event that records a self-selected motion
@@ -312,6 +315,7 @@ impl Engine {
             prompt: self.prompt(),
             outcome: self.outcome,
             t_s: self.now,
+            running: self.running().map(|r| (r.id.clone(), r.run)),
         }
     }
 

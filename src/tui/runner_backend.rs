@@ -200,7 +200,7 @@ impl RunnerBackend {
     /// Follows the running trial from the newest view.
     fn follow_trial(&mut self) {
         let view = &self.snap.view;
-        let Some(id) = running_trial(view) else {
+        let Some(mut id) = running_trial(view) else {
             // The trial's row (read first) closes it; without one the trial
             // ended some other way and its figures go.
             self.trials.running = None;
@@ -210,7 +210,11 @@ impl RunnerBackend {
         let t = view.t_s;
         match self.running {
             None => {
-                let run = 1 + self
+                // The engine's own number and id (a 2-D task's placement is
+                // elected, not in its plan step); the guess from rows only
+                // where the view has none.
+                let engine_run = view.running.clone();
+                let guess = 1 + self
                     .finished_rows
                     .iter()
                     .filter(|r| {
@@ -222,11 +226,23 @@ impl RunnerBackend {
                     .filter_map(|r| r.run)
                     .max()
                     .unwrap_or(0);
+                let run = match engine_run {
+                    Some((eid, run)) => {
+                        id = eid;
+                        run
+                    }
+                    None => guess,
+                };
                 self.trials.apply(&Effect::BeginTrial { t_s: t, id, run });
                 self.running = Some((t, f64::NEG_INFINITY));
             }
             Some((_, last)) if t <= last => return,
             Some(_) => {}
+        }
+        if let (Some((eid, run)), Some(r)) = (&view.running, &mut self.trials.running) {
+            // Counting down showed the target before the run began.
+            r.id = eid.clone();
+            r.run = *run;
         }
         let (t0, _) = self.running.expect("set above");
         let rel = t - t0;
