@@ -167,14 +167,52 @@ fn faults_and_dropped_frames_are_shown() {
     a.backend.set_display_fault(Some("not connected".into()));
     a.backend.lose_source("igtl://scanner:18944 disconnected");
     tick(&mut a, 0.1);
-    let text = render(&a, 80, 24);
+    let wide = render(&a, 120, 40);
     assert!(
-        text.contains("SOURCE FAULT: igtl://scanner:18944 disconnected"),
-        "{text}"
+        wide.contains("SOURCE FAULT: igtl://scanner:18944 disconnected"),
+        "{wide}"
     );
-    assert!(text.contains("dropped 17"), "{text}");
-    assert!(text.contains("DISPLAY: not connected"), "{text}");
+    assert!(wide.contains("dropped 17"), "{wide}");
+    assert!(wide.contains("DISPLAY: not connected"), "{wide}");
+    // At 80 columns the same on one line, abbreviated (issue #15 item 5).
+    let text = render(&a, 80, 24);
+    let status = text.lines().nth(1).unwrap();
+    for part in [
+        "SOURCE FAULT: igtl://",
+        "drop 17",
+        "pts 9/12",
+        "DISP FAULT: not",
+    ] {
+        assert!(status.contains(part), "{part:?} not in {status:?}");
+    }
+    assert!(text.lines().nth(2).unwrap().starts_with('┌'), "{text}");
     snap("faults", &a);
+}
+
+/// Issue #15 item 5: at 80x24 a long source URI and a failed display
+/// still leave one status line with the source's state, fps, dropped
+/// frames, points and the display's state.
+#[test]
+fn the_status_line_keeps_every_state_on_one_line_at_80_columns() {
+    let mut a = at("one_dof.BIC.attach");
+    a.backend.set_display_fault(Some(
+        "not connected (no X server at :99: connection refused)".into(),
+    ));
+    a.refresh();
+    a.snap.source.uri = format!("video:{}/recording.mp4", "/very/long/path".repeat(12));
+    let text = render(&a, 80, 24);
+    let status = text.lines().nth(1).unwrap();
+    assert!(status.chars().count() <= 80, "{status}");
+    for part in [
+        "src ok",
+        "fps",
+        "drop 0",
+        "pts ",
+        "DISP FAULT: not connected",
+    ] {
+        assert!(status.contains(part), "{part:?} not in {status:?}");
+    }
+    assert!(text.lines().nth(2).unwrap().starts_with('┌'), "{text}");
 }
 
 #[test]

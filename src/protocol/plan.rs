@@ -189,7 +189,7 @@ const PROMPT_SPECS: [PromptSpec; 12] = [
     ),
     (
         "calibrate_2d",
-        "Calibrate 2-DOF: capture neutral and up, then guide the right pose until at least {min_percent} % of points turn magenta (within {tolerance_deg} degrees of orthogonal). Recalibrate or reposition as often as needed.",
+        "Calibrate 2-DOF: capture neutral and up, then guide the right pose until at least {min_percent} % of points turn magenta (within {tolerance_deg} degrees of orthogonal). Calibration attempts allowed: {attempts}; probe repositionings allowed: {repositionings}.",
         &["min_percent", "tolerance_deg", "attempts", "repositionings"],
     ),
     (

@@ -341,12 +341,8 @@ impl<B: SessionBackend> App<B> {
         let area = f.area();
         let help = help_bar(&self.commands(), t, area.width);
         let help_h = help.len().clamp(1, 3) as u16;
-        let status_line = self.status_line();
-        let status_h = if status_line.width() > area.width as usize {
-            2
-        } else {
-            1
-        };
+        let status_line = self.status_line(area.width);
+        let status_h = 1;
         let [title, status, body, message, bar] = Layout::vertical([
             Constraint::Length(1),
             Constraint::Length(status_h),
@@ -405,33 +401,98 @@ impl<B: SessionBackend> App<B> {
         )
     }
 
-    fn status_line(&self) -> Line<'static> {
+    /// Source state, fps, dropped frames, points and the display's state on
+    /// one line of `width` columns: in full when it fits, else abbreviated,
+    /// the source URI and fault texts cut first (with `…`) so the figures
+    /// and both states always show.
+    fn status_line(&self, width: u16) -> Line<'static> {
         let t = self.theme;
         let s = &self.snap;
-        let mut spans = Vec::new();
-        match &s.source.fault {
-            Some(f) => spans.push(Span::styled(format!("SOURCE FAULT: {f}"), t.fault())),
-            None => spans.push(Span::styled(format!("source {} ok", s.source.uri), t.ok())),
-        }
-        if let Some(fps) = s.source.fps {
-            spans.push(Span::raw(format!(" {fps:.0} fps")));
-        }
         let drop = s.tracker.dropped_frames;
-        spans.push(Span::raw(" · "));
-        spans.push(Span::styled(
-            format!("dropped {drop}"),
-            if drop > 0 { t.fault() } else { t.ok() },
-        ));
-        spans.push(Span::raw(format!(
-            " · points {}/{}",
-            s.tracker.points_tracked, s.tracker.points_total
-        )));
-        spans.push(Span::raw(" · "));
-        match &s.display_fault {
-            Some(f) => spans.push(Span::styled(format!("DISPLAY: {f}"), t.fault())),
-            None => spans.push(Span::styled("display ok", t.ok())),
+        let fps = s
+            .source
+            .fps
+            .map(|f| format!(" {f:.0} fps"))
+            .unwrap_or_default();
+        let pts = (s.tracker.points_tracked, s.tracker.points_total);
+        let drop_style = if drop > 0 { t.fault() } else { t.ok() };
+        let full = |src: String, disp: String, short: bool| -> Line<'static> {
+            let (d, p) = if short {
+                ("drop", "pts")
+            } else {
+                ("dropped", "points")
+            };
+            Line::from(vec![
+                Span::styled(
+                    src,
+                    if s.source.fault.is_some() {
+                        t.fault()
+                    } else {
+                        t.ok()
+                    },
+                ),
+                Span::raw(fps.clone()),
+                Span::raw(" · "),
+                Span::styled(format!("{d} {drop}"), drop_style),
+                Span::raw(format!(" · {p} {}/{}", pts.0, pts.1)),
+                Span::raw(" · "),
+                Span::styled(
+                    disp,
+                    if s.display_fault.is_some() {
+                        t.fault()
+                    } else {
+                        t.ok()
+                    },
+                ),
+            ])
+        };
+        let src = match &s.source.fault {
+            Some(f) => format!("SOURCE FAULT: {f}"),
+            None => format!("source {} ok", s.source.uri),
+        };
+        let disp = match &s.display_fault {
+            Some(f) => format!("DISPLAY: {f}"),
+            None => "display ok".to_string(),
+        };
+        let line = full(src, disp, false);
+        let w = width as usize;
+        if line.width() <= w {
+            return line;
         }
-        Line::from(spans)
+        // Abbreviated: the fixed parts first, then what room is left shared
+        // by the source's and the display's texts.
+        let (src_head, src_tail) = match &s.source.fault {
+            Some(f) => ("SOURCE FAULT: ".to_string(), f.clone()),
+            None => ("src ok".to_string(), String::new()),
+        };
+        let (disp_head, disp_tail) = match &s.display_fault {
+            Some(f) => ("DISP FAULT: ".to_string(), f.clone()),
+            None => ("disp ok".to_string(), String::new()),
+        };
+        let fixed = full(src_head.clone(), disp_head.clone(), true).width();
+        let room = w.saturating_sub(fixed);
+        let want = (src_tail.chars().count(), disp_tail.chars().count());
+        // The source's fault text first (it says what to fix), then the
+        // display's, which keeps at least a few letters.
+        let disp_min = want.1.min(12);
+        let src_room = want.0.min(room.saturating_sub(disp_min));
+        let disp_room = want.1.min(room - src_room);
+        let cut = |s: &str, n: usize| -> String {
+            if s.chars().count() <= n {
+                s.to_string()
+            } else if n == 0 {
+                String::new()
+            } else {
+                let mut c: String = s.chars().take(n - 1).collect();
+                c.push('…');
+                c
+            }
+        };
+        full(
+            format!("{src_head}{}", cut(&src_tail, src_room)),
+            format!("{disp_head}{}", cut(&disp_tail, disp_room)),
+            true,
+        )
     }
 
     fn draw_modal(&self, f: &mut Frame, body: Rect, m: &Modal) {

@@ -250,6 +250,8 @@ impl Component for Screen {
     fn draw(&self, f: &mut Frame, area: Rect, ctx: &Ctx) {
         let t = ctx.theme;
         let view = &ctx.snap.view;
+        // The title keeps `kind: step id`: the tmux tests read the step
+        // from it (issue #15 item 8 is left for that reason).
         let kind = view.step.as_ref().map(|s| s.kind.name()).unwrap_or("end");
         let block = Block::default().borders(Borders::ALL).title(Span::styled(
             format!(" {kind}: {} ", view.prompt.step_id),
@@ -565,10 +567,10 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx) {
                 .label(format!("{segment} · {left:.0} s left")),
             gauge,
         );
-        let fig = |v: Option<f64>| v.map_or_else(|| "—".into(), |v| format!("{v:.3}"));
+        let fig = |v: Option<f64>| v.map_or_else(|| "—".into(), super::widgets::percent);
         lines.push(Line::raw(format!("run {} · frames {}", r.run, r.frames)));
         lines.push(Line::raw(format!(
-            "running mean abs error {} · RMSE {}",
+            "running error {} · RMSE {} (of the screen)",
             fig(r.mae),
             fig(r.rmse)
         )));
@@ -592,8 +594,12 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx) {
     }
     lines.push(tracked_line(ctx));
     if trial_running(ctx) {
+        // No pause or skip mid-trial: a paused trajectory would no longer
+        // be the protocol's (its timing is the measure), so a cough is
+        // handled by aborting and redoing; the redo gets the next run.
         lines.push(Line::styled(
-            "a aborts this trial (it can be redone)",
+            "no pause or skip while it runs: a aborts it (a cough?), then Enter redoes it \
+             as the next run",
             t.dim(),
         ));
     }

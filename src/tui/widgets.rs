@@ -278,7 +278,7 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
     let mut rows = Vec::new();
     if let Some(e) = &s.errors {
         let fmt = |st: &Option<crate::session::metrics::ErrorStats>| match st {
-            Some(st) => (format!("{:.3}", st.mae), format!("{:.3}", st.rmse)),
+            Some(st) => (percent(st.mae), percent(st.rmse)),
             None => ("—".into(), "—".into()),
         };
         let (m, r) = fmt(&e.overall);
@@ -303,7 +303,7 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
             Constraint::Fill(1),
         ],
     )
-    .header(Row::new(vec!["segment", "mean abs err", "RMSE"]).style(theme.dim()))
+    .header(Row::new(vec!["segment", "mean abs err", "RMSE (% of screen)"]).style(theme.dim()))
     .block(
         Block::default()
             .borders(Borders::TOP)
@@ -427,7 +427,7 @@ pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
                 let mae = if maes.is_empty() {
                     "—".to_string()
                 } else {
-                    format!("{:.3}", maes.iter().sum::<f64>() / maes.len() as f64)
+                    percent(maes.iter().sum::<f64>() / maes.len() as f64)
                 };
                 let n = if is_2d {
                     done.len().to_string()
@@ -504,4 +504,10 @@ pub fn draw_overview(
 /// A paragraph that says nothing is there.
 pub fn placeholder(text: &str) -> Paragraph<'_> {
     Paragraph::new(text).block(Block::default().borders(Borders::ALL))
+}
+
+/// An error as the paper and `smg demo` give it: percent of the screen
+/// (errors are fractions of the screen's height or width).
+pub fn percent(v: f64) -> String {
+    format!("{:.1} %", 100.0 * v)
 }
