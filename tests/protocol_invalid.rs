@@ -129,3 +129,24 @@ fn errors_say_which_stage_rejected_the_script() {
     );
     assert_eq!(kind("overlapping_segments.toml"), Some(ErrorKind::Semantic));
 }
+
+/// Issue #21 item 8: a file over the size limit is refused before it is
+/// read, a device that never ends (`/dev/zero`) included.
+#[test]
+fn an_oversized_script_is_refused_before_it_is_read() {
+    let big = Path::new(env!("CARGO_TARGET_TMPDIR")).join("oversized_protocol.toml");
+    let mut text = String::from("# padding\n");
+    while text.len() as u64 <= smg::protocol::MAX_PROTOCOL_BYTES {
+        text.push_str("# ........................................................\n");
+    }
+    std::fs::write(&big, &text).unwrap();
+    for path in [big.as_path(), Path::new("/dev/zero")] {
+        let e = load(path).unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, ProtocolError::Io { .. }), "{msg}");
+        assert!(
+            msg.contains("1048576 bytes") && msg.contains(&path.display().to_string()),
+            "{msg}"
+        );
+    }
+}

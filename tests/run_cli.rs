@@ -58,3 +58,55 @@ fn an_roi_outside_the_frame_or_malformed_is_one_line_and_nothing_is_created() {
 
     assert!(!root.exists(), "nothing was created");
 }
+
+/// Issue #21 item 3: without a terminal (`setsid … </dev/null`, `ssh host
+/// smg run` without `-t`) the label, the script and the ROI are checked
+/// first, then one line says a terminal is needed and how to get one over
+/// SSH; no panic, no escape sequence, nothing created.
+#[test]
+fn without_a_terminal_everything_is_checked_then_one_line() {
+    let root = std::env::temp_dir().join(format!("smg-run-noterm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    // (Here stdin and stdout are not terminals: `output()` pipes them.)
+    let (code, err) = run(
+        &[
+            "--protocol",
+            "protocols/quick.toml",
+            "--participant",
+            "../x",
+        ],
+        &root,
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("../x") && !err.contains("terminal"),
+        "the label first: {err}"
+    );
+    let (code, err) = run(
+        &[
+            "--protocol",
+            "protocols/nonesuch.toml",
+            "--participant",
+            "P1",
+        ],
+        &root,
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("nonesuch") && !err.contains("needs a terminal"),
+        "{err}"
+    );
+
+    let (code, err) = run(
+        &["--protocol", "protocols/quick.toml", "--participant", "P1"],
+        &root,
+    );
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(
+        err.contains("needs a terminal") && err.contains("ssh -t"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked") && !err.contains('\x1b'), "{err}");
+    assert!(!root.exists(), "nothing was created");
+}

@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
+use super::signals::StopSignals;
 use crate::display::{DisplayClient, DisplayFeed};
 use crate::protocol::Protocol;
 use crate::session::runner::{RunOutcome, Runner, RunnerHandle};
@@ -102,10 +103,12 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     } else {
         return run_tui(a);
     };
+    // A SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
+    let signals = StopSignals::install().context("install the signal handlers")?;
+    let mut stop = |_: &Runner| signals.caught().is_some();
     let report = match &a.resume {
-        Some(dir) => {
-            sim::resume_demo(dir, a.speed).with_context(|| format!("resume {}", dir.display()))?
-        }
+        Some(dir) => sim::resume_demo_until(dir, a.speed, &mut stop)
+            .with_context(|| format!("resume {}", dir.display()))?,
         None => {
             let cfg = config(&a);
             eprintln!(
@@ -113,13 +116,40 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
                 a.protocol.display(),
                 cfg.profile.name
             );
-            sim::run_demo(&cfg)?
+            sim::run_demo_until(&cfg, &mut stop)?
         }
     };
-    print!("{}", summary(&report, headless_why));
-    Ok(match report.outcome {
-        RunOutcome::Finished(_) => ExitCode::SUCCESS,
-        RunOutcome::Stopped => ExitCode::from(1),
+    closing(&report, headless_why, &signals, false)
+}
+
+/// The closing lines (the summary; how to continue a stopped session) and
+/// the exit code: 0 when the session ended, 1 when it was stopped, 128 +
+/// the signal's number when a signal stopped it. Not `print!`: after a
+/// SIGHUP there may be no terminal to print to.
+fn closing(
+    report: &DemoReport,
+    how: &str,
+    signals: &StopSignals,
+    continue_line: bool,
+) -> anyhow::Result<ExitCode> {
+    use std::io::Write;
+    let mut out = std::io::stdout();
+    let caught = signals.caught();
+    if let Some(sig) = caught {
+        let _ = writeln!(out, "smg demo: stopped on {}", StopSignals::name(sig));
+    }
+    let _ = write!(out, "{}", summary(report, how));
+    if report.outcome == RunOutcome::Stopped && (continue_line || caught.is_some()) {
+        let _ = writeln!(
+            out,
+            "continue with: smg demo --resume {}",
+            report.dir.display()
+        );
+    }
+    Ok(match (report.outcome, caught) {
+        (RunOutcome::Finished(_), _) => ExitCode::SUCCESS,
+        (RunOutcome::Stopped, Some(sig)) => StopSignals::exit_code(sig),
+        (RunOutcome::Stopped, None) => ExitCode::from(1),
     })
 }
 
@@ -170,6 +200,7 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
             (r, p, cfg)
         }
     };
+    let signals = StopSignals::install().context("install the signal handlers")?;
     let dir = runner.store().dir().to_path_buf();
     let manifest = runner.store().manifest().clone();
     let display = demo_display(a.no_display);
@@ -201,6 +232,9 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let ui = crate::tui::run_session_until(
         &mut app,
         &mut |app| {
+            if signals.caught().is_some() {
+                return true;
+            }
             // A trial's result goes after a while: the simulated investigator
             // does not press keys.
             match (&app.modal, result_since) {
@@ -222,7 +256,9 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
         None,
     );
     let outcome = app.backend.stop();
-    ui?;
+    if signals.caught().is_none() {
+        ui?;
+    }
     let outcome = outcome
         .with_context(|| format!("simulated session in {}", dir.display()))?
         .unwrap_or(RunOutcome::Stopped);
@@ -235,14 +271,7 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
         frames: last.status.frames,
         session_s: last.view.t_s,
     };
-    print!("{}", summary(&report, &how));
-    if report.outcome == RunOutcome::Stopped {
-        println!("continue with: smg demo --resume {}", report.dir.display());
-    }
-    Ok(match report.outcome {
-        RunOutcome::Finished(_) => ExitCode::SUCCESS,
-        RunOutcome::Stopped => ExitCode::from(1),
-    })
+    closing(&report, &how, &signals, true)
 }
 
 /// The demo's closing lines: where the session is, and a table of trials.

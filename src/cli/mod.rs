@@ -7,6 +7,7 @@ pub mod demo;
 pub mod display;
 pub mod replay;
 pub mod run;
+pub mod signals;
 pub mod track;
 
 use std::process::ExitCode;

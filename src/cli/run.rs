@@ -36,6 +36,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Args;
 
+use super::signals::StopSignals;
 use crate::display::{DisplayClient, DisplayFeed, SpawnOptions};
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
 use crate::frames::{
@@ -137,15 +138,23 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         )
     };
     if let Some(dir) = &a.resume {
+        // Reopening writes to the folder: without a terminal, refuse first
+        // (a folder that is not a session still says so).
+        if dir.join("session.json").is_file() {
+            need_terminal()?;
+        }
         return resume(dir, display(), record);
     }
     let protocol = a.protocol.expect("required by clap");
     let participant = a.participant.expect("required by clap");
-    // Fail before the terminal is taken over when the script or the source
-    // is wrong.
+    // Fail before the terminal is taken over when the label, the script or
+    // the source is wrong, and before that when there is no terminal.
+    crate::session::label::Label::new(&participant)
+        .map_err(|e| anyhow::anyhow!("--participant {participant:?}: {e}"))?;
     Protocol::from_file(&protocol).with_context(|| "the protocol does not load".to_string())?;
     let roi = a.roi;
     check_roi(roi, &resolve_source(&a.source)?)?;
+    need_terminal()?;
     let form = SetupForm::new(&participant, &protocol.display().to_string(), &a.source);
     let Some(setup) = crate::tui::run_setup(form)? else {
         return Ok(ExitCode::SUCCESS);
@@ -180,6 +189,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         trial_segments: protocol.trial_segment_ids(seed),
         started_at: chrono::Utc::now(),
     };
+    // From here on a SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
+    let signals = StopSignals::install().context("install the signal handlers")?;
     std::fs::create_dir_all(&a.sessions)
         .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
     let store = Store::create(&a.sessions, new)?;
@@ -195,6 +206,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         Some(setup.cohort),
         display(),
         record,
+        &signals,
     )
 }
 
@@ -206,6 +218,7 @@ fn resume(
     display: Result<Arc<DisplayClient>, String>,
     record: bool,
 ) -> anyhow::Result<ExitCode> {
+    let signals = StopSignals::install().context("install the signal handlers")?;
     let crate::session::runner::reopen::Reopened {
         resumed: r,
         manifest: m,
@@ -221,6 +234,7 @@ fn resume(
         h: r.h as i32,
     });
     check_roi(roi, &uri)?;
+    need_terminal()?;
     session(
         &protocol,
         engine,
@@ -231,6 +245,7 @@ fn resume(
         Some(m.cohort.clone()),
         display,
         record,
+        &signals,
     )
 }
 
@@ -246,6 +261,7 @@ fn session(
     cohort: Option<String>,
     display: Result<Arc<DisplayClient>, String>,
     record: bool,
+    signals: &StopSignals,
 ) -> anyhow::Result<ExitCode> {
     let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
@@ -296,25 +312,54 @@ fn session(
         Err(why) => backend.without_display(why),
     };
     let mut app = App::new(backend, participant, cohort, Theme::from_env());
-    let ui = crate::tui::run_session_counting(&mut app, Some(&redraws));
+    // A stop signal ends the UI as a confirmed quit does.
+    let ui = crate::tui::run_session_until(
+        &mut app,
+        &mut |_| signals.caught().is_some(),
+        Some(&redraws),
+    );
     // The terminal is restored; stop the runner whatever the UI's result.
     let outcome = app.backend.stop();
-    ui?;
+    let caught = signals.caught();
+    if caught.is_none() {
+        ui?;
+    }
     let outcome = outcome.with_context(|| format!("the session in {}", dir.display()))?;
     let finished = matches!(
         outcome,
         Some(crate::session::runner::RunOutcome::Finished(_))
     );
-    if finished {
-        println!("session folder: {} (session over)", dir.display());
+    // Not println!: after a SIGHUP there may be no terminal to print to.
+    use std::io::Write;
+    let mut out = std::io::stdout();
+    if let Some(sig) = caught {
+        let _ = writeln!(out, "smg run: stopped on {}", StopSignals::name(sig));
+    }
+    let _ = if finished {
+        writeln!(out, "session folder: {} (session over)", dir.display())
     } else {
-        println!(
+        writeln!(
+            out,
             "session folder: {}\ncontinue with: smg run --resume {}",
             dir.display(),
             dir.display()
-        );
+        )
+    };
+    Ok(caught.map_or(ExitCode::SUCCESS, StopSignals::exit_code))
+}
+
+/// `smg run` is driven from the investigator's terminal: without one
+/// (stdin or stdout redirected, `setsid`, `ssh host smg run` without `-t`)
+/// it says so in one line instead of failing to take the terminal over.
+fn need_terminal() -> anyhow::Result<()> {
+    use std::io::IsTerminal;
+    if std::io::stdin().is_terminal() && std::io::stdout().is_terminal() {
+        return Ok(());
     }
-    Ok(ExitCode::SUCCESS)
+    anyhow::bail!(
+        "smg run needs a terminal (its standard input and output are not one); run it in a \
+         terminal, over SSH with `ssh -t`, or use `smg demo --headless` for a session without one"
+    )
 }
 
 /// Parses a source URI; a synthetic one gets the dry-run stand-in's

@@ -45,14 +45,48 @@ pub struct Protocol {
     prompts: Prompts,
 }
 
+/// The largest protocol script read, in bytes (1 MiB; the paper's is a few
+/// kilobytes).
+pub const MAX_PROTOCOL_BYTES: u64 = 1 << 20;
+
 impl Protocol {
     /// Reads and validates the script at `path`; errors name the path as
     /// given.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Protocol, ProtocolError> {
+        use std::io::Read;
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ProtocolError::Io {
+        let io = |source| ProtocolError::Io {
             path: path.to_path_buf(),
             source,
+        };
+        let too_big = || {
+            io(std::io::Error::other(format!(
+                "larger than {} bytes, the most a protocol script may be",
+                MAX_PROTOCOL_BYTES
+            )))
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        // Refused before it is read: the size where it is known, and
+        // never more than the limit read from a device or pipe.
+        if file.metadata().map_err(io)?.len() > MAX_PROTOCOL_BYTES {
+            return Err(too_big());
+        }
+        let mut bytes = Vec::new();
+        file.take(MAX_PROTOCOL_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+        if bytes.len() as u64 > MAX_PROTOCOL_BYTES {
+            return Err(too_big());
+        }
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let good = e.utf8_error().valid_up_to();
+            let text = std::str::from_utf8(&e.as_bytes()[..good]).unwrap_or_default();
+            ProtocolError::Invalid {
+                file: path.display().to_string(),
+                position: error::Position::of_offset(text, good),
+                kind: ErrorKind::Syntax,
+                message: format!("not UTF-8 text: byte 0x{:02x} here", e.as_bytes()[good]),
+            }
         })?;
         Protocol::from_str(&text, &path.display().to_string())
     }

@@ -14,6 +14,10 @@ use super::error::{Position, SpanError};
 use super::model::*;
 use super::raw::*;
 
+/// The most trials per placement–motion combination a script may ask for
+/// (stated in `docs/protocol.md`).
+pub const MAX_TRIALS_PER_MOTION: i64 = 1000;
+
 type R<T> = Result<T, SpanError>;
 
 /// Everything validation produces; `Protocol` adds the name and hash.
@@ -658,7 +662,10 @@ impl Validator<'_> {
             RawLimit::Unbounded => Ok(Limit::Unbounded),
             RawLimit::Number(n) if n < 0.0 || n.fract() != 0.0 || n > u32::MAX as f64 => Err(err(
                 s,
-                format!("{what} must be a whole number >= 0 or \"unbounded\", found {n}"),
+                format!(
+                    "{what} must be a whole number from 0 to {} or \"unbounded\", found {n}",
+                    u32::MAX
+                ),
             )),
             RawLimit::Number(n) => Ok(Limit::AtMost(n as u32)),
         }
@@ -728,10 +735,12 @@ impl Validator<'_> {
             motions.push(kind);
         }
         let trials = *o.trials_per_motion.get_ref();
-        if !(1..=1000).contains(&trials) {
+        if !(1..=MAX_TRIALS_PER_MOTION).contains(&trials) {
             return Err(err(
                 &o.trials_per_motion,
-                format!("trials_per_motion must be at least 1, found {trials}"),
+                format!(
+                    "trials_per_motion must be from 1 to {MAX_TRIALS_PER_MOTION}, found {trials}"
+                ),
             ));
         }
         let trial_length_s = self.positive(&o.trial_length_s, "trial_length_s")?;

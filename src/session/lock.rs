@@ -3,20 +3,31 @@
 //! --resume` on a session still open in another terminal, say) would
 //! interleave rows and both claim the same run numbers.
 //!
-//! The lock is created with `create_new` and holds the owner's host, process
-//! id and process start time (from `/proc`, so that a recycled pid is not
-//! mistaken for the owner). A lock whose owner is gone (a crash, SIGKILL, a
-//! power cut) is stale and is taken over, and the taker is told so that it
-//! can log it; a lock held by a live process, or by another host (which
-//! cannot be checked from here), is refused with an error that names the
-//! owner and says how to clear it. The lock file is removed when the
-//! [`SessionLock`] is dropped. A lock held by this same process is taken
-//! over too: that is a process reopening its own session after an error
-//! (or a test simulating a crash), not a second writer.
+//! Exclusion is the kernel's: the taker holds an exclusive `flock` on the
+//! session folder itself for as long as the [`SessionLock`] lives, so of
+//! any number of processes racing for one folder exactly one gets it, and
+//! the lock goes with its process however that ends (crash, SIGKILL). The
+//! `.lock` file says who holds it: the owner's host, process id and process
+//! start time (from `/proc`, so that a recycled pid is not mistaken for the
+//! owner). It is written complete beside the folder's other files and
+//! renamed into place, so a reader sees a whole file or none, never a half
+//! written one. A `.lock` left by a process that is gone (a crash, a power
+//! cut) is stale and is taken over, and the taker is told so that it can
+//! log it; a folder locked by a live process, or a `.lock` from another
+//! host (which cannot be checked from here), is refused with an error that
+//! names the owner and says how to clear it. The lock file is removed when
+//! the [`SessionLock`] is dropped. A lock held by this same process is
+//! taken over too: that is a process reopening its own session after an
+//! error (or a test simulating a crash), not a second writer.
+//!
+//! It is not a lock between hosts sharing a network file system beyond
+//! what that file system's `flock` gives; a `.lock` naming another host is
+//! refused for that reason.
 
-use std::fs::{self, OpenOptions};
+use std::fs::{self, File, OpenOptions, TryLockError};
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use chrono::{SecondsFormat, Utc};
 
@@ -75,6 +86,11 @@ impl LockOwner {
         })
     }
 
+    /// `self` was written by the process `me` describes.
+    fn is_this_process(&self, me: &LockOwner) -> bool {
+        self.host == me.host && self.pid == me.pid && self.start_ticks == me.start_ticks
+    }
+
     /// The owner process is still running (on this host).
     fn alive(&self) -> bool {
         match start_ticks(self.pid) {
@@ -102,6 +118,11 @@ pub enum LockError {
         path.display()
     )]
     Unreadable { path: PathBuf, message: String },
+    #[error(
+        "{}: this session is being opened by another process right now (its lock is held, its owner not yet written); try again in a moment",
+        path.display()
+    )]
+    Starting { path: PathBuf },
     #[error("cannot {op} the lock file {}: {source}", path.display())]
     Io {
         op: &'static str,
@@ -118,6 +139,9 @@ pub struct SessionLock {
     /// The previous owner, when a stale lock (its process gone) or this
     /// process's own was taken over.
     taken_over: Option<LockOwner>,
+    /// The session folder, `flock`ed while this lives (`None`: this
+    /// process's own earlier lock was taken over and holds it).
+    _folder: Option<File>,
 }
 
 impl SessionLock {
@@ -125,80 +149,108 @@ impl SessionLock {
     pub fn acquire(dir: &Path) -> Result<SessionLock, LockError> {
         let path = dir.join(LOCK_FILE);
         let owner = LockOwner::this();
-        let mut taken_over = None;
-        // Two rounds at most: once to find a stale lock, once to take it.
-        for _ in 0..3 {
-            match OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(mut f) => {
-                    let io = |op| {
-                        let p = path.clone();
-                        move |source| LockError::Io {
-                            op,
-                            path: p,
-                            source,
-                        }
-                    };
-                    f.write_all(owner.to_text().as_bytes())
-                        .map_err(io("write"))?;
-                    f.sync_all().map_err(io("sync"))?;
-                    return Ok(SessionLock {
-                        path,
-                        owner,
-                        taken_over,
-                    });
-                }
-                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {
-                    let text = match fs::read_to_string(&path) {
-                        Ok(t) => t,
-                        // Released between our two calls: try again.
-                        Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
-                        Err(e) => {
-                            return Err(LockError::Io {
-                                op: "read",
-                                path,
-                                source: e,
-                            })
-                        }
-                    };
-                    let Some(old) = LockOwner::parse(&text) else {
-                        return Err(LockError::Unreadable {
-                            path,
-                            message: format!("{:?}", text.chars().take(80).collect::<String>()),
+        let io = |op: &'static str, p: &Path| {
+            let p = p.to_path_buf();
+            move |source| LockError::Io {
+                op,
+                path: p,
+                source,
+            }
+        };
+        let folder = File::open(dir).map_err(io("open the session folder for", &path))?;
+        let held = match folder.try_lock() {
+            Ok(()) => false,
+            Err(TryLockError::WouldBlock) => true,
+            Err(TryLockError::Error(e)) => return Err(io("take", &path)(e)),
+        };
+        if held {
+            // Another process holds the folder. Its `.lock` may not be in
+            // place yet (it took the folder a moment ago): wait for it a
+            // little, so the refusal names the owner.
+            let deadline = Instant::now() + Duration::from_secs(2);
+            loop {
+                let old = read_owner(&path)?;
+                match old {
+                    Some(Ok(old)) if old.is_this_process(&owner) => {
+                        // This very process holds it (a reopening after an
+                        // error): taken over; the earlier lock keeps the
+                        // folder's flock.
+                        return SessionLock::write(path, owner, Some(old), None);
+                    }
+                    Some(Ok(old)) if old.alive() || Instant::now() >= deadline => {
+                        return Err(if old.host != owner.host {
+                            LockError::OtherHost { path, owner: old }
+                        } else {
+                            LockError::Held { path, owner: old }
                         });
-                    };
-                    if old.host != owner.host {
-                        return Err(LockError::OtherHost { path, owner: old });
                     }
-                    let ours = old.pid == owner.pid && old.start_ticks == owner.start_ticks;
-                    if old.alive() && !ours {
-                        return Err(LockError::Held { path, owner: old });
+                    _ if Instant::now() >= deadline => {
+                        return Err(LockError::Starting { path });
                     }
-                    match fs::remove_file(&path) {
-                        Ok(()) => {}
-                        Err(e) if e.kind() == io::ErrorKind::NotFound => {}
-                        Err(e) => {
-                            return Err(LockError::Io {
-                                op: "remove the stale",
-                                path,
-                                source: e,
-                            })
-                        }
-                    }
-                    taken_over = Some(old);
-                }
-                Err(e) => {
-                    return Err(LockError::Io {
-                        op: "create",
-                        path,
-                        source: e,
-                    })
+                    _ => std::thread::sleep(Duration::from_millis(20)),
                 }
             }
         }
-        Err(LockError::Io {
-            op: "create",
+        // The folder is ours: any `.lock` in it is left by a process that
+        // no longer holds it (or by a host whose processes cannot be seen).
+        let taken_over = match read_owner(&path)? {
+            None => None,
+            Some(Err(message)) => return Err(LockError::Unreadable { path, message }),
+            Some(Ok(old)) => {
+                if old.host != owner.host {
+                    return Err(LockError::OtherHost { path, owner: old });
+                }
+                let ours = old.is_this_process(&owner);
+                if old.alive() && !ours {
+                    // A live process that wrote a lock without holding the
+                    // folder (an older smg): its word is kept.
+                    return Err(LockError::Held { path, owner: old });
+                }
+                Some(old)
+            }
+        };
+        SessionLock::write(path, owner, taken_over, Some(folder))
+    }
+
+    /// Puts `owner`'s `.lock` in place, whole: written beside it, synced,
+    /// renamed over it.
+    fn write(
+        path: PathBuf,
+        owner: LockOwner,
+        taken_over: Option<LockOwner>,
+        folder: Option<File>,
+    ) -> Result<SessionLock, LockError> {
+        let io = |op: &'static str, p: &Path| {
+            let p = p.to_path_buf();
+            move |source| LockError::Io {
+                op,
+                path: p,
+                source,
+            }
+        };
+        let tmp = path.with_file_name(format!("{LOCK_FILE}.{}.tmp", owner.pid));
+        let mut f = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&tmp)
+            .map_err(io("create", &tmp))?;
+        let written = f
+            .write_all(owner.to_text().as_bytes())
+            .and_then(|()| f.sync_all());
+        drop(f);
+        if let Err(e) = written.and_then(|()| fs::rename(&tmp, &path)) {
+            let _ = fs::remove_file(&tmp);
+            return Err(io("write", &path)(e));
+        }
+        if let Some(dir) = path.parent() {
+            let _ = File::open(dir).and_then(|d| d.sync_all());
+        }
+        Ok(SessionLock {
             path,
-            source: io::Error::other("another process keeps taking the lock"),
+            owner,
+            taken_over,
+            _folder: folder,
         })
     }
 
@@ -220,6 +272,22 @@ impl Drop for SessionLock {
                 let _ = fs::remove_file(&self.path);
             }
         }
+    }
+}
+
+/// The `.lock` in place: `None` when there is none, `Some(Err(text))` when
+/// it is not one smg wrote.
+fn read_owner(path: &Path) -> Result<Option<Result<LockOwner, String>>, LockError> {
+    match fs::read_to_string(path) {
+        Ok(text) => Ok(Some(LockOwner::parse(&text).ok_or_else(|| {
+            format!("{:?}", text.chars().take(80).collect::<String>())
+        }))),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(LockError::Io {
+            op: "read",
+            path: path.to_path_buf(),
+            source: e,
+        }),
     }
 }
 

@@ -292,8 +292,17 @@ impl crate::session::runner::Investigator for StopWhen {
 /// Continues the interrupted simulated session in `dir` at the step where it
 /// stopped, with the configuration it was started with (`speed` may differ).
 pub fn resume_demo(dir: &Path, speed: Option<f64>) -> anyhow::Result<DemoReport> {
+    resume_demo_until(dir, speed, &mut |_| false)
+}
+
+/// As [`resume_demo`], stopping early when `stop` says so.
+pub fn resume_demo_until(
+    dir: &Path,
+    speed: Option<f64>,
+    stop: &mut dyn FnMut(&Runner) -> bool,
+) -> anyhow::Result<DemoReport> {
     let (runner, protocol, cfg) = resume_demo_runner(dir, speed)?;
-    drive(runner, &protocol, &cfg, &mut |_| false)
+    drive(runner, &protocol, &cfg, stop)
 }
 
 /// The runner of [`resume_demo`], with its protocol and configuration.

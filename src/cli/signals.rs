@@ -1,0 +1,88 @@
+//! SIGINT, SIGTERM and SIGHUP during `smg run` and `smg demo`: caught, so
+//! that the session stops as a confirmed quit does (the runner stops after
+//! its current frame, the trial's recording is finished, `session_stop` is
+//! written, the lock released, the terminal restored) and the process then
+//! exits with the usual `128 + signal` code. The handler only records the
+//! signal (signal-hook's flag, async-signal-safe); the UI loop or the
+//! headless runner sees it on its next turn.
+//!
+//! A SIGHUP means the terminal is gone (an SSH connection that dropped):
+//! writing to it would fail, and a failed `eprintln!` panics, so on SIGHUP
+//! standard output and error are pointed at `/dev/null` before anything is
+//! written again (by closing descriptors 1 and 2 and opening `/dev/null`
+//! twice, which takes the lowest free descriptors: std has no `dup2`).
+//!
+//! It is not a general signal facility: no other signal is touched, and a
+//! second signal while stopping is not treated differently (SIGKILL remains
+//! the way to stop at once; every row written so far is on disk anyway).
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+
+/// The stop signals, once installed; [`StopSignals::caught`] says which
+/// arrived (the last, when several did).
+#[derive(Clone)]
+pub struct StopSignals {
+    caught: Arc<AtomicUsize>,
+    hup_redirected: Arc<AtomicUsize>,
+}
+
+impl StopSignals {
+    /// Installs the handlers for SIGINT, SIGTERM and SIGHUP.
+    pub fn install() -> std::io::Result<StopSignals> {
+        let caught = Arc::new(AtomicUsize::new(0));
+        for sig in [SIGINT, SIGTERM, SIGHUP] {
+            // A later signal overwrites an earlier one; all three stop alike.
+            signal_hook::flag::register_usize(sig, caught.clone(), sig as usize)?;
+        }
+        Ok(StopSignals {
+            caught,
+            hup_redirected: Arc::new(AtomicUsize::new(0)),
+        })
+    }
+
+    /// The signal that arrived, if one did. After a SIGHUP the standard
+    /// output and error go to `/dev/null` from the first call on.
+    pub fn caught(&self) -> Option<i32> {
+        let sig = self.caught.load(Ordering::SeqCst) as i32;
+        if sig == 0 {
+            return None;
+        }
+        if sig == SIGHUP && self.hup_redirected.swap(1, Ordering::SeqCst) == 0 {
+            away_from_the_terminal();
+        }
+        Some(sig)
+    }
+
+    /// The exit code after stopping on `sig`: 128 + its number.
+    pub fn exit_code(sig: i32) -> std::process::ExitCode {
+        std::process::ExitCode::from((128 + sig).clamp(0, 255) as u8)
+    }
+
+    /// The signal's name, for the closing line.
+    pub fn name(sig: i32) -> &'static str {
+        match sig {
+            SIGINT => "SIGINT",
+            SIGTERM => "SIGTERM",
+            SIGHUP => "SIGHUP",
+            _ => "a signal",
+        }
+    }
+}
+
+/// Points descriptors 1 and 2 at `/dev/null`: the terminal hung up.
+fn away_from_the_terminal() {
+    use std::os::fd::{FromRawFd, IntoRawFd, OwnedFd};
+    for fd in [1, 2] {
+        // SAFETY: descriptors 1 and 2 are the process's standard output and
+        // error, owned by no Rust object; closing them is what is meant.
+        drop(unsafe { OwnedFd::from_raw_fd(fd) });
+        // The lowest free descriptor: `fd` again, unless another thread
+        // opened a file in between (then the output simply goes nowhere).
+        if let Ok(f) = std::fs::OpenOptions::new().write(true).open("/dev/null") {
+            let _ = f.into_raw_fd();
+        }
+    }
+}

@@ -1,0 +1,173 @@
+//! Issue #21 item 4: SIGINT, SIGTERM and SIGHUP stop `smg demo` (headless
+//! and in its terminal UI, the UI of `smg run`) as a confirmed quit does:
+//! the trial's recording is finished (every frame its index lists decodes),
+//! `session_stop` is written, the lock is released, the terminal is left
+//! in its normal screen with the cursor shown, and the process exits with
+//! 128 + the signal's number; a resume then marks the trial interrupted.
+
+#[path = "store_support.rs"]
+mod store_support;
+#[path = "tui_tmux_support.rs"]
+mod tui_tmux_support;
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use smg::session::recording::VideoReader;
+use smg::sim::read_table;
+use store_support::TempRoot;
+use tui_tmux_support::{tmux_available, Tmux, BIN};
+
+const FIRST: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01_frames.csv";
+
+fn rows(path: &Path) -> usize {
+    fs::read_to_string(path).map_or(0, |t| t.lines().count().saturating_sub(1))
+}
+
+fn signal(pid: u32, name: &str) {
+    let st = Command::new("kill")
+        .args(["-s", name, &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success(), "kill -s {name} {pid}");
+}
+
+/// What a stop on a signal must leave in `dir`.
+fn check_stopped(dir: &Path, what: &str) {
+    assert!(!dir.join(".lock").exists(), "{what}: lock left behind");
+    let events = read_table(&dir.join("events.csv")).unwrap();
+    let last = events.last().unwrap();
+    assert_eq!(last["kind"], "session_stop", "{what}: last event {last:?}");
+    // The recording is finished: every frame its index lists decodes.
+    let video = dir.join(FIRST.replace("_frames.csv", "_frames.mkv"));
+    let index = dir.join(FIRST.replace("_frames.csv", "_frames_video.csv"));
+    let listed = rows(&index);
+    assert!(listed > 10, "{what}: {listed} frames recorded");
+    let mut r = VideoReader::open(&video).unwrap();
+    let mut decoded = 0;
+    while r.next_frame().unwrap().is_some() {
+        decoded += 1;
+    }
+    assert_eq!(decoded, listed, "{what}: frames decodable / listed");
+}
+
+#[test]
+fn a_signal_stops_the_headless_demo_as_a_quit_does() {
+    for (sig, code) in [("TERM", 143), ("INT", 130), ("HUP", 129)] {
+        let root = TempRoot::new(&format!("signal-{sig}"));
+        let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
+        let mut child = Command::new(BIN)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args([
+                "demo",
+                "--headless",
+                "--record",
+                "--protocol",
+                "protocols/quick.toml",
+            ])
+            .args(["--speed", "1", "--seed", "4", "--sessions"])
+            .arg(root.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while rows(&dir.join(FIRST)) < 30 {
+            assert!(
+                Instant::now() < deadline,
+                "SIG{sig}: the trial never started"
+            );
+            assert!(child.try_wait().unwrap().is_none(), "the demo ended early");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        signal(child.id(), sig);
+        let out = child.wait_with_output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(code), "SIG{sig}: {stdout}");
+        assert!(stdout.contains(&format!("stopped on SIG{sig}")), "{stdout}");
+        assert!(
+            stdout.contains("continue with: smg demo --resume"),
+            "{stdout}"
+        );
+        check_stopped(&dir, &format!("SIG{sig}"));
+        if sig == "TERM" {
+            // A resume marks the stopped trial interrupted, as after a quit.
+            let out = Command::new(BIN)
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .args(["demo", "--headless", "--resume"])
+                .arg(&dir)
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let trials = read_table(&dir.join("trials.csv")).unwrap();
+            assert_eq!(trials[0]["status"], "interrupted", "{trials:?}");
+        }
+    }
+}
+
+/// The pid of the process the pane's shell runs.
+fn pane_child(t: &Tmux) -> Option<u32> {
+    let out = t.cmd(&["display-message", "-p", "-t", &t.session, "#{pane_pid}"]);
+    let shell = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    let kids = fs::read_to_string(format!("/proc/{shell}/task/{shell}/children")).ok()?;
+    kids.split_whitespace().next()?.parse().ok()
+}
+
+#[test]
+fn a_signal_restores_the_terminal_of_the_session_ui() {
+    if !tmux_available() {
+        assert!(
+            std::env::var("SMG_REQUIRE_ALL").as_deref() != Ok("1"),
+            "tmux is required (SMG_REQUIRE_ALL=1)"
+        );
+        eprintln!("SKIPPED a_signal_restores_the_terminal_of_the_session_ui: no tmux");
+        return;
+    }
+    for (sig, code) in [("TERM", 143), ("HUP", 129)] {
+        let root = TempRoot::new(&format!("signal-ui-{sig}"));
+        let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
+        let mut t = Tmux::new(&format!("sig{sig}"));
+        t.start(
+            "sig",
+            &format!(
+                "{BIN} demo --no-display --record --protocol protocols/quick.toml --speed 1 --seed 4 --sessions {}",
+                root.path().display()
+            ),
+        );
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while rows(&dir.join(FIRST)) < 30 {
+            assert!(
+                Instant::now() < deadline,
+                "the trial never started:\n{}",
+                t.screen()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let alt = |t: &Tmux| {
+            let o = t.cmd(&[
+                "display-message",
+                "-p",
+                "-t",
+                &t.session,
+                "#{alternate_on} #{cursor_flag}",
+            ]);
+            String::from_utf8_lossy(&o.stdout).trim().to_string()
+        };
+        assert_eq!(
+            alt(&t),
+            "1 0",
+            "the UI is in the alternate screen, cursor hidden"
+        );
+        signal(pane_child(&t).expect("the demo's pid"), sig);
+        let s = t.wait_for("SMG-EXITED");
+        assert!(s.contains(&format!("SMG-EXITED {code}")), "SIG{sig}:\n{s}");
+        assert_eq!(alt(&t), "0 1", "SIG{sig}: terminal not restored:\n{s}");
+        check_stopped(&dir, &format!("SIG{sig} in the UI"));
+    }
+}
