@@ -145,3 +145,24 @@ fn a_patch_applies_to_the_shipped_script_and_a_stale_one_is_named() {
     let err = support::patch::apply("a = 1\nb = 5\nc = 3\n", patch).unwrap_err();
     assert!(err.contains("hunk 1"), "{err}");
 }
+
+/// Issue #21 item 8: a file over the size limit is refused before it is
+/// read, a device that never ends (`/dev/zero`) included.
+#[test]
+fn an_oversized_script_is_refused_before_it_is_read() {
+    let big = Path::new(env!("CARGO_TARGET_TMPDIR")).join("oversized_protocol.toml");
+    let mut text = String::from("# padding\n");
+    while text.len() as u64 <= smg::protocol::MAX_PROTOCOL_BYTES {
+        text.push_str("# ........................................................\n");
+    }
+    std::fs::write(&big, &text).unwrap();
+    for path in [big.as_path(), Path::new("/dev/zero")] {
+        let e = load(path).unwrap_err();
+        let msg = e.to_string();
+        assert!(matches!(e, ProtocolError::Io { .. }), "{msg}");
+        assert!(
+            msg.contains("1048576 bytes") && msg.contains(&path.display().to_string()),
+            "{msg}"
+        );
+    }
+}

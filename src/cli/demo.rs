@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
+use super::signals::StopSignals;
 use crate::display::{DisplayClient, DisplayFeed};
 use crate::protocol::Protocol;
 use crate::session::runner::{RunOutcome, Runner, RunnerHandle};
@@ -106,12 +107,15 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     } else {
         return run_tui(a, &outputs);
     };
+    // A SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
+    let signals = StopSignals::install().context("install the signal handlers")?;
+    let mut stop = |_: &Runner| signals.caught().is_some();
     let report = match &a.resume {
         Some(dir) => {
             let (mut runner, protocol, cfg) = sim::resume_demo_runner(dir, a.speed)
                 .with_context(|| format!("resume {}", dir.display()))?;
             outputs.attach(&mut runner)?;
-            sim::drive(runner, &protocol, &cfg, &mut |_| false)
+            sim::drive(runner, &protocol, &cfg, &mut stop)
                 .with_context(|| format!("resume {}", dir.display()))?
         }
         None => {
@@ -123,13 +127,40 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
             );
             let (mut runner, protocol) = sim::new_demo_runner(&cfg)?;
             outputs.attach(&mut runner)?;
-            sim::drive(runner, &protocol, &cfg, &mut |_| false)?
+            sim::drive(runner, &protocol, &cfg, &mut stop)?
         }
     };
-    print!("{}", summary(&report, headless_why));
-    Ok(match report.outcome {
-        RunOutcome::Finished(_) => ExitCode::SUCCESS,
-        RunOutcome::Stopped => ExitCode::from(1),
+    closing(&report, headless_why, &signals, false)
+}
+
+/// The closing lines (the summary; how to continue a stopped session) and
+/// the exit code: 0 when the session ended, 1 when it was stopped, 128 +
+/// the signal's number when a signal stopped it. Not `print!`: after a
+/// SIGHUP there may be no terminal to print to.
+fn closing(
+    report: &DemoReport,
+    how: &str,
+    signals: &StopSignals,
+    continue_line: bool,
+) -> anyhow::Result<ExitCode> {
+    use std::io::Write;
+    let mut out = std::io::stdout();
+    let caught = signals.caught();
+    if let Some(sig) = caught {
+        let _ = writeln!(out, "smg demo: stopped on {}", StopSignals::name(sig));
+    }
+    let _ = write!(out, "{}", summary(report, how));
+    if report.outcome == RunOutcome::Stopped && (continue_line || caught.is_some()) {
+        let _ = writeln!(
+            out,
+            "continue with: smg demo --resume {}",
+            report.dir.display()
+        );
+    }
+    Ok(match (report.outcome, caught) {
+        (RunOutcome::Finished(_), _) => ExitCode::SUCCESS,
+        (RunOutcome::Stopped, Some(sig)) => StopSignals::exit_code(sig),
+        (RunOutcome::Stopped, None) => ExitCode::from(1),
     })
 }
 
@@ -180,6 +211,7 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
             (r, p, cfg)
         }
     };
+    let signals = StopSignals::install().context("install the signal handlers")?;
     let dir = runner.store().dir().to_path_buf();
     let manifest = runner.store().manifest().clone();
     let display = demo_display(a.no_display);
@@ -212,6 +244,9 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
     let ui = crate::tui::run_session_until(
         &mut app,
         &mut |app| {
+            if signals.caught().is_some() {
+                return true;
+            }
             // A trial's result goes after a while: the simulated investigator
             // does not press keys.
             match (&app.modal, result_since) {
@@ -233,7 +268,9 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
         None,
     );
     let outcome = app.backend.stop();
-    ui?;
+    if signals.caught().is_none() {
+        ui?;
+    }
     let outcome = outcome
         .with_context(|| format!("simulated session in {}", dir.display()))?
         .unwrap_or(RunOutcome::Stopped);
@@ -246,14 +283,7 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
         frames: last.status.frames,
         session_s: last.view.t_s,
     };
-    print!("{}", summary(&report, &how));
-    if report.outcome == RunOutcome::Stopped {
-        println!("continue with: smg demo --resume {}", report.dir.display());
-    }
-    Ok(match report.outcome {
-        RunOutcome::Finished(_) => ExitCode::SUCCESS,
-        RunOutcome::Stopped => ExitCode::from(1),
-    })
+    closing(&report, &how, &signals, true)
 }
 
 /// The demo's closing lines: where the session is, and a table of trials.

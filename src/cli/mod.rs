@@ -11,6 +11,7 @@ pub mod replay;
 pub mod run;
 pub mod source;
 pub mod streams;
+pub mod signals;
 pub mod track;
 
 use std::process::ExitCode;
