@@ -28,6 +28,7 @@ use crate::display::{DisplayClient, DisplayFeed};
 use crate::protocol::Protocol;
 use crate::session::runner::{RunOutcome, Runner, RunnerHandle};
 use crate::session::store::TRIALS_FILE;
+use crate::sim::cohort;
 use crate::sim::investigator::SimInvestigator;
 use crate::sim::participant::Profile;
 use crate::sim::{self, DemoConfig, DemoReport};
@@ -40,6 +41,14 @@ use crate::tui::style::Theme;
 pub enum Skill {
     Skilled,
     Unskilled,
+}
+
+/// A simulated cohort (`--cohort`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Cohort {
+    /// Nine people like the seed paper's (three SCI survivors, six
+    /// uninjured; `sim::cohort`).
+    Paper,
 }
 
 #[derive(Debug, Args)]
@@ -61,18 +70,30 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Continue the interrupted demo session in this folder.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["protocol", "sessions", "seed", "participant", "skill", "amp", "record"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["protocol", "sessions", "seed", "participant", "skill", "amp", "record", "cohort", "participants"])]
     pub resume: Option<PathBuf>,
-    /// Participant label (letters and digits).
-    #[arg(long, default_value = "SIM01")]
+    /// Participant label (letters and digits) of a single participant.
+    #[arg(long, default_value = "SIM01", conflicts_with = "participants")]
     pub participant: String,
-    /// The simulated participant's skill.
-    #[arg(long, value_enum, default_value_t = Skill::Skilled)]
-    pub skill: Skill,
+    /// One of the fixed test profiles instead of a paper-like participant
+    /// (the default is the paper-like cohort's median participant). With
+    /// `--participants`, every participant has this profile.
+    #[arg(long, value_enum)]
+    pub skill: Option<Skill>,
+    /// Run a whole simulated cohort, one session per participant, headless
+    /// (`paper`: nine like the seed paper's, P01..P09).
+    #[arg(long, value_enum)]
+    pub cohort: Option<Cohort>,
+    /// Run N simulated participants, labelled P01..PNN, one session each,
+    /// headless; participant i is the paper-like cohort's member
+    /// ((i - 1) mod 9) + 1, its seed derived from --seed and i.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=99))]
+    pub participants: Option<u32>,
     /// Tissue motion at a full pose, px of the 256x256 working image: the
-    /// participant's motion range (e.g. 2 for tiny motions).
-    #[arg(long, default_value_t = 12.0, value_parser = positive)]
-    pub amp: f64,
+    /// participant's motion range (e.g. 2 for tiny motions); default 12
+    /// for `--skill`, the paper-like participant's own otherwise.
+    #[arg(long, value_parser = positive)]
+    pub amp: Option<f64>,
     /// In the terminal UI, do not start the participant's display even
     /// when an X display is there.
     #[arg(long)]
@@ -95,6 +116,9 @@ fn positive(s: &str) -> Result<f64, String> {
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    if a.cohort.is_some() || a.participants.is_some() {
+        return run_cohort(&a);
+    }
     let headless_why = if a.headless {
         "headless, as asked"
     } else if !std::io::stdout().is_terminal() {
@@ -125,20 +149,75 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
 
 /// The demo's configuration from its arguments.
 fn config(a: &DemoArgs) -> DemoConfig {
-    let mut cfg = DemoConfig::new(&a.protocol, &a.sessions, a.seed);
-    cfg.participant = a.participant.clone();
+    participant_config(a, &a.participant, a.seed, cohort::MEDIAN)
+}
+
+/// The configuration of participant `label` with `seed`: the `--skill`
+/// profile, or else member `number` of the paper-like cohort.
+fn participant_config(a: &DemoArgs, label: &str, seed: u64, number: usize) -> DemoConfig {
+    let mut cfg = match a.skill {
+        None => cohort::member(number, seed).config(&a.protocol, &a.sessions, label),
+        Some(skill) => {
+            let mut cfg = DemoConfig::new(&a.protocol, &a.sessions, seed);
+            if skill == Skill::Unskilled {
+                let weak = cfg.profile.weak.clone();
+                cfg.profile = Profile {
+                    weak,
+                    ..Profile::unskilled(seed)
+                };
+            }
+            cfg
+        }
+    };
+    cfg.participant = label.to_string();
     cfg.speed = a.speed;
-    cfg.amp_px = a.amp;
+    if let Some(amp) = a.amp {
+        cfg.amp_px = amp;
+    }
     cfg.record = a.record;
     cfg.tracker = a.tracker;
-    if a.skill == Skill::Unskilled {
-        let weak = cfg.profile.weak.clone();
-        cfg.profile = Profile {
-            weak,
-            ..Profile::unskilled(a.seed)
-        };
-    }
     cfg
+}
+
+/// `--cohort` / `--participants`: one headless session per participant,
+/// in turn; a summary for each and a closing line.
+fn run_cohort(a: &DemoArgs) -> anyhow::Result<ExitCode> {
+    let n = a.participants.map_or(9, |n| n as usize);
+    let how = "headless: a cohort runs one session after another";
+    let mut stopped = 0;
+    let started = Instant::now();
+    for i in 0..n {
+        let label = format!("P{:02}", i + 1);
+        let seed = cohort::participant_seed(a.seed, i);
+        let cfg = participant_config(a, &label, seed, i % 9 + 1);
+        eprintln!(
+            "smg demo: {label} ({}, {}, seed {seed}) {} of {n}, {}",
+            cfg.profile.name,
+            cfg.cohort,
+            i + 1,
+            a.protocol.display()
+        );
+        let report = sim::run_demo(&cfg).with_context(|| format!("participant {label}"))?;
+        print!("{}", summary(&report, how));
+        if report.outcome == RunOutcome::Stopped {
+            stopped += 1;
+        }
+    }
+    println!(
+        "smg demo: {n} simulated participants in {:.1} s under {}{}",
+        started.elapsed().as_secs_f64(),
+        a.sessions.display(),
+        if stopped > 0 {
+            format!(", {stopped} stopped")
+        } else {
+            String::new()
+        }
+    );
+    Ok(if stopped == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// How long the UI stays after the session ended, and a trial's result
@@ -234,6 +313,8 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
         elapsed: started.elapsed(),
         frames: last.status.frames,
         session_s: last.view.t_s,
+        profile: cfg.profile.name.clone(),
+        cohort: cfg.cohort.clone(),
     };
     print!("{}", summary(&report, &how));
     if report.outcome == RunOutcome::Stopped {
@@ -248,12 +329,14 @@ fn run_tui(a: DemoArgs) -> anyhow::Result<ExitCode> {
 /// The demo's closing lines: where the session is, and a table of trials.
 pub fn summary(r: &DemoReport, how: &str) -> String {
     let mut s = format!(
-        "session folder: {}\nsmg demo ({how}): {}, {} frames, {:.0} s of session time in {:.1} s\n",
+        "session folder: {}\nsmg demo ({how}): {}, simulated participant profile {} ({}), {} frames, {:.0} s of session time in {:.1} s\n",
         r.dir.display(),
         match r.outcome {
             RunOutcome::Finished(o) => format!("{o:?}").to_lowercase(),
             RunOutcome::Stopped => "stopped".into(),
         },
+        r.profile,
+        r.cohort,
         r.frames,
         r.session_s,
         r.elapsed.as_secs_f64()

@@ -39,6 +39,13 @@ pub struct InvestigatorParams {
     /// be used, and the calibration is rejected).
     pub right_pose_max_wait_s: f64,
     pub seed: u64,
+    /// The intake's cohort answer (`None`: the protocol's first choice).
+    #[serde(default)]
+    pub cohort: Option<String>,
+    /// The placement chosen for the 2-DOF phase when the protocol offers
+    /// it (`None`, or not offered: the first one offered).
+    #[serde(default)]
+    pub placement_2d: Option<String>,
 }
 
 impl Default for InvestigatorParams {
@@ -49,6 +56,8 @@ impl Default for InvestigatorParams {
             min_updown_px: 1.0,
             right_pose_max_wait_s: 8.0,
             seed: 1,
+            cohort: None,
+            placement_2d: None,
         }
     }
 }
@@ -104,7 +113,12 @@ impl SimInvestigator {
             }
             let v = match &f.kind {
                 // The study's first cohort (SCI survivors) unless told otherwise.
-                IntakeKind::Choice { choices } if f.id == "cohort" => choices[0].id.clone(),
+                IntakeKind::Choice { choices } if f.id == "cohort" => self
+                    .params
+                    .cohort
+                    .clone()
+                    .filter(|c| choices.iter().any(|x| &x.id == c))
+                    .unwrap_or_else(|| choices[0].id.clone()),
                 IntakeKind::Choice { choices } => {
                     let i = self.pick(0, choices.len() as i64 - 1) as usize;
                     choices[i].id.clone()
@@ -341,7 +355,12 @@ impl Investigator for SimInvestigator {
                 Decision::Act(Action::Choose { value })
             }
             PlanKind::ChoosePlacement2d { choices } => Decision::Act(Action::Choose {
-                value: choices[0].clone(),
+                value: self
+                    .params
+                    .placement_2d
+                    .clone()
+                    .filter(|p| choices.iter().any(|c| c.eq_ignore_ascii_case(p)))
+                    .unwrap_or_else(|| choices[0].clone()),
             }),
             PlanKind::Calibrate { .. } => self.calibrate(view, &allowed, None),
             PlanKind::Calibrate2d {

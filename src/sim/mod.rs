@@ -15,6 +15,7 @@
 //! participant's and the investigator's settings (which a resume reads
 //! back).
 
+pub mod cohort;
 pub mod investigator;
 pub mod participant;
 
@@ -70,6 +71,13 @@ pub struct DemoConfig {
     /// Tracker configuration (the default: `anchored`).
     #[serde(default)]
     pub tracker: crate::tracking::TrackerConfig,
+    /// The participant's cohort in `session.json` (`sci`, `uninjured`).
+    #[serde(default = "default_cohort")]
+    pub cohort: String,
+}
+
+fn default_cohort() -> String {
+    "sci".into()
 }
 
 impl DemoConfig {
@@ -103,6 +111,7 @@ impl DemoConfig {
             preview: false,
             record: false,
             tracker: Default::default(),
+            cohort: default_cohort(),
         }
     }
 
@@ -136,6 +145,10 @@ pub struct DemoReport {
     pub frames: u64,
     /// Session time at the end, s.
     pub session_s: f64,
+    /// The simulated participant's profile name (`skilled`, `paper-P9`)
+    /// and cohort.
+    pub profile: String,
+    pub cohort: String,
 }
 
 /// The prefix of the note that records a demo's configuration.
@@ -170,7 +183,7 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     let trajectory_seed = protocol.seed();
     let new = NewSession {
         participant,
-        cohort: "sci".into(),
+        cohort: cfg.cohort.clone(),
         investigator: "simulated".into(),
         protocol: ProtocolRef::from_file(&cfg.protocol)?,
         source: SourceRef {
@@ -264,6 +277,8 @@ fn drive(
         elapsed: started.elapsed(),
         frames,
         session_s,
+        profile: cfg.profile.name.clone(),
+        cohort: cfg.cohort.clone(),
     })
 }
 

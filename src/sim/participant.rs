@@ -65,6 +65,46 @@ pub struct Profile {
     pub noise: f64,
     /// Unsteadiness of a held pose, standard deviation in pose units.
     pub tremor: f64,
+    /// Reaction delay to a target that starts moving from a hold, s: a
+    /// movement one cannot predict is answered later than a smooth one is
+    /// tracked (paper fig. 4: the rapid segment is the hardest). The
+    /// larger of this and `reaction_s` applies.
+    #[serde(default)]
+    pub step_reaction_s: f64,
+    /// How motor noise worsens with the target's speed: the noise's
+    /// standard deviation is `noise * (1 + speed_noise * v)`, `v` the seen
+    /// target's speed in pose units per second (paper fig. 4: every
+    /// participant's error grew with each faster segment).
+    #[serde(default)]
+    pub speed_noise: f64,
+    /// How prediction worsens with the target's speed: the anticipation
+    /// in force is `anticipation / (1 + speed_lag * v)`.
+    #[serde(default)]
+    pub speed_lag: f64,
+    /// Fatigue: the reaction delay, the movement's time constant and the
+    /// motor noise grow by this fraction per hour of session time.
+    #[serde(default)]
+    pub fatigue_per_h: f64,
+    /// Placement (`SCM`) → factor on noise and tremor there (how well this
+    /// person's tissue at that placement serves; 1 where absent).
+    #[serde(default)]
+    pub placement_noise: BTreeMap<String, f64>,
+    /// Placement → factor on the pose there: the size of the motions this
+    /// person makes at that placement (1 where absent; the tissue motion at
+    /// a full pose is the phantom's `amp` times this).
+    #[serde(default)]
+    pub placement_range: BTreeMap<String, f64>,
+    /// 2-DOF signal coupling (paper fig. 7, participants 3-5): while
+    /// following or practising in 2-DOF, the horizontal pose picks up this
+    /// fraction of the vertical one (moving up also moves right), so a
+    /// quadrant of the workspace is out of reach.
+    #[serde(default)]
+    pub coupling_2d: f64,
+    /// 2-DOF binding (paper fig. 7, participants 6-8): the largest
+    /// horizontal pose reached while following or practising in 2-DOF, as
+    /// a fraction of the calibrated right pose (`None`: no limit).
+    #[serde(default)]
+    pub reach_2d: Option<f64>,
     /// Placement (`SCM`) or placement and motion label
     /// (`SCM.selfSelected`) → weakness there.
     pub weak: BTreeMap<String, Weakness>,
@@ -84,6 +124,7 @@ impl Profile {
             tremor: 0.01,
             weak: BTreeMap::new(),
             seed,
+            ..Profile::still()
         }
     }
 
@@ -99,7 +140,40 @@ impl Profile {
             tremor: 0.03,
             weak: BTreeMap::new(),
             seed,
+            ..Profile::still()
         }
+    }
+
+    /// No reaction delay, no lag, no noise, nothing worsening: the base
+    /// the named profiles are built on.
+    pub fn still() -> Profile {
+        Profile {
+            name: "still".into(),
+            reaction_s: 0.0,
+            time_constant_s: 1e-3,
+            anticipation: 0.0,
+            overshoot: 0.0,
+            noise: 0.0,
+            tremor: 0.0,
+            step_reaction_s: 0.0,
+            speed_noise: 0.0,
+            speed_lag: 0.0,
+            fatigue_per_h: 0.0,
+            placement_noise: BTreeMap::new(),
+            placement_range: BTreeMap::new(),
+            coupling_2d: 0.0,
+            reach_2d: None,
+            weak: BTreeMap::new(),
+            seed: 0,
+        }
+    }
+
+    /// A per-placement factor (`placement_noise`, `placement_range`),
+    /// compared without regard to case; 1 where absent.
+    fn factor(map: &BTreeMap<String, f64>, placement: Option<&str>) -> f64 {
+        placement
+            .and_then(|p| map.iter().find(|(k, _)| k.eq_ignore_ascii_case(p)))
+            .map_or(1.0, |(_, v)| *v)
     }
 
     /// The weakness that applies at `placement` with motion label `motion`.
@@ -174,6 +248,10 @@ struct Inner {
     dir: (f64, f64),
     turn_at: (f64, f64),
     last_aim: Option<PhantomPose>,
+    /// The placement of the step on show, and whether a 2-DOF task (or its
+    /// practice) is on the participant's display.
+    placement: Option<String>,
+    task_2d: bool,
     rng: Rng,
 }
 
@@ -205,6 +283,8 @@ impl SimParticipant {
                 dir: (0.0, 0.0),
                 turn_at: (0.0, 0.0),
                 last_aim: None,
+                placement: None,
+                task_2d: false,
                 rng,
             })),
         }
@@ -238,12 +318,24 @@ impl SimParticipant {
     pub fn pose_at(&self, t_src: f64) -> PhantomPose {
         self.lock().pose_at(t_src)
     }
+
+    /// Shows the participant a 1-D target at `y` (0 top, 1 bottom) at
+    /// session time `t` during a trial at `placement`, without a runner:
+    /// the cue [`SimParticipant::observe`] takes from a trial's display.
+    /// For the model-only fit ([`crate::sim::cohort::model_trial`]).
+    pub fn show_target_1d(&self, t: f64, placement: &str, y: f64) {
+        let mut me = self.lock();
+        me.placement = Some(placement.to_string());
+        me.task_2d = false;
+        me.cue(t, Goal::Follow(pose_1d(y)));
+    }
 }
 
 impl Inner {
     fn observe(&mut self, view: &View) {
         let t = view.t_s;
         if let Some(step) = &view.step {
+            self.placement = step.placement.clone();
             if matches!(
                 step.kind,
                 PlanKind::Calibrate { .. } | PlanKind::Calibrate2d { .. }
@@ -297,6 +389,12 @@ impl Inner {
                 None => Goal::Practice { two_dof: true },
             },
         };
+        self.task_2d = matches!(view.display, Display::Task2d { .. });
+        self.cue(t, goal);
+    }
+
+    /// Notes what the display asks from session time `t` on.
+    fn cue(&mut self, t: f64, goal: Goal) {
         if self.cues.back().is_none_or(|(_, g)| *g != goal) {
             self.cues.push_back((t, goal));
         }
@@ -316,9 +414,29 @@ impl Inner {
             .copied()
     }
 
+    /// Fatigue's factor at session time `t` (exactly 1 without fatigue).
+    fn fatigue(&self, t: f64) -> f64 {
+        1.0 + self.profile.fatigue_per_h * t.max(0.0) / 3600.0
+    }
+
+    /// The reaction delay at session time `t`.
+    fn reaction(&self, t: f64) -> f64 {
+        self.profile.reaction_s * self.fatigue(t)
+    }
+
+    /// Speed of the target shown at session time `t`, pose units per s
+    /// (0 when none is shown).
+    fn target_speed(&self, t: f64) -> f64 {
+        const DT: f64 = 0.1;
+        match (self.target_at(t), self.target_at(t - DT)) {
+            (Some(a), Some(b)) => (a.p - b.p).abs().max((a.q - b.q).abs()) / DT,
+            _ => 0.0,
+        }
+    }
+
     /// Where the participant aims at time `t` (seen `reaction_s` ago).
     fn aim(&self, t: f64) -> (PhantomPose, bool) {
-        let d = self.profile.reaction_s;
+        let d = self.reaction(t);
         let seen = t - d;
         let Some((_, goal)) = self.cue_at(seen) else {
             return (PhantomPose::default(), false);
@@ -360,8 +478,11 @@ impl Inner {
     /// reaction delay has passed the participant still aims where the
     /// target was held.
     fn follow_aim(&self, t: f64, seen_late: PhantomPose) -> PhantomPose {
-        let d = self.profile.reaction_s;
-        let seen_t = t - d * (1.0 - self.profile.anticipation.clamp(0.0, 1.0));
+        let d = self.reaction(t);
+        let anticipation = self.profile.anticipation.clamp(0.0, 1.0)
+            / (1.0 + self.profile.speed_lag * self.target_speed(t - d));
+        let seen_t = t - d * (1.0 - anticipation);
+        let d_step = d.max(self.profile.step_reaction_s * self.fatigue(t));
         let Some(now) = self.target_at(seen_t) else {
             return seen_late;
         };
@@ -376,9 +497,12 @@ impl Inner {
                 _ => None,
             })
             .collect();
-        for w in follows.windows(3) {
-            let [(_, a), (_, b), (tc, c)] = [w[0], w[1], w[2]];
-            if tc > t - d && tc <= seen_t && moved(a, b) <= STILL && moved(b, c) > STILL {
+        // A hold is one cue that stayed (the display repeats no cue): the
+        // target still from `tb` until it moved at `tc`.
+        const HELD_S: f64 = 0.1;
+        for w in follows.windows(2) {
+            let [(tb, b), (tc, c)] = [w[0], w[1]];
+            if tc > t - d_step && tc <= seen_t && tc - tb >= HELD_S && moved(b, c) > STILL {
                 return b;
             }
         }
@@ -386,8 +510,8 @@ impl Inner {
         let dt = 0.05;
         let before = self.target_at(seen_t - dt).unwrap_or(now);
         // (and by the frame the display is behind)
-        let lag = self.profile.time_constant_s + 1.0 / 30.0;
-        let lead = self.profile.anticipation * lag / dt;
+        let lag = self.profile.time_constant_s * self.fatigue(t) + 1.0 / 30.0;
+        let lead = anticipation * lag / dt;
         PhantomPose {
             p: now.p + lead * (now.p - before.p),
             q: now.q + lead * (now.q - before.q),
@@ -443,10 +567,12 @@ impl Inner {
         self.kick = (self.kick.0 * decay, self.kick.1 * decay);
         // Slow motor noise (Ornstein–Uhlenbeck, 0.4 s correlation).
         let tau_n = 0.4;
+        let at = Profile::factor(&self.profile.placement_noise, self.placement.as_deref());
         let sd = if moving {
-            self.profile.noise
+            let v = self.target_speed(t - self.reaction(t));
+            self.profile.noise * self.fatigue(t) * (1.0 + self.profile.speed_noise * v) * at
         } else {
-            self.profile.tremor
+            self.profile.tremor * at
         };
         let a = (-dt / tau_n).exp();
         let b = sd * (1.0 - a * a).sqrt();
@@ -455,20 +581,35 @@ impl Inner {
             a * self.noise.1 + b * self.rng.normal(),
         );
         // First-order movement towards the aim.
-        let k = 1.0 - (-dt / self.profile.time_constant_s.max(1e-3)).exp();
+        let tau = self.profile.time_constant_s * self.fatigue(t);
+        let k = 1.0 - (-dt / tau.max(1e-3)).exp();
         self.pose.p += (aim.p + self.kick.0 - self.pose.p) * k;
         self.pose.q += (aim.q + self.kick.1 - self.pose.q) * k;
-        let out = PhantomPose {
+        let mut out = PhantomPose {
             p: (self.pose.p + self.noise.0).clamp(-1.3, 1.3),
             q: (self.pose.q + self.noise.1).clamp(-0.3, 1.3),
         };
+        if self.task_2d && moving {
+            // Coupling: moving up (p towards -1) drags the horizontal
+            // signal along; binding: the horizontal signal stops short.
+            if self.profile.coupling_2d != 0.0 {
+                out.q += self.profile.coupling_2d * (-out.p).max(0.0);
+            }
+            if let Some(reach) = self.profile.reach_2d {
+                out.q = out.q.min(reach);
+            }
+        }
         self.scaled(out)
     }
 
+    /// The pose as the tissue makes it: times the weak attempt's scale and
+    /// this placement's motion range.
     fn scaled(&self, p: PhantomPose) -> PhantomPose {
+        let s =
+            self.scale * Profile::factor(&self.profile.placement_range, self.placement.as_deref());
         PhantomPose {
-            p: p.p * self.scale,
-            q: p.q * self.scale,
+            p: p.p * s,
+            q: p.q * s,
         }
     }
 }

@@ -1,0 +1,357 @@
+//! The paper-like simulated cohort: nine people like the seed paper's
+//! participants (section IV-A: three cervical SCI survivors, P1, P2 and P9,
+//! and six uninjured, P3-P8), each a fitted [`Profile`] with a motion range,
+//! the placements and motions that are not viable for them (table I and
+//! figure 3's asterisks), how their noise varies with the placement (each
+//! has a best placement, figure 3), and their 2-DOF behaviour (figure 7:
+//! SCI survivors traverse the whole workspace, P3-P5 move coupled, P6-P8
+//! bind along an axis). `smg demo --cohort paper` and `--participants N`
+//! run them; [`Member::config`] makes one's demo configuration.
+//!
+//! Also here: the model-only trial ([`model_trial`]), the participant alone
+//! against a 1-D trajectory with the cursor taken straight from the pose (no
+//! phantom, no tracker), which is how the parameters were fitted (README,
+//! "Simulated cohort"); the real pipeline's figures are measured with
+//! `smg demo` and checked in `tests/sim_cohort.rs`.
+//!
+//! Not here: running sessions (`sim`), the participant's behaviour itself
+//! (`participant`), any reading of session folders.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use super::participant::{Profile, SimParticipant, Weakness};
+use super::DemoConfig;
+use crate::protocol::Trajectory1d;
+
+/// One member of the paper-like cohort.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Member {
+    /// 1..=9, the paper's participant number.
+    pub number: usize,
+    /// `sci` or `uninjured` (the protocol's intake choices).
+    pub cohort: &'static str,
+    pub profile: Profile,
+    /// Tissue motion at a full pose, px of the 256 × 256 working image.
+    pub amp_px: f64,
+    /// The placement this person elects for the 2-DOF phase.
+    pub placement_2d: &'static str,
+}
+
+/// The six placements of table I, in the protocol's order.
+pub const PLACEMENTS: [&str; 6] = ["BIC", "SCM", "TRA", "DEL", "EXT", "FLE"];
+
+/// A row of the cohort's table: everything a member is made of but the
+/// seed. Noise factors and motion ranges are per placement in
+/// [`PLACEMENTS`] order.
+struct Row {
+    cohort: &'static str,
+    /// How much slower, less predictive and noisier than [`BEST`] (1: as
+    /// the best; the dynamic parameters scale with it, see [`member`]).
+    skill: f64,
+    placement_noise: [f64; 6],
+    placement_range: [f64; 6],
+    weak: &'static [(&'static str, Weakness)],
+    amp_px: f64,
+    coupling_2d: f64,
+    reach_2d: Option<f64>,
+    placement_2d: &'static str,
+}
+
+/// The fitted dynamics of the cohort's best participant (skill 1); a
+/// member of skill `k` has every delay, time constant, overshoot, noise,
+/// speed lag and fatigue times `k`, and `k` times the best's shortfall
+/// from perfect anticipation.
+pub struct Best {
+    pub reaction_s: f64,
+    pub step_reaction_s: f64,
+    pub time_constant_s: f64,
+    pub anticipation: f64,
+    pub overshoot: f64,
+    pub noise: f64,
+    pub tremor: f64,
+    pub speed_noise: f64,
+    pub speed_lag: f64,
+    pub fatigue_per_h: f64,
+}
+
+pub const BEST: Best = Best {
+    reaction_s: 0.22,
+    step_reaction_s: 0.36,
+    time_constant_s: 0.08,
+    anticipation: 0.88,
+    overshoot: 0.12,
+    noise: 0.03,
+    tremor: 0.012,
+    speed_noise: 0.3,
+    speed_lag: 0.05,
+    fatigue_per_h: 0.1,
+};
+
+/// The fitted cohort (README, "Simulated cohort": targets, method, seed).
+/// Best placements (noise factor < 1): P1 TRA, P2 SCM, P3 BIC, P4 DEL,
+/// P5 EXT, P6 FLE, P7 BIC, P8 SCM, P9 EXT, so every placement is somebody's
+/// best (section V-A-2). DEL is poor for the SCI survivors, the shoulder
+/// placements (TRA, DEL) for P7 (adhesive capsulitis).
+const ROWS: [Row; 9] = [
+    // P1: SCI, C5-7 complete, more arm control than most.
+    Row {
+        cohort: "sci",
+        skill: 1.15,
+        placement_noise: [1.05, 1.15, 0.5, 1.45, 1.0, 1.1],
+        placement_range: [1.0, 0.45, 0.8, 0.6, 0.7, 0.5],
+        weak: &[("TRA.selfSelected", Weakness::Recalibrate(1))],
+        amp_px: 10.0,
+        coupling_2d: 0.0,
+        reach_2d: None,
+        placement_2d: "TRA",
+    },
+    // P2: SCI, C5 partial, little hand function: prescribed BIC, TRA and
+    // FLE not viable (figure 3).
+    Row {
+        cohort: "sci",
+        skill: 1.2,
+        placement_noise: [1.1, 0.5, 1.1, 1.5, 1.0, 1.2],
+        placement_range: [0.6, 0.5, 0.5, 0.4, 0.35, 0.3],
+        weak: &[
+            ("BIC.prescribed", Weakness::NotViable),
+            ("TRA.prescribed", Weakness::NotViable),
+            ("FLE.prescribed", Weakness::NotViable),
+            ("SCM.prescribed", Weakness::Recalibrate(1)),
+        ],
+        amp_px: 9.0,
+        coupling_2d: 0.0,
+        reach_2d: None,
+        placement_2d: "DEL",
+    },
+    // P3: uninjured; coupled in 2-DOF.
+    Row {
+        cohort: "uninjured",
+        skill: 1.05,
+        placement_noise: [0.5, 1.1, 1.0, 1.05, 1.15, 1.2],
+        placement_range: [1.3, 0.5, 0.9, 1.0, 0.6, 0.5],
+        weak: &[],
+        amp_px: 11.0,
+        coupling_2d: 0.45,
+        reach_2d: None,
+        placement_2d: "TRA",
+    },
+    // P4: uninjured, the best; coupled in 2-DOF.
+    Row {
+        cohort: "uninjured",
+        skill: 1.0,
+        placement_noise: [1.0, 1.2, 1.1, 0.5, 1.05, 1.1],
+        placement_range: [1.2, 0.6, 1.0, 1.2, 0.8, 0.6],
+        weak: &[],
+        amp_px: 12.0,
+        coupling_2d: 0.35,
+        reach_2d: None,
+        placement_2d: "EXT",
+    },
+    // P5: uninjured; one prescribed TRA calibration failed (figure 3);
+    // coupled in 2-DOF.
+    Row {
+        cohort: "uninjured",
+        skill: 1.1,
+        placement_noise: [1.05, 1.15, 1.3, 1.1, 0.5, 1.0],
+        placement_range: [1.0, 0.4, 0.7, 0.9, 1.1, 0.8],
+        weak: &[("TRA.prescribed", Weakness::Recalibrate(2))],
+        amp_px: 10.0,
+        coupling_2d: 0.55,
+        reach_2d: None,
+        placement_2d: "BIC",
+    },
+    // P6: uninjured; binds in 2-DOF.
+    Row {
+        cohort: "uninjured",
+        skill: 1.05,
+        placement_noise: [1.1, 1.2, 1.05, 1.0, 1.1, 0.5],
+        placement_range: [1.1, 0.5, 0.8, 0.9, 0.7, 0.9],
+        weak: &[],
+        amp_px: 11.0,
+        coupling_2d: 0.0,
+        reach_2d: Some(0.45),
+        placement_2d: "EXT",
+    },
+    // P7: uninjured, adhesive capsulitis: the shoulder placements much
+    // worse, prescribed SCM and TRA and self-selected DEL not viable
+    // (figure 3); binds in 2-DOF.
+    Row {
+        cohort: "uninjured",
+        skill: 1.15,
+        placement_noise: [0.5, 1.1, 2.2, 2.4, 1.0, 1.05],
+        placement_range: [1.0, 0.5, 0.4, 0.35, 0.7, 0.7],
+        weak: &[
+            ("SCM.prescribed", Weakness::NotViable),
+            ("TRA.prescribed", Weakness::NotViable),
+            ("DEL.selfSelected", Weakness::NotViable),
+        ],
+        amp_px: 10.0,
+        coupling_2d: 0.0,
+        reach_2d: Some(0.35),
+        placement_2d: "BIC",
+    },
+    // P8: uninjured; binds in 2-DOF, but the best letter U (at SCM).
+    Row {
+        cohort: "uninjured",
+        skill: 1.05,
+        placement_noise: [1.1, 0.5, 1.15, 1.05, 1.0, 1.2],
+        placement_range: [1.0, 0.9, 0.7, 0.8, 0.6, 0.5],
+        weak: &[],
+        amp_px: 11.0,
+        coupling_2d: 0.0,
+        reach_2d: Some(0.7),
+        placement_2d: "SCM",
+    },
+    // P9: SCI, old T4 complete and recent C7 partial; intact arms and
+    // hands.
+    Row {
+        cohort: "sci",
+        skill: 1.1,
+        placement_noise: [1.0, 1.1, 1.05, 1.4, 0.5, 1.0],
+        placement_range: [1.1, 0.4, 0.7, 0.5, 0.9, 0.7],
+        weak: &[("DEL.prescribed", Weakness::Recalibrate(1))],
+        amp_px: 10.0,
+        coupling_2d: 0.0,
+        reach_2d: None,
+        placement_2d: "BIC",
+    },
+];
+
+/// The number of the cohort's median participant (by the model-only mean
+/// error over all placements; README, "Simulated cohort"): the single
+/// demo's default.
+pub const MEDIAN: usize = 9;
+
+/// Member `number` (1..=9) of the paper-like cohort with `seed` driving
+/// its randomness (noise, the phantom, the investigator).
+pub fn member(number: usize, seed: u64) -> Member {
+    assert!((1..=9).contains(&number), "cohort member {number}");
+    let r = &ROWS[number - 1];
+    let k = r.skill;
+    let per = |v: &[f64; 6]| -> BTreeMap<String, f64> {
+        PLACEMENTS
+            .iter()
+            .zip(v)
+            .map(|(p, x)| (p.to_string(), *x))
+            .collect()
+    };
+    Member {
+        number,
+        cohort: r.cohort,
+        amp_px: r.amp_px,
+        placement_2d: r.placement_2d,
+        profile: Profile {
+            name: format!("paper-P{number}"),
+            reaction_s: BEST.reaction_s * k,
+            time_constant_s: BEST.time_constant_s * k,
+            anticipation: (1.0 - (1.0 - BEST.anticipation) * k).clamp(0.0, 1.0),
+            overshoot: BEST.overshoot * k,
+            noise: BEST.noise * k,
+            tremor: BEST.tremor * k,
+            step_reaction_s: BEST.step_reaction_s * k,
+            speed_noise: BEST.speed_noise,
+            speed_lag: BEST.speed_lag * k,
+            fatigue_per_h: BEST.fatigue_per_h * k,
+            placement_noise: per(&r.placement_noise),
+            placement_range: per(&r.placement_range),
+            coupling_2d: r.coupling_2d,
+            reach_2d: r.reach_2d,
+            weak: r.weak.iter().map(|(k, w)| (k.to_string(), *w)).collect(),
+            seed,
+        },
+    }
+}
+
+/// The seed of the `index`-th (0-based) participant of a multi-participant
+/// demo started with `--seed seed`: distinct per index, and the same for
+/// the same two numbers on every machine (SplitMix64's finaliser).
+pub fn participant_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add((index as u64 + 1).wrapping_mul(0xBF58_476D_1CE4_E5B9));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Member {
+    /// The demo configuration of this member as participant `label`.
+    pub fn config(
+        &self,
+        protocol: impl Into<PathBuf>,
+        sessions: impl Into<PathBuf>,
+        label: &str,
+    ) -> DemoConfig {
+        let seed = self.profile.seed;
+        let mut cfg = DemoConfig::new(protocol, sessions, seed);
+        cfg.participant = label.to_string();
+        cfg.profile = self.profile.clone();
+        cfg.amp_px = self.amp_px;
+        cfg.cohort = self.cohort.to_string();
+        cfg.investigator.cohort = Some(self.cohort.to_string());
+        cfg.investigator.placement_2d = Some(self.placement_2d.to_string());
+        cfg
+    }
+}
+
+/// The errors of one model-only trial: mean absolute error overall and per
+/// segment (in the trajectory's segment order), screen fractions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelTrial {
+    pub mae: f64,
+    pub segments: Vec<(String, f64)>,
+}
+
+/// The participant `profile` alone following `trajectory` at `placement`,
+/// its trial starting at session time `t0_s`, sampled at 30 Hz; the cursor
+/// is the pose itself (0 at up, 1 at down, clamped to the screen), as an
+/// ideal tracker calibrated at the full poses would give. The target is
+/// shown at its start for the engine's 3 s countdown first.
+pub fn model_trial(
+    profile: &Profile,
+    placement: &str,
+    trajectory: &Trajectory1d,
+    t0_s: f64,
+) -> ModelTrial {
+    const FPS: f64 = 30.0;
+    const COUNTDOWN_S: f64 = 3.0;
+    let who = SimParticipant::new(profile.clone(), 0.0);
+    let range = {
+        profile
+            .placement_range
+            .iter()
+            .find(|(k, _)| k.eq_ignore_ascii_case(placement))
+            .map_or(1.0, |(_, v)| *v)
+    };
+    let n_pre = (COUNTDOWN_S * FPS) as i64;
+    let n = (trajectory.length_s() * FPS).round() as i64;
+    let segs = trajectory.segments();
+    let mut sums = vec![(0.0, 0usize); segs.len()];
+    let (mut total, mut count) = (0.0, 0usize);
+    for k in -n_pre..n {
+        let t = k as f64 / FPS;
+        let y = trajectory.target_1d(t.max(0.0));
+        who.show_target_1d(t0_s + t, placement, y);
+        let pose = who.pose_at(t0_s + t);
+        if k < 0 {
+            continue;
+        }
+        let cursor = ((pose.p / range + 1.0) / 2.0).clamp(0.0, 1.0);
+        let e = (cursor - y).abs();
+        total += e;
+        count += 1;
+        if let Some(i) = trajectory.segment_index_at(t) {
+            sums[i].0 += e;
+            sums[i].1 += 1;
+        }
+    }
+    ModelTrial {
+        mae: total / count.max(1) as f64,
+        segments: segs
+            .iter()
+            .zip(sums)
+            .map(|(s, (e, c))| (s.id.clone(), e / c.max(1) as f64))
+            .collect(),
+    }
+}
