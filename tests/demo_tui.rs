@@ -144,7 +144,7 @@ fn the_demo_runs_in_the_terminal_ui_with_the_participants_display() {
     let root = temp_root("x");
     let t = Tmux::new("x");
     t.start(&format!(
-        "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --speed 3 --sessions {}",
+        "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --skill skilled --speed 3 --sessions {}",
         x.display,
         root.display()
     ));
@@ -198,7 +198,7 @@ fn without_an_x_display_the_demo_runs_in_the_ui_and_says_why() {
     let root = temp_root("nox");
     let t = Tmux::new("nox");
     t.start(&format!(
-        "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --sessions {}",
+        "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --skill skilled --sessions {}",
         root.display()
     ));
     let end = t.wait("the demo's end", Duration::from_secs(180), |s| {

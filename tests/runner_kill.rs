@@ -53,6 +53,7 @@ fn sigkill_mid_trial_keeps_every_row_and_resume_redoes_the_trial() {
     let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
     let mut child = smg()
         .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
+        .args(["--skill", "skilled"])
         .args(["--speed", "1", "--seed", "4", "--sessions"])
         .arg(root.path())
         .stdout(Stdio::null())

@@ -355,3 +355,50 @@ pub fn model_trial(
             .collect(),
     }
 }
+
+/// One member's model-only results over the paper protocol's 1-D phase.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelMember {
+    pub number: usize,
+    pub cohort: &'static str,
+    /// Mean mae per segment over all trials, screen fractions.
+    pub segments: Vec<(String, f64)>,
+    /// Mean mae per placement ([`PLACEMENTS`] order) over its four trials.
+    pub placements: Vec<f64>,
+}
+
+/// The whole cohort model-only (see [`model_trial`]) on `trajectory`: six
+/// placements × four trials each (both motions, two runs), at the session
+/// times the paper protocol reaches them (10 min in, 8 min per
+/// placement), so fatigue counts; trial `j` of member `n` has its own
+/// seed from `seed`. The fit's figures (README, "Simulated cohort").
+pub fn model_cohort(trajectory: &Trajectory1d, seed: u64) -> Vec<ModelMember> {
+    (1..=9)
+        .map(|n| {
+            let m = member(n, seed);
+            let ids: Vec<String> = trajectory.segments().iter().map(|s| s.id.clone()).collect();
+            let mut seg = vec![0.0; ids.len()];
+            let mut placements = Vec::new();
+            for (i, pl) in PLACEMENTS.iter().enumerate() {
+                let mut sum = 0.0;
+                for k in 0..4 {
+                    let t0 = 600.0 + 480.0 * i as f64 + 120.0 * k as f64;
+                    let mut p = m.profile.clone();
+                    p.seed = participant_seed(seed ^ n as u64, i * 4 + k);
+                    let r = model_trial(&p, pl, trajectory, t0);
+                    for (j, (_, e)) in r.segments.iter().enumerate() {
+                        seg[j] += e / 24.0;
+                    }
+                    sum += r.mae / 4.0;
+                }
+                placements.push(sum);
+            }
+            ModelMember {
+                number: n,
+                cohort: m.cohort,
+                segments: ids.into_iter().zip(seg).collect(),
+                placements,
+            }
+        })
+        .collect()
+}
