@@ -165,7 +165,7 @@ const ROWS: [Row; 9] = [
     Row {
         cohort: "uninjured",
         skill: 1.05,
-        placement_noise: [1.1, 1.2, 1.05, 1.0, 1.1, 0.5],
+        placement_noise: [1.25, 1.2, 1.05, 1.0, 1.1, 0.5],
         placement_range: [1.1, 0.5, 0.8, 0.9, 0.7, 0.9],
         weak: &[],
         amp_px: 11.0,
