@@ -71,7 +71,7 @@ fn the_demo_runs_in_the_terminal_ui_with_the_participants_display() {
     t.start_sized(
         "demo",
         &format!(
-            "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --speed 3 --sessions {}",
+            "DISPLAY={} {SMG} demo --protocol protocols/quick.toml --skill skilled --speed 3 --sessions {}",
             x.display,
             root.display()
         ),
@@ -130,7 +130,7 @@ fn without_an_x_display_the_demo_runs_in_the_ui_and_says_why() {
     t.start_sized(
         "demo",
         &format!(
-            "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --sessions {}",
+            "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --skill skilled --sessions {}",
             root.display()
         ),
         110,
