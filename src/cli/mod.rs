@@ -9,9 +9,9 @@ pub mod display;
 pub mod export;
 pub mod replay;
 pub mod run;
+pub mod signals;
 pub mod source;
 pub mod streams;
-pub mod signals;
 pub mod track;
 
 use std::process::ExitCode;

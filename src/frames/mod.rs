@@ -11,8 +11,8 @@
 
 pub mod check;
 pub mod igtl;
-pub mod paced;
 pub mod live_check;
+pub mod paced;
 pub mod phantom;
 pub mod synthetic;
 pub mod uri;

@@ -304,6 +304,8 @@ pub fn lock_state(dir: &Path) -> Option<LockState> {
         Some(o) if o.alive() => LockState::Live(o),
         Some(o) => LockState::Stale(o),
     })
+}
+
 /// The `.lock` in place: `None` when there is none, `Some(Err(text))` when
 /// it is not one smg wrote.
 fn read_owner(path: &Path) -> Result<Option<Result<LockOwner, String>>, LockError> {

@@ -1094,7 +1094,7 @@ impl Runner {
             Next::Msg(FeedMsg::Event(SourceEvent::Fault(f))) if f.kind == FaultKind::BadFrame => {
                 self.status.bad_frames += 1;
                 let n = self.status.bad_frames;
-                if n == 1 || n % 100 == 0 {
+                if n == 1 || n.is_multiple_of(100) {
                     let step = self.view.prompt.step_id.clone();
                     let at = self.stamp(self.view.t_s);
                     self.sink.event(

@@ -97,7 +97,8 @@ impl Drop for TempDir {
 /// The invalid protocol fixtures written out: `protocols/quick.toml` with
 /// each `tests/protocols/invalid/NAME.patch` applied, as `NAME.toml` in a
 /// temp folder (with its `NAME.expected` beside it), sorted by name. A patch
-/// that no longer applies fails the test, naming it.
+/// that no longer applies fails the test, naming it. A fixture no patch can
+/// hold (bytes that are not UTF-8) is a `NAME.toml` of its own, copied.
 pub fn invalid_protocols() -> (TempDir, Vec<PathBuf>) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let quick = std::fs::read_to_string(root.join("protocols/quick.toml")).unwrap();
