@@ -1,6 +1,8 @@
 //! `smg export redcap DIR... --out FILE.csv`: the surveys of every session
 //! under the given folders as a REDCap import file for
-//! `docs/data_dictionary.csv` (`crate::dataset::redcap`). Sessions that are
+//! `docs/data_dictionary.csv` (`crate::dataset::redcap`), and
+//! `smg export bids DIR... --out BIDS_DIR`: a BIDS dataset
+//! (`crate::dataset::bids`, written into a scratch folder, then renamed). Sessions that are
 //! damaged or still being written (a live lock) are named on stderr and left
 //! out unless `--include-damaged`; an existing output is refused; the same
 //! sessions always give the same bytes.
@@ -12,6 +14,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
+use crate::dataset::bids::{dataset, simulated, Input, BIDS_VERSION};
 use crate::dataset::redcap::{check_import, import_file, Dictionary};
 use crate::session::folder::{discover, SessionFolder};
 
@@ -19,6 +22,21 @@ use crate::session::folder::{discover, SessionFolder};
 pub enum ExportCommand {
     /// A REDCap import file for docs/data_dictionary.csv (surveys and intake).
     Redcap(RedcapArgs),
+    /// A BIDS dataset (docs/bids.md): trials under beh/, surveys under phenotype/.
+    Bids(BidsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BidsArgs {
+    /// Session folders: a sessions/ root, sub-* folders or ses-* folders.
+    #[arg(required = true, value_name = "DIR")]
+    pub dirs: Vec<PathBuf>,
+    /// The dataset folder to create (refused if it exists).
+    #[arg(long, value_name = "BIDS_DIR")]
+    pub out: PathBuf,
+    /// Take damaged and in-progress sessions too.
+    #[arg(long)]
+    pub include_damaged: bool,
 }
 
 #[derive(Debug, Args)]
@@ -37,22 +55,20 @@ pub struct RedcapArgs {
 pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
     match c {
         ExportCommand::Redcap(a) => redcap(a),
+        ExportCommand::Bids(a) => bids(a),
     }
 }
 
-fn redcap(a: RedcapArgs) -> anyhow::Result<ExitCode> {
-    if a.out.exists() {
-        anyhow::bail!(
-            "{}: exists; smg never overwrites a file (choose another --out)",
-            a.out.display()
-        );
-    }
-    let found = discover(&a.dirs);
+/// The sessions under `dirs` to export: damaged and in-progress ones are
+/// named on stderr and left out unless `include_damaged`. Also how many
+/// were left out.
+fn take(dirs: &[PathBuf], include_damaged: bool) -> anyhow::Result<(Vec<SessionFolder>, usize)> {
+    let found = discover(dirs);
     for p in &found.problems {
         eprintln!("{p}");
     }
     if found.sessions.is_empty() {
-        anyhow::bail!("no session folder under {}", list(&a.dirs));
+        anyhow::bail!("no session folder under {}", list(dirs));
     }
     let mut taken = vec![];
     let mut left_out = 0;
@@ -76,7 +92,7 @@ fn redcap(a: RedcapArgs) -> anyhow::Result<ExitCode> {
             None
         };
         match why {
-            Some(w) if !a.include_damaged => {
+            Some(w) if !include_damaged => {
                 eprintln!("{}: {w}; left out (--include-damaged takes it)", s.name());
                 left_out += 1;
             }
@@ -90,6 +106,100 @@ fn redcap(a: RedcapArgs) -> anyhow::Result<ExitCode> {
     if taken.is_empty() {
         anyhow::bail!("no session to export ({left_out} left out)");
     }
+    Ok((taken, left_out))
+}
+
+fn bids(a: BidsArgs) -> anyhow::Result<ExitCode> {
+    if a.out.exists() || a.out.symlink_metadata().is_ok() {
+        anyhow::bail!(
+            "{}: exists; smg never overwrites (choose another --out)",
+            a.out.display()
+        );
+    }
+    let (taken, left_out) = take(&a.dirs, a.include_damaged)?;
+    let mut protocols = vec![];
+    for s in &taken {
+        let p = s.path(crate::session::store::PROTOCOL_COPY_FILE);
+        protocols.push(match crate::protocol::Protocol::from_file(&p) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                eprintln!(
+                    "{}: {e}; its survey items are described by id only",
+                    s.name()
+                );
+                None
+            }
+        });
+    }
+    let inputs: Vec<Input> = taken
+        .iter()
+        .zip(&protocols)
+        .map(|(folder, p)| Input {
+            folder,
+            protocol: p.as_ref(),
+        })
+        .collect();
+    let files = dataset(&inputs, env!("CARGO_PKG_VERSION"));
+    // Write into a scratch folder beside --out, then rename: a cut export
+    // never looks like a finished one.
+    let parent = match a.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = a
+        .out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| anyhow::anyhow!("{}: not a folder name", a.out.display()))?;
+    let scratch = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    std::fs::create_dir(&scratch).with_context(|| format!("{}", scratch.display()))?;
+    for (rel, text) in &files {
+        let path = scratch.join(rel);
+        if let Some(d) = path.parent() {
+            std::fs::create_dir_all(d).with_context(|| format!("{}", d.display()))?;
+        }
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .with_context(|| format!("{}", path.display()))?;
+        f.write_all(text.as_bytes())
+            .and_then(|_| f.sync_all())
+            .with_context(|| format!("{}", path.display()))?;
+    }
+    if a.out.symlink_metadata().is_ok() {
+        anyhow::bail!(
+            "{}: appeared while exporting; the export is left in {}",
+            a.out.display(),
+            scratch.display()
+        );
+    }
+    std::fs::rename(&scratch, &a.out).with_context(|| format!("{}", a.out.display()))?;
+    let subs: std::collections::BTreeSet<&str> = taken
+        .iter()
+        .map(|s| s.manifest.participant.as_str())
+        .collect();
+    let sim = taken.iter().filter(|s| simulated(s)).count();
+    println!(
+        "{}: BIDS {BIDS_VERSION} dataset, {} files, {} subjects, {} sessions ({} simulated, {} left out)",
+        a.out.display(),
+        files.len(),
+        subs.len(),
+        taken.len(),
+        sim,
+        left_out
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn redcap(a: RedcapArgs) -> anyhow::Result<ExitCode> {
+    if a.out.exists() {
+        anyhow::bail!(
+            "{}: exists; smg never overwrites a file (choose another --out)",
+            a.out.display()
+        );
+    }
+    let (taken, left_out) = take(&a.dirs, a.include_damaged)?;
     let dict = Dictionary::builtin();
     let refs: Vec<&SessionFolder> = taken.iter().collect();
     let text = import_file(&dict, &refs).map_err(|e| anyhow::anyhow!("{e}"))?;
