@@ -6,8 +6,9 @@
 //! `_beh.json` sidecar and one `_events.tsv` (trajectory segments and what
 //! happened during the trial) per trial, plus a session-wide
 //! `task-session_events.tsv` (calibration poses, steps, decisions, notes,
-//! faults), and the surveys as `phenotype/` tables with sidecars naming
-//! each item, its text and its levels. Why `_beh.tsv` and not the
+//! faults), and the surveys as `phenotype/` tables (one row per participant
+//! and session; items about a placement as `<placement>_<item>` columns)
+//! with sidecars naming each item, its text and its levels. Why `_beh.tsv` and not the
 //! continuous `_physio`/`_stim` form: `docs/bids.md`.
 //!
 //! Pure: sessions read by `session::folder` (and their protocols, parsed
@@ -48,7 +49,9 @@ pub type Files = BTreeMap<String, String>;
 pub fn simulated(s: &SessionFolder) -> bool {
     s.manifest.source.uri.starts_with("synthetic:")
         || s.surveys.values().any(|r| r.simulated)
-        || s.events.values().any(|e| e.detail.ends_with(SIMULATED_MARK))
+        || s.events
+            .values()
+            .any(|e| e.detail.ends_with(SIMULATED_MARK))
 }
 
 /// A BIDS label: letters and digits only.
@@ -327,7 +330,11 @@ fn participants(inputs: &[&Input], files: &mut Files) {
         .iter()
         .map(|(sub, (vals, sim))| {
             let mut row = vec![sub.clone()];
-            row.extend(fields.iter().map(|f| vals.get(f).cloned().unwrap_or_default()));
+            row.extend(
+                fields
+                    .iter()
+                    .map(|f| vals.get(f).cloned().unwrap_or_default()),
+            );
             row.push(sim.to_string());
             row
         })
@@ -516,9 +523,7 @@ fn session_files(i: &Input, files: &mut Files) {
         format!("{dir}/beh/{sess_stem}_events.tsv"),
         tsv(&strings(EVENT_COLUMNS), &session_events),
     );
-    let mut sess_json = events_sidecar(false);
-    sess_json["TaskName"] = "session".into();
-    sess_json["SessionProvenance"] = provenance(s);
+    let sess_json = events_sidecar(false);
     files.insert(
         format!("{dir}/beh/{sess_stem}_events.json"),
         pretty(&sess_json),
@@ -601,9 +606,10 @@ fn session_files(i: &Input, files: &mut Files) {
             format!("{dir}/beh/{stem}_events.tsv"),
             tsv(&strings(EVENT_COLUMNS), &trows),
         );
-        let mut tj = events_sidecar(true);
-        tj["TaskName"] = task_label(t).into();
-        files.insert(format!("{dir}/beh/{stem}_events.json"), pretty(&tj));
+        files.insert(
+            format!("{dir}/beh/{stem}_events.json"),
+            pretty(&events_sidecar(true)),
+        );
         let at = t.started_at.as_ref().map(acq_time).unwrap_or_default();
         for suffix in ["beh", "events"] {
             scans.push(vec![
@@ -649,9 +655,11 @@ fn session_files(i: &Input, files: &mut Files) {
 /// placement; one column per item; sidecar with each item's text and
 /// levels.
 fn phenotype(inputs: &[&Input], files: &mut Files) {
-    // instrument -> (items in order, rows keyed by (sub, ses, placement))
-    type Rows = BTreeMap<(String, String, String), (BTreeMap<String, String>, bool)>;
-    let mut tables: BTreeMap<String, (Vec<String>, Rows)> = BTreeMap::new();
+    // instrument -> (columns in order: (column, item, placement), rows
+    // keyed by (sub, ses)): one row per participant and session, items
+    // about one placement as `<placement>_<item>` columns.
+    type Rows = BTreeMap<(String, String), (BTreeMap<String, String>, bool)>;
+    let mut tables: BTreeMap<String, (Vec<(String, String, String)>, Rows)> = BTreeMap::new();
     let mut described: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
     for i in inputs {
         let s = i.folder;
@@ -660,16 +668,18 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
                 continue;
             }
             let t = tables.entry(r.instrument.clone()).or_default();
-            if !t.0.contains(&r.item) {
-                t.0.push(r.item.clone());
+            let column = if r.placement.is_empty() {
+                r.item.clone()
+            } else {
+                format!("{}_{}", r.placement, r.item)
+            };
+            if !t.0.iter().any(|c| c.0 == column) {
+                t.0.push((column.clone(), r.item.clone(), r.placement.clone()));
             }
-            let row = t
-                .1
-                .entry((sub_id(s), ses_id(s), r.placement.clone()))
-                .or_default();
+            let row = t.1.entry((sub_id(s), ses_id(s))).or_default();
             row.1 |= r.simulated;
             if r.status == SurveyStatus::Answered {
-                row.0.insert(r.item.clone(), r.response.clone());
+                row.0.insert(column, r.response.clone());
             }
         }
         if let Some(p) = i.protocol {
@@ -708,7 +718,10 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
                         for o in options {
                             let mut l = Map::new();
                             for k in 1..=options.len() {
-                                l.insert(k.to_string(), format!("rank {k} (1 most preferred)").into());
+                                l.insert(
+                                    k.to_string(),
+                                    format!("rank {k} (1 most preferred)").into(),
+                                );
                             }
                             if *allow_never {
                                 l.insert("never".into(), never_label.clone().into());
@@ -740,36 +753,61 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
             }
         }
     }
-    for (ins, (items, rows)) in tables {
-        let mut header = strings(&["participant_id", "session_id", "placement"]);
-        header.extend(items.iter().cloned());
+    // Every exported session gets a row in every table (n/a where the
+    // instrument was not given), so each table lists the dataset's
+    // subjects.
+    let all: Vec<((String, String), bool)> = inputs
+        .iter()
+        .map(|i| ((sub_id(i.folder), ses_id(i.folder)), simulated(i.folder)))
+        .collect();
+    for (ins, (columns, mut rows)) in tables {
+        for (k, sim) in &all {
+            rows.entry(k.clone())
+                .or_insert_with(|| (BTreeMap::new(), *sim));
+        }
+        let mut header = strings(&["participant_id", "session_id"]);
+        header.extend(columns.iter().map(|c| c.0.clone()));
         header.push("simulated".into());
         let body: Vec<Vec<String>> = rows
             .iter()
-            .map(|((sub, ses, place), (vals, sim))| {
-                let mut r = vec![sub.clone(), ses.clone(), place.clone()];
-                r.extend(items.iter().map(|it| vals.get(it).cloned().unwrap_or_default()));
+            .map(|((sub, ses), (vals, sim))| {
+                let mut r = vec![sub.clone(), ses.clone()];
+                r.extend(
+                    columns
+                        .iter()
+                        .map(|c| vals.get(&c.0).cloned().unwrap_or_default()),
+                );
                 r.push(sim.to_string());
                 r
             })
             .collect();
-        let mut side = described.remove(&ins).unwrap_or_default();
+        let items = described.remove(&ins).unwrap_or_default();
+        let mut side = Map::new();
+        if let Some(m) = items.get("MeasurementToolMetadata") {
+            side.insert("MeasurementToolMetadata".into(), m.clone());
+        }
         side.insert("participant_id".into(), col("Participant", None));
         side.insert("session_id".into(), col("Session", None));
-        side.insert(
-            "placement".into(),
-            col("Probe placement the answers are about (n/a: not about one placement)", None),
-        );
+        for (column, item, place) in &columns {
+            let mut d = items
+                .get(item)
+                .cloned()
+                .unwrap_or_else(|| col(&format!("Item {item} of {ins}"), None));
+            if !place.is_empty() {
+                let text = d["Description"].as_str().unwrap_or_default().to_string();
+                d["Description"] = format!("About placement {place}: {text}").into();
+            }
+            side.insert(column.clone(), d);
+        }
         side.insert(
             "simulated".into(),
             json!({"Description": "Whether the answers came from the simulated participant (smg demo)", "Levels": {"true": "simulated", "false": "a person's answers"}}),
         );
-        for it in &items {
-            side.entry(it.clone())
-                .or_insert_with(|| col(&format!("Item {it} of {ins}"), None));
-        }
         files.insert(format!("phenotype/{ins}.tsv"), tsv(&header, &body));
-        files.insert(format!("phenotype/{ins}.json"), pretty(&Value::Object(side)));
+        files.insert(
+            format!("phenotype/{ins}.json"),
+            pretty(&Value::Object(side)),
+        );
     }
 }
 
