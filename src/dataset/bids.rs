@@ -489,8 +489,10 @@ fn session_files(i: &Input, files: &mut Files) {
             ],
         ));
     }
-    let mut poses: BTreeMap<(String, String, u32, String), (f64, String, u32, u32, bool)> =
-        BTreeMap::new();
+    // (placement, motion, attempt, pose) -> (time, reason, points, tracked, accepted)
+    type PoseKey = (String, String, u32, String);
+    type PoseRow = (f64, String, u32, u32, bool);
+    let mut poses: BTreeMap<PoseKey, PoseRow> = BTreeMap::new();
     for c in s.calibrations.values() {
         let key = (
             c.placement.clone(),
@@ -659,7 +661,8 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
     // keyed by (sub, ses)): one row per participant and session, items
     // about one placement as `<placement>_<item>` columns.
     type Rows = BTreeMap<(String, String), (BTreeMap<String, String>, bool)>;
-    let mut tables: BTreeMap<String, (Vec<(String, String, String)>, Rows)> = BTreeMap::new();
+    type Columns = Vec<(String, String, String)>;
+    let mut tables: BTreeMap<String, (Columns, Rows)> = BTreeMap::new();
     let mut described: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
     for i in inputs {
         let s = i.folder;
