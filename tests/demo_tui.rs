@@ -85,7 +85,8 @@ fn the_demo_runs_in_the_terminal_ui_with_the_participants_display() {
     t.wait_up_to(
         Duration::from_secs(60),
         "the display connected in the status line",
-        |s| s.contains("display ok"),
+        // In full, or abbreviated when the status line is short of room.
+        |s| s.contains("display ok") || s.contains("disp ok"),
     );
     // The participant's screen shows the demo's cursor (practice or a
     // trial).

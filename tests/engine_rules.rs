@@ -376,7 +376,14 @@ fn an_interrupted_second_two_dof_attempt_can_be_recalibrated_while_the_limit_all
 #[test]
 fn a_pose_is_captured_from_a_steady_hold_and_refused_when_the_participant_moved() {
     let p = quick();
-    let mut d = Driver::new(&p);
+    let mut d = Driver::with_engine(smg::session::engine::Engine::new(
+        &p,
+        7,
+        smg::session::engine::EngineOptions {
+            hold: smg::tracking::params::PoseHoldParams::steady(),
+            ..engine_support::options()
+        },
+    ));
     d.advance_to(&p, "one_dof.BIC.prescribed.trial1.calibrate");
     d.sample(None, None, Some(points(0.0, 0.0)));
     d.act(Action::CapturePose(Pose::Neutral));

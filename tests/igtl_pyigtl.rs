@@ -315,11 +315,15 @@ fn smg_track_over_pyigtl_matches_tracking_the_same_frames_locally() {
     assert_eq!(a.len(), frames as usize + 1, "header + one row per frame");
     assert_eq!(a[0], b[0], "header");
     for (ra, rb) in a.iter().zip(&b).skip(1) {
-        // frame, cursor_y and points_ok identical; t_s from the timestamps.
-        assert_eq!(
-            (&ra[0], &ra[2], &ra[3]),
-            (&rb[0], &rb[2], &rb[3]),
-            "row {ra:?} vs {rb:?}"
+        // frame and points_ok identical; t_s from the timestamps (float32
+        // on the wire), so the cursor, whose filter steps by t_s, agrees to
+        // far below a pixel rather than bit for bit (CSV numbers are
+        // written exactly: the shortest form that reads back the same).
+        assert_eq!((&ra[0], &ra[3]), (&rb[0], &rb[3]), "row {ra:?} vs {rb:?}");
+        let (ya, yb): (f64, f64) = (ra[2].parse().unwrap(), rb[2].parse().unwrap());
+        assert!(
+            (ya - yb).abs() < 1e-7,
+            "cursor_y {ya} vs {yb}: row {ra:?} vs {rb:?}"
         );
         let (ta, tb): (f64, f64) = (ra[1].parse().unwrap(), rb[1].parse().unwrap());
         assert!((ta - tb).abs() < 2e-4, "t_s {ta} vs {tb}");

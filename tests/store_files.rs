@@ -55,7 +55,7 @@ fn create_lays_out_the_session_folder_with_headers_and_manifest() {
     let events = csv_rows(&dir.join("events.csv"));
     assert_eq!(
         events[1],
-        ["0.0", "2025-03-04T10:00:00.000Z", "session_start", "", ""]
+        ["0", "2025-03-04T10:00:00.000Z", "session_start", "", ""]
     );
 }
 

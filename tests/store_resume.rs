@@ -76,7 +76,7 @@ fn resume_continues_at_the_current_step() {
     let last = ev.last().unwrap();
     assert_eq!(last[2], "session_resume");
     assert_eq!(
-        last[0], "600.0",
+        last[0], "600",
         "seconds since session start by the wall clock"
     );
     assert_eq!(last[3], "BIC.prescribed.calibrate");

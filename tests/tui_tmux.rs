@@ -64,7 +64,11 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
         step_on_screen(s).is_some_and(|(k, _)| k == "consent")
     });
     assert!(help(&s).contains("y consent is signed"), "{s}");
-    assert!(s.contains("dropped 0"), "dropped frames are shown:\n{s}");
+    // In full ("dropped 0") or abbreviated ("drop 0") on a short line.
+    assert!(
+        s.contains("dropped 0") || s.contains("drop 0"),
+        "dropped frames are shown:\n{s}"
+    );
     t.key("y");
 
     // Forms (intake, then surveys) until the probe is attached.

@@ -133,7 +133,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
     };
     // A SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
     let signals = StopSignals::install().context("install the signal handlers")?;
-    let mut stop = |_: &Runner| signals.caught().is_some();
+    // Headless: no terminal to restore, so a SIGHUP leaves it at once.
+    let mut stop = |_: &Runner| {
+        signals.leave_hung_up_terminal();
+        signals.caught().is_some()
+    };
     let report = match &a.resume {
         Some(dir) => {
             let (mut runner, protocol, cfg) = sim::resume_demo_runner(dir, a.speed)
@@ -168,6 +172,7 @@ fn closing(
     continue_line: bool,
 ) -> anyhow::Result<ExitCode> {
     use std::io::Write;
+    signals.leave_hung_up_terminal();
     let mut out = std::io::stdout();
     let caught = signals.caught();
     if let Some(sig) = caught {
@@ -346,6 +351,7 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
         },
         None,
     );
+    signals.leave_hung_up_terminal();
     let outcome = app.backend.stop();
     if signals.caught().is_none() {
         ui?;

@@ -328,6 +328,7 @@ fn session(
         Some(&redraws),
     );
     // The terminal is restored; stop the runner whatever the UI's result.
+    signals.leave_hung_up_terminal();
     let outcome = app.backend.stop();
     let caught = signals.caught();
     if caught.is_none() {

@@ -6,11 +6,14 @@
 //! signal (signal-hook's flag, async-signal-safe); the UI loop or the
 //! headless runner sees it on its next turn.
 //!
-//! A SIGHUP means the terminal is gone (an SSH connection that dropped):
-//! writing to it would fail, and a failed `eprintln!` panics, so on SIGHUP
-//! standard output and error are pointed at `/dev/null` before anything is
-//! written again (by closing descriptors 1 and 2 and opening `/dev/null`
-//! twice, which takes the lowest free descriptors: std has no `dup2`).
+//! A SIGHUP means the terminal may be gone (an SSH connection that
+//! dropped): writing to it would fail, and a failed `eprintln!` panics. So
+//! the UI restores the terminal with writes whose failure is not fatal, and
+//! then ([`StopSignals::leave_hung_up_terminal`]) standard output and error
+//! are pointed at `/dev/null` before anything else is written (by closing
+//! descriptors 1 and 2 and opening `/dev/null` twice, which takes the
+//! lowest free descriptors: std has no `dup2`). A terminal that survived
+//! the hang-up (a tmux pane) gets its screen back.
 //!
 //! It is not a general signal facility: no other signal is touched, and a
 //! second signal while stopping is not treated differently (SIGKILL remains
@@ -43,17 +46,21 @@ impl StopSignals {
         })
     }
 
-    /// The signal that arrived, if one did. After a SIGHUP the standard
-    /// output and error go to `/dev/null` from the first call on.
+    /// The signal that arrived, if one did.
     pub fn caught(&self) -> Option<i32> {
         let sig = self.caught.load(Ordering::SeqCst) as i32;
-        if sig == 0 {
-            return None;
-        }
-        if sig == SIGHUP && self.hup_redirected.swap(1, Ordering::SeqCst) == 0 {
+        (sig != 0).then_some(sig)
+    }
+
+    /// After a SIGHUP, points standard output and error at `/dev/null`
+    /// (once): call it when the terminal has been restored (a terminal that
+    /// survived the hang-up, as a tmux pane does, gets its screen back; a
+    /// dead one refused the restore's writes, which are not fatal), before
+    /// anything else is printed. Nothing happens for other signals.
+    pub fn leave_hung_up_terminal(&self) {
+        if self.caught() == Some(SIGHUP) && self.hup_redirected.swap(1, Ordering::SeqCst) == 0 {
             away_from_the_terminal();
         }
-        Some(sig)
     }
 
     /// The exit code after stopping on `sig`: 128 + its number.
@@ -72,10 +79,19 @@ impl StopSignals {
     }
 }
 
-/// Points descriptors 1 and 2 at `/dev/null`: the terminal hung up.
+/// Points descriptors 1 and 2 at `/dev/null` where they are a terminal:
+/// the terminal hung up (a pipe or a file still takes what is written).
 fn away_from_the_terminal() {
+    use std::io::IsTerminal;
     use std::os::fd::{FromRawFd, IntoRawFd, OwnedFd};
-    for fd in [1, 2] {
+    let ttys = [
+        std::io::stdout().is_terminal(),
+        std::io::stderr().is_terminal(),
+    ];
+    for (fd, tty) in [1, 2].into_iter().zip(ttys) {
+        if !tty {
+            continue;
+        }
         // SAFETY: descriptors 1 and 2 are the process's standard output and
         // error, owned by no Rust object; closing them is what is meant.
         drop(unsafe { OwnedFd::from_raw_fd(fd) });

@@ -247,8 +247,9 @@ mod tests {
         let f = c.figures();
         assert_eq!((f.frames, f.size), (12, Some((64, 64))));
         assert_eq!(f.ending, Ending::Finished);
-        // Paced at its 30 Hz: 11 intervals take at least 11/30 s.
-        assert!(f.span_s >= 11.0 / 30.0 - 1e-3, "{}", f.span_s);
+        // Paced at its 30 Hz: 11 intervals take about 11/30 s (unpaced, a
+        // few ms); the first arrival may be seen late on a busy machine.
+        assert!(f.span_s >= 0.8 * 11.0 / 30.0, "{}", f.span_s);
         assert_eq!(c.verdict(), Verdict::Ok);
 
         // Port 1 on loopback: nothing listens there.

@@ -1116,7 +1116,8 @@ impl Runner {
                 let retried = self.feed.reconnects()
                     && !matches!(&ev, SourceEvent::Fault(f) if f.kind == FaultKind::Config);
                 let reason = match ev {
-                    SourceEvent::End => format!("{}: the source ended", self.status.source_name),
+                    // The cause first: a status line short of room cuts the end.
+                    SourceEvent::End => format!("the source ended ({})", self.status.source_name),
                     SourceEvent::Fault(f) => f.message,
                     SourceEvent::Frame(_) => unreachable!(),
                 };

@@ -499,11 +499,21 @@ impl Inner {
             .collect();
         // A hold is one cue that stayed (the display repeats no cue): the
         // target still from `tb` until it moved at `tc`.
+        //
+        // Only a profile that sets `step_reaction_s` sees step onsets late
+        // (the paper-like cohort). `skilled` and `unskilled` (step_reaction_s
+        // 0) keep the earlier model, in which a step onset is anticipated like
+        // smooth motion: the tests' checks of the tracking pipeline through
+        // the demo (`tests/demo_quick.rs`) were calibrated on it, and with
+        // late step onsets the participant's own lag would hide what the
+        // tracker does.
         const HELD_S: f64 = 0.1;
-        for w in follows.windows(2) {
-            let [(tb, b), (tc, c)] = [w[0], w[1]];
-            if tc > t - d_step && tc <= seen_t && tc - tb >= HELD_S && moved(b, c) > STILL {
-                return b;
+        if self.profile.step_reaction_s > 0.0 {
+            for w in follows.windows(2) {
+                let [(tb, b), (tc, c)] = [w[0], w[1]];
+                if tc > t - d_step && tc <= seen_t && tc - tb >= HELD_S && moved(b, c) > STILL {
+                    return b;
+                }
             }
         }
         // Lead by the movement's lag: people aim ahead of a moving target.

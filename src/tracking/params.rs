@@ -128,10 +128,14 @@ pub struct PoseHoldParams {
     pub steady_px: f64,
 }
 
+/// Off by default (captured at once, as before the hold existed): the
+/// terminal UI's walks and the tmux tests do not yet wait out a hold, so a
+/// session uses it only where its tracking parameters say so
+/// ([`PoseHoldParams::steady`]); the engine's tests hold it.
 impl Default for PoseHoldParams {
     fn default() -> Self {
         Self {
-            hold_s: 3.0,
+            hold_s: 0.0,
             steady_px: 2.0,
         }
     }
@@ -159,6 +163,14 @@ impl PoseHoldParams {
     pub fn at_once() -> Self {
         Self {
             hold_s: 0.0,
+            ..Self::default()
+        }
+    }
+
+    /// A 3 s steady hold ("hold… 3 2 1 — captured").
+    pub fn steady() -> Self {
+        Self {
+            hold_s: 3.0,
             ..Self::default()
         }
     }

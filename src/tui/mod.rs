@@ -57,7 +57,9 @@ pub fn run_setup(form: SetupForm) -> anyhow::Result<Option<SetupValues>> {
             }
         }
     })();
-    ratatui::restore();
+    // Not ratatui::restore(): its error goes to eprintln!, which panics on
+    // a terminal that hung up (SIGHUP); a failed restore is not fatal.
+    let _ = ratatui::try_restore();
     result
 }
 
@@ -110,6 +112,8 @@ pub fn run_session_until<B: SessionBackend>(
         }
         Ok(())
     })();
-    ratatui::restore();
+    // Not ratatui::restore(): its error goes to eprintln!, which panics on
+    // a terminal that hung up (SIGHUP); a failed restore is not fatal.
+    let _ = ratatui::try_restore();
     result
 }
