@@ -640,7 +640,7 @@ fn a_source_that_ends_is_shown_as_a_fault_not_hidden() {
     );
     setup(&t);
     let s = t.wait_up_to(Duration::from_secs(30), "the fault", |s| {
-        s.contains("SOURCE FAULT: ")
+        s.contains("SOURCE FAULT: source lost")
     });
     // The status line wraps where it likes: compare the words.
     let words = s.split_whitespace().collect::<Vec<_>>().join(" ");
