@@ -366,7 +366,14 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     // The UI said the source was lost, that it was reconnecting, and then
     // that the tracker needs a new calibration.
     let said = |what: &str| shown.iter().any(|f| f.contains(what));
-    assert!(said("source lost: igtl://"), "{shown:#?}");
+    // A killed sender reads either as an error or as the stream's end,
+    // depending on when the kernel closes the socket; both name the source.
+    assert!(
+        shown
+            .iter()
+            .any(|f| f.starts_with("source lost: ") && f.contains("igtl://127.0.0.1:")),
+        "{shown:#?}"
+    );
     assert!(said("reconnecting: attempt 1 failed"), "{shown:#?}");
     assert!(
         said("source reconnected: the tracker lost its points; recalibrate"),
@@ -400,7 +407,9 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     };
     let faults = details("fault");
     assert!(
-        faults.iter().any(|d| d.starts_with("source lost: igtl://")),
+        faults
+            .iter()
+            .any(|d| d.starts_with("source lost: ") && d.contains("igtl://127.0.0.1:")),
         "{faults:#?}"
     );
     let failed: Vec<&String> = faults
