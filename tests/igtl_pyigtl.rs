@@ -8,129 +8,21 @@
 //! Loopback only. If the environment cannot be made, the tests fail and say
 //! why: they never skip.
 
-use std::io::{BufRead, BufReader, Lines};
-use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
-use std::sync::Mutex;
+mod pyigtl_support;
+
+use std::path::PathBuf;
+use std::process::Command;
 use std::time::Duration;
 
 use smg::frames::igtl::{IgtlConfig, IgtlSource};
 use smg::frames::synthetic::{default_calibration_frames, SyntheticParams};
 use smg::frames::{FrameSource, SourceEvent, SyntheticSource};
 
-static VENV: Mutex<Option<PathBuf>> = Mutex::new(None);
+use pyigtl_support::Peer;
 
-/// The venv's python with pyigtl and numpy, created on first use.
-fn python() -> PathBuf {
-    let mut cached = VENV.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some(p) = cached.as_ref() {
-        return p.clone();
-    }
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyigtl-venv");
-    let py = dir.join("bin/python");
-    let ready = |py: &Path| {
-        Command::new(py)
-            .args(["-c", "import pyigtl, numpy"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if !ready(&py) {
-        let hint = "the pyigtl tests need python3 with the venv module (Debian: apt-get install \
-                    python3-venv) and access to PyPI for pyigtl and numpy";
-        let run = |cmd: &mut Command, what: &str| {
-            let out = cmd
-                .output()
-                .unwrap_or_else(|e| panic!("{what}: cannot run it: {e}; {hint}"));
-            assert!(
-                out.status.success(),
-                "{what} failed ({}):\n{}\n{}\n{hint}",
-                out.status,
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        let _ = std::fs::remove_dir_all(&dir);
-        run(
-            Command::new("python3").args(["-m", "venv"]).arg(&dir),
-            "python3 -m venv target/pyigtl-venv",
-        );
-        run(
-            Command::new(dir.join("bin/pip")).args([
-                "install",
-                "--quiet",
-                "--disable-pip-version-check",
-                "pyigtl>=0.3.4,<0.4",
-                "numpy",
-            ]),
-            "pip install pyigtl numpy (into target/pyigtl-venv)",
-        );
-        assert!(
-            ready(&py),
-            "target/pyigtl-venv: pyigtl still not importable; {hint}"
-        );
-    }
-    *cached = Some(py.clone());
-    py
-}
-
-/// A running peer; killed if the test ends early.
-struct Peer {
-    child: Child,
-    lines: Lines<BufReader<ChildStdout>>,
-    port: u16,
-}
-
-impl Peer {
-    fn start(frames: &Path, width: usize, height: usize, extra: &[&str]) -> Peer {
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/igtl_server.py");
-        let mut child = Command::new(python())
-            .arg(script)
-            .arg("--frames")
-            .arg(frames)
-            .args([
-                "--width",
-                &width.to_string(),
-                "--height",
-                &height.to_string(),
-            ])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("start tests/peers/igtl_server.py");
-        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-        let first = lines
-            .next()
-            .and_then(|l| l.ok())
-            .unwrap_or_else(|| panic!("peer exited before listening: {:?}", child.wait()));
-        let port = first
-            .strip_prefix("PORT ")
-            .and_then(|p| p.parse().ok())
-            .unwrap_or_else(|| panic!("peer said {first:?}, expected PORT <n>"));
-        Peer { child, lines, port }
-    }
-
-    /// Waits for the peer to exit cleanly and returns its last line.
-    fn finish(mut self) -> String {
-        let last = self
-            .lines
-            .by_ref()
-            .map_while(Result::ok)
-            .last()
-            .unwrap_or_default();
-        let status = self.child.wait().unwrap();
-        assert!(
-            status.success(),
-            "peer failed: {status}; last line {last:?}"
-        );
-        last
-    }
-}
-
-impl Drop for Peer {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// The peer's last line once it has exited cleanly.
+fn last_line(peer: Peer) -> String {
+    peer.finish().pop().unwrap_or_default()
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -184,7 +76,7 @@ fn pyigtl_8bit_frames_arrive_intact_with_spacing_and_timestamps() {
     );
     let mut src = connect(peer.port);
     let got = receive_all(&mut src);
-    assert_eq!(peer.finish(), format!("SENT {n}"));
+    assert_eq!(last_line(peer), format!("SENT {n}"));
     assert_eq!(got.len(), n);
     for (i, (index, t_s, px)) in got.iter().enumerate() {
         assert_eq!(*index, i as u64);
@@ -237,7 +129,7 @@ fn pyigtl_16bit_header_v2_frames_are_scaled_by_their_min_max() {
     );
     let mut src = connect(peer.port);
     let got = receive_all(&mut src);
-    assert_eq!(peer.finish(), format!("SENT {n}"));
+    assert_eq!(last_line(peer), format!("SENT {n}"));
     assert_eq!(got.len(), n);
     for (i, (_, _, px)) in got.iter().enumerate() {
         // The documented rule, computed independently: min-max to 0..255.
@@ -306,7 +198,7 @@ fn smg_track_over_pyigtl_matches_tracking_the_same_frames_locally() {
     );
     let uri = format!("igtl://127.0.0.1:{}", peer.port);
     let (over_igtl, stderr) = smg_track(&uri, &[]);
-    assert_eq!(peer.finish(), format!("SENT {frames}"));
+    assert_eq!(last_line(peer), format!("SENT {frames}"));
     let (local, _) = smg_track(
         &format!("synthetic:seed=1,frames={frames},size=256x256"),
         &[],
@@ -345,7 +237,7 @@ fn smg_track_over_pyigtl_stops_after_frames_n() {
     let peer = Peer::start(&file, 256, 256, &[]);
     let uri = format!("igtl://127.0.0.1:{}", peer.port);
     let (out, stderr) = smg_track(&uri, &["--frames", "180"]);
-    let last = peer.finish();
+    let last = last_line(peer);
     assert!(
         last.starts_with("CLIENT GONE") || last == "SENT 300",
         "{last}"

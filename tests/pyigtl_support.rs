@@ -1,8 +1,8 @@
 //! pyigtl's `OpenIGTLinkServer` as a test peer (tests/peers/igtl_server.py)
-//! in the virtual environment `target/pyigtl-venv`, created on first use the
-//! same way tests/igtl_pyigtl.rs creates it (`python3 -m venv`, `pip install
-//! "pyigtl>=0.3.4,<0.4" numpy`), so either test reuses the other's. If it
-//! cannot be made, the test fails saying why: it never skips.
+//! in the virtual environment `target/pyigtl-venv`, created on first use
+//! (`python3 -m venv`, `pip install "pyigtl>=0.3.4,<0.4" numpy`) and shared
+//! by every test that talks to pyigtl. If it cannot be made, the test fails
+//! saying why: it never skips.
 
 #![allow(dead_code)]
 

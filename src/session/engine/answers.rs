@@ -111,6 +111,12 @@ pub fn check_survey(
 
 /// Required items of `ins` not yet answered.
 pub fn missing_survey(ins: &Instrument, answers: &Answers) -> Vec<String> {
+    unanswered(ins, answers, true)
+}
+
+/// Items (ranking: every option) of `ins` not answered; with
+/// `required_only`, only the items that must be answered.
+fn unanswered(ins: &Instrument, answers: &Answers, required_only: bool) -> Vec<String> {
     match &ins.kind {
         InstrumentKind::Ranking { options, .. } => options
             .iter()
@@ -120,7 +126,7 @@ pub fn missing_survey(ins: &Instrument, answers: &Answers) -> Vec<String> {
         _ => ins
             .items
             .iter()
-            .filter(|i| i.required && !answers.contains_key(&i.id))
+            .filter(|i| (i.required || !required_only) && !answers.contains_key(&i.id))
             .map(|i| i.id.clone())
             .collect(),
     }
@@ -192,19 +198,7 @@ pub fn check_intake(
 /// Items (ranking: options) of `ins` not answered, required or not: what a
 /// skip leaves out.
 pub fn unanswered_survey(ins: &Instrument, answers: &Answers) -> Vec<String> {
-    match &ins.kind {
-        InstrumentKind::Ranking { options, .. } => options
-            .iter()
-            .filter(|o| !answers.contains_key(&o.id))
-            .map(|o| o.id.clone())
-            .collect(),
-        _ => ins
-            .items
-            .iter()
-            .filter(|i| !answers.contains_key(&i.id))
-            .map(|i| i.id.clone())
-            .collect(),
-    }
+    unanswered(ins, answers, false)
 }
 
 /// Intake fields that apply and are not answered, required or not.
