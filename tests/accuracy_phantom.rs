@@ -13,8 +13,12 @@ use smg::tracking::{TrackerConfig, TrackingParams};
 fn default_config_does_not_drift_where_paper_does() {
     let s = scanner_scenario(1);
     assert!(s.duration_s() >= 120.0);
-    let paper = run_scenario(&s, &TrackingParams::for_config(TrackerConfig::Paper)).unwrap();
-    let default = run_scenario(&s, &TrackingParams::default()).unwrap();
+    // The two configurations side by side (2 cores: half the wall time).
+    let (paper, default) = std::thread::scope(|t| {
+        let paper = t.spawn(|| run_scenario(&s, &TrackingParams::for_config(TrackerConfig::Paper)));
+        let default = run_scenario(&s, &TrackingParams::default()).unwrap();
+        (paper.join().unwrap().unwrap(), default)
+    });
     eprintln!("{}: paper {paper:?}", s.name);
     eprintln!("{}: default {default:?}", s.name);
     assert_eq!(TrackingParams::default().config, TrackerConfig::Anchored);
@@ -50,8 +54,11 @@ fn without_the_filter_the_anchored_tracker_has_no_lag() {
     s.params.frames = 900;
     let mut p = TrackingParams::default();
     p.robust.filter = None;
-    let f = run_scenario(&s, &p).unwrap();
-    let g = run_scenario(&s, &TrackingParams::default()).unwrap();
+    let (f, g) = std::thread::scope(|t| {
+        let f = t.spawn(|| run_scenario(&s, &p));
+        let g = run_scenario(&s, &TrackingParams::default()).unwrap();
+        (f.join().unwrap().unwrap(), g)
+    });
     eprintln!("30 s: unfiltered {f:?}, filtered {g:?}");
     assert!(f.latency_frames.abs() < 0.25, "{f:?}");
     assert!(g.latency_frames > f.latency_frames + 0.05, "{g:?} vs {f:?}");

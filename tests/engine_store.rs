@@ -154,7 +154,7 @@ impl Sink {
                     };
                     self.store.finish_session(status, at(*t_s)).unwrap();
                 }
-                Effect::UseMapping(_) | Effect::Display(_) | Effect::Prompt(_) => {}
+                Effect::UseMapping(_) => {}
             }
         }
     }

@@ -158,10 +158,7 @@ fn the_whole_paper_protocol_is_walked_in_plan_order() {
     );
     let ids: Vec<String> = plan.iter().map(|s| s.id.clone()).collect();
     assert_eq!(first_visits(&d.effects), ids);
-    assert!(matches!(
-        d.effects.last(),
-        Some(Effect::Prompt(_)) | Some(Effect::Display(_)) | Some(Effect::SessionEnd { .. })
-    ));
+    assert!(matches!(d.effects.last(), Some(Effect::SessionEnd { .. })));
     assert!(d.effects.iter().any(|e| matches!(
         e,
         Effect::SessionEnd {

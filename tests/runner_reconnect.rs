@@ -256,7 +256,6 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
         started_at: chrono::Utc::now(),
     };
     let store = Store::create(root.path(), new).unwrap();
-    let manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
     let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     let open = {
@@ -299,7 +298,6 @@ fn killing_the_sender_mid_trial_interrupts_it_and_the_session_reconnects_and_red
     // sees (its fault line) is collected on every look.
     let mut ui = RunnerBackend::new(
         &protocol,
-        &manifest,
         RunnerHandle::spawn_with(runner, Some(Box::new(inv))),
     );
     let mut shown: Vec<String> = Vec::new();

@@ -32,8 +32,7 @@ fn a_refused_action_comes_back_with_the_engine_reason_and_an_allowed_one_moves_o
     let dir = root("refused");
     let cfg = DemoConfig::new(QUICK, &dir, 5);
     let (runner, protocol) = new_demo_runner(&cfg).unwrap();
-    let manifest = runner.store().manifest().clone();
-    let mut b = RunnerBackend::new(&protocol, &manifest, RunnerHandle::spawn(runner));
+    let mut b = RunnerBackend::new(&protocol, RunnerHandle::spawn(runner));
     assert_eq!(b.snapshot().view.prompt.step_id, "consent");
     let err = b.send(Action::StartTrial).unwrap_err();
     assert!(!err.is_empty());
@@ -67,10 +66,9 @@ fn the_trial_log_is_what_trials_csv_holds_and_running_trials_are_followed() {
         .weak
         .insert("EXT.prescribed".into(), Weakness::NotViable);
     let (runner, protocol) = new_demo_runner(&cfg).unwrap();
-    let manifest = runner.store().manifest().clone();
     let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
     let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
-    let mut b = RunnerBackend::new(&protocol, &manifest, handle);
+    let mut b = RunnerBackend::new(&protocol, handle);
 
     let start = Instant::now();
     let mut running_seen = 0;
@@ -169,8 +167,7 @@ fn a_refused_intake_commit_records_nothing_and_the_corrected_one_records_each_it
     let dir = root("commit");
     let cfg = DemoConfig::new(QUICK, &dir, 5);
     let (runner, protocol) = new_demo_runner(&cfg).unwrap();
-    let manifest = runner.store().manifest().clone();
-    let b = RunnerBackend::new(&protocol, &manifest, RunnerHandle::spawn(runner));
+    let b = RunnerBackend::new(&protocol, RunnerHandle::spawn(runner));
     let mut app = App::new(b, "SIM01", Some("uninjured".into()), Theme { color: false });
     let wait_for = |app: &mut App<RunnerBackend>, step: &str| {
         let start = Instant::now();
@@ -214,5 +211,44 @@ fn a_refused_intake_commit_records_nothing_and_the_corrected_one_records_each_it
         .map(|r| (r["item"].as_str(), r["response"].as_str()))
         .collect();
     assert_eq!(items, [("cohort", "uninjured"), ("age", "34")], "{rows:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue #14 item 1: the trials the UI shows come from the runner, not from
+/// a file the UI reads. A session stopped in the middle of its second trial
+/// and resumed: the new runner's very first snapshot holds the first trial,
+/// finished, and the second as interrupted, as trials.csv says, and none
+/// running.
+#[test]
+fn a_resumed_runner_publishes_the_trials_the_folder_already_holds() {
+    use smg::sim::{resume_demo_runner, run_demo_until};
+
+    let dir = root("resume");
+    let cfg = DemoConfig::new(QUICK, &dir, 7);
+    let stopped = run_demo_until(&cfg, &mut |r| {
+        let s = r.snapshot();
+        s.trials.finished.len() == 1 && s.trials.running.as_ref().is_some_and(|t| t.frames > 5)
+    })
+    .unwrap();
+    assert_eq!(stopped.outcome, RunOutcome::Stopped);
+    let (runner, _, _) = resume_demo_runner(&stopped.dir, None).unwrap();
+    let log = runner.snapshot().trials;
+    let rows = read_table(&stopped.dir.join(TRIALS_FILE)).unwrap();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert_eq!(log.finished.len(), 2, "{log:?}");
+    assert!(log.running.is_none());
+    for (t, row) in log.finished.iter().zip(&rows) {
+        assert_eq!(t.summary.id.placement, row["placement"]);
+        assert_eq!(t.summary.id.motion, row["motion"]);
+        assert_eq!(
+            t.summary.run.to_string(),
+            row["run"].trim_start_matches('0')
+        );
+        assert_eq!(t.summary.status.to_string(), row["status"]);
+        assert_eq!(t.summary.frames.to_string(), row["frames"]);
+    }
+    assert_eq!(log.finished[0].summary.status, TrialStatus::Complete);
+    assert_eq!(log.finished[1].summary.status, TrialStatus::Interrupted);
+    drop(runner);
     let _ = std::fs::remove_dir_all(&dir);
 }

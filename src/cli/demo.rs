@@ -312,7 +312,7 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
     outputs.attach(&mut runner)?;
     let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
     let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
-    let backend = RunnerBackend::new(&protocol, &manifest, handle);
+    let backend = RunnerBackend::new(&protocol, handle);
     let backend = match display {
         Ok(c) => backend.with_display(c),
         Err(why) => backend.without_display(why),

@@ -45,7 +45,7 @@ use crate::frames::{
 use crate::protocol::Protocol;
 use crate::session::engine::{Engine, EngineOptions};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
-use crate::session::store::{Manifest, NewSession, ProtocolRef, SourceRef, Store};
+use crate::session::store::{NewSession, ProtocolRef, SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
 use crate::tracking::params::{TrackerConfig, TrackingParams};
 use crate::tui::app::App;
@@ -271,7 +271,6 @@ fn session(
     outputs: &super::streams::Outputs,
     signals: &StopSignals,
 ) -> anyhow::Result<ExitCode> {
-    let manifest: Manifest = store.manifest().clone();
     let dir = store.dir().to_path_buf();
     let t0 = engine.view().t_s;
     let (source, who) = open_source(uri, roi, t0)?;
@@ -315,7 +314,7 @@ fn session(
         runner.add_sink(Box::new(DisplayFeed::new(client.clone())))?;
     }
     outputs.attach(&mut runner)?;
-    let backend = RunnerBackend::new(protocol, &manifest, RunnerHandle::spawn(runner));
+    let backend = RunnerBackend::new(protocol, RunnerHandle::spawn(runner));
     let backend = match display {
         Ok(client) => backend.with_display(client),
         Err(why) => backend.without_display(why),

@@ -108,6 +108,26 @@ impl PlanKind {
             PlanKind::Task2d { .. } => "task_2d",
         }
     }
+
+    /// The degrees of freedom a calibration step calibrates (1 or 2), or
+    /// `None` for a step that calibrates nothing. The tracker selects its
+    /// points afresh on entering a step where this is `Some`.
+    pub fn calibration_dof(&self) -> Option<u8> {
+        match self {
+            PlanKind::Calibrate { .. } => Some(1),
+            PlanKind::Calibrate2d { .. } => Some(2),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => None,
+        }
+    }
 }
 
 /// Limit on attempts = one first try plus `recalibrations`.

@@ -132,8 +132,6 @@ pub struct Engine {
     stale_mapping: Option<String>,
     newest_points: Option<Vec<TrackedPoint>>,
     newest_cursor: (Option<f64>, Option<f64>),
-    shown_display: Option<Display>,
-    shown_prompt: Option<Prompt>,
     out: Vec<Effect>,
 }
 
@@ -200,12 +198,11 @@ fn to_points(p: &[TrackedPoint]) -> Vec<Point> {
 impl Engine {
     /// An engine at the first step of `protocol`'s plan. `seed` is the
     /// trajectory seed the session logs. The first effects (entering the
-    /// first step, display, prompt) are returned by the first
+    /// first step) are returned by the first
     /// [`Engine::handle`], or at once by [`Engine::take_effects`].
     pub fn new(protocol: &Protocol, seed: u64, options: EngineOptions) -> Engine {
         let mut e = Engine::bare(protocol, seed, options, 0.0);
         e.enter(0);
-        e.refresh();
         e
     }
 
@@ -260,7 +257,6 @@ impl Engine {
             e.event(EventKind::Decision, &e.plan[at].id.clone(), detail);
         }
         e.enter(at);
-        e.refresh();
         e
     }
 
@@ -285,8 +281,6 @@ impl Engine {
             stale_mapping: None,
             newest_points: None,
             newest_cursor: (None, None),
-            shown_display: None,
-            shown_prompt: None,
             out: Vec::new(),
         }
     }
@@ -524,7 +518,6 @@ impl Engine {
                 }
             }
         }
-        self.refresh();
         Ok(self.take_effects())
     }
 
@@ -1266,6 +1259,25 @@ impl Engine {
     }
 
     /// The mapping of the captured poses, or why there is none.
+    /// The mapping thresholds a calibration at a step of `kind` uses: the
+    /// options' own, with a 2-DOF step's orthogonality tolerance and
+    /// qualifying fraction (§III-D). The runner records a calibration's
+    /// reference with these, so they are said here once.
+    pub fn mapping_params_for(&self, kind: &PlanKind) -> MappingParams {
+        match kind {
+            PlanKind::Calibrate2d {
+                orthogonality_tolerance_deg,
+                min_qualifying_fraction,
+                ..
+            } => MappingParams {
+                ortho_tolerance_deg: *orthogonality_tolerance_deg,
+                min_ortho_fraction: *min_qualifying_fraction,
+                ..self.options.mapping.clone()
+            },
+            _ => self.options.mapping.clone(),
+        }
+    }
+
     fn compute_mapping(&self, step: &PlanStep) -> Result<Calibrated, String> {
         let StepState::Calibrating(cal) = &self.state else {
             unreachable!()
@@ -1282,17 +1294,9 @@ impl Engine {
             .collect();
         let n = to_points(get(Pose::Neutral));
         let u = to_points(get(Pose::Up));
+        let params = self.mapping_params_for(&step.kind);
         match &step.kind {
-            PlanKind::Calibrate2d {
-                orthogonality_tolerance_deg,
-                min_qualifying_fraction,
-                ..
-            } => {
-                let params = MappingParams {
-                    ortho_tolerance_deg: *orthogonality_tolerance_deg,
-                    min_ortho_fraction: *min_qualifying_fraction,
-                    ..self.options.mapping.clone()
-                };
+            PlanKind::Calibrate2d { .. } => {
                 let r = to_points(get(Pose::Right));
                 Mapping2::calibrate(&n, &u, &r, &valid, &params)
                     .map(Calibrated::Two)
@@ -1300,7 +1304,7 @@ impl Engine {
             }
             _ => {
                 let d = to_points(get(Pose::Down));
-                Mapping1::calibrate(&n, &u, &d, &valid, &self.options.mapping)
+                Mapping1::calibrate(&n, &u, &d, &valid, &params)
                     .map(Calibrated::One)
                     .map_err(|e| e.to_string())
             }
@@ -1632,18 +1636,6 @@ impl Engine {
     // ------------------------------------------------------------- views
 
     /// Emits the display and prompt when they changed.
-    fn refresh(&mut self) {
-        let d = self.display();
-        if self.shown_display.as_ref() != Some(&d) {
-            self.shown_display = Some(d.clone());
-            self.out.push(Effect::Display(d));
-        }
-        let p = self.prompt();
-        if self.shown_prompt.as_ref() != Some(&p) {
-            self.shown_prompt = Some(p.clone());
-            self.out.push(Effect::Prompt(p));
-        }
-    }
 
     fn display(&self) -> Display {
         let rest = || Display::Instruction {
@@ -1763,13 +1755,10 @@ impl Engine {
     /// 2-DOF, once neutral and up are captured: which live points would
     /// qualify as the right pose now (§III-D, the magenta points).
     fn live_qualification(&self, cal: &Cal, live: &[TrackedPoint]) -> Option<Vec<bool>> {
-        let PlanKind::Calibrate2d {
-            orthogonality_tolerance_deg,
-            ..
-        } = self.step().kind
-        else {
+        let kind = &self.step().kind;
+        if !matches!(kind, PlanKind::Calibrate2d { .. }) {
             return None;
-        };
+        }
         let get = |p: Pose| cal.captured.iter().find(|(q, _)| *q == p).map(|c| &c.1);
         let (n, u) = (get(Pose::Neutral)?, get(Pose::Up)?);
         if n.len() != live.len() {
@@ -1778,10 +1767,7 @@ impl Engine {
         let valid: Vec<bool> = (0..n.len())
             .map(|i| n[i].tracked && u[i].tracked && live[i].tracked)
             .collect();
-        let params = MappingParams {
-            ortho_tolerance_deg: orthogonality_tolerance_deg,
-            ..self.options.mapping.clone()
-        };
+        let params = self.mapping_params_for(kind);
         Some(orthogonal_mask(
             &to_points(n),
             &to_points(u),

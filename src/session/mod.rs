@@ -32,6 +32,7 @@ pub mod records;
 pub mod replay;
 pub mod runner;
 pub mod store;
+pub mod trial_log;
 
 pub use label::{Label, LabelError};
 pub use records::{

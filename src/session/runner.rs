@@ -43,16 +43,17 @@ pub use handle::{ChannelInvestigator, Command, RunnerHandle};
 pub use sink::{FrameImage, LatencyFigures, RunnerSink, SinkFrame, SinkStats, TrackedSample};
 
 use crate::frames::{FaultKind, Frame, FrameSource, SourceEvent};
-use crate::protocol::PlanKind;
 use crate::session::engine::{
     Action, CalibrationAttempt, Effect, Engine, Input, Refused, SessionOutcome, TrackedPoint, View,
 };
+use crate::session::folder::SessionFolder;
 use crate::session::recording::{
     recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
     TrialRecorder, TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, EventRow, Stamp};
 use crate::session::store::Store;
+use crate::session::trial_log::TrialLog;
 use crate::tracking::mapping::MappingParams;
 use crate::tracking::params::TrackingParams;
 
@@ -166,6 +167,9 @@ pub struct Status {
 pub struct Snapshot {
     pub view: View,
     pub status: Status,
+    /// The session's trials as applied so far (those the folder held when
+    /// the runner started included), the running one frame by frame.
+    pub trials: TrialLog,
     /// Set once the runner's loop has ended: how, or the error's message.
     pub finished: Option<Result<RunOutcome, String>>,
 }
@@ -526,6 +530,8 @@ pub struct Runner {
     last: Option<(Seen, Vec<TrackedPoint>)>,
     recorder: Option<TrialRecorder>,
     calibration: Option<(CalibrationRef, MappingParams)>,
+    /// What [`Snapshot::trials`] publishes.
+    trials: TrialLog,
 }
 
 /// A frame the runner tracked, kept for a recording.
@@ -587,6 +593,12 @@ impl Runner {
             ClockMode::Simulated { .. } => Feed::Inline(source),
             ClockMode::Real => Feed::threaded(source, options.queue_frames, reconnect),
         };
+        // A resumed session's earlier trials, read once through the one
+        // reader of session folders; from here on the log follows effects.
+        let (trials, trials_error) = match SessionFolder::open(store.dir()) {
+            Ok(f) => (TrialLog::from_records(f.trials.values()), None),
+            Err(e) => (TrialLog::default(), Some(e.to_string())),
+        };
         let first = engine.take_effects();
         let view = engine.view();
         let t_start = view.t_s;
@@ -645,7 +657,18 @@ impl Runner {
             last: None,
             recorder: None,
             calibration: None,
+            trials,
         };
+        if let Some(why) = trials_error {
+            let at = r.stamp(t_start);
+            let step = r.view.prompt.step_id.clone();
+            r.sink.event(
+                at,
+                EventKind::Fault,
+                &step,
+                format!("the investigator's screen shows no earlier trials: {why}"),
+            )?;
+        }
         r.apply(first)?;
         Ok(r)
     }
@@ -720,6 +743,7 @@ impl Runner {
         Snapshot {
             view: self.view.clone(),
             status: self.status.clone(),
+            trials: self.trials.clone(),
             finished: None,
         }
     }
@@ -839,10 +863,12 @@ impl Runner {
         for e in &effects {
             match e {
                 Effect::EnterStep { index, .. } => {
-                    self.calibrating = matches!(
-                        self.engine.plan().get(*index).map(|s| &s.kind),
-                        Some(PlanKind::Calibrate { .. } | PlanKind::Calibrate2d { .. })
-                    );
+                    self.calibrating = self
+                        .engine
+                        .plan()
+                        .get(*index)
+                        .and_then(|s| s.kind.calibration_dof())
+                        .is_some();
                     if self.calibrating {
                         self.live.reselect();
                     }
@@ -880,6 +906,7 @@ impl Runner {
                 _ => None,
             };
             self.sink.apply(e, wall, dropped)?;
+            self.trials.apply(e);
             match e {
                 Effect::BeginTrial { t_s, .. } => {
                     let file = self
@@ -916,29 +943,25 @@ impl Runner {
     }
 
     /// The calibration attempt `c` names, with the thresholds its mapping
-    /// was calibrated with (as the engine's `compute_mapping` sets them).
+    /// was calibrated with (the engine's, for the attempt's step).
     fn calibration_ref(&self, c: &CalibrationAttempt) -> (CalibrationRef, MappingParams) {
-        let step = self.engine.plan().iter().find(|s| s.id == c.step);
-        let mut params = self.options.tracking.mapping.clone();
-        let mut dof = 1;
-        if let Some(PlanKind::Calibrate2d {
-            orthogonality_tolerance_deg,
-            min_qualifying_fraction,
-            ..
-        }) = step.map(|s| &s.kind)
-        {
-            params.ortho_tolerance_deg = *orthogonality_tolerance_deg;
-            params.min_ortho_fraction = *min_qualifying_fraction;
-            dof = 2;
-        }
+        let kind = self
+            .engine
+            .plan()
+            .iter()
+            .find(|s| s.id == c.step)
+            .map(|s| &s.kind);
         (
             CalibrationRef {
                 placement: c.placement.clone(),
                 motion: c.motion.clone(),
                 attempt: c.attempt,
-                dof,
+                dof: kind.and_then(|k| k.calibration_dof()).unwrap_or(1),
             },
-            params,
+            kind.map_or_else(
+                || self.options.tracking.mapping.clone(),
+                |k| self.engine.mapping_params_for(k),
+            ),
         )
     }
 

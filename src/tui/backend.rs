@@ -14,9 +14,9 @@
 use crate::protocol::{PlanKind, Pose, Protocol};
 use crate::session::engine::{
     Action, Display, Effect, Engine, EngineOptions, Input, Sample, SessionOutcome, TrackedPoint,
-    TrialId, TrialSummary, View,
+    View,
 };
-use crate::session::records::FrameRow;
+pub use crate::session::trial_log::{FinishedTrial, RunningTrial, TrialLog};
 
 /// The session as the UI draws it, at one moment.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,104 +86,6 @@ pub trait SessionBackend {
     /// touched.
     fn restart_display(&mut self) -> Result<String, String> {
         Err("this session has no participant display".into())
-    }
-}
-
-/// The trial figures a UI shows, built from engine effects.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct TrialLog {
-    pub running: Option<RunningTrial>,
-    pub finished: Vec<FinishedTrial>,
-    pub not_viable: Vec<(TrialId, String)>,
-    /// Trials skipped before they ran, with the reason.
-    pub skipped: Vec<(TrialId, String)>,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunningTrial {
-    pub id: TrialId,
-    pub run: u32,
-    /// Seconds since the trial started, of the newest frame.
-    pub t_s: f64,
-    pub segment: String,
-    pub frames: u64,
-    /// Running mean absolute error and its root-mean-square sibling.
-    pub mae: Option<f64>,
-    pub rmse: Option<f64>,
-    /// Decimated frames, for the chart.
-    pub trace: Vec<FrameRow>,
-    sum_abs: f64,
-    sum_sq: f64,
-    n_err: u64,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct FinishedTrial {
-    pub summary: TrialSummary,
-    /// The decimated frames of the trial (kept for the last trial only).
-    pub trace: Vec<FrameRow>,
-}
-
-/// Chart points kept per trial: every frame of a short trial, about one in
-/// a few of a 2-minute one.
-const TRACE_POINTS: usize = 800;
-
-impl TrialLog {
-    pub fn apply(&mut self, e: &Effect) {
-        match e {
-            Effect::BeginTrial { id, run, .. } => {
-                self.running = Some(RunningTrial {
-                    id: id.clone(),
-                    run: *run,
-                    t_s: 0.0,
-                    segment: String::new(),
-                    frames: 0,
-                    mae: None,
-                    rmse: None,
-                    trace: Vec::new(),
-                    sum_abs: 0.0,
-                    sum_sq: 0.0,
-                    n_err: 0,
-                })
-            }
-            Effect::Frame(f) => {
-                if let Some(r) = &mut self.running {
-                    use crate::session::metrics::TrackingSample;
-                    r.t_s = f.t_s;
-                    r.segment = f.segment.clone();
-                    r.frames += 1;
-                    if let Some(err) = f.error() {
-                        r.sum_abs += err;
-                        r.sum_sq += err * err;
-                        r.n_err += 1;
-                        r.mae = Some(r.sum_abs / r.n_err as f64);
-                        r.rmse = Some((r.sum_sq / r.n_err as f64).sqrt());
-                    }
-                    r.trace.push(f.clone());
-                    if r.trace.len() > TRACE_POINTS {
-                        // Halve the trace: every other point.
-                        r.trace = r.trace.iter().step_by(2).cloned().collect();
-                    }
-                }
-            }
-            Effect::FinishTrial(s) => {
-                let trace = self.running.take().map(|r| r.trace).unwrap_or_default();
-                for f in &mut self.finished {
-                    f.trace = Vec::new();
-                }
-                self.finished.push(FinishedTrial {
-                    summary: s.clone(),
-                    trace,
-                });
-            }
-            Effect::NotViable { id, reason, .. } => {
-                self.not_viable.push((id.clone(), reason.clone()))
-            }
-            Effect::TrialSkipped { id, reason, .. } => {
-                self.skipped.push((id.clone(), reason.clone()))
-            }
-            _ => {}
-        }
     }
 }
 

@@ -4,35 +4,23 @@
 //! runner's newest one, mapped to what the UI draws (view, points tracked,
 //! source state, dropped frames, a downscaled preview).
 //!
-//! The trial log is derived, not copied: the runner publishes views, not
-//! engine effects. Finished, interrupted and not-viable trials are read
-//! back from the session's own `trials.csv` (whatever the store wrote is
-//! what the UI shows), re-read whenever the file grows. The running trial
-//! is followed from the views: a trial step whose display shows a target
-//! began a trial; each newer view adds a frame (target, cursor, the 1-D
-//! trajectory's segment at that time) to the running error and the chart.
-//! Those figures are the UI's, at the rate snapshots arrive (about 30 per
-//! second); the numbers of record are the store's, shown once the trial's
-//! row is in `trials.csv`.
+//! The trials are the runner's own [`TrialLog`](crate::session::trial_log::TrialLog),
+//! published in its snapshot as it applies the engine's effects: what the
+//! store wrote is what the UI shows, and the running trial's figures are
+//! the same rows its per-frame file gets. The UI reads no session file.
 //!
 //! The participant's display, when the session has one, is the runner's
 //! [`DisplayClient`], shared: its status is the snapshot's display line,
 //! and the `D` key restarts it ([`SessionBackend::restart_display`]).
 
-use std::ops::Range;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use super::backend::{Preview, SessionBackend, Snapshot, SourceStatus, TrackerStatus, TrialLog};
+use super::backend::{Preview, SessionBackend, Snapshot, SourceStatus, TrackerStatus};
 use crate::display::{DisplayClient, DisplayStatus};
-use crate::protocol::{PlanKind, Protocol, Trajectory1d};
-use crate::session::engine::{Action, Display, Effect, TrialId, TrialSummary, View};
-use crate::session::label::Label;
-use crate::session::metrics::{ErrorStats, SegmentErrors, TrialErrors};
-use crate::session::records::{trials_header, FrameRow, TrialRecord, TrialStatus};
+use crate::protocol::Protocol;
+use crate::session::engine::Action;
 use crate::session::runner::{self, RunnerHandle, SourceState};
-use crate::session::store::{Manifest, TRIALS_FILE};
 
 /// Longest side of the preview handed to the UI, px.
 const PREVIEW_MAX: usize = 96;
@@ -46,57 +34,22 @@ pub struct RunnerBackend {
     protocol: Protocol,
     handle: Option<RunnerHandle>,
     snap: runner::Snapshot,
-    trials: TrialLog,
-    trials_path: PathBuf,
-    segments: Vec<String>,
-    skip: Vec<Range<u64>>,
-    /// `trials.csv` length and rows at the last read.
-    trials_len: u64,
-    rows_seen: usize,
-    finished_rows: Vec<TrialRecord>,
-    trajectory: Trajectory1d,
-    /// The running trial as followed from views: its session start time and
-    /// the session time of the newest frame added.
-    running: Option<(f64, f64)>,
     /// Frames counted at the start of the current rate window.
     rate_window: (Instant, u64),
     fps: Option<f64>,
-    read_error: Option<String>,
     /// The participant's display, or why there is none.
     display: Result<Arc<DisplayClient>, String>,
 }
 
 impl RunnerBackend {
-    /// `manifest`: the session's, as the store had it when the runner was
-    /// built (segment columns, damaged ranges, seeds).
-    pub fn new(protocol: &Protocol, manifest: &Manifest, handle: RunnerHandle) -> RunnerBackend {
+    pub fn new(protocol: &Protocol, handle: RunnerHandle) -> RunnerBackend {
         let snap = handle.snapshot();
-        let seed = manifest
-            .seeds
-            .get("trajectory")
-            .copied()
-            .unwrap_or(protocol.seed());
         let mut b = RunnerBackend {
             protocol: protocol.clone(),
-            trials_path: snap.status.session_dir.join(TRIALS_FILE),
             handle: Some(handle),
             snap,
-            trials: TrialLog::default(),
-            segments: manifest.trial_segments.clone(),
-            skip: manifest
-                .damaged
-                .iter()
-                .filter(|d| d.file == TRIALS_FILE)
-                .map(|d| d.offset..d.offset + d.len)
-                .collect(),
-            trials_len: 0,
-            rows_seen: 0,
-            finished_rows: Vec::new(),
-            trajectory: protocol.trajectory_1d(seed),
-            running: None,
             rate_window: (Instant::now(), 0),
             fps: None,
-            read_error: None,
             display: Err("not connected (no display was given)".into()),
         };
         b.poll();
@@ -132,259 +85,6 @@ impl RunnerBackend {
 
     fn handle(&self) -> Option<&RunnerHandle> {
         self.handle.as_ref()
-    }
-
-    /// Reads the rows `trials.csv` gained since the last read.
-    fn read_trials(&mut self) {
-        let len = std::fs::metadata(&self.trials_path).map_or(0, |m| m.len());
-        if len == self.trials_len {
-            return;
-        }
-        let header = trials_header(&self.segments);
-        let rows = match read_rows(&self.trials_path, &header, &self.skip) {
-            Ok(rows) => rows,
-            Err(e) => {
-                self.read_error = Some(format!("reading trials.csv: {e}"));
-                return;
-            }
-        };
-        self.trials_len = len;
-        for (i, cells) in rows.iter().enumerate().skip(self.rows_seen) {
-            let cells: Vec<&str> = cells.iter().collect();
-            match TrialRecord::from_cells(&header, &cells, &self.segments) {
-                Ok(r) => self.add_row(r),
-                Err(e) => {
-                    self.read_error = Some(format!("trials.csv row {}: {e}", i + 1));
-                }
-            }
-            self.rows_seen += 1;
-        }
-    }
-
-    fn add_row(&mut self, r: TrialRecord) {
-        let id = TrialId {
-            placement: r.placement.clone(),
-            motion: r.motion.clone(),
-            task: (!r.task.is_empty()).then(|| r.task.clone()),
-        };
-        if r.status == TrialStatus::Skipped {
-            self.trials.apply(&Effect::TrialSkipped {
-                id,
-                motion_description: r.motion_description.clone(),
-                reason: r.reason.clone(),
-                t_s: r.end_t_s.unwrap_or(0.0),
-            });
-        } else if r.status == TrialStatus::NotViable {
-            self.trials.apply(&Effect::NotViable {
-                id,
-                reason: r.reason.clone(),
-                t_s: r.end_t_s.or(r.start_t_s).unwrap_or(0.0),
-            });
-        } else {
-            // The running trial's trace goes with its row (TrialLog keeps
-            // it); a row of another trial (read back on resume) has none.
-            let ours = self
-                .trials
-                .running
-                .as_ref()
-                .is_some_and(|t| same_trial(&t.id, &id));
-            if !ours {
-                self.trials.running = None;
-            }
-            self.running = None;
-            self.trials.apply(&Effect::FinishTrial(summary(id, &r)));
-        }
-        self.finished_rows.push(r);
-    }
-
-    /// Follows the running trial from the newest view.
-    fn follow_trial(&mut self) {
-        let view = &self.snap.view;
-        let Some(mut id) = running_trial(view) else {
-            // The trial's row (read first) closes it; without one the trial
-            // ended some other way and its figures go.
-            self.trials.running = None;
-            self.running = None;
-            return;
-        };
-        let t = view.t_s;
-        match self.running {
-            None => {
-                // The engine's own number and id (a 2-D task's placement is
-                // elected, not in its plan step); the guess from rows only
-                // where the view has none.
-                let engine_run = view.running.clone();
-                let guess = 1 + self
-                    .finished_rows
-                    .iter()
-                    .filter(|r| {
-                        (id.placement.is_empty() || r.placement == id.placement)
-                            && r.motion == id.motion
-                            && (r.task.is_empty() && id.task.is_none()
-                                || id.task.as_deref() == Some(r.task.as_str()))
-                    })
-                    .filter_map(|r| r.run)
-                    .max()
-                    .unwrap_or(0);
-                let run = match engine_run {
-                    Some((eid, run)) => {
-                        id = eid;
-                        run
-                    }
-                    None => guess,
-                };
-                self.trials.apply(&Effect::BeginTrial { t_s: t, id, run });
-                self.running = Some((t, f64::NEG_INFINITY));
-            }
-            Some((_, last)) if t <= last => return,
-            Some(_) => {}
-        }
-        if let (Some((eid, run)), Some(r)) = (&view.running, &mut self.trials.running) {
-            // Counting down showed the target before the run began.
-            r.id = eid.clone();
-            r.run = *run;
-        }
-        let (t0, _) = self.running.expect("set above");
-        let rel = t - t0;
-        let (target, cursor) = match &view.display {
-            Display::Task1d { target_y, cursor_y } => ((None, *target_y), (None, *cursor_y)),
-            Display::Task2d { target, cursor, .. } => (
-                (target.map(|p| p.0), target.map(|p| p.1)),
-                (cursor.map(|p| p.0), cursor.map(|p| p.1)),
-            ),
-            _ => return,
-        };
-        let segment = if matches!(view.display, Display::Task1d { .. }) {
-            self.trajectory
-                .segment_index_at(rel)
-                .map(|i| self.trajectory.segments()[i].id.clone())
-                .unwrap_or_default()
-        } else {
-            String::new()
-        };
-        let frame = self.trials.running.as_ref().map_or(0, |r| r.frames);
-        self.trials.apply(&Effect::Frame(FrameRow {
-            frame,
-            t_s: rel,
-            target_y: target.1,
-            cursor_y: cursor.1,
-            target_x: target.0,
-            cursor_x: cursor.0,
-            points_ok: self.snap.status.points_tracked as u32,
-            segment,
-        }));
-        self.running = Some((t0, t));
-    }
-}
-
-/// The trial a view shows running, if any: a trial step whose display has
-/// a target (not the countdown, not practice).
-fn running_trial(view: &View) -> Option<TrialId> {
-    let step = view.step.as_ref()?;
-    let has_target = match &view.display {
-        Display::Task1d { target_y, .. } => target_y.is_some(),
-        Display::Task2d { target, .. } => target.is_some(),
-        _ => false,
-    };
-    if !has_target {
-        return None;
-    }
-    match &step.kind {
-        PlanKind::Trial { .. } => Some(TrialId {
-            placement: label(step.placement.as_deref().unwrap_or_default()),
-            motion: label(step.motion.map_or("", |m| m.id())),
-            task: None,
-        }),
-        PlanKind::Task2d { task, .. } => Some(TrialId {
-            placement: label(step.placement.as_deref().unwrap_or_default()),
-            motion: label("two_dof"),
-            task: Some(label(task)),
-        }),
-        _ => None,
-    }
-}
-
-/// Whether the trial followed from views (`running`) is the one a
-/// `trials.csv` row records. A 2-D task's plan step does not name the
-/// placement (it is elected during the session): an empty placement
-/// matches any.
-fn same_trial(running: &TrialId, row: &TrialId) -> bool {
-    (running.placement.is_empty() || running.placement == row.placement)
-        && running.motion == row.motion
-        && running.task == row.task
-}
-
-/// The complete rows of a CSV file the store appends to (a row being
-/// written, without its newline yet, is left for the next read), leaving
-/// out the byte ranges the manifest lists as damaged, checking the header.
-fn read_rows(
-    path: &std::path::Path,
-    header: &[String],
-    skip: &[Range<u64>],
-) -> Result<Vec<csv::StringRecord>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let end = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-    let kept: Vec<u8> = bytes[..end]
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !skip.iter().any(|r| r.contains(&(*i as u64))))
-        .map(|(_, &b)| b)
-        .collect();
-    let mut rd = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .from_reader(kept.as_slice());
-    let got = rd.headers().map_err(|e| e.to_string())?.clone();
-    if got.iter().ne(header.iter().map(String::as_str)) {
-        return Err(format!(
-            "{}: unexpected header {:?}",
-            path.display(),
-            got.iter().collect::<Vec<_>>()
-        ));
-    }
-    rd.records()
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| e.to_string())
-}
-
-/// A protocol id as it appears in trial ids and file names.
-fn label(id: &str) -> String {
-    Label::from_id(id).map_or_else(|_| id.to_string(), |l| l.to_string())
-}
-
-/// A `trials.csv` row as the UI's trial summary.
-fn summary(id: TrialId, r: &TrialRecord) -> TrialSummary {
-    let stats = |mae: Option<f64>, rmse: Option<f64>, samples: u64| match (mae, rmse) {
-        (Some(mae), Some(rmse)) => Some(ErrorStats {
-            samples: samples as usize,
-            mae,
-            rmse,
-        }),
-        _ => None,
-    };
-    let errors = (r.status == TrialStatus::Complete).then(|| TrialErrors {
-        overall: stats(r.mae, r.rmse, r.frames),
-        segments: r
-            .segments
-            .iter()
-            .map(|s| SegmentErrors {
-                name: s.name.clone(),
-                // Per-segment frame counts are not in trials.csv.
-                stats: stats(s.mae, s.rmse, 0),
-            })
-            .collect(),
-    });
-    TrialSummary {
-        id,
-        run: r.run.unwrap_or(0),
-        status: r.status,
-        start_t_s: r.start_t_s.unwrap_or(0.0),
-        end_t_s: r.end_t_s.unwrap_or(0.0),
-        frames: r.frames,
-        errors,
-        updown_distance_px: r.updown_distance_px,
-        coverage: r.coverage,
-        motion_description: r.motion_description.clone(),
-        reason: r.reason.clone(),
     }
 }
 
@@ -477,12 +177,6 @@ impl SessionBackend for RunnerBackend {
         if let Some(Err(e)) = &self.snap.finished {
             fault = Some(format!("the session runner stopped: {e}"));
         }
-        if let Some(e) = &self.read_error {
-            fault = Some(match fault {
-                Some(f) => format!("{f}; {e}"),
-                None => e.clone(),
-            });
-        }
         Snapshot {
             view: self.snap.view.clone(),
             tracker: TrackerStatus {
@@ -504,7 +198,7 @@ impl SessionBackend for RunnerBackend {
                 Err(why) => Some(why.clone()),
             },
             preview: s.preview.as_deref().map(downscale),
-            trials: self.trials.clone(),
+            trials: self.snap.trials.clone(),
             session_dir: Some(s.session_dir.display().to_string()),
         }
     }
@@ -534,8 +228,6 @@ impl SessionBackend for RunnerBackend {
             self.fps = Some(frames.saturating_sub(f0) as f64 / dt);
             self.rate_window = (Instant::now(), frames);
         }
-        self.read_trials();
-        self.follow_trial();
     }
 }
 

@@ -405,8 +405,6 @@ pub enum Effect {
         id: TrialId,
         reason: String,
     },
-    Display(Display),
-    Prompt(Prompt),
     SessionEnd {
         t_s: f64,
         outcome: SessionOutcome,

@@ -255,7 +255,7 @@ impl StoreSink {
                 };
                 self.store.finish_session(status, at(*t_s))?;
             }
-            Effect::UseMapping(_) | Effect::Display(_) | Effect::Prompt(_) => {}
+            Effect::UseMapping(_) => {}
         }
         Ok(())
     }
