@@ -1,6 +1,9 @@
 //! `smg run`: a real, recorded session at the investigator's terminal.
 //! Parses the arguments, shows the setup form (participant, cohort,
-//! investigator, protocol, source), creates the session folder (validated
+//! investigator, protocol, source), checks a live source for a few
+//! seconds on the setup screen (`crate::tui::source_check`: a source that
+//! fails sends the investigator back to the form, and no folder is made),
+//! creates the session folder (validated
 //! label; manifest with the protocol's sha256, the source URI, every
 //! tracking parameter, the seeds), opens the source, and runs the session
 //! runner in real time on its own thread with the terminal UI in the
@@ -44,13 +47,14 @@ use crate::frames::{
 };
 use crate::protocol::Protocol;
 use crate::session::engine::{Engine, EngineOptions};
+use crate::session::records::{EventKind, EventRow, Stamp};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
 use crate::session::store::{Manifest, NewSession, ProtocolRef, SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
 use crate::tracking::params::{TrackerConfig, TrackingParams};
 use crate::tui::app::App;
 use crate::tui::runner_backend::RunnerBackend;
-use crate::tui::setup::SetupForm;
+use crate::tui::setup::{SetupForm, SetupScreen};
 use crate::tui::style::Theme;
 
 #[derive(Debug, Args)]
@@ -96,6 +100,18 @@ pub struct RunArgs {
     /// keeps its own).
     #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
     pub tracker: TrackerConfig,
+    /// How long the setup screen checks a live source (igtl://, capture:)
+    /// before the session folder is made, in seconds; 0 skips the check.
+    #[arg(long, value_name = "S", default_value_t = crate::tui::source_check::CHECK_SECONDS,
+          value_parser = check_seconds, conflicts_with = "resume")]
+    pub check_seconds: f64,
+}
+
+fn check_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.0..=600.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?} is not a number of seconds from 0 to 600")),
+    }
 }
 
 /// The participant's display for a session: a client (which retries on
@@ -160,9 +176,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     check_roi(roi, &resolve_source(&a.source)?)?;
     need_terminal()?;
     let form = SetupForm::new(&participant, &protocol.display().to_string(), &a.source);
-    let Some(setup) = crate::tui::run_setup(form)? else {
+    // A live source is checked on the setup screen before the session
+    // folder is made; one that fails sends the investigator back to the form.
+    let screen = SetupScreen::new(form, roi, a.check_seconds);
+    let Some(done) = crate::tui::run_setup(screen)? else {
         return Ok(ExitCode::SUCCESS);
     };
+    let setup = done.values;
     let protocol_path = PathBuf::from(&setup.protocol);
     let protocol = Protocol::from_file(&protocol_path)?;
     let uri = resolve_source(&setup.source)?;
@@ -197,8 +217,26 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let signals = StopSignals::install().context("install the signal handlers")?;
     std::fs::create_dir_all(&a.sessions)
         .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
-    let store = Store::create(&a.sessions, new)?;
+    let mut store = Store::create(&a.sessions, new)?;
     store.keep_protocol_copy()?;
+    if let Some(c) = &done.check {
+        // Provenance: what the source delivered just before the session.
+        let detail = format!(
+            "{} seconds={:.1} {}",
+            c.verdict,
+            c.seconds,
+            c.figures.summary_line()
+        );
+        store.log_event(&EventRow::new(
+            Stamp {
+                t_s: 0.0,
+                wall: store.manifest().started_at,
+            },
+            EventKind::SourceCheck,
+            "",
+            detail,
+        ))?;
+    }
     let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     session(
         &protocol,

@@ -97,6 +97,21 @@ impl LiveCheck {
         }
     }
 
+    /// A check that has already ended, `failed` with `why` (a caller that
+    /// could not even start one).
+    pub fn failed(expected_hz: f64, why: String) -> LiveCheck {
+        let mut tally = SourceCheck::new(expected_hz);
+        tally.end(Ending::Lost(why));
+        LiveCheck {
+            rx: None,
+            tally,
+            start: Instant::now(),
+            live: true,
+            status: None,
+            spacing_mm: None,
+        }
+    }
+
     /// Takes what has arrived, waiting up to `wait` for the first event.
     /// False once the source has ended (nothing more will come).
     pub fn poll(&mut self, wait: Duration) -> bool {

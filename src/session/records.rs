@@ -96,6 +96,10 @@ pub enum EventKind {
     /// resume: `clock=lsl lsl_s=… session_t_s=…`, to align the session's
     /// files with a recording of the streams.
     ClockSync,
+    /// The live source's check on `smg run`'s setup screen, before the
+    /// session folder was made: its verdict and figures
+    /// (`source=ok|degraded reason="…" seconds=… frames=… rate=…`).
+    SourceCheck,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in

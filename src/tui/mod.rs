@@ -4,7 +4,8 @@
 //! Layout by role: `backend` (what the UI reads and sends), `component`
 //! (the key/commands/draw contract that builds the help bar), `app` (the
 //! model, modals and global keys), `screens` (one per plan-step kind),
-//! `forms` (surveys and intake), `setup` (the session form), `widgets`
+//! `forms` (surveys and intake), `setup` (the session form),
+//! `source_check` (the live source's check before a session), `widgets`
 //! (preview, charts, overview), `style` (colours, NO_COLOR).
 //!
 //! This module owns the terminal: [`run_session`] enters it with
@@ -18,6 +19,7 @@ pub mod forms;
 pub mod runner_backend;
 pub mod screens;
 pub mod setup;
+pub mod source_check;
 pub mod style;
 pub mod widgets;
 
@@ -28,20 +30,26 @@ use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers
 
 use app::App;
 use backend::SessionBackend;
-use setup::{SetupForm, SetupValues};
+use setup::{SetupDone, SetupScreen};
 use style::Theme;
 
 /// Frames per second the UI redraws at; tracking runs elsewhere.
 const UI_FPS: u64 = 30;
 
-/// Shows the setup form until it is valid (`Some`) or left (`None`).
-pub fn run_setup(form: SetupForm) -> anyhow::Result<Option<SetupValues>> {
+/// Shows the setup screen until the session may start (`Some`) or the
+/// investigator leaves (`None`). While a source check runs the screen is
+/// redrawn at the UI's rate.
+pub fn run_setup(screen: SetupScreen) -> anyhow::Result<Option<SetupDone>> {
     let mut terminal = ratatui::init();
     let theme = Theme::from_env();
-    let mut form = form;
-    let result = (|| -> anyhow::Result<Option<SetupValues>> {
+    let mut screen = screen;
+    let result = (|| -> anyhow::Result<Option<SetupDone>> {
         loop {
-            terminal.draw(|f| form.draw(f, theme))?;
+            screen.tick();
+            terminal.draw(|f| screen.draw(f, theme))?;
+            if screen.busy() && !event::poll(Duration::from_millis(1000 / UI_FPS))? {
+                continue;
+            }
             if let Event::Key(k) = event::read()? {
                 if k.kind != KeyEventKind::Press {
                     continue;
@@ -49,7 +57,7 @@ pub fn run_setup(form: SetupForm) -> anyhow::Result<Option<SetupValues>> {
                 if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
                     return Ok(None);
                 }
-                match form.event(k).1 {
+                match screen.event(k).1 {
                     Some(Ok(v)) => return Ok(Some(v)),
                     Some(Err(())) => return Ok(None),
                     None => {}

@@ -4,6 +4,10 @@
 //! source. Every field is typed; ↑/↓ or Tab move; Enter on the last field
 //! (or anywhere once all are valid) starts. It does not create the session:
 //! the caller does, with the values it returns.
+//!
+//! [`SetupScreen`] is the whole setup: the form, then, for a live source,
+//! the source check of `super::source_check` before the values are handed
+//! back, so that no session folder is made for a source that fails.
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::{Constraint, Layout, Rect};
@@ -12,7 +16,9 @@ use ratatui::widgets::{Block, Borders, Paragraph, Wrap};
 use ratatui::Frame;
 
 use super::component::{plain, Command, EventState, Keys};
+use super::source_check::{CheckChoice, Finished, SourceCheckScreen};
 use super::style::Theme;
+use crate::frames::{Roi, SourceUri};
 use crate::protocol::{IntakeKind, Protocol};
 use crate::session::label::Label;
 
@@ -24,6 +30,8 @@ pub struct SetupValues {
     pub investigator: String,
     pub protocol: String,
     pub source: String,
+    /// The protocol's `frame_rate_hz` (what a source check expects).
+    pub frame_rate_hz: f64,
 }
 
 const FIELDS: [&str; 5] = [
@@ -137,6 +145,7 @@ impl SetupForm {
             investigator,
             protocol: v[3].trim().into(),
             source: v[4].trim().into(),
+            frame_rate_hz: protocol.frame_rate_hz(),
         })
     }
 
@@ -193,5 +202,120 @@ impl SetupForm {
         }
         f.render_widget(Paragraph::new(Line::from(spans)), bar);
         let _ = Rect::default();
+    }
+}
+
+/// What the setup hands back: the form's values and, for a live source,
+/// the check it passed (ok or degraded).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetupDone {
+    pub values: SetupValues,
+    pub check: Option<Finished>,
+}
+
+/// The form, then the source check for a live source.
+pub struct SetupScreen {
+    pub form: SetupForm,
+    pub check: Option<SourceCheckScreen>,
+    roi: Option<Roi>,
+    check_seconds: f64,
+    /// The values the check runs for.
+    pending: Option<SetupValues>,
+}
+
+impl SetupScreen {
+    /// `roi`: the session's (`smg run --roi`), checked against the live
+    /// frames; `check_seconds`: how long a live source is listened to.
+    pub fn new(form: SetupForm, roi: Option<Roi>, check_seconds: f64) -> SetupScreen {
+        SetupScreen {
+            form,
+            check: None,
+            roi,
+            check_seconds,
+            pending: None,
+        }
+    }
+
+    /// `Some(Ok)` when the session may start, `Some(Err(()))` when left.
+    pub fn event(&mut self, key: KeyEvent) -> (EventState, Option<Result<SetupDone, ()>>) {
+        if let Some(check) = &mut self.check {
+            return match check.event(key) {
+                None => (EventState::Consumed, None),
+                Some(CheckChoice::Start(done)) => {
+                    self.check = None;
+                    let values = self.pending.take().expect("a check runs for values");
+                    (
+                        EventState::Consumed,
+                        Some(Ok(SetupDone {
+                            values,
+                            check: Some(*done),
+                        })),
+                    )
+                }
+                Some(CheckChoice::Back(failed)) => {
+                    let source = std::mem::take(&mut self.check).map(|c| c.source);
+                    self.pending = None;
+                    self.form.focus = 4;
+                    self.form.error = failed.map(|why| {
+                        format!(
+                            "source {}: failed: {why}; fix the source (or the scanner) and press \
+                             Enter to check it again",
+                            source.unwrap_or_default()
+                        )
+                    });
+                    (EventState::Consumed, None)
+                }
+            };
+        }
+        let (state, done) = self.form.event(key);
+        match done {
+            Some(Ok(values)) => match SourceUri::parse(&values.source) {
+                Ok(uri) if uri.is_live() && self.check_seconds > 0.0 => {
+                    self.form.error = None;
+                    self.check = Some(SourceCheckScreen::start(
+                        uri,
+                        &values.source,
+                        self.roi,
+                        values.frame_rate_hz,
+                        self.check_seconds,
+                    ));
+                    self.pending = Some(values);
+                    (state, None)
+                }
+                Ok(_) => (
+                    state,
+                    Some(Ok(SetupDone {
+                        values,
+                        check: None,
+                    })),
+                ),
+                Err(e) => {
+                    self.form.focus = 4;
+                    self.form.error = Some(format!("source: {e}"));
+                    (state, None)
+                }
+            },
+            Some(Err(())) => (state, Some(Err(()))),
+            None => (state, None),
+        }
+    }
+
+    /// Takes what the source check has received (never waits).
+    pub fn tick(&mut self) {
+        if let Some(c) = &mut self.check {
+            c.tick();
+        }
+    }
+
+    /// Whether something on screen changes by itself (a check running).
+    pub fn busy(&self) -> bool {
+        self.check.as_ref().is_some_and(|c| c.finished().is_none())
+    }
+
+    pub fn draw(&self, f: &mut Frame, theme: Theme) {
+        match &self.check {
+            Some(c) => c.draw(f, theme),
+            None => self.form.draw(f, theme),
+        }
     }
 }

@@ -16,7 +16,9 @@ live scanner and misbehave: --pace sends at RATE frames/s of wall time,
 frame with the wall clock at sending, --stall-after I --stall-s S pauses S
 seconds before frame I, --hangup-after I closes the connection after I
 frames ("HUNG UP after <i> frames"), --resize-after I crops every frame
-from I on to its left half. With --pace it prints "SPAN <s>" before its
+from I on to its left half, --serve-again waits for the next client when
+one hangs up and goes on streaming to it, as PlusServer does (`smg run`
+checks a source, closes, then connects again for the session). With --pace it prints "SPAN <s>" before its
 last line: the seconds from the first frame written to the last.
 
 Used by tests/igtl_pyigtl.rs; loopback only.
@@ -63,6 +65,7 @@ def main():
     ap.add_argument("--stall-s", type=float, default=0.0, help="length of the pause, s")
     ap.add_argument("--hangup-after", type=int, default=-1, help="close after this many frames")
     ap.add_argument("--resize-after", type=int, default=-1, help="half-width frames from here")
+    ap.add_argument("--serve-again", action="store_true", help="after a client, the next one")
     a = ap.parse_args()
 
     dtype = np.dtype("<u2") if a.dtype == "uint16" else np.dtype("u1")
@@ -116,6 +119,16 @@ def main():
         sent_at.append(time.monotonic())
         if sent and a.string_every and (i + 1) % a.string_every == 0:
             sent = send(server, pyigtl.StringMessage(f"frame {i} sent", device_name="Log"))
+        if not sent and a.serve_again:
+            print(f"CLIENT GONE after {i} frames; waiting for the next", flush=True)
+            deadline = time.time() + a.connect_timeout
+            while not server.is_connected():
+                if time.time() > deadline:
+                    server.stop()
+                    sys.exit("igtl_server: no client came back")
+                time.sleep(0.01)
+            t0 = time.monotonic() - (i + 1) / a.rate
+            continue
         if not sent:
             print(f"CLIENT GONE after {i} frames", flush=True)
             break
