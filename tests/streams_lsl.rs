@@ -218,3 +218,156 @@ fn without_liblsl_lsl_is_one_line_before_anything_is_made() {
         "no session folder without the streams asked for"
     );
 }
+
+/// The inlet peer, started; `finish` ends it and returns its JSON.
+struct Inlet(std::process::Child);
+
+impl Inlet {
+    fn start(py: &Path) -> Inlet {
+        Inlet(
+            Command::new(py)
+                .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/lsl_inlet.py"))
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        )
+    }
+    fn finish(mut self) -> serde_json::Value {
+        writeln!(self.0.stdin.take().unwrap(), "END").unwrap();
+        let lines: Vec<String> = BufReader::new(self.0.stdout.take().unwrap())
+            .lines()
+            .map(Result::unwrap)
+            .collect();
+        assert!(self.0.wait().unwrap().success(), "{lines:?}");
+        assert_eq!(
+            lines.first().map(String::as_str),
+            Some("READY"),
+            "{lines:?}"
+        );
+        serde_json::from_str(lines.last().unwrap()).unwrap()
+    }
+}
+
+impl Drop for Inlet {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A demo stopped mid-trial (SIGTERM) and resumed: both processes publish
+/// the same `source_id`s, so LabRecorder re-attaches to the resumed
+/// streams, and each writes its own `clock_sync` event, the second after
+/// the `session_resume`.
+#[test]
+fn a_resumed_demo_keeps_its_source_ids_and_logs_a_second_clock_sync() {
+    let (py, liblsl) = match venv() {
+        Ok(v) => v,
+        Err(why) => return skip_or_fail("streams_lsl_resume", &why),
+    };
+    let root = std::env::temp_dir().join(format!("smg-streams-lsl-res-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let dir = root.join("sub-SIM01").join("ses-01");
+    let first = dir.join("sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01_frames.csv");
+    let rows = |p: &Path| std::fs::read_to_string(p).map_or(0, |t| t.lines().count());
+
+    let inlet = Inlet::start(&py);
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .env("SMG_LIBLSL", &liblsl)
+        .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
+        .args(["--speed", "1", "--lsl", "--lsl-wait", "30", "--sessions"])
+        .arg(&root)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while rows(&first) < 30 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the trial never started"
+        );
+        assert!(demo.try_wait().unwrap().is_none(), "the demo ended early");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let st = Command::new("kill")
+        .args(["-s", "TERM", &demo.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert_eq!(demo.wait().unwrap().code(), Some(143));
+    let before = inlet.finish();
+
+    let inlet = Inlet::start(&py);
+    let out = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .env("SMG_LIBLSL", &liblsl)
+        .args([
+            "demo",
+            "--headless",
+            "--lsl",
+            "--lsl-wait",
+            "30",
+            "--resume",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let after = inlet.finish();
+
+    for stream in ["control", "markers"] {
+        let id = &before[stream]["info"]["source_id"];
+        assert_eq!(id, &format!("smg-sub-SIM01-ses-01-{stream}"), "{before}");
+        assert_eq!(&after[stream]["info"]["source_id"], id, "{after}");
+    }
+    // The resumed process streamed the rest: samples and its own markers.
+    assert!(!after["control"]["samples"].as_array().unwrap().is_empty());
+
+    let events = events(&dir);
+    let syncs: Vec<usize> = (0..events.len())
+        .filter(|&i| events[i].kind == "clock_sync")
+        .collect();
+    assert_eq!(syncs.len(), 2, "one clock_sync per process: {events:?}");
+    let resume = events
+        .iter()
+        .position(|e| e.kind == "session_resume")
+        .unwrap();
+    assert!(syncs[0] < resume && resume < syncs[1], "{events:?}");
+    for &i in &syncs {
+        let d = &events[i].detail;
+        let session_t: f64 = d
+            .split("session_t_s=")
+            .nth(1)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{d}"));
+        assert!(d.starts_with("clock=lsl lsl_s="), "{d}");
+        assert!(
+            (session_t - events[i].t_s).abs() < 1e-3,
+            "{d} at {}",
+            events[i].t_s
+        );
+    }
+    // The resumed process's markers start at its own events: the
+    // session_resume row is among them, with the second clock_sync.
+    let markers: Vec<serde_json::Value> = after["markers"]["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| serde_json::from_str(m[1][0].as_str().unwrap()).unwrap())
+        .collect();
+    assert!(
+        markers.iter().any(|m| m["kind"] == "session_resume"),
+        "{markers:?}"
+    );
+    assert!(
+        markers.iter().any(|m| m["kind"] == "clock_sync"),
+        "{markers:?}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
