@@ -371,3 +371,143 @@ fn a_resumed_demo_keeps_its_source_ids_and_logs_a_second_clock_sync() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// As `smg run` streams (the session clock is the monotonic clock, frames
+/// read on the source's own thread), each LSL sample's timestamp, mapped
+/// to session time through the run's `clock_sync` event, is the arrival
+/// time its per-frame row records (trial start + `t_s`) within 1 ms. A
+/// real-clock runner on the paced phantom with the simulated investigator,
+/// up to the end of the first trial.
+#[test]
+fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
+    use smg::frames::synthetic::{SyntheticParams, SyntheticSource};
+    use smg::frames::{FrameSource, Paced, SyntheticFrames};
+    use smg::protocol::Protocol;
+    use smg::session::engine::{Engine, EngineOptions};
+    use smg::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
+    use smg::session::store::{NewSession, ProtocolRef, SourceRef, Store};
+    use smg::session::Label;
+    use smg::sim::investigator::{InvestigatorParams, SimInvestigator};
+    use smg::sim::participant::{Profile, SimParticipant};
+    use smg::tracking::params::TrackingParams;
+    use std::time::{Duration, Instant};
+
+    let (py, liblsl) = match venv() {
+        Ok(v) => v,
+        Err(why) => return skip_or_fail("streams_lsl_arrival", &why),
+    };
+    let root = std::env::temp_dir().join(format!("smg-streams-lsl-arr-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols/quick.toml");
+    let protocol = Protocol::from_file(&quick).unwrap();
+    let tracking = TrackingParams::default();
+    let seed = protocol.seed();
+    let new = NewSession {
+        participant: Label::new("ARR01").unwrap(),
+        cohort: "sci".into(),
+        investigator: "simulated".into(),
+        protocol: ProtocolRef::from_file(&quick).unwrap(),
+        source: SourceRef {
+            uri: "synthetic".into(),
+            roi: None,
+        },
+        tracking: serde_json::to_value(&tracking).unwrap(),
+        seeds: std::collections::BTreeMap::from([("trajectory".to_string(), seed)]),
+        trial_segments: protocol.trial_segment_ids(seed),
+        started_at: chrono::Utc::now(),
+    };
+    let store = Store::create(&root, new).unwrap();
+    let dir = store.dir().to_path_buf();
+    let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
+    let params = SyntheticParams::parse("size=256x256,frames=1000000000,amp=12").unwrap();
+    let who = SimParticipant::new(Profile::skilled(params.seed), 0.0);
+    let source = Paced::new(Box::new(SyntheticFrames(SyntheticSource::with_script(
+        params,
+        who.pose_fn(),
+    ))) as Box<dyn FrameSource>);
+    let options = RunnerOptions {
+        clock: ClockMode::Real,
+        tracking,
+        simulated: true,
+        ..RunnerOptions::default()
+    };
+    let mut runner = Runner::new(engine, store, Box::new(source), options).unwrap();
+    runner.set_view_hook(Box::new(move |v| who.observe(v)));
+
+    let inlet = Inlet::start(&py);
+    std::env::set_var("SMG_LIBLSL", &liblsl);
+    let outputs = smg::cli::streams::StreamArgs {
+        lsl: true,
+        lsl_wait: 30.0,
+        udp: None,
+    }
+    .load()
+    .unwrap();
+    outputs.attach(&mut runner).unwrap();
+    let investigator = SimInvestigator::new(&protocol, InvestigatorParams::default());
+    let handle = RunnerHandle::spawn_with(runner, Some(Box::new(investigator)));
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !events(&dir).iter().any(|e| e.kind == "trial_end") {
+        assert!(
+            Instant::now() < deadline,
+            "no trial ended: {:?}",
+            events(&dir)
+        );
+        assert!(!handle.is_finished(), "the runner ended early");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    handle.stop();
+    handle.join().unwrap();
+    let got = inlet.finish();
+
+    let events = events(&dir);
+    let sync = events.iter().find(|e| e.kind == "clock_sync").unwrap();
+    let field = |k: &str| -> f64 {
+        sync.detail
+            .split(' ')
+            .find_map(|kv| kv.strip_prefix(&format!("{k}=")))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{k} in {}", sync.detail))
+    };
+    let (lsl_s, session_t_s) = (field("lsl_s"), field("session_t_s"));
+    let start = events.iter().find(|e| e.kind == "trial_start").unwrap();
+    let mut r = csv::Reader::from_path(dir.join(&start.detail)).unwrap();
+    let t_col = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|c| c == "t_s")
+        .unwrap();
+    let arrivals: Vec<f64> = r
+        .records()
+        .map(|rec| start.t_s + rec.unwrap()[t_col].parse::<f64>().unwrap())
+        .collect();
+    assert!(arrivals.len() > 200, "{} rows", arrivals.len());
+    // The samples of the first trial: those with a target, in order.
+    let stamps: Vec<f64> = got["control"]["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| !s[1][2].is_null())
+        .map(|s| s[0].as_f64().unwrap() - lsl_s + session_t_s)
+        .take(arrivals.len())
+        .collect();
+    assert_eq!(stamps.len(), arrivals.len());
+    let worst = stamps
+        .iter()
+        .zip(&arrivals)
+        .map(|(s, a)| (s - a).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "LSL timestamp vs arrival: worst {:.4} ms over {} frames",
+        worst * 1e3,
+        stamps.len()
+    );
+    assert!(
+        worst < 1e-3,
+        "LSL timestamp vs arrival in the per-frame file: worst {:.3} ms",
+        worst * 1e3
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
