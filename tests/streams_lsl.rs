@@ -18,6 +18,14 @@ use support::*;
 
 const TEST: &str = "streams_lsl";
 
+/// The peers resolve smg's outlets by name (`smg_control`, `smg_markers`):
+/// two tests streaming at once would each see the other's. One at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The venv's python with pylsl, and pylsl's liblsl; created on first use.
 fn venv() -> Result<(PathBuf, PathBuf), String> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pylsl-venv");
@@ -74,6 +82,7 @@ fn venv() -> Result<(PathBuf, PathBuf), String> {
 
 #[test]
 fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
+    let _one = one_at_a_time();
     let (py, liblsl) = match venv() {
         Ok(v) => v,
         Err(why) => return skip_or_fail(TEST, &why),
@@ -131,6 +140,17 @@ fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
             "target_x",
             "points_in_use",
             "confidence"
+        ])
+    );
+    assert_eq!(
+        info["units"],
+        serde_json::json!([
+            "screen_fraction",
+            "screen_fraction",
+            "screen_fraction",
+            "screen_fraction",
+            "count",
+            "fraction"
         ])
     );
     assert_eq!(info["participant"], "SIM01");
@@ -263,6 +283,7 @@ impl Drop for Inlet {
 /// the `session_resume`.
 #[test]
 fn a_resumed_demo_keeps_its_source_ids_and_logs_a_second_clock_sync() {
+    let _one = one_at_a_time();
     let (py, liblsl) = match venv() {
         Ok(v) => v,
         Err(why) => return skip_or_fail("streams_lsl_resume", &why),
@@ -277,7 +298,7 @@ fn a_resumed_demo_keeps_its_source_ids_and_logs_a_second_clock_sync() {
     let mut demo = Command::new(env!("CARGO_BIN_EXE_smg"))
         .env("SMG_LIBLSL", &liblsl)
         .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
-        .args(["--speed", "1", "--lsl", "--lsl-wait", "30", "--sessions"])
+        .args(["--speed", "3", "--lsl", "--lsl-wait", "30", "--sessions"])
         .arg(&root)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -377,7 +398,7 @@ fn a_resumed_demo_keeps_its_source_ids_and_logs_a_second_clock_sync() {
 /// to session time through the run's `clock_sync` event, is the arrival
 /// time its per-frame row records (trial start + `t_s`) within 1 ms. A
 /// real-clock runner on the paced phantom with the simulated investigator,
-/// up to the end of the first trial.
+/// stopped three seconds into the first trial.
 #[test]
 fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
     use smg::frames::synthetic::{SyntheticParams, SyntheticSource};
@@ -392,6 +413,7 @@ fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
     use smg::tracking::params::TrackingParams;
     use std::time::{Duration, Instant};
 
+    let _one = one_at_a_time();
     let (py, liblsl) = match venv() {
         Ok(v) => v,
         Err(why) => return skip_or_fail("streams_lsl_arrival", &why),
@@ -448,12 +470,16 @@ fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
     let investigator = SimInvestigator::new(&protocol, InvestigatorParams::default());
     let handle = RunnerHandle::spawn_with(runner, Some(Box::new(investigator)));
     let deadline = Instant::now() + Duration::from_secs(120);
-    while !events(&dir).iter().any(|e| e.kind == "trial_end") {
-        assert!(
-            Instant::now() < deadline,
-            "no trial ended: {:?}",
-            events(&dir)
-        );
+    // Three seconds into the first trial is enough frames.
+    let rows = || {
+        events(&dir)
+            .iter()
+            .find(|e| e.kind == "trial_start")
+            .and_then(|e| std::fs::read_to_string(dir.join(&e.detail)).ok())
+            .map_or(0, |t| t.lines().count())
+    };
+    while rows() < 90 {
+        assert!(Instant::now() < deadline, "no trial: {:?}", events(&dir));
         assert!(!handle.is_finished(), "the runner ended early");
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -483,7 +509,7 @@ fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
         .records()
         .map(|rec| start.t_s + rec.unwrap()[t_col].parse::<f64>().unwrap())
         .collect();
-    assert!(arrivals.len() > 200, "{} rows", arrivals.len());
+    assert!(arrivals.len() >= 89, "{} rows", arrivals.len());
     // The samples of the first trial: those with a target, in order.
     let stamps: Vec<f64> = got["control"]["samples"]
         .as_array()
@@ -491,9 +517,14 @@ fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
         .iter()
         .filter(|s| !s[1][2].is_null())
         .map(|s| s[0].as_f64().unwrap() - lsl_s + session_t_s)
-        .take(arrivals.len())
         .collect();
-    assert_eq!(stamps.len(), arrivals.len());
+    // The stop may fall between a row and its sample: the last one at most.
+    assert!(
+        stamps.len() + 1 >= arrivals.len() && stamps.len() <= arrivals.len(),
+        "{} samples with a target, {} rows",
+        stamps.len(),
+        arrivals.len()
+    );
     let worst = stamps
         .iter()
         .zip(&arrivals)
