@@ -1,12 +1,15 @@
-//! `smg export bids` through the real binary, on two sessions `smg demo`
-//! makes (quick protocol, participants P01 and P02): the official BIDS
-//! validator (npm `bids-validator`, installed by this test under
+//! `smg export bids` through the real binary, on three sessions `smg demo`
+//! makes (quick protocol: participant P01 twice, P02 once): the official
+//! BIDS validator (npm `bids-validator`, installed by this test under
 //! target/bids-validator) finds 0 errors and only the warnings the README
-//! lists; every trial's frames are there as a `_beh.tsv` with `n/a` for
-//! missing values; the intake is in participants.tsv; the simulated mark is
-//! in the description, README, sessions and scans tables; the same
-//! sessions give the same bytes; an existing output is refused; a damaged
-//! session is named and left out unless `--include-damaged`.
+//! lists (the authors given with `--author`); every trial's frames are
+//! there as a `_beh.tsv` with `n/a` for missing values; the intake is in
+//! participants.tsv; each phenotype table (one per instrument and session)
+//! lists every subject once; the simulated mark is in the description,
+//! README, sessions, scans and phenotype tables; the same sessions give the
+//! same bytes; an existing output is refused; a damaged session is named
+//! and left out unless `--include-damaged`. Unfinished sessions:
+//! tests/export_unfinished.rs.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,8 +20,10 @@ mod support;
 const SMG: &str = env!("CARGO_BIN_EXE_smg");
 /// The validator's version on npm that runs on Node (the 2.x one is Deno's).
 const VALIDATOR: &str = "bids-validator@1.15.0";
-/// Warnings the export leaves, each with its reason in README.md.
-const KNOWN_WARNINGS: &[&str] = &["NO_AUTHORS"];
+/// Warnings the export leaves, each with its reason in README.md
+/// (MISSING_SESSION: P02 has one session, P01 two; that is the data).
+const KNOWN_WARNINGS: &[&str] = &["MISSING_SESSION"];
+const AUTHORS: [&str; 2] = ["A. Researcher", "B. Researcher"];
 
 fn smg(args: &[&str]) -> Output {
     Command::new(SMG)
@@ -131,11 +136,15 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
     let tmp = support::TempDir::new("bids");
     let root = tmp.path().join("sessions");
     std::thread::scope(|s| {
-        s.spawn(|| demo(&root, "P01", "1"));
+        s.spawn(|| {
+            demo(&root, "P01", "1");
+            demo(&root, "P01", "3"); // ses-02, other answers
+        });
         s.spawn(|| demo(&root, "P02", "2"));
     });
+    let authors = ["--author", AUTHORS[0], "--author", AUTHORS[1]];
     let a = tmp.path().join("a");
-    let r = export(&root, &a, &[]);
+    let r = export(&root, &a, &authors);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let read = |p: &str| std::fs::read_to_string(a.join(p)).unwrap();
 
@@ -146,6 +155,7 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
     assert_eq!(desc["GeneratedBy"][0]["Name"], "smg");
     assert_eq!(desc["GeneratedBy"][0]["Version"], env!("CARGO_PKG_VERSION"));
     assert!(desc["Name"].as_str().unwrap().starts_with("SIMULATED"));
+    assert_eq!(desc["Authors"], serde_json::json!(AUTHORS));
     assert!(read("README").starts_with("WARNING: SIMULATED DATA"));
     let parts = rows(&read("participants.tsv"));
     assert_eq!(parts.len(), 2);
@@ -155,22 +165,31 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
     assert!(parts.iter().all(|p| p["age"].parse::<u32>().is_ok()));
     let pj: serde_json::Value = serde_json::from_str(&read("participants.json")).unwrap();
     assert_eq!(pj["cohort"]["Levels"]["sci"], "Spinal cord injury survivor");
-    for sub in ["P01", "P02"] {
+    let participant_columns: Vec<&String> = parts[0].keys().collect();
+    for (sub, n) in [("P01", 2), ("P02", 1)] {
         let ses = rows(&read(&format!("sub-{sub}/sub-{sub}_sessions.tsv")));
-        assert_eq!(ses.len(), 1);
-        assert_eq!(ses[0]["simulated"], "true");
-        assert_eq!(ses[0]["protocol_id"], "quick");
-        assert_eq!(ses[0]["protocol_sha256"].len(), 64);
-        assert!(ses[0]["source"].starts_with("synthetic:"));
-        let scans = rows(&read(&format!(
-            "sub-{sub}/ses-01/sub-{sub}_ses-01_scans.tsv"
-        )));
-        assert!(scans.iter().all(|s| s["simulated"] == "true"));
-        for s in &scans {
-            assert!(a
-                .join(format!("sub-{sub}/ses-01"))
-                .join(&s["filename"])
-                .is_file());
+        assert_eq!(ses.len(), n);
+        // BIDS: _sessions.tsv columns differ from participants.tsv's.
+        for c in ses[0].keys() {
+            assert!(!participant_columns.contains(&c), "{sub}: {c} in both");
+        }
+        for (k, row) in ses.iter().enumerate() {
+            let id = format!("ses-{:02}", k + 1);
+            assert_eq!(row["session_id"], id);
+            assert_eq!(row["session_simulated"], "true");
+            assert_eq!(row["session_status"], "completed");
+            assert_eq!(row["protocol_id"], "quick");
+            assert_eq!(row["protocol_sha256"].len(), 64);
+            assert!(row["source"].starts_with("synthetic:"));
+            let scans = rows(&read(&format!("sub-{sub}/{id}/sub-{sub}_{id}_scans.tsv")));
+            assert!(scans.len() >= 7, "{sub} {id}: {scans:?}");
+            assert!(scans.iter().all(|s| s["simulated"] == "true"));
+            for s in &scans {
+                assert!(a
+                    .join(format!("sub-{sub}/{id}"))
+                    .join(&s["filename"])
+                    .is_file());
+            }
         }
     }
 
@@ -228,10 +247,33 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
     );
     assert!(sev.iter().any(|e| e["trial_type"] == "note"));
 
-    // Surveys: one row per participant and session, items described.
-    let sam = rows(&read("phenotype/sam.tsv"));
-    assert_eq!(sam.len(), 2);
-    let control: serde_json::Value = serde_json::from_str(&read("phenotype/control.json")).unwrap();
+    // Surveys: one table per instrument and session, each listing every
+    // subject exactly once (BIDS 1.11.1: participant_id is the index).
+    let mut tables = 0;
+    for e in std::fs::read_dir(a.join("phenotype")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "tsv") {
+            tables += 1;
+            let t = rows(&std::fs::read_to_string(&p).unwrap());
+            let ids: Vec<&str> = t.iter().map(|r| r["participant_id"].as_str()).collect();
+            assert_eq!(ids, ["sub-P01", "sub-P02"], "{}", p.display());
+            assert!(t.iter().all(|r| r["simulated"] == "true"));
+        }
+    }
+    assert!(tables >= 4, "{tables} phenotype tables");
+    let sam1 = rows(&read("phenotype/sam_ses-01.tsv"));
+    assert_eq!(sam1[0]["session_id"], "ses-01");
+    assert_eq!(sam1[1]["session_id"], "ses-01");
+    assert!(sam1.iter().all(|r| r["valence"].parse::<u32>().is_ok()));
+    let sam2 = rows(&read("phenotype/sam_ses-02.tsv"));
+    assert_eq!(sam2[0]["session_id"], "ses-02");
+    assert_eq!(sam2[0]["session_status"], "completed");
+    assert!(sam2[0]["valence"].parse::<u32>().is_ok());
+    // P02 has no second session: a row of n/a.
+    assert_eq!(sam2[1]["session_id"], "n/a");
+    assert_eq!(sam2[1]["valence"], "n/a");
+    let control: serde_json::Value =
+        serde_json::from_str(&read("phenotype/control_ses-01.json")).unwrap();
     assert_eq!(
         control["BIC_control"]["Description"],
         "About placement BIC: I could control the cursor well with this placement."
@@ -240,7 +282,7 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
 
     // Same input, same bytes; an existing output is refused.
     let b = tmp.path().join("b");
-    assert!(export(&root, &b, &[]).status.success());
+    assert!(export(&root, &b, &authors).status.success());
     assert_eq!(tree(&a), tree(&b));
     let again = export(&root, &a, &[]);
     assert!(!again.status.success());
@@ -263,6 +305,7 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
             assert!(KNOWN_WARNINGS.contains(&key), "unlisted warning: {w:#}");
         }
         assert_eq!(v["summary"]["subjects"].as_array().unwrap().len(), 2);
+        assert_eq!(v["summary"]["sessions"].as_array().unwrap().len(), 2);
     }
 
     // A damaged session is named and left out, unless asked for.
@@ -279,6 +322,12 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
         "{err}"
     );
     assert!(!c.join("sub-P02").exists());
+    // Without --author there is no Authors key (the validator's NO_AUTHORS
+    // warning: README.md).
+    let desc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(c.join("dataset_description.json")).unwrap())
+            .unwrap();
+    assert!(desc.get("Authors").is_none(), "{desc}");
     assert_eq!(
         rows(&std::fs::read_to_string(c.join("participants.tsv")).unwrap()).len(),
         1

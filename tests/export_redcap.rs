@@ -2,7 +2,10 @@
 //! makes: the import file has `record_id` first and the dictionary's field
 //! names exactly, every value passes its field (type, choices, min and max:
 //! `dataset::redcap::check_import`), the surveys of every placement are
-//! there as repeating instances, the same sessions give the same bytes, an
+//! there as repeating instances, each session is a `visit` instance with
+//! its date and start in REDCap's import format (`YYYY-MM-DD`,
+//! `YYYY-MM-DD HH:MM:SS`), its status and simulated mark, every SAM
+//! carries its session and date, the same sessions give the same bytes, an
 //! existing output is refused, and a damaged session is named and left out
 //! unless `--include-damaged`.
 
@@ -61,8 +64,10 @@ fn rows(text: &str) -> Vec<BTreeMap<String, String>> {
 fn two_participants_export_as_redcap_records_with_valid_values() {
     let tmp = support::TempDir::new("redcap");
     let root = tmp.path().join("sessions");
-    demo(&root, "P01", "1");
-    demo(&root, "P02", "2");
+    std::thread::scope(|s| {
+        s.spawn(|| demo(&root, "P01", "1"));
+        s.spawn(|| demo(&root, "P02", "2"));
+    });
     let out_a = tmp.path().join("a.csv");
     let r = smg(&[
         "export",
@@ -124,6 +129,47 @@ fn two_participants_export_as_redcap_records_with_valid_values() {
             "{sam:?}"
         );
     }
+    // One visit per session: its number, date and start as session.json
+    // has them, in REDCap's import format; its status; simulated.
+    for p in ["P01", "P02"] {
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(root.join(format!("sub-{p}/ses-01/session.json"))).unwrap(),
+        )
+        .unwrap();
+        let started = m["started_at"].as_str().unwrap(); // 2026-12-16T18:35:14.600Z
+        let visits: Vec<_> = rows
+            .iter()
+            .filter(|r| r["record_id"] == p && r["redcap_repeat_instrument"] == "visit")
+            .collect();
+        assert_eq!(visits.len(), 1, "{p}: {visits:?}");
+        let v = visits[0];
+        assert_eq!(v["redcap_repeat_instance"], "1");
+        assert_eq!(v["visit_session"], "1");
+        assert_eq!(v["visit_date"], started[..10]);
+        assert_eq!(v["visit_start"], started[..19].replace('T', " "));
+        assert_eq!(v["visit_status"], "completed");
+        assert_eq!(v["visit_simulated"], "1");
+        assert_eq!(
+            v["visit_protocol_sha256"],
+            m["protocol"]["sha256"].as_str().unwrap()
+        );
+        // The SAM's date is its first answer's (quick gives one SAM).
+        let surveys =
+            std::fs::read_to_string(root.join(format!("sub-{p}/ses-01/surveys.csv"))).unwrap();
+        let answered = surveys
+            .lines()
+            .find(|l| l.contains(",sam,valence,"))
+            .and_then(|l| l.split(',').nth(1))
+            .unwrap();
+        for sam in rows
+            .iter()
+            .filter(|r| r["record_id"] == p && r["redcap_repeat_instrument"] == "sam")
+        {
+            assert_eq!(sam["sam_session"], "1");
+            assert_eq!(sam["sam_date"], answered[..10], "{sam:?}");
+        }
+    }
+
     // The surveys' answers are the session's: one surveys.csv value, carried.
     let surveys = std::fs::read_to_string(root.join("sub-P01/ses-01/surveys.csv")).unwrap();
     let age = surveys

@@ -14,9 +14,10 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
-use crate::dataset::bids::{dataset, simulated, Input, BIDS_VERSION};
+use super::data::survey;
+use crate::dataset::bids::{self, dataset, simulated, Input, BIDS_VERSION};
 use crate::dataset::redcap::{check_import, import_file, unmapped, Dictionary};
-use crate::session::folder::{discover, SessionFolder};
+use crate::session::folder::SessionFolder;
 
 #[derive(Debug, Subcommand)]
 pub enum ExportCommand {
@@ -34,9 +35,15 @@ pub struct BidsArgs {
     /// The dataset folder to create (refused if it exists).
     #[arg(long, value_name = "BIDS_DIR")]
     pub out: PathBuf,
-    /// Take damaged and in-progress sessions too.
+    /// Take damaged and in-progress sessions too (in-progress ones are
+    /// marked `in_progress` in the sessions and phenotype tables and the
+    /// README).
     #[arg(long)]
     pub include_damaged: bool,
+    /// An author of the dataset for dataset_description.json's Authors
+    /// (repeat in order: --author "A. Author" --author "B. Author").
+    #[arg(long = "author", value_name = "NAME")]
+    pub authors: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -59,34 +66,32 @@ pub fn run(c: ExportCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// The sessions under `dirs` to export: damaged and in-progress ones are
-/// named on stderr and left out unless `include_damaged`. Also how many
-/// were left out.
+/// The sessions under `dirs` to export, chosen as `smg collect` chooses
+/// them: a session that fails `smg check` (damaged, or `in_progress` with
+/// no process holding it: stopped or crashed before its end) or is being
+/// written now (a live lock) is named on stderr and left out unless
+/// `include_damaged`. Also how many were left out.
 fn take(dirs: &[PathBuf], include_damaged: bool) -> anyhow::Result<(Vec<SessionFolder>, usize)> {
-    let found = discover(dirs);
-    for p in &found.problems {
+    let found = survey(dirs, false);
+    for p in &found.path_problems {
         eprintln!("{p}");
     }
-    if found.sessions.is_empty() {
+    if found.checked.is_empty() && found.unreadable.is_empty() {
         anyhow::bail!("no session folder under {}", list(dirs));
     }
-    let mut taken = vec![];
     let mut left_out = 0;
-    for dir in &found.sessions {
-        let s = match SessionFolder::open(dir) {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("{e}; left out");
-                left_out += 1;
-                continue;
-            }
-        };
-        let why = if s.in_progress() {
+    for u in &found.unreadable {
+        eprintln!("{u}; left out");
+        left_out += 1;
+    }
+    let mut taken = vec![];
+    for (s, c) in found.checked {
+        let why = if c.in_progress {
             Some("in progress (a running smg holds its lock)".to_string())
-        } else if let Some(d) = s.damage.first() {
+        } else if let Some(d) = c.problems.first() {
             Some(format!(
-                "damaged ({} problem(s), first: {d})",
-                s.damage.len()
+                "damaged or unfinished ({} problem(s), first: {d})",
+                c.problems.len()
             ))
         } else {
             None
@@ -97,7 +102,12 @@ fn take(dirs: &[PathBuf], include_damaged: bool) -> anyhow::Result<(Vec<SessionF
                 left_out += 1;
             }
             Some(w) => {
-                eprintln!("{}: {w}; included", s.name());
+                let mark = if bids::unfinished(&s) {
+                    "; included, marked in_progress"
+                } else {
+                    "; included"
+                };
+                eprintln!("{}: {w}{mark}", s.name());
                 taken.push(s);
             }
             None => taken.push(s),
@@ -139,7 +149,7 @@ fn bids(a: BidsArgs) -> anyhow::Result<ExitCode> {
             protocol: p.as_ref(),
         })
         .collect();
-    let files = dataset(&inputs, env!("CARGO_PKG_VERSION"));
+    let files = dataset(&inputs, env!("CARGO_PKG_VERSION"), &a.authors);
     // Write into a scratch folder beside --out, then rename: a cut export
     // never looks like a finished one.
     let parent = match a.out.parent() {

@@ -6,9 +6,10 @@
 //! `_beh.json` sidecar and one `_events.tsv` (trajectory segments and what
 //! happened during the trial) per trial, plus a session-wide
 //! `task-session_events.tsv` (calibration poses, steps, decisions, notes,
-//! faults), and the surveys as `phenotype/` tables (one row per participant
-//! and session; items about a placement as `<placement>_<item>` columns)
-//! with sidecars naming each item, its text and its levels. Why `_beh.tsv` and not the
+//! faults), and the surveys as `phenotype/` tables (one per instrument and
+//! session number, one row per participant; items about a placement as
+//! `<placement>_<item>` columns) with sidecars naming each item, its text
+//! and its levels. Why `_beh.tsv` and not the
 //! continuous `_physio`/`_stim` form: `docs/bids.md`.
 //!
 //! Pure: sessions read by `session::folder` (and their protocols, parsed
@@ -24,6 +25,7 @@ use serde_json::{json, Map, Value};
 use crate::protocol::{InstrumentKind, IntakeKind, Protocol};
 use crate::session::folder::SessionFolder;
 use crate::session::records::{SurveyStatus, TrialRecord, SIMULATED_MARK};
+use crate::session::store::SessionStatus;
 
 /// The BIDS specification version the export follows (the newest release,
 /// bids-standard/bids-specification tag v1.11.1).
@@ -52,6 +54,12 @@ pub fn simulated(s: &SessionFolder) -> bool {
         || s.events
             .values()
             .any(|e| e.detail.ends_with(SIMULATED_MARK))
+}
+
+/// A session did not end: `session.json` still says `in_progress` (it is
+/// being written, or was stopped or crashed before its end).
+pub fn unfinished(s: &SessionFolder) -> bool {
+    s.manifest.status == SessionStatus::InProgress
 }
 
 /// A BIDS label: letters and digits only.
@@ -175,8 +183,11 @@ fn protocol_meta(p: Option<&Protocol>) -> (String, String, String) {
 }
 
 /// The whole dataset for `inputs` (sessions sorted by subject and session
-/// by the caller or not: the output is sorted either way).
-pub fn dataset(inputs: &[Input], smg_version: &str) -> Files {
+/// by the caller or not: the output is sorted either way). `authors` go to
+/// `dataset_description.json`'s `Authors` (RECOMMENDED by the
+/// specification; smg cannot know them, so the investigator names them);
+/// none leaves the key out.
+pub fn dataset(inputs: &[Input], smg_version: &str, authors: &[String]) -> Files {
     let mut inputs: Vec<&Input> = inputs.iter().collect();
     inputs.sort_by_key(|i| (sub_id(i.folder), i.folder.manifest.session));
     let mut files = Files::new();
@@ -188,9 +199,7 @@ pub fn dataset(inputs: &[Input], smg_version: &str) -> Files {
         (true, false) => "Sonomyography control sessions (SOME SIMULATED: see README)",
         _ => "Sonomyography control sessions",
     };
-    files.insert(
-        "dataset_description.json".into(),
-        pretty(&json!({
+    let mut description = json!({
             "Name": name,
             "BIDSVersion": BIDS_VERSION,
             "DatasetType": "raw",
@@ -198,13 +207,16 @@ pub fn dataset(inputs: &[Input], smg_version: &str) -> Files {
                 "Name": "smg",
                 "Version": smg_version,
                 "Description": if any_sim {
-                    "smg export bids; sessions marked simulated in participants.tsv, the _sessions.tsv files and _scans.tsv files were made by smg demo (phantom frames, simulated participant and investigator)"
+                    "smg export bids; sessions marked simulated in participants.tsv, the _sessions.tsv files, the _scans.tsv files and the phenotype tables were made by smg demo (phantom frames, simulated participant and investigator)"
                 } else {
                     "smg export bids"
                 },
             }],
-        })),
-    );
+    });
+    if !authors.is_empty() {
+        description["Authors"] = json!(authors);
+    }
+    files.insert("dataset_description.json".into(), pretty(&description));
     files.insert("README".into(), readme(&inputs, any_sim));
     participants(&inputs, &mut files);
     for i in &inputs {
@@ -218,10 +230,18 @@ pub fn dataset(inputs: &[Input], smg_version: &str) -> Files {
 fn readme(inputs: &[&Input], any_sim: bool) -> String {
     let mut r = String::new();
     if any_sim {
-        r.push_str("WARNING: SIMULATED DATA. Sessions marked simulated=true (participants.tsv, sub-*/sub-*_sessions.tsv, *_scans.tsv) come from `smg demo`: phantom ultrasound frames and a simulated participant and investigator. They are not human data.\n\n");
+        r.push_str("WARNING: SIMULATED DATA. Sessions marked simulated=true (participants.tsv, *_scans.tsv, the phenotype/ tables; session_simulated=true in sub-*/sub-*_sessions.tsv) come from `smg demo`: phantom ultrasound frames and a simulated participant and investigator. They are not human data.\n\n");
+    }
+    let unfinished: Vec<String> = inputs
+        .iter()
+        .filter(|i| unfinished(i.folder))
+        .map(|i| format!("{}/{}", sub_id(i.folder), ses_id(i.folder)))
+        .collect();
+    if !unfinished.is_empty() {
+        r.push_str(&format!("WARNING: UNFINISHED SESSIONS: {} did not end (session_status in_progress in their sub-*_sessions.tsv: still running or stopped when exported, taken on --include-damaged). Their trials and surveys stop where the session stopped; they are not complete sessions.\n\n", unfinished.join(", ")));
     }
     r.push_str("Sonomyography (ultrasound) cursor-control sessions recorded with smg and exported with `smg export bids`.\n\n");
-    r.push_str("Layout: sub-<participant>/ses-<NN>/beh/ holds one *_beh.tsv per trial (one row per ultrasound frame: target and cursor positions, points tracked, trajectory segment) with a *_beh.json sidecar describing every column and carrying the session's provenance, and one *_events.tsv per trial (trajectory segments and session events during the trial, onsets from the trial's first frame). *_task-session_events.tsv lists the whole session's events (calibration poses, protocol steps, decisions, notes, faults), onsets from the session start. The task label is the motion (prescribed, selfSelected, twoDof plus the 2-DOF task); the acq label is the probe placement. Surveys are in phenotype/ (one row per participant, session and placement). Missing values are n/a.\n\n");
+    r.push_str("Layout: sub-<participant>/ses-<NN>/beh/ holds one *_beh.tsv per trial (one row per ultrasound frame: target and cursor positions, points tracked, trajectory segment) with a *_beh.json sidecar describing every column and carrying the session's provenance, and one *_events.tsv per trial (trajectory segments and session events during the trial, onsets from the trial's first frame). *_task-session_events.tsv lists the whole session's events (calibration poses, protocol steps, decisions, notes, faults), onsets from the session start. The task label is the motion (prescribed, selfSelected, twoDof plus the 2-DOF task); the acq label is the probe placement. Surveys are in phenotype/, one table per instrument and session number (<instrument>_ses-<NN>.tsv), one row per participant (BIDS 1.11.1: participant_id is a phenotype table's index), answers about a placement as <placement>_<item> columns. Missing values are n/a.\n\n");
     r.push_str("Sessions:\n");
     for i in inputs {
         let s = i.folder;
@@ -348,8 +368,8 @@ fn sessions_tables(inputs: &[&Input], files: &mut Files) {
     let header = strings(&[
         "session_id",
         "acq_time",
-        "simulated",
-        "status",
+        "session_simulated",
+        "session_status",
         "protocol_id",
         "protocol_version",
         "protocol_sha256",
@@ -382,8 +402,8 @@ fn sessions_tables(inputs: &[&Input], files: &mut Files) {
     let sidecar = pretty(&json!({
         "session_id": col("Session label", None),
         "acq_time": col("Wall-clock time (UTC) the session folder was created", None),
-        "simulated": {"Description": "Whether the session was made by smg demo (phantom frames, simulated participant and investigator): not human data", "Levels": {"true": "simulated", "false": "recorded from a person"}},
-        "status": {"Description": "Where the session stood when exported", "Levels": {"completed": "ended normally", "aborted": "ended early by the investigator", "in_progress": "not ended (a crash or still running)"}},
+        "session_simulated": {"Description": "Whether the session was made by smg demo (phantom frames, simulated participant and investigator): not human data. (Not `simulated`: BIDS wants _sessions.tsv columns to differ from participants.tsv's.)", "Levels": {"true": "simulated", "false": "recorded from a person"}},
+        "session_status": {"Description": "Where the session stood when exported", "Levels": {"completed": "ended normally", "aborted": "ended early by the investigator", "in_progress": "did not end: still running, or stopped or crashed before its end (exported only on --include-damaged; not a complete session)"}},
         "protocol_id": col("Id of the smg protocol script the session followed", None),
         "protocol_version": col("Version of the protocol script", None),
         "protocol_sha256": col("sha256 (hex) of the protocol script's bytes", None),
@@ -653,16 +673,19 @@ fn session_files(i: &Input, files: &mut Files) {
     );
 }
 
-/// phenotype/<instrument>.tsv: one row per participant, session and
-/// placement; one column per item; sidecar with each item's text and
-/// levels.
+/// phenotype/<instrument>_ses-<NN>.tsv: one table per instrument and
+/// session number, one row per participant (BIDS 1.11.1 makes
+/// `participant_id` a phenotype table's index: one row each), answers
+/// about a placement as `<placement>_<item>` columns; sidecar with each
+/// item's text and levels. Why not one row per session and placement:
+/// `docs/bids.md`.
 fn phenotype(inputs: &[&Input], files: &mut Files) {
-    // instrument -> (columns in order: (column, item, placement), rows
-    // keyed by (sub, ses)): one row per participant and session, items
-    // about one placement as `<placement>_<item>` columns.
-    type Rows = BTreeMap<(String, String), (BTreeMap<String, String>, bool)>;
+    // (instrument, session) -> (columns in order: (column, item,
+    // placement), rows keyed by subject: answers, session id, simulated,
+    // session status).
+    type Rows = BTreeMap<String, PhenotypeRow>;
     type Columns = Vec<(String, String, String)>;
-    let mut tables: BTreeMap<String, (Columns, Rows)> = BTreeMap::new();
+    let mut tables: BTreeMap<(String, u32), (Columns, Rows)> = BTreeMap::new();
     let mut described: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
     for i in inputs {
         let s = i.folder;
@@ -670,7 +693,9 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
             if r.instrument == "intake" {
                 continue;
             }
-            let t = tables.entry(r.instrument.clone()).or_default();
+            let t = tables
+                .entry((r.instrument.clone(), s.manifest.session))
+                .or_default();
             let column = if r.placement.is_empty() {
                 r.item.clone()
             } else {
@@ -679,10 +704,15 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
             if !t.0.iter().any(|c| c.0 == column) {
                 t.0.push((column.clone(), r.item.clone(), r.placement.clone()));
             }
-            let row = t.1.entry((sub_id(s), ses_id(s))).or_default();
-            row.1 |= r.simulated;
+            let row = t.1.entry(sub_id(s)).or_insert_with(|| PhenotypeRow {
+                answers: BTreeMap::new(),
+                session: ses_id(s),
+                simulated: simulated(s),
+                status: serde_name(&s.manifest.status),
+            });
+            row.simulated |= r.simulated;
             if r.status == SurveyStatus::Answered {
-                row.0.insert(column, r.response.clone());
+                row.answers.insert(column, r.response.clone());
             }
         }
         if let Some(p) = i.protocol {
@@ -756,41 +786,57 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
             }
         }
     }
-    // Every exported session gets a row in every table (n/a where the
-    // instrument was not given), so each table lists the dataset's
+    // Every subject gets a row in every table (n/a where that session did
+    // not give the instrument or the subject has no such session): the
+    // validator (1.15.0) wants each table to list exactly the dataset's
     // subjects.
-    let all: Vec<((String, String), bool)> = inputs
-        .iter()
-        .map(|i| ((sub_id(i.folder), ses_id(i.folder)), simulated(i.folder)))
-        .collect();
-    for (ins, (columns, mut rows)) in tables {
-        for (k, sim) in &all {
-            rows.entry(k.clone())
-                .or_insert_with(|| (BTreeMap::new(), *sim));
+    let mut subjects: BTreeMap<String, bool> = BTreeMap::new();
+    for i in inputs {
+        *subjects.entry(sub_id(i.folder)).or_default() |= simulated(i.folder);
+    }
+    for ((ins, session), (columns, mut rows)) in tables {
+        for (sub, sim) in &subjects {
+            rows.entry(sub.clone()).or_insert_with(|| PhenotypeRow {
+                answers: BTreeMap::new(),
+                session: String::new(),
+                simulated: *sim,
+                status: String::new(),
+            });
         }
         let mut header = strings(&["participant_id", "session_id"]);
         header.extend(columns.iter().map(|c| c.0.clone()));
-        header.push("simulated".into());
+        header.extend(strings(&["simulated", "session_status"]));
         let body: Vec<Vec<String>> = rows
             .iter()
-            .map(|((sub, ses), (vals, sim))| {
-                let mut r = vec![sub.clone(), ses.clone()];
+            .map(|(sub, row)| {
+                let mut r = vec![sub.clone(), row.session.clone()];
                 r.extend(
                     columns
                         .iter()
-                        .map(|c| vals.get(&c.0).cloned().unwrap_or_default()),
+                        .map(|c| row.answers.get(&c.0).cloned().unwrap_or_default()),
                 );
-                r.push(sim.to_string());
+                r.push(row.simulated.to_string());
+                r.push(row.status.clone());
                 r
             })
             .collect();
-        let items = described.remove(&ins).unwrap_or_default();
+        let items = described.get(&ins).cloned().unwrap_or_default();
         let mut side = Map::new();
-        if let Some(m) = items.get("MeasurementToolMetadata") {
-            side.insert("MeasurementToolMetadata".into(), m.clone());
-        }
+        let mut tool = items
+            .get("MeasurementToolMetadata")
+            .cloned()
+            .unwrap_or_else(|| json!({"Description": format!("Instrument {ins}")}));
+        let text = tool["Description"].as_str().unwrap_or_default().to_string();
+        tool["Description"] = format!("{text}. Given in session ses-{session:02}").into();
+        side.insert("MeasurementToolMetadata".into(), tool);
         side.insert("participant_id".into(), col("Participant", None));
-        side.insert("session_id".into(), col("Session", None));
+        side.insert(
+            "session_id".into(),
+            col(
+                &format!("Session the answers come from (always ses-{session:02} in this table; n/a for a participant without that session)"),
+                None,
+            ),
+        );
         for (column, item, place) in &columns {
             let mut d = items
                 .get(item)
@@ -804,14 +850,26 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
         }
         side.insert(
             "simulated".into(),
-            json!({"Description": "Whether the answers came from the simulated participant (smg demo)", "Levels": {"true": "simulated", "false": "a person's answers"}}),
+            json!({"Description": "Whether the session or its answers were simulated (smg demo: not a person)", "Levels": {"true": "simulated", "false": "a person's answers"}}),
         );
-        files.insert(format!("phenotype/{ins}.tsv"), tsv(&header, &body));
-        files.insert(
-            format!("phenotype/{ins}.json"),
-            pretty(&Value::Object(side)),
+        side.insert(
+            "session_status".into(),
+            json!({"Description": "Where the session stood when exported (n/a for a participant without that session)", "Levels": {"completed": "ended normally", "aborted": "ended early by the investigator", "in_progress": "did not end: its surveys stop where the session stopped (exported only on --include-damaged)"}}),
         );
+        let stem = format!("phenotype/{ins}_ses-{session:02}");
+        files.insert(format!("{stem}.tsv"), tsv(&header, &body));
+        files.insert(format!("{stem}.json"), pretty(&Value::Object(side)));
     }
+}
+
+/// One participant's row of a phenotype table.
+struct PhenotypeRow {
+    answers: BTreeMap<String, String>,
+    /// `ses-NN`, empty for a participant without that session.
+    session: String,
+    simulated: bool,
+    /// `session.json` status, empty for a participant without that session.
+    status: String,
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use crate::session::folder::SessionFolder;
 use crate::session::records::SurveyStatus;
+use crate::session::store::SessionStatus;
 
 /// The dictionary smg's surveys are exported for.
 pub const DICTIONARY: &str = include_str!("../../docs/data_dictionary.csv");
@@ -80,8 +81,9 @@ const VALIDATIONS: [&str; 14] = [
     "number_2dp",
 ];
 
-/// The repeating instruments of the import, with what numbers an instance.
-const REPEATING: [&str; 2] = ["sam", "placement_survey"];
+/// The repeating instruments of the import: `visit` (one instance per
+/// session), `sam` and `placement_survey` (one per time given).
+const REPEATING: [&str; 3] = ["visit", "sam", "placement_survey"];
 
 /// One field of the dictionary.
 #[derive(Debug, Clone, PartialEq)]
@@ -109,6 +111,22 @@ pub enum Source {
     Placement,
     /// The reasons items of this form were skipped.
     SkipReason,
+    /// The session's number (`session.json` session).
+    SessionNumber,
+    /// The day the session started, `YYYY-MM-DD` (UTC).
+    SessionDate,
+    /// When the session started, `YYYY-MM-DD HH:MM:SS` (UTC).
+    SessionStart,
+    /// `session.json` status: `completed`, `aborted`, `in_progress`.
+    SessionStatus,
+    /// `1` for a simulated session (`dataset::bids::simulated`), else `0`.
+    SessionSimulated,
+    /// `session.json` protocol sha256.
+    ProtocolSha256,
+    /// `session.json` software version.
+    SoftwareVersion,
+    /// The day (UTC, `YYYY-MM-DD`) of the first answer of the instance.
+    AnswerDate,
     /// Nothing smg records.
     None,
 }
@@ -198,6 +216,20 @@ fn source_of(annotation: &str) -> Source {
     }
     if rest.starts_with("surveys.csv placement") {
         return Source::Placement;
+    }
+    for (prefix, source) in [
+        ("session.json session", Source::SessionNumber),
+        ("session.json started_at date", Source::SessionDate),
+        ("session.json started_at", Source::SessionStart),
+        ("session.json status", Source::SessionStatus),
+        ("session simulated", Source::SessionSimulated),
+        ("session.json protocol sha256", Source::ProtocolSha256),
+        ("session.json software version", Source::SoftwareVersion),
+        ("surveys.csv wall_time date", Source::AnswerDate),
+    ] {
+        if rest.starts_with(prefix) {
+            return source;
+        }
     }
     let word = |key: &str| {
         rest.split([' ', ';'])
@@ -389,6 +421,15 @@ pub fn import_file(dict: &Dictionary, sessions: &[&SessionFolder]) -> Result<Str
                     groups.push(r.placement.clone());
                 }
             }
+            let per_session = fields.iter().all(|f| {
+                !matches!(
+                    f.source,
+                    Source::Answer { .. } | Source::Placement | Source::SkipReason
+                )
+            });
+            if repeating && per_session {
+                groups = vec![String::new()];
+            }
             if !repeating {
                 groups.retain(|g| g.is_empty());
                 if groups.is_empty() && fields.iter().all(|f| f.source != Source::Participant) {
@@ -432,6 +473,40 @@ pub fn import_file(dict: &Dictionary, sessions: &[&SessionFolder]) -> Result<Str
                                 None => None,
                             }
                         }
+                        Source::SessionNumber => Some(s.manifest.session.to_string()),
+                        Source::SessionDate => {
+                            Some(s.manifest.started_at.format("%Y-%m-%d").to_string())
+                        }
+                        Source::SessionStart => Some(
+                            s.manifest
+                                .started_at
+                                .format("%Y-%m-%d %H:%M:%S")
+                                .to_string(),
+                        ),
+                        Source::SessionStatus => Some(
+                            match s.manifest.status {
+                                SessionStatus::Completed => "completed",
+                                SessionStatus::Aborted => "aborted",
+                                SessionStatus::InProgress => "in_progress",
+                            }
+                            .to_string(),
+                        ),
+                        Source::SessionSimulated => {
+                            Some(if super::bids::simulated(s) { "1" } else { "0" }.to_string())
+                        }
+                        Source::ProtocolSha256 => Some(s.manifest.protocol.sha256.clone()),
+                        Source::SoftwareVersion => Some(s.manifest.software.version.clone()),
+                        Source::AnswerDate => s
+                            .surveys
+                            .values()
+                            .filter(|r| {
+                                r.placement == placement
+                                    && fields.iter().any(|f| matches!(&f.source,
+                                        Source::Answer { instrument, item } if *instrument == r.instrument && *item == r.item))
+                            })
+                            .map(|r| r.wall_time)
+                            .min()
+                            .map(|t| t.format("%Y-%m-%d").to_string()),
                         Source::SkipReason | Source::None => None,
                     };
                     if let Some(v) = v {
@@ -558,6 +633,17 @@ pub fn check_import(dict: &Dictionary, text: &str) -> Vec<String> {
                 "number" if num(v).is_none() => {
                     out.push(format!("line {line}: {col} = {v:?} is not a number"))
                 }
+                "date_ymd" if !ymd(v) => out.push(format!(
+                    "line {line}: {col} = {v:?} is not a date in REDCap's import format YYYY-MM-DD"
+                )),
+                "datetime_seconds_ymd"
+                    if chrono::NaiveDateTime::parse_from_str(v, "%Y-%m-%d %H:%M:%S").is_err()
+                        || v.len() != 19 =>
+                {
+                    out.push(format!(
+                        "line {line}: {col} = {v:?} is not a date-time in REDCap's import format YYYY-MM-DD HH:MM:SS"
+                    ))
+                }
                 _ => {}
             }
             if let (Some(x), Some(lo)) = (num(v), num(&f.min)) {
@@ -575,6 +661,11 @@ pub fn check_import(dict: &Dictionary, text: &str) -> Vec<String> {
     out
 }
 
+/// `YYYY-MM-DD`, a real day: REDCap's import format for `date_ymd`.
+fn ymd(v: &str) -> bool {
+    v.len() == 10 && chrono::NaiveDate::parse_from_str(v, "%Y-%m-%d").is_ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -586,7 +677,7 @@ mod tests {
         assert_eq!(d.fields[0].name, "record_id");
         assert_eq!(
             d.forms(),
-            ["intake", "sam", "placement_survey", "final_survey"]
+            ["intake", "visit", "sam", "placement_survey", "final_survey"]
         );
         // Every field but the skip notes says where its value comes from.
         for f in &d.fields {
@@ -637,10 +728,36 @@ mod tests {
                 ("record_id", "P01"),
                 ("redcap_repeat_instrument", "sam"),
                 ("redcap_repeat_instance", "1"),
-                ("sam_valence", "5")
+                ("sam_valence", "5"),
+                ("sam_date", "2026-12-16")
             ])
         );
         assert_eq!(check_import(&d, &good), Vec::<String>::new());
+        // Dates in REDCap's import format only, real days only.
+        for (field, v) in [
+            ("visit_date", "16/12/2026"),
+            ("visit_date", "2026-02-30"),
+            ("visit_start", "2026-12-16T10:00:00"),
+            ("visit_start", "2026-12-16 10:00"),
+        ] {
+            let bad = format!(
+                "{}\n{}\n",
+                cols.join(","),
+                row(&[
+                    (field, v), // first: it wins over the good value below
+                    ("record_id", "P01"),
+                    ("redcap_repeat_instrument", "visit"),
+                    ("redcap_repeat_instance", "1"),
+                    ("visit_date", "2026-12-16"),
+                    ("visit_start", "2026-12-16 10:00:00"),
+                ])
+            );
+            let all = check_import(&d, &bad).join("\n");
+            assert!(
+                all.contains(&format!("{field} = {v:?} is not a date")),
+                "{field} {v}: {all}"
+            );
+        }
         let bad = format!(
             "{}\n{}\n{}\n",
             cols.join(","),
