@@ -131,8 +131,9 @@ fn rows(text: &str) -> Vec<BTreeMap<String, String>> {
 }
 
 #[test]
-fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
-    const TEST: &str = "two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts";
+fn three_demo_sessions_of_two_participants_export_as_a_bids_dataset_the_validator_accepts() {
+    const TEST: &str =
+        "three_demo_sessions_of_two_participants_export_as_a_bids_dataset_the_validator_accepts";
     let tmp = support::TempDir::new("bids");
     let root = tmp.path().join("sessions");
     std::thread::scope(|s| {
@@ -142,6 +143,13 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
         });
         s.spawn(|| demo(&root, "P02", "2"));
     });
+    // A rest break between P01's first two trials, as the terminal UI's
+    // pause key logs it (two notes; the demo never pauses).
+    let ev = root.join("sub-P01/ses-01/events.csv");
+    let mut text = std::fs::read_to_string(&ev).unwrap();
+    text.push_str("23,2026-01-01T00:00:23.000Z,note,rest,pause: rest break\n");
+    text.push_str("30.5,2026-01-01T00:00:30.500Z,note,rest,pause ended after 8 s\n");
+    std::fs::write(&ev, text).unwrap();
     let authors = ["--author", AUTHORS[0], "--author", AUTHORS[1]];
     let a = tmp.path().join("a");
     let r = export(&root, &a, &authors);
@@ -246,6 +254,10 @@ fn two_demo_sessions_export_as_a_bids_dataset_the_validator_accepts() {
             >= 6
     );
     assert!(sev.iter().any(|e| e["trial_type"] == "note"));
+    let pauses: Vec<_> = sev.iter().filter(|e| e["trial_type"] == "pause").collect();
+    assert_eq!(pauses.len(), 1, "{pauses:?}");
+    assert_eq!(pauses[0]["onset"], "23");
+    assert_eq!(pauses[0]["duration"], "7.5");
 
     // Surveys: one table per instrument and session, each listing every
     // subject exactly once (BIDS 1.11.1: participant_id is the index).

@@ -24,7 +24,7 @@ use serde_json::{json, Map, Value};
 
 use crate::protocol::{InstrumentKind, IntakeKind, Protocol};
 use crate::session::folder::SessionFolder;
-use crate::session::records::{SurveyStatus, TrialRecord, SIMULATED_MARK};
+use crate::session::records::{EventKind, SurveyStatus, TrialRecord, SIMULATED_MARK};
 use crate::session::store::SessionStatus;
 
 /// The BIDS specification version the export follows (the newest release,
@@ -462,6 +462,12 @@ fn beh_sidecar(i: &Input, t: &TrialRecord) -> Value {
     })
 }
 
+/// The note the terminal UI writes when the investigator pauses for a rest
+/// break, and the start of the one it writes when the pause ends
+/// (`src/tui/app.rs`, `Msg::TogglePause`).
+pub const PAUSE_START: &str = "pause: rest break";
+pub const PAUSE_END: &str = "pause ended";
+
 const EVENT_COLUMNS: &[&str] = &["onset", "duration", "trial_type", "step", "detail"];
 
 fn events_sidecar(trial: bool) -> Value {
@@ -472,7 +478,7 @@ fn events_sidecar(trial: bool) -> Value {
     };
     json!({
         "onset": col(onset, Some("s")),
-        "duration": col("Duration of the event; 0 for instantaneous events", Some("s")),
+        "duration": col("Duration of the event; 0 for instantaneous events; for a pause the rest break's length (n/a if it never ended)", Some("s")),
         "trial_type": {
             "Description": "What the event is: segment (a trajectory segment of the trial), calibration_pose (the pose captured in a calibration attempt), or an events.csv kind of smg (step, decision, note, fault, trial_start, trial_end, frame_stats, session_start, …; docs/codebook.md)",
             "Levels": {
@@ -481,6 +487,7 @@ fn events_sidecar(trial: bool) -> Value {
                 "step": "The protocol moved to another step",
                 "decision": "An investigator's decision (accept, reject, recalibrate, skip, pause, abort)",
                 "note": "A free-text note by the investigator",
+                "pause": "A rest break (the investigator's pause key): duration until it ended, n/a if it never did",
                 "fault": "Something went wrong (source disconnect, bad frame, damaged file)",
             },
         },
@@ -495,15 +502,32 @@ fn session_files(i: &Input, files: &mut Files) {
     let sim = simulated(s).to_string();
     let mut scans = vec![];
 
-    // Session-wide events: calibration poses and everything in events.csv.
+    // Session-wide events: calibration poses and everything in events.csv;
+    // a rest break (the notes the terminal UI's pause key writes, see
+    // `PAUSE_START`) is one `pause` row lasting until its end note.
     let mut ev: Vec<(f64, Vec<String>)> = vec![];
-    for e in s.events.values() {
+    let rows: Vec<_> = s.events.values().collect();
+    for (k, e) in rows.iter().enumerate() {
+        let pause = e.kind == EventKind::Note && e.detail.starts_with(PAUSE_START);
+        let duration = if pause {
+            rows[k + 1..]
+                .iter()
+                .find(|n| n.kind == EventKind::Note && n.detail.starts_with(PAUSE_END))
+                .map(|n| format!("{}", n.t_s - e.t_s))
+                .unwrap_or_default() // not ended: n/a
+        } else {
+            "0".into()
+        };
         ev.push((
             e.t_s,
             vec![
                 format!("{}", e.t_s),
-                "0".into(),
-                serde_name(&e.kind),
+                duration,
+                if pause {
+                    "pause".into()
+                } else {
+                    serde_name(&e.kind)
+                },
                 e.step.clone(),
                 e.detail.clone(),
             ],
