@@ -2,10 +2,13 @@
 //! under the given folders as a REDCap import file for
 //! `docs/data_dictionary.csv` (`crate::dataset::redcap`), and
 //! `smg export bids DIR... --out BIDS_DIR`: a BIDS dataset
-//! (`crate::dataset::bids`, written into a scratch folder, then renamed). Sessions that are
-//! damaged or still being written (a live lock) are named on stderr and left
-//! out unless `--include-damaged`; an existing output is refused; the same
-//! sessions always give the same bytes.
+//! (`crate::dataset::bids`, written into a scratch folder, then renamed).
+//! Sessions are chosen as `smg collect` chooses them (`session::check`):
+//! damaged ones, unfinished ones (`in_progress`, stopped or crashed) and
+//! ones being written (a live lock) are named on stderr and left out unless
+//! `--include-damaged`, which marks an unfinished one `in_progress` in
+//! both exports; an existing output is refused; the same sessions always
+//! give the same bytes.
 
 use std::io::Write;
 use std::path::PathBuf;
