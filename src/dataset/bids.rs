@@ -462,11 +462,7 @@ fn beh_sidecar(i: &Input, t: &TrialRecord) -> Value {
     })
 }
 
-/// The note the terminal UI writes when the investigator pauses for a rest
-/// break, and the start of the one it writes when the pause ends
-/// (`src/tui/app.rs`, `Msg::TogglePause`).
-pub const PAUSE_START: &str = "pause: rest break";
-pub const PAUSE_END: &str = "pause ended";
+pub use crate::session::records::{PAUSE_END, PAUSE_START};
 
 const EVENT_COLUMNS: &[&str] = &["onset", "duration", "trial_type", "step", "detail"];
 

@@ -106,6 +106,12 @@ pub enum EventKind {
 /// `events.csv`.
 pub const SIMULATED_MARK: &str = " [simulated]";
 
+/// The note the terminal UI writes when the investigator pauses for a rest
+/// break, and the start of the one it writes when the pause ends ("pause
+/// ended after 40 s"): `note` events the exports read back as one pause.
+pub const PAUSE_START: &str = "pause: rest break";
+pub const PAUSE_END: &str = "pause ended";
+
 /// One row of `events.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRow {

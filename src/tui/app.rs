@@ -20,6 +20,7 @@ use super::screens::{is_trial_running, Screen};
 use super::style::Theme;
 use super::widgets::{draw_overview, draw_trial_result};
 use crate::session::engine::{Action, ActionKind};
+use crate::session::records::{PAUSE_END, PAUSE_START};
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Modal {
@@ -298,12 +299,12 @@ impl<B: SessionBackend> App<B> {
                     self.modal = None;
                     let rest = self.snap.view.t_s - since_s;
                     self.send(Action::Note {
-                        text: format!("pause ended after {rest:.0} s"),
+                        text: format!("{PAUSE_END} after {rest:.0} s"),
                     });
                 }
                 _ => {
                     self.send(Action::Note {
-                        text: "pause: rest break".into(),
+                        text: PAUSE_START.into(),
                     });
                     self.modal = Some(Modal::Paused {
                         since_s: self.snap.view.t_s,
