@@ -10,6 +10,8 @@ use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::KeyCode;
 use ratatui::style::Color;
 use ratatui::Terminal;
+use smg::protocol::Pose;
+use smg::session::engine::HoldCue;
 use smg::tui::app::App;
 use smg::tui::backend::EngineBackend;
 use smg::tui::setup::SetupForm;
@@ -92,10 +94,28 @@ fn calibrate_1d_after_three_poses() {
     let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
     for _ in 0..3 {
         tick(&mut a, 0.25);
-        ch(&mut a, 'c');
+        capture(&mut a);
     }
     tick(&mut a, 0.25);
     snap("calibrate_1d", &a);
+}
+
+#[test]
+fn calibrate_pose_being_held_counts_down() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
+    tick(&mut a, 0.25);
+    capture(&mut a);
+    tick(&mut a, 0.25);
+    ch(&mut a, 'c');
+    // A second into the up pose's 3 s hold: the countdown, no capture key.
+    tick(&mut a, 1.0);
+    let s = render(&a, 80, 24);
+    assert!(s.contains("hold: up pose, keep still… 2"), "{s}");
+    assert!(s.contains("holding up: 2 s"), "{s}");
+    assert!(!s.contains("c capture"), "{s}");
+    insta::assert_snapshot!("calibrate_holding_80x24", s);
+    assert_eq!(wait_out_hold(&mut a), Some(HoldCue::Captured(Pose::Up)));
+    assert!(render(&a, 80, 24).contains("hold: up captured from a steady hold"));
 }
 
 #[test]
@@ -103,7 +123,7 @@ fn calibrate_2d_right_pose_guidance() {
     let mut a = at("two_dof.calibrate");
     for _ in 0..2 {
         tick(&mut a, 0.25);
-        ch(&mut a, 'c');
+        capture(&mut a);
     }
     tick(&mut a, 0.25);
     snap("calibrate_2d", &a);
@@ -235,7 +255,7 @@ fn no_color_draws_without_colour() {
     walk_to(&mut a, "one_dof.BIC.prescribed.trial1.calibrate");
     for _ in 0..2 {
         tick(&mut a, 0.25);
-        ch(&mut a, 'c');
+        capture(&mut a);
     }
     tick(&mut a, 0.25);
     let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
@@ -264,7 +284,7 @@ fn calibration_points_have_the_figure_2_colours() {
     let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
     for _ in 0..3 {
         tick(&mut a, 0.25);
-        ch(&mut a, 'c');
+        capture(&mut a);
     }
     tick(&mut a, 0.25);
     let mut t = Terminal::new(TestBackend::new(80, 24)).unwrap();
@@ -297,7 +317,7 @@ fn calibration_points_have_the_figure_2_colours() {
     let mut a = at("two_dof.calibrate");
     for _ in 0..2 {
         tick(&mut a, 0.25);
-        ch(&mut a, 'c');
+        capture(&mut a);
     }
     tick(&mut a, 0.25);
     t.draw(|f| a.draw(f)).unwrap();

@@ -7,7 +7,7 @@ use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Terminal;
 use smg::protocol::Protocol;
-use smg::session::engine::EngineOptions;
+use smg::session::engine::{Display, EngineOptions, HoldCue};
 use smg::tui::app::App;
 use smg::tui::backend::EngineBackend;
 use smg::tui::component::EventState;
@@ -160,6 +160,57 @@ pub fn assert_help_matches_keys(app: &App<EngineBackend>) {
     );
 }
 
+/// The pose hold's cue in the calibration display (what the screen's
+/// `hold:` line and the participant's display show), if any.
+pub fn hold_cue(app: &App<EngineBackend>) -> Option<HoldCue> {
+    match &app.snap.view.display {
+        Display::Calibration { hold, .. } => hold.clone(),
+        _ => None,
+    }
+}
+
+/// A pose is being held: its countdown is on screen.
+pub fn holding(app: &App<EngineBackend>) -> bool {
+    matches!(hold_cue(app), Some(HoldCue::Holding { .. }))
+}
+
+/// Waits out a pose hold the way an investigator does: simulated time
+/// passes in small steps while the screen shows the countdown, until it
+/// says how the hold ended. Returns that cue (`None` when no hold was on:
+/// a session without a hold time captures at once).
+pub fn wait_out_hold(app: &mut App<EngineBackend>) -> Option<HoldCue> {
+    let mut steps = 0;
+    while holding(app) {
+        assert!(
+            render(app, 80, 24).contains("keep still"),
+            "the hold's countdown is on screen:\n{}",
+            render(app, 80, 24)
+        );
+        steps += 1;
+        assert!(steps < 400, "the hold never ends at {}", step_id(app));
+        tick(app, 0.125);
+    }
+    hold_cue(app)
+}
+
+/// `c`, then the hold waited out: the pose captured from a steady hold.
+pub fn capture(app: &mut App<EngineBackend>) {
+    let pose = match &app.snap.view.display {
+        Display::Calibration { awaiting, .. } => *awaiting,
+        _ => None,
+    };
+    assert_eq!(ch(app, 'c'), EventState::Consumed, "c at {}", step_id(app));
+    match wait_out_hold(app) {
+        Some(HoldCue::Captured(p)) => {
+            if let Some(want) = pose {
+                assert_eq!(p, want, "captured the pose asked for");
+            }
+        }
+        None => {}
+        other => panic!("the hold ended {other:?} at {}", step_id(app)),
+    }
+}
+
 /// One plain move by the keys the screen lists (answer, capture, accept,
 /// start, dismiss), as an investigator following the screen would.
 pub fn advance_one(app: &mut App<EngineBackend>) {
@@ -206,9 +257,14 @@ pub fn advance_one(app: &mut App<EngineBackend>) {
             ch(app, '1');
         }
         Screen::Calibrate => {
+            if holding(app) {
+                wait_out_hold(app);
+                return;
+            }
             tick(app, 0.25);
             if listed(app, KeyCode::Char('c')) {
                 ch(app, 'c');
+                wait_out_hold(app);
             } else {
                 press(app, KeyCode::Enter);
             }

@@ -107,7 +107,11 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
     });
     assert!(help(&s).contains("c capture neutral"), "{s}");
     t.key("c");
+    // The default 3 s hold: its countdown, then how it ended.
+    t.wait_for("hold: neutral pose, keep still… 3");
+    t.wait_for("hold: neutral pose, keep still… 1");
     let s = t.wait_for("captured: neutral");
+    assert!(s.contains("hold: neutral captured from a steady hold"), "{s}");
     assert!(help(&s).contains("c capture up"), "{s}");
 
     // Quit half-way, confirmed.

@@ -24,9 +24,15 @@ use std::time::{Duration, Instant};
 
 use tui_tmux_support::*;
 
-/// How long the participant is given to take a pose the screen asks for
-/// before it is captured (what an investigator waits, watching the preview).
-const HOLD: Duration = Duration::from_millis(2000);
+/// The pose hold this walk runs with (`--pose-hold`): shorter than the
+/// default 3 s to keep the test short; the walk waits for the screen to say
+/// how each hold ended either way, and holds again when it says the
+/// participant moved. `tests/tui_tmux.rs` runs the default.
+const POSE_HOLD_S: &str = "1";
+
+/// Most holds one pose may take (the simulated participant may still be
+/// moving into the pose when the first begins).
+const MAX_HOLDS_PER_POSE: u32 = 8;
 
 /// Longest wait for a trial (countdown and 10 s of trial) to end.
 const TRIAL_WAIT: Duration = Duration::from_secs(60);
@@ -92,6 +98,10 @@ struct Seen {
     results: Vec<String>,
     steps: Vec<String>,
     extras_done: bool,
+    /// Holds that captured their pose, and holds the screen said the
+    /// participant moved in.
+    holds_captured: u32,
+    holds_moved: u32,
 }
 
 /// Waits until the step on screen is no longer `id` (or the program ended).
@@ -157,6 +167,7 @@ fn extras(t: &Tmux, s: &str, id: &str) {
 /// quits (q, confirmed). Returns once `smg run` has exited.
 fn walk(t: &Tmux, quit_in: Option<&str>, seen: &mut Seen) {
     let deadline = Instant::now() + Duration::from_secs(300);
+    let mut tries: BTreeMap<String, u32> = BTreeMap::new();
     loop {
         let s = t.screen();
         assert!(
@@ -215,7 +226,10 @@ fn walk(t: &Tmux, quit_in: Option<&str>, seen: &mut Seen) {
                 wait_step_change(t, &id);
             }
             "calibrate" | "calibrate_2d" => {
-                if let Some(pose) = pose_to_capture(&bar) {
+                if s.contains("keep still") {
+                    // A hold is on (its countdown): nothing to press.
+                    t.wait("the hold to end", |n| !n.contains("keep still"));
+                } else if let Some(pose) = pose_to_capture(&bar) {
                     if quit_in == Some(id.as_str()) && pose != "neutral" {
                         assert!(bar.contains("q quit"), "{s}");
                         t.key("q");
@@ -232,14 +246,24 @@ fn walk(t: &Tmux, quit_in: Option<&str>, seen: &mut Seen) {
                         t.wait("enough qualifying points", |n| {
                             right_pose_guidance(n).is_some_and(|(got, need)| got >= need)
                         });
-                    } else {
-                        std::thread::sleep(HOLD);
                     }
+                    // Capture, then wait for the screen to say how the
+                    // hold ended (no sleeping on the participant: a hold
+                    // that saw them still moving says so, and is held again).
                     t.key("c");
-                    let before = format!("c capture {pose}");
-                    t.wait(&format!("{pose} to be captured"), |n| {
-                        !help_bar(n).contains(&before) || step_on_screen(n).is_none()
+                    let captured = format!("hold: {pose} captured");
+                    let moved = format!("hold: {pose} not captured");
+                    let end = t.wait(&format!("the {pose} hold to end"), |n| {
+                        n.contains(&captured) || n.contains(&moved) || step_on_screen(n).is_none()
                     });
+                    if end.contains(&moved) {
+                        seen.holds_moved += 1;
+                        *tries.entry(format!("{id} {pose}")).or_default() += 1;
+                        let k = tries[&format!("{id} {pose}")];
+                        assert!(k < MAX_HOLDS_PER_POSE, "{k} holds of {pose} refused:\n{end}");
+                    } else {
+                        seen.holds_captured += 1;
+                    }
                 } else if bar.contains("Enter accept") {
                     t.key("Enter");
                     wait_step_change(t, &id);
@@ -360,7 +384,7 @@ fn the_quick_protocol_is_completed_in_tmux_by_the_screen_with_a_quit_and_resume_
         "run",
         &format!(
             "{BIN} run --protocol protocols/quick.toml --participant W1 --roi 8,8,240,240 \
-             --sessions {}",
+             --pose-hold {POSE_HOLD_S} --sessions {}",
             root.display()
         ),
     );
@@ -403,6 +427,11 @@ fn the_quick_protocol_is_completed_in_tmux_by_the_screen_with_a_quit_and_resume_
         second.results
     );
     assert_eq!(second.steps.first().map(String::as_str), Some(quit_step));
+    // Every pose was captured from a hold the screen showed: BIC's three
+    // and EXT's neutral before the quit, EXT's three and the 2-DOF's three
+    // after the resume (the resumed session keeps its 1 s hold).
+    assert!(first.holds_captured >= 4, "{first:?}");
+    assert!(second.holds_captured >= 6, "{second:?}");
     assert!(
         second.results.iter().any(|r| r.contains("workspace"))
             && second.results.iter().any(|r| r.contains("letterU")),

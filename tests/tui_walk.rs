@@ -9,7 +9,7 @@
 mod tui_support;
 
 use ratatui::crossterm::event::KeyCode;
-use smg::session::engine::{Action, Effect, SessionOutcome};
+use smg::session::engine::{Action, Effect, HoldCue, SessionOutcome};
 use smg::session::records::{EventKind, TrialStatus};
 use smg::tui::app::Modal;
 use smg::tui::component::EventState;
@@ -42,6 +42,7 @@ fn the_quick_protocol_is_completed_with_the_keyboard_alone() {
     let mut aborted_once = false;
     let mut noted = false;
     let mut paused = false;
+    let mut holds = 0;
     let mut guard = 0;
     while app.snap.view.outcome.is_none() {
         guard += 1;
@@ -110,6 +111,17 @@ fn the_quick_protocol_is_completed_with_the_keyboard_alone() {
                 tick(&mut app, 0.25);
                 if listed(&app, KeyCode::Char('c')) {
                     go(&mut app, KeyCode::Char('c'));
+                    // The pose is held (the default 3 s): no capture and no
+                    // accept on the help bar until the screen says it ended.
+                    assert!(holding(&app), "a hold after c at {}", step_id(&app));
+                    assert!(!listed(&app, KeyCode::Char('c')) && !listed(&app, KeyCode::Enter));
+                    assert_help_matches_keys(&app);
+                    holds += 1;
+                    assert!(
+                        matches!(wait_out_hold(&mut app), Some(HoldCue::Captured(_))),
+                        "the steady hold captured the pose at {}",
+                        step_id(&app)
+                    );
                 } else {
                     go(&mut app, KeyCode::Enter);
                 }
@@ -151,6 +163,8 @@ fn the_quick_protocol_is_completed_with_the_keyboard_alone() {
         }
     }
     assert!(noted && paused && aborted_once);
+    // Three calibrations (BIC, EXT, 2-DOF) of three held poses each.
+    assert_eq!(holds, 9);
     assert_eq!(app.snap.view.outcome, Some(SessionOutcome::Completed));
     assert!(app.backend.engine().is_over());
     assert!(matches!(app.screen, Screen::Over));

@@ -33,6 +33,7 @@ use crate::sim::cohort;
 use crate::sim::investigator::SimInvestigator;
 use crate::sim::participant::Profile;
 use crate::sim::{self, DemoConfig, DemoReport};
+use crate::tracking::params::PoseHoldParams;
 use crate::tracking::TrackerConfig;
 use crate::tui::app::{App, Modal};
 use crate::tui::runner_backend::RunnerBackend;
@@ -109,6 +110,11 @@ pub struct DemoArgs {
     /// Tracker configuration (recorded in session.json).
     #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
     pub tracker: TrackerConfig,
+    /// Seconds each calibration pose is held still before it is captured
+    /// (as `smg run --pose-hold`; recorded in session.json).
+    #[arg(long, value_name = "S", default_value_t = PoseHoldParams::default().hold_s,
+          value_parser = super::run::pose_hold_s, conflicts_with = "resume")]
+    pub pose_hold: f64,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -222,6 +228,7 @@ fn participant_config(a: &DemoArgs, label: &str, seed: u64, number: usize) -> De
     }
     cfg.record = a.record;
     cfg.tracker = a.tracker;
+    cfg.pose_hold_s = a.pose_hold;
     cfg
 }
 

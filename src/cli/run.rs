@@ -47,7 +47,7 @@ use crate::session::engine::{Engine, EngineOptions};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
 use crate::session::store::{Manifest, NewSession, ProtocolRef, SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
-use crate::tracking::params::{TrackerConfig, TrackingParams};
+use crate::tracking::params::{PoseHoldParams, TrackerConfig, TrackingParams};
 use crate::tui::app::App;
 use crate::tui::runner_backend::RunnerBackend;
 use crate::tui::setup::SetupForm;
@@ -96,6 +96,20 @@ pub struct RunArgs {
     /// keeps its own).
     #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
     pub tracker: TrackerConfig,
+    /// Seconds each calibration pose is held still before it is captured
+    /// from the hold's frames (0: captured at once from the newest frame;
+    /// recorded in session.json; a resumed session keeps its own).
+    #[arg(long, value_name = "S", default_value_t = PoseHoldParams::default().hold_s,
+          value_parser = pose_hold_s, conflicts_with = "resume")]
+    pub pose_hold: f64,
+}
+
+/// `--pose-hold`: seconds, finite and not negative.
+pub fn pose_hold_s(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x >= 0.0)
+        .ok_or_else(|| format!("{s:?} is not a number of seconds (0 or more)"))
 }
 
 /// The participant's display for a session: a client (which retries on
@@ -167,7 +181,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let protocol = Protocol::from_file(&protocol_path)?;
     let uri = resolve_source(&setup.source)?;
     check_roi(roi, &uri)?;
-    let tracking = TrackingParams::for_config(a.tracker);
+    let tracking = TrackingParams {
+        hold: PoseHoldParams::held_for(a.pose_hold),
+        ..TrackingParams::for_config(a.tracker)
+    };
     let seed = protocol.seed();
     let mut seeds = BTreeMap::from([("trajectory".to_string(), seed)]);
     if let SourceUri::Synthetic(p) = &uri {

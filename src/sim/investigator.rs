@@ -4,7 +4,8 @@
 //! consent and probe placement, answers intake and surveys with plausible
 //! answers, chooses motions and the 2-DOF placement, captures each pose once
 //! the participant has settled (the guided right pose once enough points
-//! qualify), accepts calibrations or rejects them with a reason (the engine
+//! qualify) and waits out each pose's hold (settling again when the
+//! engine says the participant moved), accepts calibrations or rejects them with a reason (the engine
 //! found them unusable, or the up–down distance is too small to control a
 //! cursor), lets the participant practise a while, and starts the trials.
 //!
@@ -19,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::frames::phantom::Rng;
 use crate::protocol::{InstrumentKind, IntakeKind, PlanKind, Pose, Protocol};
 use crate::session::engine::{
-    Action, ActionKind, Display, DisplayPoint, PointColour, Refused, View,
+    Action, ActionKind, Display, DisplayPoint, HoldCue, PointColour, Refused, View,
 };
 use crate::session::runner::{Decision, Investigator, SourceState, Status};
 
@@ -228,11 +229,16 @@ impl SimInvestigator {
             awaiting,
             points,
             qualifying,
-            ..
+            hold,
         } = &view.display
         else {
             return Decision::Wait;
         };
+        if matches!(hold, Some(HoldCue::Holding { .. })) {
+            // The participant holds the pose; the engine captures it (or
+            // says they moved) when the hold is over.
+            return Decision::Wait;
+        }
         let t = view.t_s;
         match awaiting {
             Some(pose) => {
@@ -255,6 +261,9 @@ impl SimInvestigator {
                         return Decision::Wait;
                     }
                 }
+                // Settle again after the hold, whichever way it ended (a
+                // refused hold is the same pose asked for again).
+                self.awaiting = None;
                 Decision::Act(Action::CapturePose(*pose))
             }
             None => {

@@ -36,7 +36,7 @@ use crate::session::records::EventKind;
 use crate::session::runner::{ClockMode, RunOutcome, Runner, RunnerOptions, SIMULATED_MARK};
 use crate::session::store::{NewSession, ProtocolRef, SourceRef, Store, TRIALS_FILE};
 use crate::session::Label;
-use crate::tracking::params::TrackingParams;
+use crate::tracking::params::{PoseHoldParams, TrackingParams};
 use investigator::{InvestigatorParams, SimInvestigator};
 use participant::{Profile, SimParticipant};
 
@@ -74,10 +74,18 @@ pub struct DemoConfig {
     /// The participant's cohort in `session.json` (`sci`, `uninjured`).
     #[serde(default = "default_cohort")]
     pub cohort: String,
+    /// Seconds each calibration pose is held before it is captured
+    /// (`--pose-hold`; the session's own value is in `session.json`).
+    #[serde(default = "default_pose_hold_s")]
+    pub pose_hold_s: f64,
 }
 
 fn default_cohort() -> String {
     "sci".into()
+}
+
+fn default_pose_hold_s() -> f64 {
+    PoseHoldParams::default().hold_s
 }
 
 impl DemoConfig {
@@ -112,6 +120,7 @@ impl DemoConfig {
             record: false,
             tracker: Default::default(),
             cohort: default_cohort(),
+            pose_hold_s: default_pose_hold_s(),
         }
     }
 
@@ -178,7 +187,10 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     let protocol = Protocol::from_file(&cfg.protocol)?;
     let participant = Label::new(&cfg.participant)
         .with_context(|| format!("participant label {:?}", cfg.participant))?;
-    let tracking = TrackingParams::for_config(cfg.tracker);
+    let tracking = TrackingParams {
+        hold: PoseHoldParams::held_for(cfg.pose_hold_s),
+        ..TrackingParams::for_config(cfg.tracker)
+    };
     let params = cfg.source_params();
     let trajectory_seed = protocol.seed();
     let new = NewSession {

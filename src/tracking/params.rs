@@ -128,16 +128,12 @@ pub struct PoseHoldParams {
     pub steady_px: f64,
 }
 
-/// Off by default (captured at once, as before the hold existed): the
-/// terminal UI's walks and the tmux tests do not yet wait out a hold, so a
-/// session uses it only where its tracking parameters say so
-/// ([`PoseHoldParams::steady`]); the engine's tests hold it.
+/// A 3 s steady hold ([`PoseHoldParams::steady`]): what a new session
+/// uses unless `--pose-hold` says otherwise. Sessions whose manifest has no
+/// hold were captured at once ([`PoseHoldParams::at_once`]).
 impl Default for PoseHoldParams {
     fn default() -> Self {
-        Self {
-            hold_s: 0.0,
-            steady_px: 2.0,
-        }
+        Self::steady()
     }
 }
 
@@ -159,19 +155,24 @@ pub struct TrackingParams {
 }
 
 impl PoseHoldParams {
+    /// Largest median excursion of a steady hold, px of the working image.
+    pub const STEADY_PX: f64 = 2.0;
+
     /// Capture from the newest frame, as sessions did before the hold.
     pub fn at_once() -> Self {
-        Self {
-            hold_s: 0.0,
-            ..Self::default()
-        }
+        Self::held_for(0.0)
     }
 
-    /// A 3 s steady hold ("hold… 3 2 1 — captured").
+    /// A 3 s steady hold ("hold… 3 2 1 — captured"): the default.
     pub fn steady() -> Self {
+        Self::held_for(3.0)
+    }
+
+    /// A steady hold of `hold_s` seconds (0: captured at once).
+    pub fn held_for(hold_s: f64) -> Self {
         Self {
-            hold_s: 3.0,
-            ..Self::default()
+            hold_s,
+            steady_px: Self::STEADY_PX,
         }
     }
 }

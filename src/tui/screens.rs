@@ -17,7 +17,7 @@ use super::component::{handles, plain, Command, Component, Ctx, EventState, Msg,
 use super::forms::Form;
 use super::widgets::{draw_column, draw_plane, draw_preview, point_legend};
 use crate::protocol::{PlanKind, PlanStep, Pose};
-use crate::session::engine::{Action, ActionKind, Display, DisplayPoint, PointColour};
+use crate::session::engine::{Action, ActionKind, Display, DisplayPoint, HoldCue, PointColour};
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Screen {
@@ -454,7 +454,7 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
         awaiting,
         points,
         qualifying,
-        ..
+        hold,
     } = &view.display
     else {
         return;
@@ -493,6 +493,22 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
         pose_spans.push(Span::styled(format!("{mark}{} ", p.id()), style));
     }
     lines.push(Line::from(pose_spans));
+    // The pose hold as the participant sees it ("hold… 3 2 1 — captured").
+    match hold {
+        Some(HoldCue::Holding { pose, left }) => lines.push(Line::styled(
+            format!("hold: {} pose, keep still… {left}", pose.id()),
+            t.key(),
+        )),
+        Some(HoldCue::Captured(pose)) => lines.push(Line::styled(
+            format!("hold: {} captured from a steady hold", pose.id()),
+            t.ok(),
+        )),
+        Some(HoldCue::Moved { pose, reason }) => lines.push(Line::styled(
+            format!("hold: {} not captured: {reason}", pose.id()),
+            t.error(),
+        )),
+        None => {}
+    }
     lines.push(point_legend(t, two_dof));
     lines.push(tracked_line(ctx));
     if !two_dof {
