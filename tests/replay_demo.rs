@@ -9,6 +9,9 @@
 //! damaged saved state, a missing reference frame, or an `anchored` trial
 //! recorded in the first format (without the state) is an error naming the
 //! file and field (exit 2). A first-format `paper` recording still replays.
+//! The tracking quality warnings logged during trials (`quality` events)
+//! are replayed on the same frames, from the monitor's saved timers; with
+//! the timers cleared a trial that began mid-condition differs.
 //! Replay writes nothing.
 
 #[path = "store_support.rs"]
@@ -20,6 +23,8 @@ use std::process::{Command, Output};
 use smg::session::recording::{recording_names, TrackerStart};
 use smg::session::replay::{replay_session, Verdict};
 use smg::session::store::PROTOCOL_COPY_FILE;
+use smg::sim::participant::Profile;
+use smg::sim::{run_demo, DemoConfig};
 use store_support::{csv_rows, TempRoot};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
@@ -459,4 +464,99 @@ fn replay_of_an_anchored_demo_reproduces_every_logged_cursor_value() {
         "place-EXT_motion-prescribed_run-01",
     ]);
     assert!(o.status.success(), "{}", text(&o));
+}
+
+/// The quality events of `file` in the session's events.csv.
+fn quality_events(dir: &Path, file: &str) -> Vec<String> {
+    let rows = csv_rows(&dir.join("events.csv"));
+    let col = |name: &str| rows[0].iter().position(|h| h == name).unwrap();
+    let (kind, detail) = (col("kind"), col("detail"));
+    rows[1..]
+        .iter()
+        .filter(|r| r[kind] == "quality" && r[detail].starts_with(&format!("{file} frame ")))
+        .map(|r| r[detail].clone())
+        .collect()
+}
+
+#[test]
+fn replay_restores_the_quality_monitor_and_warns_on_the_same_frames() {
+    // A noisy image of small motions, tracked by `paper`: the points
+    // disagree, so the quality monitor warns during the trials, and a
+    // condition that began before a trial is already lasting at its start
+    // (the trial's first frame warns at once).
+    let root = TempRoot::new("replay-quality");
+    let mut cfg = DemoConfig::new(format!("{ROOT}/protocols/quick.toml"), root.path(), 5);
+    cfg.profile = Profile::skilled(5);
+    cfg.record = true;
+    cfg.noise = 40.0;
+    cfg.amp_px = 3.0;
+    cfg.tracker = smg::tracking::TrackerConfig::Paper;
+    cfg.pose_hold_s = 1.0;
+    let report = run_demo(&cfg).unwrap();
+    let dir = report.dir.clone();
+    let files = frames_files(&dir);
+    let mut fired = 0;
+    // Trials whose first frame already warns of a lasting condition.
+    let mut carried = Vec::new();
+    for f in &files {
+        let q = quality_events(&dir, f);
+        fired += q.len();
+        let start: TrackerStart = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(recording_names(f).unwrap().tracker)).unwrap(),
+        )
+        .unwrap();
+        let saved = start.quality.expect("the monitor's timers are saved");
+        let lasting = [": drifting:", ": false_saturation:"];
+        if q.first().is_some_and(|e| {
+            e.starts_with(&format!("{f} frame 0: ")) && lasting.iter().any(|w| e.contains(w))
+        }) {
+            assert!(
+                saved.drifting_since.is_some() || saved.saturated_since.is_some(),
+                "{f} warns at its first frame, so a timer was running: {saved:?}"
+            );
+            carried.push(f.clone());
+        }
+    }
+    assert!(fired > 0, "no quality warning fired in {}", dir.display());
+    assert!(
+        !carried.is_empty(),
+        "no trial began mid-condition in {}",
+        dir.display()
+    );
+    let replays = replay_session(&dir, None).unwrap();
+    for r in &replays {
+        assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
+        assert!(
+            r.summary().contains("quality warning changes"),
+            "{}",
+            r.summary()
+        );
+    }
+    let changes: u64 = replays.iter().filter_map(|r| r.warnings_compared).sum();
+    assert_eq!(changes as usize, fired, "every logged change was replayed");
+    // Without the saved timers the replay warns late: with them cleared,
+    // a trial that began mid-condition is a mismatch, named as such.
+    for f in &carried {
+        let path = dir.join(recording_names(f).unwrap().tracker);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut start: TrackerStart = serde_json::from_str(&text).unwrap();
+        start.quality = Some(Default::default());
+        std::fs::remove_file(&path).unwrap();
+        std::fs::write(&path, serde_json::to_string(&start).unwrap()).unwrap();
+        let stem = f.trim_end_matches("_frames.csv");
+        let r = &replay_session(&dir, Some(stem)).unwrap()[0];
+        assert_eq!(r.verdict, Verdict::Differs, "{}", r.summary());
+        assert!(
+            r.summary()
+                .contains("quality warnings differ: logged drifting at frame 0")
+                || r.summary()
+                    .contains("quality warnings differ: logged false_saturation at frame 0"),
+            "{}",
+            r.summary()
+        );
+        std::fs::remove_file(&path).unwrap();
+        std::fs::write(&path, text).unwrap();
+        let r = &replay_session(&dir, Some(stem)).unwrap()[0];
+        assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
+    }
 }

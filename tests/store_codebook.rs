@@ -151,6 +151,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
         TrialInterrupted,
         NotViable,
         ClockSync,
+        Quality,
     ];
     for k in &all {
         match k {
@@ -167,7 +168,8 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
             | TrialEnd
             | TrialInterrupted
             | NotViable
-            | ClockSync => {}
+            | ClockSync
+            | Quality => {}
         }
     }
     all

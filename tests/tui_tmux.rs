@@ -111,7 +111,10 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
     t.wait_for("hold: neutral pose, keep still… 3");
     t.wait_for("hold: neutral pose, keep still… 1");
     let s = t.wait_for("captured: neutral");
-    assert!(s.contains("hold: neutral captured from a steady hold"), "{s}");
+    assert!(
+        s.contains("hold: neutral captured from a steady hold"),
+        "{s}"
+    );
     assert!(help(&s).contains("c capture up"), "{s}");
 
     // Quit half-way, confirmed.

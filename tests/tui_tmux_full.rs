@@ -260,7 +260,10 @@ fn walk(t: &Tmux, quit_in: Option<&str>, seen: &mut Seen) {
                         seen.holds_moved += 1;
                         *tries.entry(format!("{id} {pose}")).or_default() += 1;
                         let k = tries[&format!("{id} {pose}")];
-                        assert!(k < MAX_HOLDS_PER_POSE, "{k} holds of {pose} refused:\n{end}");
+                        assert!(
+                            k < MAX_HOLDS_PER_POSE,
+                            "{k} holds of {pose} refused:\n{end}"
+                        );
                     } else {
                         seen.holds_captured += 1;
                     }

@@ -14,7 +14,7 @@ use opencv::prelude::*;
 
 use crate::session::engine::{Calibrated, Sample, TrackedPoint};
 use crate::tracking::params::TrackingParams;
-use crate::tracking::quality::{FrameFigures, QualityMonitor, TrackQuality};
+use crate::tracking::quality::{FrameFigures, QualityMonitor, QualityMonitorState, TrackQuality};
 use crate::tracking::robust::{AnchoredSnapshot, AnchoredState, AnchoredTracker, StateError};
 use crate::tracking::select::select_points;
 use crate::tracking::tracker::{CursorFilterState, CursorMaker, PointTracker};
@@ -201,6 +201,17 @@ impl LiveTracker {
     /// The last frame's tracking quality (`None` before points are tracked).
     pub fn quality(&self) -> Option<TrackQuality> {
         self.quality
+    }
+
+    /// The quality monitor's timers (a recording saves them at a trial's
+    /// start).
+    pub fn quality_state(&self) -> QualityMonitorState {
+        self.monitor.state()
+    }
+
+    /// Sets the quality monitor's timers (a replay, from a recording).
+    pub fn restore_quality(&mut self, s: &QualityMonitorState) {
+        self.monitor = QualityMonitor::from_state(s);
     }
 
     pub fn has_mapping(&self) -> bool {

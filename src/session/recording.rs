@@ -124,6 +124,11 @@ pub struct CalibrationRef {
     pub dof: u8,
 }
 
+/// Start of the fault that ends a trial's recording early, followed by the
+/// per-frame file's name and why (`recording stopped: <file>: <why>`, read
+/// back by `smg replay`).
+pub const RECORDING_STOPPED: &str = "recording stopped: ";
+
 /// `<stem>_tracker.json`: what a replay needs besides the frames.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -152,6 +157,11 @@ pub struct TrackerStart {
     /// absent with `paper`, or when no points were tracked).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub anchored: Option<AnchoredStart>,
+    /// The tracking quality monitor's timers when it takes the trial's
+    /// first frame (absent from recordings made before they were saved:
+    /// their warnings are not compared).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<crate::tracking::quality::QualityMonitorState>,
 }
 
 /// The `anchored` tracker's state at a trial's start.
@@ -496,6 +506,7 @@ mod tests {
             mapping_params: MappingParams::default(),
             tracking: TrackingParams::default(),
             anchored: None,
+            quality: None,
         };
         let mut rec = TrialRecorder::create(&dir, &start, None, 30.0).unwrap();
         let frames: Vec<Mat> = (0..12).map(|i| noise_frame(i + 1, 96, 64)).collect();

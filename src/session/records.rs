@@ -96,6 +96,11 @@ pub enum EventKind {
     /// resume: `clock=lsl lsl_s=… session_t_s=…`, to align the session's
     /// files with a recording of the streams.
     ClockSync,
+    /// The tracking quality warning shown to the investigator changed
+    /// during a trial: `<per-frame file> frame <k>: <code>: <text>` when a
+    /// warning begins, `<per-frame file> frame <k>: ok` when it clears
+    /// (docs/codebook.md); `smg replay` compares them.
+    Quality,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in

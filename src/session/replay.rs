@@ -24,11 +24,14 @@ use crate::session::engine::{Calibrated, TrackedPoint};
 use crate::session::live::AnchoredResume;
 use crate::session::live::LiveTracker;
 use crate::session::recording::{
-    read_reference, recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT,
-    TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
+    read_reference, recording_names, TrackerStart, VideoIndexRow, VideoReader, RECORDING_STOPPED,
+    TRACKER_FORMAT, TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
 };
-use crate::session::records::{CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER};
-use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
+use crate::session::records::{
+    CalibrationRow, EventKind, EventRow, FrameRow, Pose, CALIBRATIONS_HEADER, EVENTS_HEADER,
+    FRAMES_HEADER,
+};
+use crate::session::store::{Manifest, CALIBRATIONS_FILE, EVENTS_FILE, MANIFEST_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
 use crate::tracking::params::TrackingParams;
 
@@ -98,6 +101,16 @@ pub struct TrialReplay {
     /// The offline signal: per recorded trial frame (the per-frame file's
     /// `frame`), what the replay computed.
     pub signal: Vec<(u64, FrameValues)>,
+    /// Changes of the tracking quality warning compared with the trial's
+    /// `quality` events (`None`: the recording predates the saved quality
+    /// monitor, so they are not compared).
+    pub warnings_compared: Option<u64>,
+    /// The first change where the replayed warnings and the logged ones
+    /// differ.
+    pub warning_mismatch: Option<String>,
+    /// Why the recording ended before the trial did, when the session
+    /// logged it (`recording stopped: <file>: <why>`).
+    pub stopped: Option<String>,
 }
 
 impl TrialReplay {
@@ -106,13 +119,23 @@ impl TrialReplay {
         match self.verdict {
             Verdict::NotRecorded => format!("{}: not recorded ({} rows)", self.id, self.rows),
             Verdict::Incomplete => format!(
-                "{}: incomplete: {} of {} frames replayed, all equal to the logged values; the \
-                 recording ends before the last {} rows (cut short, e.g. the process was killed)",
-                self.id, self.compared, self.rows, self.rows_unrecorded
+                "{}: incomplete: {} of {} frames replayed, all equal to the logged values{}; the \
+                 recording ends before the last {} rows ({})",
+                self.id,
+                self.compared,
+                self.rows,
+                self.warnings_text(),
+                self.rows_unrecorded,
+                self.stopped
+                    .as_deref()
+                    .unwrap_or("cut short, e.g. the process was killed")
             ),
             Verdict::Identical => format!(
-                "{}: identical: {} of {} frames replayed, cursor and points_ok equal to the logged values",
-                self.id, self.compared, self.rows
+                "{}: identical: {} of {} frames replayed, cursor and points_ok equal to the logged values{}",
+                self.id,
+                self.compared,
+                self.rows,
+                self.warnings_text()
             ),
             Verdict::Differs => {
                 let mut s = format!(
@@ -124,6 +147,9 @@ impl TrialReplay {
                         "; first at frame {}: logged {}, replayed {}",
                         m.frame, m.logged, m.replayed
                     ));
+                }
+                if let Some(w) = &self.warning_mismatch {
+                    s.push_str(&format!("; quality warnings differ: {w}"));
                 }
                 if self.rows_unrecorded > 0 {
                     s.push_str(&format!(
@@ -141,6 +167,55 @@ impl TrialReplay {
             }
         }
     }
+}
+
+impl TrialReplay {
+    /// ", and its N quality warning changes" for the summary.
+    fn warnings_text(&self) -> String {
+        match self.warnings_compared {
+            None => ", quality warnings not compared (not saved in this recording)".into(),
+            Some(n) => format!(", and its {n} quality warning changes"),
+        }
+    }
+}
+
+/// One change of the quality warning in a trial: the per-frame file's
+/// `frame` and the warning's code (`ok` when it cleared).
+type WarningChange = (u64, String);
+
+/// The trial `file`'s warning changes, from its `quality` events
+/// (`<file> frame <k>: <code>: <text>` or `<file> frame <k>: ok`).
+fn logged_warnings(events: &[EventRow], file: &str) -> anyhow::Result<Vec<WarningChange>> {
+    let prefix = format!("{file} frame ");
+    let mut out = Vec::new();
+    for e in events.iter().filter(|e| e.kind == EventKind::Quality) {
+        let Some(rest) = e.detail.strip_prefix(&prefix) else {
+            continue;
+        };
+        let parsed = rest.split_once(": ").and_then(|(k, what)| {
+            let code = what.split(':').next()?.trim();
+            Some((k.parse::<u64>().ok()?, code.to_string()))
+        });
+        match parsed {
+            Some(c) => out.push(c),
+            None => bail!(
+                "{EVENTS_FILE}: a quality event at {} s: {:?} is not `<file> frame <k>: <code>`",
+                e.t_s,
+                e.detail
+            ),
+        }
+    }
+    Ok(out)
+}
+
+/// Why the recording of trial `file` stopped early, if the session said.
+fn stopped_reason(events: &[EventRow], file: &str) -> Option<String> {
+    let prefix = format!("{RECORDING_STOPPED}{file}: ");
+    events
+        .iter()
+        .filter(|e| e.kind == EventKind::Fault)
+        .find_map(|e| e.detail.strip_prefix(&prefix))
+        .map(|why| format!("the recording stopped: {why}"))
 }
 
 /// The per-frame files of the session folder `dir`, by name.
@@ -202,6 +277,7 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
     let cal_path = dir.join(CALIBRATIONS_FILE);
     let calibrations: Vec<CalibrationRow> =
         typed(&cal_path, CALIBRATIONS_HEADER, &skip(CALIBRATIONS_FILE))?;
+    let events: Vec<EventRow> = typed(&dir.join(EVENTS_FILE), EVENTS_HEADER, &skip(EVENTS_FILE))?;
     let mut out = Vec::new();
     for f in files {
         let names = recording_names(&f).expect("a per-frame file name");
@@ -227,19 +303,25 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
                 frames_without_row: 0,
                 max_abs_diff: 0.0,
                 signal: Vec::new(),
+                warnings_compared: None,
+                warning_mismatch: None,
+                stopped: None,
             });
             continue;
         }
-        let r = replay_trial(
+        let logged = logged_warnings(&events, &f)?;
+        let mut r = replay_trial(
             dir,
             &id,
             &tracker_path,
             &tracking,
             &calibrations,
             &rows,
+            &logged,
             &skip,
         )
         .with_context(|| format!("replay {id}"))?;
+        r.stopped = stopped_reason(&events, &f);
         out.push(r);
     }
     Ok(out)
@@ -252,6 +334,7 @@ fn replay_trial(
     tracking: &TrackingParams,
     calibrations: &[CalibrationRow],
     rows: &[FrameRow],
+    logged_warnings: &[WarningChange],
     skip: &dyn Fn(&str) -> Vec<Range<u64>>,
 ) -> anyhow::Result<TrialReplay> {
     let start: TrackerStart = serde_json::from_slice(
@@ -372,6 +455,13 @@ fn replay_trial(
                 tracker_path.display()
             )
         })?;
+    // The quality monitor's timers as the live one had them, so that a
+    // condition that began before the trial warns on the same frame.
+    if let Some(q) = &start.quality {
+        live.restore_quality(q);
+    }
+    let mut warning: Option<crate::tracking::quality::QualityWarning> = None;
+    let mut replayed_warnings: Vec<WarningChange> = Vec::new();
     let by_frame: BTreeMap<u64, &FrameRow> = rows.iter().map(|r| (r.frame, r)).collect();
     let mut r = TrialReplay {
         id: id.to_string(),
@@ -384,6 +474,9 @@ fn replay_trial(
         frames_without_row: 0,
         max_abs_diff: 0.0,
         signal: Vec::with_capacity(rows.len()),
+        warnings_compared: None,
+        warning_mismatch: None,
+        stopped: None,
     };
     let mut seen = std::collections::BTreeSet::new();
     for ix in frames {
@@ -409,6 +502,13 @@ fn replay_trial(
         };
         seen.insert(row.frame);
         r.compared += 1;
+        // As the live runner logs them: a change of the warning on a
+        // trial frame, from none at the trial's start.
+        let now = live.quality().and_then(|q| q.warning);
+        if now != warning {
+            warning = now;
+            replayed_warnings.push((row.frame, now.map_or("ok", |w| w.code()).to_string()));
+        }
         let logged = FrameValues {
             cursor_y: row.cursor_y,
             cursor_x: row.cursor_x,
@@ -434,13 +534,38 @@ fn replay_trial(
         }
     }
     r.rows_unrecorded = rows.iter().filter(|x| !seen.contains(&x.frame)).count() as u64;
+    if start.quality.is_some() {
+        // Only the changes on frames that were replayed.
+        let logged: Vec<&WarningChange> = logged_warnings
+            .iter()
+            .filter(|(k, _)| seen.contains(k))
+            .collect();
+        r.warnings_compared = Some(logged.len().max(replayed_warnings.len()) as u64);
+        let n = logged.len().max(replayed_warnings.len());
+        r.warning_mismatch = (0..n).find_map(|i| {
+            let (a, b) = (logged.get(i).copied(), replayed_warnings.get(i));
+            (a != b).then(|| {
+                let show = |c: Option<&WarningChange>| {
+                    c.map_or_else(
+                        || "nothing".to_string(),
+                        |(k, w)| format!("{w} at frame {k}"),
+                    )
+                };
+                format!("logged {}, replayed {}", show(a), show(b))
+            })
+        });
+    }
     // Rows without a frame are a cut-short recording when they are the
     // last ones; anywhere else the files disagree.
     let tail_only = rows
         .iter()
         .skip_while(|x| seen.contains(&x.frame))
         .all(|x| !seen.contains(&x.frame));
-    if r.mismatches > 0 || r.frames_without_row > 0 || (r.rows_unrecorded > 0 && !tail_only) {
+    if r.mismatches > 0
+        || r.warning_mismatch.is_some()
+        || r.frames_without_row > 0
+        || (r.rows_unrecorded > 0 && !tail_only)
+    {
         r.verdict = Verdict::Differs;
     } else if r.rows_unrecorded > 0 {
         r.verdict = Verdict::Incomplete;

@@ -49,7 +49,7 @@ use crate::session::engine::{
 };
 use crate::session::recording::{
     recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
-    TrialRecorder, TRACKER_FORMAT,
+    TrialRecorder, RECORDING_STOPPED, TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, EventRow, Stamp};
 use crate::session::store::Store;
@@ -526,6 +526,11 @@ pub struct Runner {
     last: Option<(Seen, Vec<TrackedPoint>)>,
     recorder: Option<TrialRecorder>,
     calibration: Option<(CalibrationRef, MappingParams)>,
+    /// The quality warning last logged for the running trial (`None`: no
+    /// warning; a trial starts without one).
+    trial_warning: Option<crate::tracking::quality::QualityWarning>,
+    /// Session time of the frame being tracked.
+    frame_t_s: f64,
 }
 
 /// A frame the runner tracked, kept for a recording.
@@ -538,6 +543,8 @@ struct Seen {
     image: opencv::core::Mat,
     /// The live tracker's state before this frame (`anchored` only).
     before: Option<live::TrackerState>,
+    /// The quality monitor's timers before this frame.
+    quality_before: crate::tracking::quality::QualityMonitorState,
 }
 
 impl Runner {
@@ -645,6 +652,8 @@ impl Runner {
             last: None,
             recorder: None,
             calibration: None,
+            trial_warning: None,
+            frame_t_s: 0.0,
         };
         r.apply(first)?;
         Ok(r)
@@ -888,7 +897,9 @@ impl Runner {
                         .map_or_else(String::new, |w| w.file_name().to_string());
                     let counts = self.counts(*t_s);
                     self.trial_counts = Some((counts, file));
+                    self.trial_warning = None;
                 }
+                Effect::Frame(row) => self.log_quality(row)?,
                 Effect::FinishTrial(s) => {
                     if let Some((since, file)) = self.trial_counts.take() {
                         let file = trial_file.unwrap_or(file);
@@ -912,6 +923,60 @@ impl Runner {
             s.view(&self.view, frame.as_ref());
         }
         self.forward_events();
+        Ok(())
+    }
+
+    /// Points were selected anew while a trial was being recorded: a replay
+    /// cannot follow a re-selection (the new points and the dropped mapping
+    /// are not in the recording), so the recording ends before this frame,
+    /// with a fault that says why; `smg replay` gives that reason for the
+    /// trial's unrecorded rows.
+    fn stop_recording_at_reselection(&mut self, source_frame: u64) -> Result<(), RunnerError> {
+        let Some(rec) = self.recorder.take() else {
+            return Ok(());
+        };
+        let file = self
+            .sink
+            .trial()
+            .map_or_else(String::new, |w| w.file_name().to_string());
+        let finished = match rec.finish() {
+            Ok(_) => String::new(),
+            Err(e) => format!(" (and finishing it failed: {e})"),
+        };
+        let step = self.view.prompt.step_id.clone();
+        let at = self.stamp(self.frame_t_s);
+        self.sink.event(
+            at,
+            EventKind::Fault,
+            &step,
+            format!(
+                "{RECORDING_STOPPED}{file}: points were re-selected during the trial (source frame \
+                 {source_frame}); a replay cannot follow a re-selection, so the recording ends \
+                 before it{finished}"
+            ),
+        )?;
+        Ok(())
+    }
+
+    /// A trial's frame: when the quality warning the investigator sees
+    /// changed since the trial's last frame, a `quality` event says so
+    /// (`<file> frame <k>: <code>: <text>`, or `: ok` once it clears).
+    fn log_quality(&mut self, row: &crate::session::records::FrameRow) -> Result<(), RunnerError> {
+        let now = self.status.quality.and_then(|q| q.warning);
+        if now == self.trial_warning {
+            return Ok(());
+        }
+        self.trial_warning = now;
+        let Some(file) = self.sink.trial().map(|w| w.file_name().to_string()) else {
+            return Ok(());
+        };
+        let detail = match now {
+            Some(w) => format!("{file} frame {}: {}: {w}", row.frame, w.code()),
+            None => format!("{file} frame {}: ok", row.frame),
+        };
+        let step = self.view.prompt.step_id.clone();
+        let at = self.stamp(self.frame_t_s);
+        self.sink.event(at, EventKind::Quality, &step, detail)?;
         Ok(())
     }
 
@@ -1027,6 +1092,10 @@ impl Runner {
             mapping_params,
             tracking: self.options.tracking.clone(),
             anchored: None,
+            quality: Some(match &self.current {
+                Some(f) => f.quality_before,
+                None => self.live.quality_state(),
+            }),
         };
         // The anchored tracker's state when it takes the trial's first
         // frame: from before the frame being tracked now, or (the trial
@@ -1217,6 +1286,8 @@ impl Runner {
         } else {
             None
         };
+        let quality_before = self.live.quality_state();
+        self.frame_t_s = t_s;
         let captured = Instant::now();
         let tracked = self
             .live
@@ -1235,6 +1306,9 @@ impl Runner {
                 &step,
                 format!("point selection failed on frame {}: {msg}", f.index),
             )?;
+        }
+        if tracked.selected {
+            self.stop_recording_at_reselection(f.index)?;
         }
         self.status.frames += 1;
         self.status.source = SourceState::Running;
@@ -1285,6 +1359,7 @@ impl Runner {
             t_s,
             image: f.image,
             before,
+            quality_before,
         });
         let r = self.input(Input::Sample(tracked.sample));
         self.publish_sample(sample);

@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::exact::F64;
 use super::robust::FrameStats;
 
 /// Seconds a condition must last before it is warned about.
@@ -34,6 +35,18 @@ pub enum QualityWarning {
     /// The cursor is held at a bound while the points disagree or no longer
     /// match the reference: probably not the participant's motion.
     FalseSaturation,
+}
+
+impl QualityWarning {
+    /// The warning's name in files (`few_points`, `drifting`,
+    /// `false_saturation`).
+    pub fn code(self) -> &'static str {
+        match self {
+            QualityWarning::FewPoints => "few_points",
+            QualityWarning::Drifting => "drifting",
+            QualityWarning::FalseSaturation => "false_saturation",
+        }
+    }
 }
 
 impl std::fmt::Display for QualityWarning {
@@ -92,9 +105,35 @@ pub struct QualityMonitor {
     saturated_since: Option<f64>,
 }
 
+/// A [`QualityMonitor`]'s timers, exactly (a recording saves them at a
+/// trial's start, so that a replay warns on the very frames the live
+/// session did): since when, session time, each condition has lasted.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QualityMonitorState {
+    pub drifting_since: Option<F64>,
+    pub saturated_since: Option<F64>,
+}
+
 impl QualityMonitor {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The timers, to save.
+    pub fn state(&self) -> QualityMonitorState {
+        QualityMonitorState {
+            drifting_since: self.drifting_since.map(F64),
+            saturated_since: self.saturated_since.map(F64),
+        }
+    }
+
+    /// A monitor whose timers are `s` (from [`QualityMonitor::state`]).
+    pub fn from_state(s: &QualityMonitorState) -> Self {
+        QualityMonitor {
+            drifting_since: s.drifting_since.map(|v| v.0),
+            saturated_since: s.saturated_since.map(|v| v.0),
+        }
     }
 
     pub fn update(&mut self, f: &FrameFigures) -> TrackQuality {
@@ -190,6 +229,22 @@ mod tests {
         // And it clears at once when the points agree again.
         let q = m.update(&fig(1.1, 0.02, 0.5, false));
         assert_eq!(q.warning, None);
+    }
+
+    #[test]
+    fn a_monitor_rebuilt_from_its_state_warns_on_the_same_frame() {
+        let mut live = QualityMonitor::new();
+        live.update(&fig(0.0, 0.4, 1.3, false));
+        live.update(&fig(0.6, 0.4, 0.5, false));
+        let saved = live.state();
+        let json = serde_json::to_string(&saved).unwrap();
+        let mut again = QualityMonitor::from_state(&serde_json::from_str(&json).unwrap());
+        let mut fresh = QualityMonitor::new();
+        let f = fig(1.0, 0.4, 0.5, false);
+        assert_eq!(live.update(&f).warning, Some(QualityWarning::Drifting));
+        assert_eq!(again.update(&f).warning, Some(QualityWarning::Drifting));
+        // Without the timers the condition would seem to have just begun.
+        assert_eq!(fresh.update(&f).warning, None);
     }
 
     #[test]
