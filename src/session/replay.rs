@@ -208,6 +208,13 @@ fn logged_warnings(events: &[EventRow], file: &str) -> anyhow::Result<Vec<Warnin
     Ok(out)
 }
 
+/// What the session logged of one trial: its per-frame rows and its
+/// quality warning changes.
+struct Logged<'a> {
+    rows: &'a [FrameRow],
+    warnings: &'a [WarningChange],
+}
+
 /// Why the recording of trial `file` stopped early, if the session said.
 fn stopped_reason(events: &[EventRow], file: &str) -> Option<String> {
     let prefix = format!("{RECORDING_STOPPED}{file}: ");
@@ -316,8 +323,10 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
             &tracker_path,
             &tracking,
             &calibrations,
-            &rows,
-            &logged,
+            Logged {
+                rows: &rows,
+                warnings: &logged,
+            },
             &skip,
         )
         .with_context(|| format!("replay {id}"))?;
@@ -333,10 +342,10 @@ fn replay_trial(
     tracker_path: &Path,
     tracking: &TrackingParams,
     calibrations: &[CalibrationRow],
-    rows: &[FrameRow],
-    logged_warnings: &[WarningChange],
+    logged: Logged<'_>,
     skip: &dyn Fn(&str) -> Vec<Range<u64>>,
 ) -> anyhow::Result<TrialReplay> {
+    let (rows, logged_warnings) = (logged.rows, logged.warnings);
     let start: TrackerStart = serde_json::from_slice(
         &fs::read(tracker_path).with_context(|| format!("read {}", tracker_path.display()))?,
     )

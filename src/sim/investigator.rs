@@ -27,7 +27,9 @@ use crate::session::runner::{Decision, Investigator, SourceState, Status};
 /// The simulated investigator's habits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InvestigatorParams {
-    /// Seconds the participant holds a pose before it is captured.
+    /// Seconds the participant is given to settle into a pose the screen
+    /// asks for before its capture (the hold) is started; again after a
+    /// hold the engine refused because the participant moved.
     pub settle_s: f64,
     /// Seconds of practice before the investigator moves on (when the
     /// protocol's practice is unbounded).
