@@ -152,6 +152,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
         NotViable,
         ClockSync,
         SourceCheck,
+        Quality,
     ];
     for k in &all {
         match k {
@@ -169,7 +170,8 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
             | TrialInterrupted
             | NotViable
             | ClockSync
-            | SourceCheck => {}
+            | SourceCheck
+            | Quality => {}
         }
     }
     all

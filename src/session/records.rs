@@ -100,6 +100,11 @@ pub enum EventKind {
     /// session folder was made: its verdict and figures
     /// (`source=ok|degraded reason="…" seconds=… frames=… rate=…`).
     SourceCheck,
+    /// The tracking quality warning shown to the investigator changed
+    /// during a trial: `<per-frame file> frame <k>: <code>: <text>` when a
+    /// warning begins, `<per-frame file> frame <k>: ok` when it clears
+    /// (docs/codebook.md); `smg replay` compares them.
+    Quality,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in
