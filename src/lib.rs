@@ -22,6 +22,7 @@
 //!   the `smg` binary, a thin command line over the rest.
 pub mod cli;
 pub mod dataset;
+pub mod figures;
 pub mod display;
 pub mod frames;
 pub mod protocol;

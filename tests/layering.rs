@@ -20,6 +20,7 @@ fn unit_of(path: &[&str]) -> Option<(&'static str, u8)> {
     Some(match first {
         "frames" => ("frames", 0),
         "protocol" => ("protocol", 0),
+        "figures" => ("figures", 0),
         "tracking" => ("tracking", 1),
         "session" if path.get(1) == Some(&"runner") => ("runner", 3),
         "session" => ("session", 2),

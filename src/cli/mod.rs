@@ -8,6 +8,7 @@ pub mod demo;
 pub mod display;
 pub mod export;
 pub mod replay;
+pub mod report;
 pub mod run;
 pub mod signals;
 pub mod source;
@@ -45,6 +46,8 @@ pub enum Command {
     Check(data::CheckArgs),
     /// Collect session folders into one dataset of tidy CSV tables.
     Collect(data::CollectArgs),
+    /// The paper's figures and one report.html from session folders.
+    Report(report::ReportArgs),
     /// Protocol scripts.
     #[command(subcommand)]
     Protocol(ProtocolCommand),
@@ -67,6 +70,16 @@ pub enum ProtocolCommand {
         #[arg(required = true, value_name = "FILE")]
         files: Vec<std::path::PathBuf>,
     },
+    /// Print the expanded plan of a script (every step, trial lengths and
+    /// segments, recalibration limits, survey items, time estimates);
+    /// `--figures DIR` draws the target trajectories.
+    Plan {
+        #[arg(value_name = "FILE")]
+        file: std::path::PathBuf,
+        /// Folder to create with the trajectory figures (SVG).
+        #[arg(long, value_name = "DIR")]
+        figures: Option<std::path::PathBuf>,
+    },
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -81,6 +94,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Export(c) => export::run(c),
         Command::Check(a) => data::check(a),
         Command::Collect(a) => data::collect(a),
+        Command::Report(a) => report::report(a),
+        Command::Protocol(ProtocolCommand::Plan { file, figures }) => {
+            report::plan(&file, figures.as_deref())
+        }
         Command::Protocol(ProtocolCommand::Check { files }) => {
             let ok = crate::protocol::check(&files, &mut std::io::stdout().lock());
             Ok(if ok {

@@ -12,6 +12,7 @@
 
 mod error;
 mod model;
+pub mod outline;
 mod plan;
 mod raw;
 mod trajectory;

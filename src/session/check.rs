@@ -47,8 +47,12 @@ pub fn skipped_steps(f: &SessionFolder) -> Vec<String> {
 pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
     let mut p: Vec<String> = Vec::new();
     let m = &f.manifest;
+    let live = f.in_progress();
     for d in &f.damage {
-        p.push(d.to_string());
+        // A live session's last row may be mid-write: not damage yet.
+        if !(live && d.kind == super::folder::DamageKind::CutRow) {
+            p.push(d.to_string());
+        }
     }
     match &f.lock {
         None => {}
@@ -68,7 +72,6 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
         )),
         Some(LockState::Unreadable(t)) => p.push(format!(".lock: not a lock smg wrote ({t})")),
     }
-    let live = f.in_progress();
     match (m.status, m.ended_at.is_some()) {
         (SessionStatus::InProgress, true) => {
             p.push("session.json: status in_progress but ended_at is set".into())
@@ -143,14 +146,19 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
             ));
         }
     }
+    let mut running = 0;
     for tf in &f.trial_files {
-        if tf.frames && !with_file.contains(tf.frames_file().as_str()) {
-            let what = if live {
-                "no trials.csv row yet (the trial is running)"
+        let unlisted = tf.frames && !with_file.contains(tf.frames_file().as_str());
+        if unlisted {
+            if live {
+                // The trial is running: its row comes when it ends.
+                running += 1;
             } else {
-                "no trials.csv row (a trial cut short; `smg run --resume` records it as interrupted)"
-            };
-            p.push(format!("{}: {what}", tf.frames_file()));
+                p.push(format!(
+                    "{}: no trials.csv row (a trial cut short; `smg run --resume` records it as interrupted)",
+                    tf.frames_file()
+                ));
+            }
         }
         if !tf.frames {
             p.push(format!(
@@ -158,7 +166,8 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
                 tf.stem
             ));
         }
-        if tf.recorded() {
+        // A running trial's recording is still being written.
+        if tf.recorded() && !(live && unlisted) {
             check_recording(f, tf, &mut p);
         }
     }
@@ -207,7 +216,13 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
     Checked {
         name: f.name(),
         problems: p,
-        summary: summary(f, skipped_combinations(&skipped)),
+        summary: {
+            let mut s = summary(f, skipped_combinations(&skipped));
+            if running > 0 {
+                s.push_str(&format!(", {running} running"));
+            }
+            s
+        },
         in_progress: live,
         protocol_id: protocol.map(|pr| pr.meta().id.clone()).unwrap_or_default(),
         protocol_sha256: m.protocol.sha256.clone(),
