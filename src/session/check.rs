@@ -34,11 +34,20 @@ pub struct Checked {
     pub protocol_sha256: String,
 }
 
+/// The detail of the events the engine writes for the steps a not-viable
+/// combination leaves out: those are not skips (the combination has its
+/// `not_viable` row).
+pub const NOT_VIABLE_SKIP: &str = "skipped: not viable (";
+
 /// A skipped step of `events.csv`: its step id.
 pub fn skipped_steps(f: &SessionFolder) -> Vec<String> {
     f.events
         .values()
-        .filter(|e| e.kind == EventKind::Decision && e.detail.starts_with("skipped:"))
+        .filter(|e| {
+            e.kind == EventKind::Decision
+                && e.detail.starts_with("skipped:")
+                && !e.detail.starts_with(NOT_VIABLE_SKIP)
+        })
         .map(|e| e.step.clone())
         .collect()
 }
