@@ -22,8 +22,8 @@
 //!   the `smg` binary, a thin command line over the rest.
 pub mod cli;
 pub mod dataset;
-pub mod figures;
 pub mod display;
+pub mod figures;
 pub mod frames;
 pub mod protocol;
 pub mod session;

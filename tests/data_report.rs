@@ -131,7 +131,11 @@ fn bars(svg: &str) -> Vec<(f64, String)> {
 /// Bar heights are `k * value` for one `k` (the figure's y axis starts at
 /// 0), within a pixel and a half of rounding.
 fn assert_proportional(heights: &[f64], values: &[f64], what: &str) {
-    assert_eq!(heights.len(), values.len(), "{what}: bars {heights:?} for values {values:?}");
+    assert_eq!(
+        heights.len(),
+        values.len(),
+        "{what}: bars {heights:?} for values {values:?}"
+    );
     let (i, vmax) = values
         .iter()
         .copied()
@@ -175,7 +179,11 @@ fn report() -> &'static (PathBuf, PathBuf) {
 fn report_figures_show_the_collected_numbers() {
     let before = snapshot(cohort());
     let (ds, rep) = report();
-    assert_eq!(snapshot(cohort()), before, "smg report wrote into the sessions");
+    assert_eq!(
+        snapshot(cohort()),
+        before,
+        "smg report wrote into the sessions"
+    );
     let (th, trials) = read_csv(&ds.join("trials.csv"));
     let (ph, people) = read_csv(&ds.join("participants.csv"));
     let cohort_of: BTreeMap<String, String> = people
@@ -188,9 +196,8 @@ fn report_figures_show_the_collected_numbers() {
         })
         .collect();
     assert_eq!(cohort_of.len(), 3);
-    let complete_1d = |r: &&Vec<String>| {
-        get(&th, r, "status") == "complete" && get(&th, r, "task").is_empty()
-    };
+    let complete_1d =
+        |r: &&Vec<String>| get(&th, r, "status") == "complete" && get(&th, r, "task").is_empty();
 
     // Figure 3: every (participant, placement, motion) with a 1-D row, the
     // mean MAE of its complete trials; the bars in that order.
@@ -223,7 +230,10 @@ fn report_figures_show_the_collected_numbers() {
             assert_eq!(get(&fh, r, "mae_pct"), "", "{key:?}");
         } else {
             let got: f64 = get(&fh, r, "mae_pct").parse().unwrap();
-            assert!((got - mean(want)).abs() < 1e-9, "{key:?}: {got} vs {want:?}");
+            assert!(
+                (got - mean(want)).abs() < 1e-9,
+                "{key:?}: {got} vs {want:?}"
+            );
             values.push(got);
         }
     }
@@ -234,7 +244,10 @@ fn report_figures_show_the_collected_numbers() {
     let svg3 = fs::read_to_string(rep.join("error_by_placement.svg")).unwrap();
     let b3: Vec<f64> = bars(&svg3).iter().map(|b| b.0).collect();
     assert_proportional(&b3, &values, "error_by_placement.svg");
-    assert!(svg3.contains("MAE (% of screen)"), "the axis names its unit");
+    assert!(
+        svg3.contains("MAE (% of screen)"),
+        "the axis names its unit"
+    );
 
     // Figure 4: per cohort and segment, the mean of the trials' segment MAE.
     let (sh, fig4) = read_csv(&rep.join("error_by_segment.csv"));
@@ -265,7 +278,10 @@ fn report_figures_show_the_collected_numbers() {
                 .find(|r| get(&sh, r, "cohort") == c && get(&sh, r, "segment") == seg)
                 .unwrap_or_else(|| panic!("no {c} {seg} in {fig4:?}"));
             let got: f64 = get(&sh, row, "mae_pct").parse().unwrap();
-            assert!((got - mean(&want)).abs() < 1e-9, "{c} {seg}: {got} vs {want:?}");
+            assert!(
+                (got - mean(&want)).abs() < 1e-9,
+                "{c} {seg}: {got} vs {want:?}"
+            );
             values.push(got);
             colours.push(ci);
         }
@@ -289,7 +305,10 @@ fn report_figures_show_the_collected_numbers() {
     for p in cohort_of.keys() {
         for f in [format!("trials_{p}"), format!("paths_{p}")] {
             assert!(rep.join(format!("{f}.svg")).is_file(), "{f}.svg");
-            assert!(html.contains(&format!("<figure id=\"{f}\"><svg")), "{f} inline");
+            assert!(
+                html.contains(&format!("<figure id=\"{f}\"><svg")),
+                "{f} inline"
+            );
         }
     }
     for f in [
@@ -301,9 +320,15 @@ fn report_figures_show_the_collected_numbers() {
         "survey_usefulness",
         "times",
     ] {
-        assert!(html.contains(&format!("<figure id=\"{f}\"><svg")), "{f} inline");
+        assert!(
+            html.contains(&format!("<figure id=\"{f}\"><svg")),
+            "{f} inline"
+        );
     }
-    assert!(!html.contains("http://") || !html.contains("<script"), "no network, no script");
+    assert!(
+        !html.contains("http://") || !html.contains("<script"),
+        "no network, no script"
+    );
     assert!(!html.contains("<script") && !html.contains("src=\"http"));
     // Never over an existing report.
     let o = smg(&["report", s(cohort()), "--out", s(rep)]);
@@ -315,7 +340,10 @@ fn report_figures_show_the_collected_numbers() {
 fn report_page_renders_in_headless_chromium() {
     const TEST: &str = "report_page_renders_in_headless_chromium";
     if !Path::new("/usr/bin/chromium").exists() {
-        skip(TEST, "chromium is not installed (apt install chromium; scripts/test does)");
+        skip(
+            TEST,
+            "chromium is not installed (apt install chromium; scripts/test does)",
+        );
         return;
     }
     let (_, rep) = report();
@@ -349,11 +377,24 @@ fn report_page_renders_in_headless_chromium() {
     let dom = String::from_utf8_lossy(&chromium(&["--dump-dom"]).stdout).into_owned();
     let svgs = fs::read_dir(rep)
         .unwrap()
-        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "svg"))
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "svg")
+        })
         .count();
     assert!(svgs >= 10, "{svgs} figures");
-    assert_eq!(dom.matches("<svg").count(), svgs, "every figure inline in the DOM");
-    assert!(dom.matches("<polyline").count() >= 6, "the time series are lines");
+    assert_eq!(
+        dom.matches("<svg").count(),
+        svgs,
+        "every figure inline in the DOM"
+    );
+    assert!(
+        dom.matches("<polyline").count() >= 6,
+        "the time series are lines"
+    );
     assert!(dom.contains("Best placement per participant"));
     // A screenshot: not blank, with the palette's colours in it.
     let shot = tmp.path().join("shot.png");
@@ -363,7 +404,12 @@ fn report_page_renders_in_headless_chromium() {
     ]);
     let img = opencv::imgcodecs::imread(s(&shot), opencv::imgcodecs::IMREAD_COLOR).unwrap();
     use opencv::prelude::*;
-    assert!(img.rows() > 1000 && img.cols() > 1000, "{}x{}", img.cols(), img.rows());
+    assert!(
+        img.rows() > 1000 && img.cols() > 1000,
+        "{}x{}",
+        img.cols(),
+        img.rows()
+    );
     let (mut ink, mut orange) = (0usize, 0usize);
     for y in (0..img.rows()).step_by(2) {
         for x in (0..img.cols()).step_by(2) {
@@ -379,8 +425,14 @@ fn report_page_renders_in_headless_chromium() {
         }
     }
     let total = (img.rows() as usize / 2) * (img.cols() as usize / 2);
-    assert!(ink * 50 > total, "the page is almost blank: {ink} of {total}");
-    assert!(orange > 500, "no bars drawn in the screenshot: {orange} orange pixels");
+    assert!(
+        ink * 50 > total,
+        "the page is almost blank: {ink} of {total}"
+    );
+    assert!(
+        orange > 500,
+        "no bars drawn in the screenshot: {orange} orange pixels"
+    );
 }
 
 /// A copy of the cohort's sessions to damage.
@@ -458,7 +510,10 @@ fn collect_keeps_skipped_and_not_viable_rows_and_check_names_a_missing_placement
         ),
         "{text}"
     );
-    assert!(text.contains("checked 3 session(s): 2 ok, 1 with problems"), "{text}");
+    assert!(
+        text.contains("checked 3 session(s): 2 ok, 1 with problems"),
+        "{text}"
+    );
 
     let ds = tmp.path().join("ds");
     let o = smg(&["collect", s(&root), "--out", s(&ds)]);
@@ -575,7 +630,10 @@ fn a_running_session_is_read_as_in_progress_and_never_written() {
     let o = smg(&["check", s(&root)]);
     let text = out(&o);
     assert_eq!(o.status.code(), Some(0), "{text}");
-    assert!(text.contains("sub-P05/ses-01: ok (in progress) — "), "{text}");
+    assert!(
+        text.contains("sub-P05/ses-01: ok (in progress) — "),
+        "{text}"
+    );
     assert!(text.contains(", 1 running"), "{text}");
     assert!(text.contains("1 in progress"), "{text}");
     let ds = tmp.path().join("ds");
@@ -594,7 +652,10 @@ fn a_running_session_is_read_as_in_progress_and_never_written() {
     assert!(o.status.success(), "{}", out(&o));
     assert!(out(&o).contains("left out: sub-P05/ses-01 (in progress;"));
     let html = fs::read_to_string(rep.join("report.html")).unwrap();
-    assert!(html.contains("sub-P05/ses-01 (in progress"), "the page says so");
+    assert!(
+        html.contains("sub-P05/ses-01 (in progress"),
+        "the page says so"
+    );
     // The readers took no lock of their own and left the session's alone.
     assert_eq!(fs::read(live.join(".lock")).unwrap(), lock);
     drop(demo);
@@ -631,15 +692,22 @@ fn protocol_plan_prints_the_steps_and_draws_the_targets() {
     for st in &plan {
         assert!(text.contains(&st.id), "{} missing: {text}", st.id);
     }
-    assert!(text.contains("attempts at most 2"), "the recalibration limit: {text}");
+    assert!(
+        text.contains("attempts at most 2"),
+        "the recalibration limit: {text}"
+    );
     assert!(text.contains("stair stair 0-"), "segments: {text}");
     assert!(text.contains("valence \""), "survey items: {text}");
     let trial_s: f64 = smg::protocol::outline::trial_seconds(&p);
     let secs = trial_s.round() as u64;
     assert!(
-        text.contains(&format!(
-            "of target following; whole session about"
-        )) && text.contains(&format!("{}:{:02}:{:02} of target", secs / 3600, secs / 60 % 60, secs % 60)),
+        text.contains("of target following; whole session about")
+            && text.contains(&format!(
+                "{}:{:02}:{:02} of target",
+                secs / 3600,
+                secs / 60 % 60,
+                secs % 60
+            )),
         "{trial_s} s of trials: {text}"
     );
     // The 1-D figure's first line is the whole trial, one point per frame,
@@ -649,13 +717,20 @@ fn protocol_plan_prints_the_steps_and_draws_the_targets() {
     let traj = p.trajectory_1d(p.seed());
     let dt = 1.0 / p.frame_rate_hz();
     let n = (traj.length_s() / dt).ceil() as usize + 1;
-    let whole = lines.iter().find(|l| l.len() == n).expect("the whole trial's line");
+    let whole = lines
+        .iter()
+        .find(|l| l.len() == n)
+        .expect("the whole trial's line");
     let heights: Vec<f64> = (0..n)
         .map(|i| 1.0 - traj.target_1d((i as f64 * dt).min(traj.length_s())))
         .collect();
     let (lo, hi) = (
-        (0..n).min_by(|&a, &b| heights[a].total_cmp(&heights[b])).unwrap(),
-        (0..n).max_by(|&a, &b| heights[a].total_cmp(&heights[b])).unwrap(),
+        (0..n)
+            .min_by(|&a, &b| heights[a].total_cmp(&heights[b]))
+            .unwrap(),
+        (0..n)
+            .max_by(|&a, &b| heights[a].total_cmp(&heights[b]))
+            .unwrap(),
     );
     let k = (whole[hi].1 - whole[lo].1) / (heights[hi] - heights[lo]);
     assert!(k < 0.0, "higher targets are drawn higher (smaller pixel y)");
@@ -664,9 +739,8 @@ fn protocol_plan_prints_the_steps_and_draws_the_targets() {
         assert!((pt.1 - want).abs() <= 1.5, "{pt:?} for height {h}");
     }
     let tasks = fs::read_to_string(figs.join("tasks_2d.svg")).unwrap();
-    assert_eq!(
+    assert!(
         polylines(&tasks).len() >= p.two_dof().unwrap().tasks.len(),
-        true,
         "one path per task"
     );
     // Never over an existing folder.

@@ -6,5 +6,5 @@
 //! are the caller's to place (never over an existing one).
 
 pub mod bids;
-pub mod report;
 pub mod redcap;
+pub mod report;

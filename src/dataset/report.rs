@@ -98,9 +98,9 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
             .strip_prefix("<?xml")
             .and_then(|r| r.split_once("?>").map(|(_, b)| b.to_string()))
             .unwrap_or_else(|| s.clone());
-        let _ = write!(
+        let _ = writeln!(
             html,
-            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>\n",
+            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>",
             esc(name.trim_end_matches(".svg")),
             body,
             esc(name)
@@ -180,7 +180,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
     for (f, p) in sessions.iter().zip(&protocols) {
         versions
             .entry((
-                p.as_ref().map_or_else(|| "?".into(), |p| p.meta().id.clone()),
+                p.as_ref()
+                    .map_or_else(|| "?".into(), |p| p.meta().id.clone()),
                 f.manifest.protocol.sha256.clone(),
             ))
             .or_default()
@@ -352,20 +353,25 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
                 let rows = f.frames(&t.frames_file);
                 let rows: Vec<_> = rows.values().collect();
                 let step = rows.len().div_ceil(400).max(1);
-                let pick = |get: &dyn Fn(&crate::session::records::FrameRow) -> Option<(f64, f64)>| {
-                    rows.iter()
-                        .step_by(step)
-                        .filter_map(|r| get(r))
-                        .collect::<Vec<_>>()
-                };
-                let err = t
-                    .mae
-                    .map_or_else(|| t.status.as_str().to_string(), |m| format!("MAE {:.1} %", 100.0 * m));
+                let pick =
+                    |get: &dyn Fn(&crate::session::records::FrameRow) -> Option<(f64, f64)>| {
+                        rows.iter()
+                            .step_by(step)
+                            .filter_map(|r| get(r))
+                            .collect::<Vec<_>>()
+                    };
+                let err = t.mae.map_or_else(
+                    || t.status.as_str().to_string(),
+                    |m| format!("MAE {:.1} %", 100.0 * m),
+                );
                 let run = t.run.map_or_else(String::new, |r| format!(" run {r:02}"));
                 if t.task.is_empty() {
                     let end = rows.last().map_or(1.0, |r| r.t_s.max(1.0));
                     one.push(LinePanel {
-                        title: format!("ses-{:02} {} {}{run}: {err}", f.manifest.session, t.placement, t.motion),
+                        title: format!(
+                            "ses-{:02} {} {}{run}: {err}",
+                            f.manifest.session, t.placement, t.motion
+                        ),
                         x: (0.0, end),
                         y: (0.0, 100.0),
                         x_label: "time (s)".into(),
@@ -384,7 +390,10 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
                     });
                 } else {
                     two.push(LinePanel {
-                        title: format!("ses-{:02} {} {}{run}: {err}", f.manifest.session, t.placement, t.task),
+                        title: format!(
+                            "ses-{:02} {} {}{run}: {err}",
+                            f.manifest.session, t.placement, t.task
+                        ),
                         x: (-5.0, 105.0),
                         y: (-5.0, 105.0),
                         x_label: "right (% of screen)".into(),
@@ -392,14 +401,24 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
                         lines: vec![
                             Line {
                                 colour: 7,
-                                points: pick(&|r| Some((100.0 * r.target_x?, height_pct(r.target_y?)))),
+                                points: pick(&|r| {
+                                    Some((100.0 * r.target_x?, height_pct(r.target_y?)))
+                                }),
                             },
                             Line {
                                 colour: 3,
-                                points: pick(&|r| Some((100.0 * r.cursor_x?, height_pct(r.cursor_y?)))),
+                                points: pick(&|r| {
+                                    Some((100.0 * r.cursor_x?, height_pct(r.cursor_y?)))
+                                }),
                             },
                         ],
-                        outline: vec![(0.0, 0.0), (100.0, 0.0), (100.0, 100.0), (0.0, 100.0), (0.0, 0.0)],
+                        outline: vec![
+                            (0.0, 0.0),
+                            (100.0, 0.0),
+                            (100.0, 100.0),
+                            (0.0, 100.0),
+                            (0.0, 0.0),
+                        ],
                     });
                 }
             }
@@ -509,7 +528,11 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
                 values.push(mv);
             }
             groups.push(BarGroup {
-                label: if pl.is_empty() { "session".into() } else { pl.clone() },
+                label: if pl.is_empty() {
+                    "session".into()
+                } else {
+                    pl.clone()
+                },
                 values,
             });
         }
@@ -540,8 +563,11 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
         col(t, "attach_to_calibration_s"),
         col(t, "calibration_to_first_trial_s"),
     );
-    let cell = |r: &Vec<String>, c: Option<usize>| c.and_then(|c| r.get(c)).cloned().unwrap_or_default();
-    let mut per: BTreeMap<(String, String, String), (Option<f64>, Option<f64>)> = BTreeMap::new();
+    let cell =
+        |r: &Vec<String>, c: Option<usize>| c.and_then(|c| r.get(c)).cloned().unwrap_or_default();
+    // (participant, placement, motion) -> (attach → calibration, calibration → trial).
+    type Times = (Option<f64>, Option<f64>);
+    let mut per: BTreeMap<(String, String, String), Times> = BTreeMap::new();
     let mut counts: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
     for r in &t.rows {
         let key = (cell(r, cp), cell(r, cpl), cell(r, cm));
@@ -558,18 +584,38 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
     }
     let mut groups = Vec::new();
     let mut top: f64 = 0.0;
-    let mut csv6 = String::from("placement,combinations,attach_to_calibration_s,calibration_to_first_trial_s\n");
+    let mut csv6 = String::from(
+        "placement,combinations,attach_to_calibration_s,calibration_to_first_trial_s\n",
+    );
     for pl in placements.iter().chain(std::iter::once(&String::new())) {
-        let a: Vec<f64> = per.iter().filter(|(k, _)| &k.1 == pl).filter_map(|(_, v)| v.0).collect();
-        let b: Vec<f64> = per.iter().filter(|(k, _)| &k.1 == pl).filter_map(|(_, v)| v.1).collect();
+        let a: Vec<f64> = per
+            .iter()
+            .filter(|(k, _)| &k.1 == pl)
+            .filter_map(|(_, v)| v.0)
+            .collect();
+        let b: Vec<f64> = per
+            .iter()
+            .filter(|(k, _)| &k.1 == pl)
+            .filter_map(|(_, v)| v.1)
+            .collect();
         if a.is_empty() && b.is_empty() {
             continue;
         }
         let (ma, mb) = (mean(&a), mean(&b));
-        let _ = writeln!(csv6, "{pl},{},{},{}", a.len().max(b.len()), num(ma), num(mb));
+        let _ = writeln!(
+            csv6,
+            "{pl},{},{},{}",
+            a.len().max(b.len()),
+            num(ma),
+            num(mb)
+        );
         top = top.max(ma.unwrap_or(0.0)).max(mb.unwrap_or(0.0));
         groups.push(BarGroup {
-            label: if pl.is_empty() { "2-DOF".into() } else { pl.clone() },
+            label: if pl.is_empty() {
+                "2-DOF".into()
+            } else {
+                pl.clone()
+            },
             values: vec![ma, mb],
         });
     }
@@ -577,7 +623,10 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
         let s = figures::bar_panels(
             "Calibration and training times per placement (mean over participants and motions)",
             "time (s)",
-            &["attach → accepted calibration".into(), "calibration → first trial".into()],
+            &[
+                "attach → accepted calibration".into(),
+                "calibration → first trial".into(),
+            ],
             &[BarPanel {
                 title: "from events.csv and calibrations.csv".into(),
                 groups,
@@ -607,5 +656,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>smg report</title>\n<style>body{{font-family:sans-serif;margin:2em;max-width:1300px}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #999;padding:2px 8px;text-align:left}}figure{{margin:1em 0}}figure svg{{max-width:100%;height:auto}}.warn{{color:#D55E00}}</style></head>\n<body>\n{html}</body></html>\n"
     );
     files.push(("report.html".into(), page.into_bytes()));
-    Ok(Report { files, figures: count })
+    Ok(Report {
+        files,
+        figures: count,
+    })
 }

@@ -280,7 +280,13 @@ mod tests {
             .filter_map(|t| {
                 let t = t.split("/>").next()?;
                 let n = |a| attr(t, a).and_then(|v| v.parse::<f64>().ok());
-                Some((n("x")?, n("y")?, n("width")?, n("height")?, attr(t, "fill")?))
+                Some((
+                    n("x")?,
+                    n("y")?,
+                    n("width")?,
+                    n("height")?,
+                    attr(t, "fill")?,
+                ))
             })
             .collect()
     }
@@ -301,7 +307,10 @@ mod tests {
             ],
         }];
         let svg = bar_panels("t", "y %", &["a".into(), "b".into()], &panels, 10.0, 1).unwrap();
-        let bars: Vec<_> = rects(&svg).into_iter().filter(|r| r.4 != "#FFFFFF").collect();
+        let bars: Vec<_> = rects(&svg)
+            .into_iter()
+            .filter(|r| r.4 != "#FFFFFF")
+            .collect();
         assert_eq!(bars.len(), 3, "{svg}");
         let k = bars[2].3 / 8.0;
         for (b, v) in bars.iter().zip([2.0, 4.0, 8.0]) {

@@ -231,9 +231,18 @@ mod tests {
                 _ => None,
             })
             .sum();
-        let tasks: f64 = p.two_dof().unwrap().tasks.iter().map(|t| t.duration_s()).sum();
+        let tasks: f64 = p
+            .two_dof()
+            .unwrap()
+            .tasks
+            .iter()
+            .map(|t| t.duration_s())
+            .sum();
         assert!((trial_seconds(&p) - trials - tasks).abs() < 1e-9);
         assert!(trials > 0.0 && tasks > 0.0);
-        assert!(text.contains("one_dof.BIC.prescribed.trial1.trial"), "{text}");
+        assert!(
+            text.contains("one_dof.BIC.prescribed.trial1.trial"),
+            "{text}"
+        );
     }
 }

@@ -209,7 +209,8 @@ fn trials(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> Table {
             let Some(why) = e.detail.strip_prefix("skipped:") else {
                 continue;
             };
-            if e.kind != EventKind::Decision || e.detail.starts_with(super::check::NOT_VIABLE_SKIP) {
+            if e.kind != EventKind::Decision || e.detail.starts_with(super::check::NOT_VIABLE_SKIP)
+            {
                 continue;
             }
             let parts: Vec<&str> = e.step.split('.').collect();
