@@ -37,13 +37,46 @@ pub fn survey(dirs: &[PathBuf], deep: bool) -> Survey {
         unreadable: Vec::new(),
         path_problems: found.problems,
     };
-    for dir in found.sessions {
-        match SessionFolder::open(&dir) {
-            Ok(f) => {
-                let c = check_session(&f, deep);
-                out.checked.push((f, c));
-            }
-            Err(e) => out.unreadable.push(e.to_string()),
+    // Sessions are independent: read and check them on every core, the
+    // results kept in discovery order (a nine-participant dataset is
+    // about a million per-frame rows).
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(found.sessions.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, Result<(SessionFolder, Checked), String>)> =
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..workers)
+                .map(|_| {
+                    s.spawn(|| {
+                        let mut mine = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(dir) = found.sessions.get(i) else {
+                                break;
+                            };
+                            let r = SessionFolder::open(dir)
+                                .map(|f| {
+                                    let c = check_session(&f, deep);
+                                    (f, c)
+                                })
+                                .map_err(|e| e.to_string());
+                            mine.push((i, r));
+                        }
+                        mine
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().expect("a check thread panicked"))
+                .collect()
+        });
+    results.sort_by_key(|r| r.0);
+    for (_, r) in results {
+        match r {
+            Ok(fc) => out.checked.push(fc),
+            Err(e) => out.unreadable.push(e),
         }
     }
     out
