@@ -23,6 +23,7 @@
 pub mod cli;
 pub mod dataset;
 pub mod display;
+pub mod figures;
 pub mod frames;
 pub mod protocol;
 pub mod session;

@@ -7,3 +7,4 @@
 
 pub mod bids;
 pub mod redcap;
+pub mod report;
