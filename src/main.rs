@@ -49,7 +49,7 @@ fn main() -> ExitCode {
     match smg::cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("smg: {e:#}");
+            eprintln!("smg: {}", smg::cli::one_line(&e));
             ExitCode::from(1)
         }
     }

@@ -1,7 +1,9 @@
 //! The `igtl://` client against misbehaving senders on loopback, written
 //! here in Rust so each fault is exact: a stall, a message trickled too
 //! slowly, a connection closed mid-message, a corrupt frame between good
-//! ones, an absurd body size, a refused connection, and `reconnect()`.
+//! ones, an absurd body size, a valid image over the size limit (skipped,
+//! the stream goes on), the frame size changing mid-stream (a fault), a
+//! refused connection, and `reconnect()`.
 //! Each ends as the documented event with its reason counted, never a
 //! panic or a hang.
 
@@ -11,7 +13,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use smg::frames::igtl::decode::encode::{message, timestamp, ImageSpec};
-use smg::frames::igtl::decode::{Header, HEADER_SIZE};
+use smg::frames::igtl::decode::{Header, HEADER_SIZE, MAX_BODY_SIZE};
 use smg::frames::igtl::{IgtlConfig, IgtlSource, RejectReason};
 use smg::frames::{FaultKind, FrameSource, Preprocess, SourceEvent, WorkingSource};
 
@@ -205,6 +207,144 @@ fn absurd_body_size_ends_the_stream_without_allocating() {
         "{why}"
     );
     assert_eq!(st.stats.rejected(RejectReason::TooLarge), 1);
+    h.join().unwrap();
+}
+
+/// A real IMAGE message (8200 x 8200 8-bit, CRC right) whose body is over
+/// the 64 MiB limit: a bad frame, skipped whole as it arrives (never
+/// buffered) and counted; the frames after it are read (issue 21).
+#[test]
+fn an_oversized_valid_image_is_skipped_and_the_stream_goes_on() {
+    let big = {
+        let spec = ImageSpec::gray8(8200, 8200, vec![7; 8200 * 8200]);
+        message(
+            1,
+            "IMAGE",
+            "Image_Reference",
+            timestamp(100.05),
+            &spec.content(),
+            &[],
+        )
+    };
+    assert!(big.len() as u64 - HEADER_SIZE as u64 > MAX_BODY_SIZE);
+    let (port, h) = sender(move |mut s| {
+        s.write_all(&frame_msg(0)).unwrap();
+        s.write_all(&big).unwrap();
+        s.write_all(&frame_msg(2)).unwrap();
+        s.write_all(&frame_msg(3)).unwrap();
+    });
+    // 64 MiB take a while on a busy machine: no "too slow" here.
+    let cfg = IgtlConfig {
+        message_timeout: Duration::from_secs(60),
+        ..quick()
+    };
+    let mut src = IgtlSource::connect("127.0.0.1", port, cfg).unwrap();
+    expect_frame(src.next_event(), 0);
+    match src.next_event() {
+        SourceEvent::Fault(f) => {
+            assert_eq!(f.kind, FaultKind::BadFrame, "{f:?}");
+            assert!(
+                f.message.contains("frame 1")
+                    && f.message.contains("too large")
+                    && f.message.contains("skipped whole"),
+                "{}",
+                f.message
+            );
+        }
+        other => panic!("expected a bad frame, got {other:?}"),
+    }
+    expect_frame(src.next_event(), 2);
+    expect_frame(src.next_event(), 3);
+    assert!(matches!(src.next_event(), SourceEvent::End));
+    let st = src.status();
+    assert_eq!(st.stats.rejected(RejectReason::TooLarge), 1);
+    assert_eq!(st.stats.images, 3);
+    assert_eq!(
+        st.ended.as_deref(),
+        Some("the sender closed the connection")
+    );
+    h.join().unwrap();
+}
+
+/// The same size announced with a body whose CRC does not match: the
+/// header was not a message, so the framing is lost.
+#[test]
+fn an_oversized_body_with_a_wrong_crc_loses_the_framing() {
+    let (port, h) = sender(|mut s| {
+        s.write_all(&frame_msg(0)).unwrap();
+        let mut hd = Header::parse(&frame_msg(1)[..HEADER_SIZE]).unwrap();
+        hd.body_size = MAX_BODY_SIZE + 1000;
+        s.write_all(&hd.encode()).unwrap();
+        let chunk = vec![0u8; 1 << 20];
+        let mut left = hd.body_size as usize;
+        while left > 0 {
+            let n = left.min(chunk.len());
+            s.write_all(&chunk[..n]).unwrap();
+            left -= n;
+        }
+        let _ = s.write_all(&frame_msg(2));
+        thread::sleep(Duration::from_millis(300));
+    });
+    let cfg = IgtlConfig {
+        end_on_loss: true,
+        message_timeout: Duration::from_secs(60),
+        ..quick()
+    };
+    let mut src = IgtlSource::connect("127.0.0.1", port, cfg).unwrap();
+    expect_frame(src.next_event(), 0);
+    assert!(matches!(src.next_event(), SourceEvent::End));
+    let why = src.status().ended.unwrap();
+    assert!(
+        why.contains("crc mismatch") && why.contains("cannot be resynchronised"),
+        "{why}"
+    );
+    h.join().unwrap();
+}
+
+/// The scanner's image size changing mid-stream (8x6 to 10x4, as a depth
+/// change would) is not stretched to the working size: the working source
+/// ends the stream with a `Disconnected` fault naming both sizes, so a
+/// session marks its trial and requires a new calibration (issue 21).
+#[test]
+fn a_frame_size_change_mid_stream_is_a_fault_not_a_stretched_frame() {
+    let (port, h) = sender(|mut s| {
+        s.write_all(&frame_msg(0)).unwrap();
+        s.write_all(&frame_msg(1)).unwrap();
+        let spec = ImageSpec::gray8(10, 4, vec![5; 40]);
+        let other = message(
+            1,
+            "IMAGE",
+            "Image_Reference",
+            timestamp(100.2),
+            &spec.content(),
+            &[],
+        );
+        s.write_all(&other).unwrap();
+        s.write_all(&other).unwrap();
+        thread::sleep(Duration::from_millis(300));
+    });
+    let src = IgtlSource::connect("127.0.0.1", port, quick()).unwrap();
+    let mut w = WorkingSource::new(Box::new(src), Preprocess::new(None, 32, 32));
+    use opencv::prelude::*;
+    for i in 0..2 {
+        let f = expect_frame(w.next_event(), i);
+        assert_eq!((f.image.cols(), f.image.rows()), (32, 32));
+    }
+    for _ in 0..2 {
+        match w.next_event() {
+            SourceEvent::Fault(f) => {
+                assert_eq!(f.kind, FaultKind::Disconnected, "{f:?}");
+                assert!(
+                    f.message.contains("frame 2")
+                        && f.message.contains("from 8x6 CV_8UC1 to 10x4 CV_8UC1")
+                        && f.message.contains(&format!("igtl://127.0.0.1:{port}")),
+                    "{}",
+                    f.message
+                );
+            }
+            other => panic!("expected the format change as a fault, got {other:?}"),
+        }
+    }
     h.join().unwrap();
 }
 

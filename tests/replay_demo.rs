@@ -17,7 +17,7 @@ mod store_support;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use smg::session::recording::{recording_names, TrackerStart};
+use smg::session::recording::{checksum_lines, read_checksums, recording_names, TrackerStart};
 use smg::session::replay::{replay_session, Verdict};
 use smg::session::store::PROTOCOL_COPY_FILE;
 use store_support::{csv_rows, TempRoot};
@@ -195,6 +195,8 @@ fn replay_of_a_recorded_demo_reproduces_every_logged_cursor_value() {
     }
     w.flush().unwrap();
     drop(w);
+    // Signed as written (else it is damage: tests/replay_damage.rs).
+    resign(&dir, bic);
     let o = smg(&[
         "replay",
         dir.to_str().unwrap(),
@@ -239,9 +241,22 @@ fn replay_of_a_recorded_demo_reproduces_every_logged_cursor_value() {
     );
 }
 
+/// Rewrites a trial's checksums file for its files as they are now.
+fn resign(dir: &Path, frames_file: &str) {
+    let sums = dir.join(recording_names(frames_file).unwrap().checksums);
+    let files: Vec<String> = read_checksums(&sums)
+        .unwrap()
+        .into_iter()
+        .map(|(f, _)| f)
+        .collect();
+    std::fs::write(&sums, checksum_lines(dir, &files).unwrap()).unwrap();
+}
+
 /// Rewrites a trial's recording as the first format wrote it: format 1,
-/// no `anchored`, no `session_t_s` column.
+/// no `anchored`, no `session_t_s` column, no checksums file.
 fn to_format_1(dir: &Path, tracker: &str, index: &str) {
+    let stem = tracker.strip_suffix("_tracker.json").unwrap();
+    let _ = std::fs::remove_file(dir.join(format!("{stem}_checksums.sha256")));
     let path = dir.join(tracker);
     let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     v["format"] = "smg-tracker-start-1".into();
@@ -365,6 +380,9 @@ fn replay_of_an_anchored_demo_reproduces_every_logged_cursor_value() {
     let n = recording_names(bic).unwrap();
     let tracker_path = dir.join(&n.tracker);
     let original = std::fs::read(&tracker_path).unwrap();
+    // The files are edited below as a recording made before checksums
+    // were kept (else each edit is damage: tests/replay_damage.rs).
+    std::fs::remove_file(dir.join(&n.checksums)).unwrap();
     let replay_bic = || {
         smg(&[
             "replay",

@@ -171,10 +171,35 @@ fn too_few_trackable_points() {
         .unwrap());
     }
     let uri = format!("video:{}", d.display());
-    fails_with(
-        &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
-        "too few trackable points",
-    );
+    let out = smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]);
+    fails_with(&out, "too few trackable points");
+    // The cause once, not repeated after itself (issue 21).
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("too few trackable points").count(), 1, "{err}");
+}
+
+/// A truncated PNG: the error names the file (issue 21).
+#[test]
+fn a_truncated_png_is_named() {
+    let d = tmpdir("cut-png");
+    let mut m = opencv::core::Mat::new_rows_cols_with_default(
+        64,
+        64,
+        opencv::core::CV_8UC1,
+        opencv::core::Scalar::all(0.0),
+    )
+    .unwrap();
+    use opencv::prelude::*;
+    for (k, b) in m.data_bytes_mut().unwrap().iter_mut().enumerate() {
+        *b = (k * 7919 % 251) as u8;
+    }
+    let f = d.join("frame.png");
+    assert!(opencv::imgcodecs::imwrite(f.to_str().unwrap(), &m, &Default::default()).unwrap());
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    let uri = format!("video:{}", f.display());
+    let out = smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]);
+    fails_with(&out, &f.display().to_string());
 }
 
 #[test]

@@ -91,3 +91,52 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
     }
 }
+
+/// An error and its causes in one line, each cause once: a cause whose text
+/// the line already holds (an error whose message prints its source, as
+/// `cannot write FILE: No space left on device (os error 28)` does) is not
+/// repeated after it, as `{:#}` would.
+pub fn one_line(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::one_line;
+    use crate::session::store::StoreError;
+
+    #[test]
+    fn one_line_names_each_cause_once() {
+        let full = std::io::Error::from_raw_os_error(28);
+        let e = anyhow::Error::from(StoreError::Io {
+            op: "write",
+            path: "/s/ses-01/session.json".into(),
+            source: full,
+        })
+        .context("create the session");
+        let line = one_line(&e);
+        assert_eq!(line.matches("No space left").count(), 1, "{line}");
+        assert!(
+            line.starts_with(
+                "create the session: cannot write /s/ses-01/session.json: No space left"
+            ),
+            "{line}"
+        );
+        // What `{:#}` printed before.
+        assert!(format!("{e:#}").matches("No space left").count() > 1);
+        // Causes that add something are kept.
+        let e = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(one_line(&e), "outer: inner");
+    }
+}

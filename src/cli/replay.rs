@@ -3,8 +3,10 @@
 //! the replayed cursor equals the logged one frame for frame. Exit 0 when
 //! every replayed frame matches (a recording cut short by a killed process
 //! is reported as incomplete), 1 when any differs (a bug to report), 2 when
-//! there is no verdict: nothing was recorded, or a file cannot be read or
-//! is inconsistent (the message names it, and the field).
+//! there is no verdict: nothing was recorded, a trial's file is damaged (its
+//! checksum differs, or it ends early in a trial `trials.csv` calls
+//! complete), or a file cannot be read or is inconsistent (the message
+//! names it, and the field).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -29,13 +31,14 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
     let trials = match replay_session(&a.dir, a.trial.as_deref()) {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("smg replay: cannot replay: {e:#}");
+            eprintln!("smg replay: cannot replay: {}", super::one_line(&e));
             return Ok(ExitCode::from(2));
         }
     };
     let mut replayed = 0;
     let mut differ = 0;
     let mut incomplete = 0;
+    let mut damaged = 0;
     let mut frames = 0;
     for t in &trials {
         println!("{}", t.summary());
@@ -49,16 +52,23 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
                 replayed += 1;
                 incomplete += 1;
             }
+            Verdict::Damaged(_) => damaged += 1,
             Verdict::NotRecorded => {}
         }
         frames += t.compared;
     }
     println!(
-        "replayed={replayed} differ={differ} incomplete={incomplete} not_recorded={} frames={frames} seconds={:.2}",
-        trials.len() - replayed,
+        "replayed={replayed} differ={differ} incomplete={incomplete} not_recorded={} damaged={damaged} frames={frames} seconds={:.2}",
+        trials.len() - replayed - damaged,
         started.elapsed().as_secs_f64()
     );
-    if replayed == 0 {
+    if damaged > 0 {
+        eprintln!(
+            "smg replay: {damaged} trial(s) have a damaged file (named above), so their replay \
+             proves nothing; restore the file from a backup copy"
+        );
+    }
+    if replayed == 0 && damaged == 0 {
         eprintln!(
             "smg replay: no recorded trial in {} (smg run records by default; smg demo needs --record)",
             a.dir.display()
@@ -71,6 +81,9 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<ExitCode> {
              expected by construction, so this is a bug to report (with the session folder)"
         );
         return Ok(ExitCode::from(1));
+    }
+    if damaged > 0 {
+        return Ok(ExitCode::from(2));
     }
     Ok(ExitCode::SUCCESS)
 }

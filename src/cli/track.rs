@@ -124,6 +124,13 @@ pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
                 // empty file behind to be mistaken for data.
                 let _ = std::fs::remove_file(path);
             }
+            // Name the source: "no frames" alone does not say which file.
+            if matches!(e, crate::tracking::offline::TrackError::Empty) {
+                anyhow::bail!(
+                    "{}: the source delivered no frames (a file OpenCV cannot decode, e.g. cut                      short?)",
+                    a.source
+                );
+            }
             return Err(e.into());
         }
     };

@@ -221,11 +221,22 @@ impl Preprocess {
 }
 
 /// A source with its preprocessing applied: what the tracker consumes.
+///
+/// A raw frame whose size or pixel type differs from the stream's first
+/// frame is not stretched to the working size: the tracker's points and
+/// any calibration belong to the old geometry, so the stream ends there with
+/// a `Disconnected` fault naming the change (a session marks its trial and
+/// requires a new calibration, as for any lost source; a reconnection
+/// starts afresh with the new size).
 pub struct WorkingSource {
     inner: Box<dyn FrameSource>,
     pre: Preprocess,
     /// Size of the last raw frame (width, height), to rescale the spacing.
     raw_size: Option<(i32, i32)>,
+    /// The first raw frame's (width, height, OpenCV type).
+    format: Option<(i32, i32, i32)>,
+    /// The format changed: the stream is over.
+    changed: Option<Fault>,
 }
 
 impl WorkingSource {
@@ -234,6 +245,8 @@ impl WorkingSource {
             inner,
             pre,
             raw_size: None,
+            format: None,
+            changed: None,
         }
     }
     pub fn preprocess(&self) -> &Preprocess {
@@ -243,8 +256,35 @@ impl WorkingSource {
 
 impl FrameSource for WorkingSource {
     fn next_event(&mut self) -> SourceEvent {
+        if let Some(f) = &self.changed {
+            return SourceEvent::Fault(f.clone());
+        }
         match self.inner.next_event() {
             SourceEvent::Frame(f) => {
+                let now = (f.image.cols(), f.image.rows(), f.image.typ());
+                let first = *self.format.get_or_insert(now);
+                if now != first {
+                    let type_name =
+                        |t: i32| opencv::core::type_to_string(t).unwrap_or_else(|_| t.to_string());
+                    let fault = Fault {
+                        kind: FaultKind::Disconnected,
+                        message: format!(
+                            "{} frame {}: the frame format changed mid-stream, from {}x{} {} to \
+                             {}x{} {}; not stretched: what was tracked and calibrated belongs to \
+                             the old one",
+                            self.inner.describe(),
+                            f.index,
+                            first.0,
+                            first.1,
+                            type_name(first.2),
+                            now.0,
+                            now.1,
+                            type_name(now.2)
+                        ),
+                    };
+                    self.changed = Some(fault.clone());
+                    return SourceEvent::Fault(fault);
+                }
                 self.raw_size = Some((f.image.cols(), f.image.rows()));
                 match self.pre.apply(&f.image) {
                     Ok(image) => SourceEvent::Frame(Frame { image, ..f }),

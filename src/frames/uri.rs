@@ -42,6 +42,30 @@ impl SourceUri {
             why,
         };
         if let Some(rest) = s.strip_prefix("igtl://") {
+            let port_of = |p: &str| {
+                p.parse::<u16>()
+                    .map_err(|_| err(format!("port {p:?} is not a number from 0 to 65535")))
+            };
+            // An IPv6 address in brackets, as in URLs: igtl://[::1]:18944.
+            if let Some(inner) = rest.strip_prefix('[') {
+                let Some((host, after)) = inner.split_once(']') else {
+                    return Err(err("no closing ']' after the IPv6 address".into()));
+                };
+                let port = match after {
+                    "" => IGTL_DEFAULT_PORT,
+                    a => match a.strip_prefix(':') {
+                        Some(p) => port_of(p)?,
+                        None => return Err(err(format!("{a:?} after ']': expected :PORT"))),
+                    },
+                };
+                if host.is_empty() {
+                    return Err(err("no host given (igtl://HOST[:PORT])".into()));
+                }
+                return Ok(SourceUri::Igtl {
+                    host: host.to_string(),
+                    port,
+                });
+            }
             let (host, port) = match rest.rsplit_once(':') {
                 Some((h, p)) => (
                     h,
@@ -90,6 +114,9 @@ impl fmt::Display for SourceUri {
             SourceUri::Synthetic(p) => write!(f, "synthetic:{}", p.to_query()),
             SourceUri::Video(p) => write!(f, "video:{}", p.display()),
             SourceUri::Capture(n) => write!(f, "capture:{n}"),
+            SourceUri::Igtl { host, port } if host.contains(':') => {
+                write!(f, "igtl://[{host}]:{port}")
+            }
             SourceUri::Igtl { host, port } => write!(f, "igtl://{host}:{port}"),
         }
     }
@@ -134,8 +161,52 @@ mod tests {
     }
 
     #[test]
+    fn an_ipv6_host_in_brackets_is_taken_and_connected_to() {
+        assert_eq!(
+            SourceUri::parse("igtl://[::1]:5000").unwrap(),
+            SourceUri::Igtl {
+                host: "::1".into(),
+                port: 5000
+            }
+        );
+        assert_eq!(
+            SourceUri::parse("igtl://[fe80::1]").unwrap(),
+            SourceUri::Igtl {
+                host: "fe80::1".into(),
+                port: IGTL_DEFAULT_PORT
+            }
+        );
+        for (s, want) in [
+            ("igtl://[::1", "closing ']'"),
+            ("igtl://[::1]x", "expected :PORT"),
+            ("igtl://[]:5", "no host"),
+        ] {
+            let e = SourceUri::parse(s).unwrap_err().to_string();
+            assert!(e.contains(want), "{s}: {e}");
+        }
+        // A real connection to the IPv6 loopback, where the machine has one.
+        let Ok(l) = std::net::TcpListener::bind("[::1]:0") else {
+            eprintln!(
+                "SKIPPED an_ipv6_host_in_brackets_is_taken_and_connected_to: no IPv6 loopback"
+            );
+            return;
+        };
+        let port = l.local_addr().unwrap().port();
+        let uri = SourceUri::parse(&format!("igtl://[::1]:{port}")).unwrap();
+        assert_eq!(uri.to_string(), format!("igtl://[::1]:{port}"));
+        let src = crate::frames::open(&uri).unwrap_or_else(|e| panic!("{e}"));
+        assert!(l.accept().is_ok());
+        drop(src);
+    }
+
+    #[test]
     fn display_round_trips() {
-        for s in ["video:a/b.mp4", "capture:0", "igtl://h:18944"] {
+        for s in [
+            "video:a/b.mp4",
+            "capture:0",
+            "igtl://h:18944",
+            "igtl://[::1]:18944",
+        ] {
             assert_eq!(SourceUri::parse(s).unwrap().to_string(), s);
         }
         let u = SourceUri::parse("synthetic:seed=3,amp=5,dof=2").unwrap();

@@ -197,7 +197,10 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
             Err(e) => p.push(format!("replay: {e:#}")),
             Ok(trials) => {
                 for t in trials {
-                    if matches!(t.verdict, Verdict::Differs | Verdict::Incomplete) {
+                    if matches!(
+                        t.verdict,
+                        Verdict::Differs | Verdict::Incomplete | Verdict::Damaged(_)
+                    ) {
                         p.push(format!("replay: {}", t.summary()));
                     }
                 }

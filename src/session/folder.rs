@@ -27,8 +27,8 @@ use serde::de::DeserializeOwned;
 use super::csvfile::read_csv_lenient;
 use super::lock::{lock_state, LockState, LOCK_FILE};
 use super::recording::{
-    TrackerStart, VideoIndexRow, REFERENCE_SUFFIX, TRACKER_SUFFIX, VIDEO_INDEX_HEADER,
-    VIDEO_INDEX_HEADER_1, VIDEO_INDEX_SUFFIX, VIDEO_SUFFIX,
+    TrackerStart, VideoIndexRow, CHECKSUMS_SUFFIX, REFERENCE_SUFFIX, TRACKER_SUFFIX,
+    VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1, VIDEO_INDEX_SUFFIX, VIDEO_SUFFIX,
 };
 use super::records::{
     trials_header, CalibrationRow, EventRow, FrameRow, SurveyRow, TrialRecord, CALIBRATIONS_HEADER,
@@ -429,6 +429,7 @@ const TRIAL_SUFFIXES: &[&str] = &[
     VIDEO_SUFFIX,
     TRACKER_SUFFIX,
     REFERENCE_SUFFIX,
+    CHECKSUMS_SUFFIX,
 ];
 
 type Entries = (Vec<TrialFiles>, Vec<String>, bool);
@@ -485,6 +486,7 @@ fn list_entries(dir: &Path) -> Result<Entries, FolderError> {
             s if s == VIDEO_SUFFIX => t.video = true,
             s if s == VIDEO_INDEX_SUFFIX => t.video_index = true,
             s if s == TRACKER_SUFFIX => t.tracker = true,
+            s if s == CHECKSUMS_SUFFIX => {}
             _ => t.reference = true,
         }
     }

@@ -26,6 +26,10 @@
 //! - `<stem>_reference.png` (`anchored` only): the anchored tracker's
 //!   reference frame (the one its points were selected on), lossless 8-bit
 //!   gray at the working size.
+//! - `<stem>_checksums.sha256`: written when the trial closes (the video
+//!   finished), in `sha256sum` format: the sha256 of each file above and of
+//!   the per-frame file, so a replay tells a damaged file (a sum differs)
+//!   from a real mismatch. A trial cut short by a killed process has none.
 //!
 //! Formats: `smg-tracker-start-2` (this one). `smg-tracker-start-1`
 //! recordings (no `session_t_s` column, no anchored state) still replay
@@ -58,6 +62,7 @@ pub const VIDEO_SUFFIX: &str = "_frames.mkv";
 pub const VIDEO_INDEX_SUFFIX: &str = "_frames_video.csv";
 pub const TRACKER_SUFFIX: &str = "_tracker.json";
 pub const REFERENCE_SUFFIX: &str = "_reference.png";
+pub const CHECKSUMS_SUFFIX: &str = "_checksums.sha256";
 /// `format` of a [`TrackerStart`] written now.
 pub const TRACKER_FORMAT: &str = "smg-tracker-start-2";
 /// The first format: no `session_t_s` column, no anchored state.
@@ -82,6 +87,7 @@ pub struct RecordingNames {
     pub index: String,
     pub tracker: String,
     pub reference: String,
+    pub checksums: String,
 }
 
 /// The recording's file names for a per-frame file name (`None` if it does
@@ -93,6 +99,7 @@ pub fn recording_names(frames_file: &str) -> Option<RecordingNames> {
         index: format!("{stem}{VIDEO_INDEX_SUFFIX}"),
         tracker: format!("{stem}{TRACKER_SUFFIX}"),
         reference: format!("{stem}{REFERENCE_SUFFIX}"),
+        checksums: format!("{stem}{CHECKSUMS_SUFFIX}"),
     })
 }
 
@@ -217,6 +224,10 @@ pub struct TrialRecorder {
     index: Appender,
     size: Size,
     written: u64,
+    /// The session folder, and the files the checksums cover.
+    dir: PathBuf,
+    summed: Vec<String>,
+    checksums: String,
 }
 
 impl TrialRecorder {
@@ -301,12 +312,26 @@ impl TrialRecorder {
             });
         }
         sync_dir(dir)?;
+        let names = recording_names(&start.frames_file);
+        let mut summed = vec![
+            start.frames_file.clone(),
+            start.video_file.clone(),
+            start.video_index_file.clone(),
+        ];
+        summed.extend(names.as_ref().map(|n| n.tracker.clone()));
+        summed.extend(start.anchored.as_ref().map(|a| a.reference_file.clone()));
         Ok(TrialRecorder {
             video_path,
             writer,
             index,
             size,
             written: 0,
+            dir: dir.to_path_buf(),
+            summed,
+            checksums: names.map_or_else(
+                || format!("{}{CHECKSUMS_SUFFIX}", start.frames_file),
+                |n| n.checksums,
+            ),
         })
     }
 
@@ -356,8 +381,9 @@ impl TrialRecorder {
         self.written
     }
 
-    /// Finishes the video (its index and trailer written) and fsyncs both
-    /// files; returns the frames encoded.
+    /// Finishes the video (its index and trailer written), fsyncs both
+    /// files, then writes the trial's checksums file (call it after the
+    /// per-frame file's last row); returns the frames encoded.
     pub fn finish(mut self) -> Result<u64, RecordError> {
         let err = video_error(&self.video_path);
         self.writer.release().map_err(&err)?;
@@ -365,8 +391,71 @@ impl TrialRecorder {
             .and_then(|f| f.sync_all())
             .map_err(io_error("fsync", &self.video_path))?;
         self.index.sync()?;
+        let text = checksum_lines(&self.dir, &self.summed)?;
+        let path = self.dir.join(&self.checksums);
+        OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(io_error("create", &path))?;
+        write_atomic(&path, text.as_bytes())?;
         Ok(self.written)
     }
+}
+
+/// Lower-case hex sha256 of the file at `path`, read in pieces.
+pub fn file_sha256(path: &Path) -> std::io::Result<String> {
+    use sha2::{Digest, Sha256};
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The checksums file's text for `files` (names in `dir`), `sha256sum`'s
+/// format: `<hex>  <name>` per line, so `sha256sum -c` checks it too.
+pub fn checksum_lines(dir: &Path, files: &[String]) -> Result<String, StoreError> {
+    let mut text = String::new();
+    for name in files {
+        let path = dir.join(name);
+        let sum = file_sha256(&path).map_err(io_error("read", &path))?;
+        text.push_str(&format!("{sum}  {name}\n"));
+    }
+    Ok(text)
+}
+
+/// Reads a checksums file: (file name, hex sha256) per line, or what is
+/// wrong with it, with its line.
+pub fn read_checksums(path: &Path) -> Result<Vec<(String, String)>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut out = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let ok = line
+            .split_once("  ")
+            .filter(|(sum, name)| {
+                sum.len() == 64
+                    && sum.bytes().all(|b| b.is_ascii_hexdigit())
+                    && !name.is_empty()
+                    && !name.contains('/')
+            })
+            .map(|(sum, name)| (name.to_string(), sum.to_ascii_lowercase()));
+        match ok {
+            Some(e) => out.push(e),
+            None => return Err(format!("line {}: not `<sha256>  <file name>`", k + 1)),
+        }
+    }
+    if !text.ends_with('\n') || out.is_empty() {
+        return Err("cut short (no complete last line)".into());
+    }
+    Ok(out)
 }
 
 /// `frame` (8-bit gray) as PNG: lossless.

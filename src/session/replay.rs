@@ -6,7 +6,11 @@
 //! `calibrations.csv`, and each frame's logged session time, through the
 //! very code the live session ran ([`LiveTracker`]). The replayed cursor must equal the logged one frame
 //! for frame, bit for bit: the same numbers by construction, so any
-//! difference is a bug (or a damaged file) to report.
+//! difference is a bug to report, once damage is ruled out: a trial's files
+//! are checked first against the checksums written when it closed
+//! (`<stem>_checksums.sha256`), and a trial `trials.csv` calls complete
+//! whose files end early (or whose per-frame file ends in a cut row, or has
+//! fewer rows than `trials.csv` counts) is damaged, never "incomplete".
 //!
 //! Reads the session folder only; writes nothing.
 
@@ -21,14 +25,17 @@ use serde::de::DeserializeOwned;
 
 use crate::session::csvfile::read_csv;
 use crate::session::engine::{Calibrated, TrackedPoint};
+use crate::session::folder::SessionFolder;
 use crate::session::live::AnchoredResume;
 use crate::session::live::LiveTracker;
 use crate::session::recording::{
-    read_reference, recording_names, TrackerStart, VideoIndexRow, VideoReader, TRACKER_FORMAT,
-    TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
+    file_sha256, read_checksums, read_reference, recording_names, TrackerStart, VideoIndexRow,
+    VideoReader, TRACKER_FORMAT, TRACKER_FORMAT_1, VIDEO_INDEX_HEADER, VIDEO_INDEX_HEADER_1,
 };
-use crate::session::records::{CalibrationRow, FrameRow, Pose, CALIBRATIONS_HEADER, FRAMES_HEADER};
-use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE};
+use crate::session::records::{
+    CalibrationRow, FrameRow, Pose, TrialRecord, TrialStatus, CALIBRATIONS_HEADER, FRAMES_HEADER,
+};
+use crate::session::store::{Manifest, CALIBRATIONS_FILE, MANIFEST_FILE, TRIALS_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
 use crate::tracking::params::TrackingParams;
 
@@ -75,6 +82,10 @@ pub enum Verdict {
     Incomplete,
     /// The trial has no recording.
     NotRecorded,
+    /// A file of the trial is damaged (its checksum differs, or it ends
+    /// before a trial `trials.csv` calls complete should): no verdict on
+    /// the numbers. The text names the file and what is wrong.
+    Damaged(String),
 }
 
 /// One trial's replay.
@@ -98,12 +109,15 @@ pub struct TrialReplay {
     /// The offline signal: per recorded trial frame (the per-frame file's
     /// `frame`), what the replay computed.
     pub signal: Vec<(u64, FrameValues)>,
+    /// The video ran out of frames before its index did.
+    pub video_short: bool,
 }
 
 impl TrialReplay {
     /// The line `smg replay` prints.
     pub fn summary(&self) -> String {
-        match self.verdict {
+        match &self.verdict {
+            Verdict::Damaged(what) => format!("{}: DAMAGED: {what}", self.id),
             Verdict::NotRecorded => format!("{}: not recorded ({} rows)", self.id, self.rows),
             Verdict::Incomplete => format!(
                 "{}: incomplete: {} of {} frames replayed, all equal to the logged values; the \
@@ -202,11 +216,17 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
     let cal_path = dir.join(CALIBRATIONS_FILE);
     let calibrations: Vec<CalibrationRow> =
         typed(&cal_path, CALIBRATIONS_HEADER, &skip(CALIBRATIONS_FILE))?;
+    // Each trial's status, as far as `trials.csv` can be read (a damaged
+    // row there only loses the damage checks against it).
+    let trials: Vec<TrialRecord> = SessionFolder::open(dir)
+        .map(|s| s.trials.values().cloned().collect())
+        .unwrap_or_default();
     let mut out = Vec::new();
     for f in files {
         let names = recording_names(&f).expect("a per-frame file name");
         let id = f.trim_end_matches("_frames.csv").to_string();
-        let rows: Vec<FrameRow> = typed(&dir.join(&f), FRAMES_HEADER, &skip(&f))?;
+        let (rows, cut_row): (Vec<FrameRow>, _) =
+            typed_cut(&dir.join(&f), FRAMES_HEADER, &skip(&f))?;
         let tracker_path = dir.join(&names.tracker);
         if !tracker_path.exists() {
             if trial.is_some() {
@@ -227,8 +247,45 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
                 frames_without_row: 0,
                 max_abs_diff: 0.0,
                 signal: Vec::new(),
+                video_short: false,
             });
             continue;
+        }
+        let trial_record = trials.iter().find(|t| t.frames_file == f);
+        let complete = trial_record.is_some_and(|t| t.status == TrialStatus::Complete);
+        let damaged = |what: String| TrialReplay {
+            id: id.clone(),
+            verdict: Verdict::Damaged(what),
+            rows: rows.len() as u64,
+            compared: 0,
+            mismatches: 0,
+            first_mismatch: None,
+            rows_unrecorded: 0,
+            frames_without_row: 0,
+            max_abs_diff: 0.0,
+            signal: Vec::new(),
+            video_short: false,
+        };
+        if let Some(what) = checksum_damage(dir, &names.checksums) {
+            out.push(damaged(what));
+            continue;
+        }
+        if complete {
+            let want = trial_record.map_or(0, |t| t.frames);
+            if let Some(cut) = &cut_row {
+                out.push(damaged(format!(
+                    "{f}: damaged: cut at line {} although {TRIALS_FILE} says the trial is complete",
+                    cut
+                )));
+                continue;
+            }
+            if rows.len() as u64 != want {
+                out.push(damaged(format!(
+                    "{f}: damaged: {} rows, {TRIALS_FILE} says the complete trial has {want}",
+                    rows.len()
+                )));
+                continue;
+            }
         }
         let r = replay_trial(
             dir,
@@ -240,6 +297,19 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
             &skip,
         )
         .with_context(|| format!("replay {id}"))?;
+        let r = match (&r.verdict, complete) {
+            (Verdict::Incomplete | Verdict::Differs, true) if r.video_short => damaged(format!(
+                "{}: damaged: it holds fewer frames than {} lists, although {TRIALS_FILE} says \
+                 the trial is complete",
+                names.video, names.index
+            )),
+            (Verdict::Incomplete, true) => damaged(format!(
+                "{}: damaged: it ends before the last {} rows of {f}, although {TRIALS_FILE} says \
+                 the trial is complete",
+                names.index, r.rows_unrecorded
+            )),
+            _ => r,
+        };
         out.push(r);
     }
     Ok(out)
@@ -384,12 +454,14 @@ fn replay_trial(
         frames_without_row: 0,
         max_abs_diff: 0.0,
         signal: Vec::with_capacity(rows.len()),
+        video_short: false,
     };
     let mut seen = std::collections::BTreeSet::new();
     for ix in frames {
         let Some(image) = video.next_frame()? else {
             // A recording cut short (the process was killed): the rows
             // after it have no frame.
+            r.video_short = true;
             break;
         };
         let sample = live
@@ -504,13 +576,48 @@ fn typed<T: DeserializeOwned>(
     header: &[&str],
     skip: &[Range<u64>],
 ) -> anyhow::Result<Vec<T>> {
+    Ok(typed_cut(path, header, skip)?.0)
+}
+
+/// [`typed`], with the line of a cut last row (a crash mid-write) if any.
+fn typed_cut<T: DeserializeOwned>(
+    path: &Path,
+    header: &[&str],
+    skip: &[Range<u64>],
+) -> anyhow::Result<(Vec<T>, Option<u64>)> {
     let back = read_csv(path, header, skip)?;
     let h = csv::StringRecord::from(header.to_vec());
-    back.records
+    let rows = back
+        .records
         .iter()
         .map(|(line, rec)| {
             rec.deserialize(Some(&h))
                 .with_context(|| format!("{} line {line}", path.display()))
         })
-        .collect()
+        .collect::<anyhow::Result<Vec<T>>>()?;
+    Ok((rows, back.fragment.map(|f| f.line)))
+}
+
+/// What is wrong with a trial's files by its checksums file `name` in
+/// `dir` (`None`: every sum matches, or there is no checksums file, as
+/// after a killed process or in recordings older than it).
+fn checksum_damage(dir: &Path, name: &str) -> Option<String> {
+    let path = dir.join(name);
+    if !path.exists() {
+        return None;
+    }
+    let sums = match read_checksums(&path) {
+        Ok(s) => s,
+        Err(e) => return Some(format!("{name}: damaged: {e}")),
+    };
+    for (file, want) in sums {
+        match file_sha256(&dir.join(&file)) {
+            Err(e) => return Some(format!("{file}: cannot read: {e} (listed in {name})")),
+            Ok(got) if got != want => return Some(format!(
+                "{file}: damaged: its sha256 is not the one {name} recorded when the trial closed"
+            )),
+            Ok(_) => {}
+        }
+    }
+    None
 }

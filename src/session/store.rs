@@ -98,6 +98,19 @@ pub enum StoreError {
     BadSegmentId { name: String, path: PathBuf },
     #[error(transparent)]
     Locked(#[from] LockError),
+    #[error(
+        "{}: a symlink (to {}); a session is never made through one, so that nothing lands \
+         outside the sessions folder {}: remove the link, or give the folder it points into \
+         as the sessions folder",
+        path.display(),
+        target.display(),
+        root.display()
+    )]
+    OutsideRoot {
+        path: PathBuf,
+        target: PathBuf,
+        root: PathBuf,
+    },
 }
 
 fn stale_lock_detail(old: &LockOwner) -> String {
@@ -478,11 +491,14 @@ impl Store {
     /// Create the next session of `new.participant` under `root`
     /// (`root/sub-<label>/ses-<NN>`, NN one more than the highest existing),
     /// with every CSV file and its header, and the manifest. Logs a
-    /// `session_start` event at `t_s = 0`.
+    /// `session_start` event at `t_s = 0`. Nothing half-made is left: when
+    /// any of that fails (a full disk), the new folder and what was made in
+    /// it are removed again, so the next session takes the same number.
     pub fn create(root: &Path, new: NewSession) -> Result<Store, StoreError> {
         let sub = root.join(format!("sub-{}", new.participant));
         check_segment_ids(&new.trial_segments, &sub.join("ses-NN").join(TRIALS_FILE))?;
         fs::create_dir_all(&sub).map_err(io_error("create folder", &sub))?;
+        check_inside_root(root, &sub)?;
         let (dir, session) = loop {
             let n = highest_numbered(&sub, "ses-")? + 1;
             let dir = sub.join(format!("ses-{n:02}"));
@@ -493,7 +509,26 @@ impl Store {
                 Err(e) => return Err(io_error("create folder", &dir)(e)),
             }
         };
-        sync_dir(&sub)?;
+        match Store::fill_new(&sub, dir.clone(), session, new) {
+            Ok(store) => Ok(store),
+            Err(e) => {
+                // The folder is this process's own (created exclusively
+                // above, no manifest for anyone to resume): take it back.
+                let _ = fs::remove_dir_all(&dir);
+                let _ = sync_dir(&sub);
+                Err(e)
+            }
+        }
+    }
+
+    /// The new session folder `dir`'s files, for [`Store::create`].
+    fn fill_new(
+        sub: &Path,
+        dir: PathBuf,
+        session: u32,
+        new: NewSession,
+    ) -> Result<Store, StoreError> {
+        sync_dir(sub)?;
         if let Some(parent) = sub.parent() {
             sync_dir(parent)?;
         }
@@ -1189,6 +1224,20 @@ fn strings(h: &[&str]) -> Vec<String> {
 }
 
 /// Highest `N` among entries `<prefix>N` of `dir` (0 when none).
+/// `sub` (a participant's folder in `root`) is a real folder, not a
+/// symlink: following one would put the session's files outside `root`.
+fn check_inside_root(root: &Path, sub: &Path) -> Result<(), StoreError> {
+    let meta = fs::symlink_metadata(sub).map_err(io_error("inspect", sub))?;
+    if meta.file_type().is_symlink() {
+        return Err(StoreError::OutsideRoot {
+            path: sub.to_path_buf(),
+            target: fs::canonicalize(sub).unwrap_or_else(|_| sub.to_path_buf()),
+            root: root.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
 fn highest_numbered(dir: &Path, prefix: &str) -> Result<u32, StoreError> {
     let mut max = 0;
     for entry in fs::read_dir(dir).map_err(io_error("list folder", dir))? {

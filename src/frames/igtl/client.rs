@@ -149,7 +149,7 @@ impl IgtlSource {
     }
 
     fn uri(&self) -> String {
-        format!("igtl://{}:{}", self.host, self.port)
+        uri_of(&self.host, self.port)
     }
 
     fn with_status(&self, f: impl FnOnce(&mut IgtlStatus)) {
@@ -234,7 +234,7 @@ impl IgtlSource {
                     ..
                 }) => return Some(self.frame(&header, img)),
                 Ok(_) => continue,
-                Err(r) if r.reason.is_fatal() => {
+                Err(r) if self.dec.poisoned().is_some() => {
                     return Some(self.lost(format!("{r}; the stream cannot be resynchronised")))
                 }
                 Err(r) if r.type_name.as_deref() == Some("IMAGE") => {
@@ -252,8 +252,17 @@ impl IgtlSource {
     }
 }
 
+/// `igtl://HOST:PORT`, an IPv6 address in brackets.
+fn uri_of(host: &str, port: u16) -> String {
+    if host.contains(':') {
+        format!("igtl://[{host}]:{port}")
+    } else {
+        format!("igtl://{host}:{port}")
+    }
+}
+
 fn open_stream(host: &str, port: u16, cfg: &IgtlConfig) -> Result<TcpStream, OpenError> {
-    let uri = format!("igtl://{host}:{port}");
+    let uri = uri_of(host, port);
     let fail = |why: String| OpenError::Open(format!("{uri}: cannot connect: {why}"));
     let addrs: Vec<_> = (host, port)
         .to_socket_addrs()

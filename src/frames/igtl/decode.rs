@@ -25,6 +25,11 @@ pub const MAX_BODY_SIZE: u64 = 64 << 20;
 /// The largest full image (width x height) accepted, 4096 x 4096: bounds the
 /// canvas a small subvolume would otherwise make us allocate.
 pub const MAX_IMAGE_PIXELS: u64 = 4096 * 4096;
+/// The largest body a stream skips whole when it is over [`MAX_BODY_SIZE`]
+/// (a valid header of a known type): 1 GiB. Its bytes are CRC-checked as
+/// they are discarded, never buffered; a larger announced size (or a CRC
+/// that does not match) loses the framing.
+pub const MAX_SKIP_SIZE: u64 = 1 << 30;
 
 /// CRC-64 as OpenIGTLink computes it (`igtl_util.c`): ECMA-182 polynomial,
 /// most significant bit first, initial value 0, no final XOR.
@@ -199,6 +204,22 @@ pub struct Header {
 impl Header {
     /// Parses and checks a header: version, type name and body-size bound.
     pub fn parse(b: &[u8]) -> Result<Header, Reject> {
+        let h = Header::parse_unbounded(b)?;
+        if h.body_size > MAX_BODY_SIZE {
+            return Err(Reject::new(
+                RejectReason::TooLarge,
+                format!(
+                    "body size {} bytes is over the {MAX_BODY_SIZE}-byte limit",
+                    h.body_size
+                ),
+            )
+            .of(&h.type_name));
+        }
+        Ok(h)
+    }
+
+    /// [`Header::parse`] without the body-size bound.
+    fn parse_unbounded(b: &[u8]) -> Result<Header, Reject> {
         if b.len() < HEADER_SIZE {
             return Err(Reject::new(
                 RejectReason::Truncated,
@@ -227,13 +248,6 @@ impl Header {
         let end = device.iter().position(|&c| c == 0).unwrap_or(device.len());
         let device_name = String::from_utf8_lossy(&device[..end]).into_owned();
         let body_size = be64(b, 42);
-        if body_size > MAX_BODY_SIZE {
-            return Err(Reject::new(
-                RejectReason::TooLarge,
-                format!("body size {body_size} bytes is over the {MAX_BODY_SIZE}-byte limit"),
-            )
-            .of(&type_name));
-        }
         Ok(Header {
             version,
             type_name,
@@ -733,13 +747,29 @@ impl fmt::Display for DecodeStats {
 /// Cuts a byte stream into messages. Push bytes as they arrive and take
 /// messages until `next_message` says it needs more. A header whose framing cannot
 /// be trusted (`RejectReason::is_fatal`) poisons the decoder: the next
-/// message boundary is unknown, so it yields nothing more.
+/// message boundary is unknown, so it yields nothing more; check
+/// [`StreamDecoder::poisoned`] after a reject. The one exception: a valid
+/// header of a known type whose body is over [`MAX_BODY_SIZE`] but at most
+/// [`MAX_SKIP_SIZE`] is skipped whole (its bytes CRC-checked as they are
+/// discarded, never buffered) and rejected as too large, and the stream
+/// goes on; if its CRC does not match, the header was not a message and
+/// the decoder is poisoned.
 #[derive(Debug, Default)]
 pub struct StreamDecoder {
     buf: Vec<u8>,
     header: Option<Header>,
     poisoned: Option<Reject>,
     pub stats: DecodeStats,
+    /// The oversized message being skipped: its header, the body bytes
+    /// still to come, and the CRC of those seen so far.
+    skip: Option<(Header, u64, u64)>,
+}
+
+/// CRC-64 of `data` continuing from `crc` (as [`crc64`] over the whole).
+fn crc64_more(crc: u64, data: &[u8]) -> u64 {
+    data.iter().fold(crc, |crc, &b| {
+        CRC64_TABLE[(((crc >> 56) as u8) ^ b) as usize] ^ (crc << 8)
+    })
 }
 
 impl StreamDecoder {
@@ -748,9 +778,17 @@ impl StreamDecoder {
     }
 
     pub fn push(&mut self, data: &[u8]) {
-        if self.poisoned.is_none() {
-            self.buf.extend_from_slice(data);
+        if self.poisoned.is_some() {
+            return;
         }
+        let mut data = data;
+        if let Some((_, left, crc)) = &mut self.skip {
+            let n = (*left).min(data.len() as u64) as usize;
+            *crc = crc64_more(*crc, &data[..n]);
+            *left -= n as u64;
+            data = &data[n..];
+        }
+        self.buf.extend_from_slice(data);
     }
 
     /// Bytes still missing before the current message is whole (at least 1
@@ -758,6 +796,9 @@ impl StreamDecoder {
     /// reader size its reads so the buffer never holds much more than one
     /// message.
     pub fn wanted(&self) -> usize {
+        if let Some((_, left, _)) = &self.skip {
+            return usize::try_from(*left).unwrap_or(usize::MAX);
+        }
         let need = match &self.header {
             None => HEADER_SIZE,
             Some(h) => HEADER_SIZE + h.body_size as usize,
@@ -767,7 +808,7 @@ impl StreamDecoder {
 
     /// Whether bytes of an unfinished message are buffered.
     pub fn in_message(&self) -> bool {
-        !self.buf.is_empty()
+        !self.buf.is_empty() || self.skip.as_ref().is_some_and(|(_, left, _)| *left > 0)
     }
 
     /// The fatal reject that stopped this decoder, if any.
@@ -781,12 +822,64 @@ impl StreamDecoder {
         if self.poisoned.is_some() {
             return None;
         }
+        if let Some((h, left, crc)) = &self.skip {
+            if *left > 0 {
+                return None;
+            }
+            let (h, crc) = (h.clone(), *crc);
+            self.skip = None;
+            let size = h.body_size;
+            if crc != h.crc {
+                let r = Reject::new(
+                    RejectReason::CrcMismatch,
+                    format!(
+                        "the header announced a {size}-byte body (over the {MAX_BODY_SIZE}-byte \
+                         limit) whose CRC-64 is {crc:#018x}, not the header's {:#018x}: not a \
+                         message, so the framing is lost",
+                        h.crc
+                    ),
+                )
+                .of(&h.type_name);
+                self.stats.reject(r.reason);
+                self.buf = Vec::new();
+                self.poisoned = Some(r.clone());
+                return Some(Err(r));
+            }
+            let r = Reject::new(
+                RejectReason::TooLarge,
+                format!(
+                    "body size {size} bytes is over the {MAX_BODY_SIZE}-byte limit; the message \
+                     (CRC-64 checked) was skipped whole and the stream goes on"
+                ),
+            )
+            .of(&h.type_name);
+            self.stats.reject(r.reason);
+            return Some(Err(r));
+        }
         if self.header.is_none() {
             if self.buf.len() < HEADER_SIZE {
                 return None;
             }
             match Header::parse(&self.buf[..HEADER_SIZE]) {
                 Ok(h) => self.header = Some(h),
+                Err(r)
+                    if r.reason == RejectReason::TooLarge
+                        && r.type_name.as_deref().is_some_and(is_known_type) =>
+                {
+                    let h = Header::parse_unbounded(&self.buf[..HEADER_SIZE])
+                        .expect("parsed but for its size");
+                    if h.body_size <= MAX_SKIP_SIZE {
+                        let rest = self.buf.split_off(HEADER_SIZE);
+                        self.buf = Vec::new();
+                        self.skip = Some((h.clone(), h.body_size, 0));
+                        self.push(&rest);
+                        return self.next_message();
+                    }
+                    self.stats.reject(r.reason);
+                    self.buf = Vec::new();
+                    self.poisoned = Some(r.clone());
+                    return Some(Err(r));
+                }
                 Err(r) => {
                     self.stats.reject(r.reason);
                     self.buf = Vec::new();

@@ -474,3 +474,58 @@ fn known_type_names() {
         assert!(!is_known_type(t), "{t}");
     }
 }
+
+#[test]
+fn stream_decoder_skips_a_valid_oversized_message_whole_without_buffering_it() {
+    let body = vec![3u8; MAX_BODY_SIZE as usize + 10];
+    let mut h = Header::parse(&message(1, "IMAGE", "", 0, &[], &[])).unwrap();
+    h.body_size = body.len() as u64;
+    h.crc = crc64(&body);
+    let next = message(
+        1,
+        "IMAGE",
+        "",
+        0,
+        &ImageSpec::gray8(2, 2, vec![9; 4]).content(),
+        &[],
+    );
+    let mut dec = StreamDecoder::new();
+    dec.push(&h.encode());
+    assert!(dec.next_message().is_none());
+    for piece in body.chunks(1 << 20) {
+        dec.push(piece);
+        assert!(dec.buf.is_empty(), "the body is never buffered");
+    }
+    dec.push(&next);
+    let r = dec.next_message().unwrap().unwrap_err();
+    assert_eq!(r.reason, RejectReason::TooLarge);
+    assert!(r.detail.contains("skipped whole"), "{r}");
+    assert!(dec.poisoned().is_none());
+    assert!(matches!(
+        dec.next_message(),
+        Some(Ok(Message {
+            body: Body::Image(_),
+            ..
+        }))
+    ));
+    assert_eq!(dec.stats.rejected(RejectReason::TooLarge), 1);
+    // Its CRC wrong: not a message; the framing is lost.
+    let mut dec = StreamDecoder::new();
+    h.crc ^= 1;
+    dec.push(&h.encode());
+    dec.push(&body);
+    dec.push(&next);
+    let r = dec.next_message().unwrap().unwrap_err();
+    assert_eq!(r.reason, RejectReason::CrcMismatch);
+    assert!(dec.poisoned().is_some());
+    assert!(dec.next_message().is_none());
+    // Over MAX_SKIP_SIZE: lost at once, as before.
+    let mut dec = StreamDecoder::new();
+    h.body_size = MAX_SKIP_SIZE + 1;
+    dec.push(&h.encode());
+    assert_eq!(
+        dec.next_message().unwrap().unwrap_err().reason,
+        RejectReason::TooLarge
+    );
+    assert!(dec.poisoned().is_some());
+}
