@@ -613,9 +613,11 @@ fn checksum_damage(dir: &Path, name: &str) -> Option<String> {
     for (file, want) in sums {
         match file_sha256(&dir.join(&file)) {
             Err(e) => return Some(format!("{file}: cannot read: {e} (listed in {name})")),
-            Ok(got) if got != want => return Some(format!(
+            Ok(got) if got != want => {
+                return Some(format!(
                 "{file}: damaged: its sha256 is not the one {name} recorded when the trial closed"
-            )),
+            ))
+            }
             Ok(_) => {}
         }
     }
