@@ -26,6 +26,7 @@ pub mod pyramid;
 pub mod quality;
 pub mod robust;
 pub mod select;
+pub mod suitability;
 pub mod tracker;
 
 pub use mapping::{Mapping1, Mapping2, MappingParams, Point};

@@ -1,0 +1,738 @@
+//! Is this placement any good? A readout of what the seed paper's §III says
+//! a placement needs, from the image and the participant's trial movements,
+//! before a calibration is spent (issue 20): enough trackable features,
+//! features that move far enough against the tracker's jitter, moving
+//! together, not sliding, and for 2-DOF two motions told apart. Summed up
+//! as a verdict (good / marginal / poor) with the one reason that matters
+//! most.
+//!
+//! [`assess`] is pure: it takes an [`Observation`] (per frame, each point's
+//! position and whether it passed the forward–backward check against the
+//! reference frame) and returns the figures and the verdict; every threshold
+//! is a named field of [`SuitabilityParams`]. [`Probe`] is the OpenCV side:
+//! it selects points on a first frame (§III-B), measures their corner
+//! quality, and tracks them with the `anchored` tracker without re-finding
+//! (so a point that fails the check is counted as failing), collecting the
+//! observation. It is not the session's tracker and changes nothing the
+//! cursor depends on.
+
+use std::collections::VecDeque;
+
+use nalgebra::{DMatrix, SymmetricEigen};
+use opencv::core::Mat;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::mapping::Point;
+use super::params::TrackingParams;
+use super::robust::{quantile, AnchoredTracker, RobustParams};
+use super::select::{select_points, SelectError};
+
+/// The verdict's thresholds. Each figure is poor below (above, for the
+/// sliding share) its `poor` threshold, good at or past its `good` one,
+/// marginal between. Calibrated on the phantom against the trial error
+/// that follows (README, "Placement suitability"; `examples/suitability_calibrate.rs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuitabilityParams {
+    /// A point is trackable when it passes the forward–backward check on at
+    /// least this share of the frames near rest.
+    pub trackable_pass: f64,
+    /// Trackable points: poor below, good at or above.
+    pub points_poor: usize,
+    pub points_good: usize,
+    /// Median corner quality (grey levels per px along the weakest
+    /// direction): poor below, good at or above.
+    pub corner_poor: f64,
+    pub corner_good: f64,
+    /// A trackable point slides when it fails the check on more than this
+    /// share of the frames far from rest.
+    pub slide_fail: f64,
+    /// Share of trackable points that slide: poor above, good at or below.
+    pub sliding_poor: f64,
+    pub sliding_good: f64,
+    /// Median motion amplitude (px, 5th to 95th percentile along the
+    /// motion): poor below, good at or above.
+    pub amplitude_poor_px: f64,
+    pub amplitude_good_px: f64,
+    /// Amplitude over jitter: poor below, good at or above.
+    pub snr_poor: f64,
+    pub snr_good: f64,
+    /// Share of the points' displacement variance the common motion (one
+    /// component for 1-DOF, two for 2-DOF) explains: poor below, good at or
+    /// above.
+    pub coherence_poor: f64,
+    pub coherence_good: f64,
+    /// 2-DOF: the second motion's size against the first's (square root of
+    /// the ratio of the common motion's second to first variance, the
+    /// noise floor taken off): poor below, good at or above.
+    pub separability_poor: f64,
+    pub separability_good: f64,
+}
+
+impl Default for SuitabilityParams {
+    fn default() -> Self {
+        Self {
+            trackable_pass: 0.8,
+            points_poor: 8,
+            points_good: 15,
+            corner_poor: 2.0,
+            corner_good: 4.0,
+            slide_fail: 0.2,
+            sliding_poor: 0.5,
+            sliding_good: 0.25,
+            amplitude_poor_px: 2.0,
+            amplitude_good_px: 5.0,
+            snr_poor: 10.0,
+            snr_good: 30.0,
+            coherence_poor: 0.6,
+            coherence_good: 0.85,
+            separability_poor: 0.15,
+            separability_good: 0.35,
+        }
+    }
+}
+
+/// The verdict, worst last.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    Good,
+    Marginal,
+    Poor,
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Verdict::Good => "good",
+            Verdict::Marginal => "marginal",
+            Verdict::Poor => "poor",
+        })
+    }
+}
+
+/// What the verdict rests on, most important first: the reason given is
+/// the first figure at the verdict's level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reason {
+    Features,
+    Sliding,
+    Motion,
+    Coherence,
+    Separability,
+}
+
+impl Reason {
+    /// What the investigator is told to do.
+    pub fn advice(self) -> &'static str {
+        match self {
+            Reason::Features => "too few features: move the probe",
+            Reason::Sliding => "points slide along the fascia: tilt or move the probe",
+            Reason::Motion => "motion too small: ask for a larger motion or move along the muscle",
+            Reason::Coherence => "points do not move together: move the probe onto the moving muscle",
+            Reason::Separability => {
+                "the two motions look alike: move the probe where they differ"
+            }
+        }
+    }
+}
+
+/// One frame's points: position (px) and whether each passed the
+/// forward–backward check against the reference frame.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FramePoints {
+    pub positions: Vec<Point>,
+    pub anchored: Vec<bool>,
+}
+
+/// What the readout is computed from.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Observation {
+    /// 1 or 2: how many motions the participant makes.
+    pub dof: u8,
+    /// The points on the reference frame.
+    pub reference: Vec<Point>,
+    /// Per point, its corner quality on the reference frame (grey levels
+    /// per px along the weakest gradient direction).
+    pub corner_quality: Vec<f64>,
+    /// The frames after the reference, in order.
+    pub frames: Vec<FramePoints>,
+}
+
+/// The readout's figures and verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Readout {
+    pub frames: usize,
+    pub points_selected: usize,
+    pub points_trackable: usize,
+    /// Median corner quality of the selected points.
+    pub corner_quality: f64,
+    /// Median amplitude of the common motion, px.
+    pub amplitude_px: f64,
+    /// Median jitter along the motion, px (standard deviation, from second
+    /// differences, so slow motion does not count as jitter).
+    pub jitter_px: f64,
+    /// `amplitude_px / jitter_px`.
+    pub snr: f64,
+    pub coherence: f64,
+    /// Share of the trackable points that fail the check when moved.
+    pub sliding_share: f64,
+    /// 2-DOF only.
+    pub separability: Option<f64>,
+    pub verdict: Verdict,
+    /// `None` when good.
+    pub reason: Option<Reason>,
+}
+
+impl Readout {
+    /// The reason's advice, or "" when good.
+    pub fn advice(&self) -> &'static str {
+        self.reason.map_or("", Reason::advice)
+    }
+
+    /// `key=value` figures on one line, as `smg suitability` prints them
+    /// and the events log them.
+    pub fn figures_line(&self) -> String {
+        let mut s = format!(
+            "frames={} points={} trackable={} corner_quality={:.2} amplitude_px={:.2} \
+             jitter_px={:.3} snr={:.1} coherence={:.3} sliding={:.3}",
+            self.frames,
+            self.points_selected,
+            self.points_trackable,
+            self.corner_quality,
+            self.amplitude_px,
+            self.jitter_px,
+            self.snr,
+            self.coherence,
+            self.sliding_share
+        );
+        if let Some(sep) = self.separability {
+            s.push_str(&format!(" separability={sep:.3}"));
+        }
+        s
+    }
+
+    /// `verdict=... reason="..."`.
+    pub fn verdict_line(&self) -> String {
+        format!("verdict={} reason=\"{}\"", self.verdict, self.advice())
+    }
+}
+
+/// Level of a figure that is better when larger.
+fn level_up(x: f64, poor: f64, good: f64) -> Verdict {
+    if !(x >= poor) {
+        Verdict::Poor
+    } else if x >= good {
+        Verdict::Good
+    } else {
+        Verdict::Marginal
+    }
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        quantile(v, 0.5)
+    }
+}
+
+/// Robust standard deviation of white noise from its second differences.
+fn jitter_of(series: &[f64]) -> Option<f64> {
+    if series.len() < 5 {
+        return None;
+    }
+    let dd: Vec<f64> = series
+        .windows(3)
+        .map(|w| w[2] - 2.0 * w[1] + w[0])
+        .collect();
+    let m = median(&dd);
+    let mad = median(&dd.iter().map(|d| (d - m).abs()).collect::<Vec<_>>());
+    Some(1.4826 * mad / 6f64.sqrt())
+}
+
+/// The readout of `obs` (pure).
+pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
+    let n = obs.reference.len();
+    let t = obs.frames.len();
+    let corner_quality = median(&obs.corner_quality);
+    let disp = |f: &FramePoints, i: usize| f.positions[i] - obs.reference[i];
+    // How far the tissue is from rest on each frame: the median over the
+    // points of their displacement from the reference.
+    let moved: Vec<f64> = obs
+        .frames
+        .iter()
+        .map(|f| median(&(0..n).map(|i| disp(f, i).norm()).collect::<Vec<_>>()))
+        .collect();
+    let far = if moved.is_empty() {
+        0.0
+    } else {
+        quantile(&moved, 0.95)
+    };
+    let rest: Vec<usize> = (0..t)
+        .filter(|&k| moved[k] <= 0.2 * far || moved[k] <= 1.0)
+        .collect();
+    let away: Vec<usize> = (0..t)
+        .filter(|&k| moved[k] > 0.5 * far && moved[k] > 1.0)
+        .collect();
+    let pass_rate = |i: usize, ks: &[usize]| -> Option<f64> {
+        (!ks.is_empty()).then(|| {
+            ks.iter().filter(|&&k| obs.frames[k].anchored[i]).count() as f64 / ks.len() as f64
+        })
+    };
+    let trackable: Vec<usize> = (0..n)
+        .filter(|&i| pass_rate(i, &rest).unwrap_or(1.0) >= p.trackable_pass)
+        .collect();
+    let sliding = trackable
+        .iter()
+        .filter(|&&i| pass_rate(i, &away).is_some_and(|r| 1.0 - r > p.slide_fail))
+        .count();
+    let sliding_share = if trackable.is_empty() {
+        0.0
+    } else {
+        sliding as f64 / trackable.len() as f64
+    };
+    // The common motion: principal components over time of the trackable
+    // points' displacements (a frame's row: every point's dx, dy).
+    let k = trackable.len();
+    let (mut amplitude_px, mut jitter_px, mut coherence, mut separability) =
+        (0.0, f64::INFINITY, 0.0, None);
+    if k >= 1 && t >= 5 {
+        let mut x = DMatrix::<f64>::zeros(t, 2 * k);
+        for (r, f) in obs.frames.iter().enumerate() {
+            for (c, &i) in trackable.iter().enumerate() {
+                let d = disp(f, i);
+                x[(r, 2 * c)] = d.x;
+                x[(r, 2 * c + 1)] = d.y;
+            }
+        }
+        for c in 0..2 * k {
+            let mean = x.column(c).mean();
+            x.column_mut(c).add_scalar_mut(-mean);
+        }
+        let cov = x.transpose() * &x / t as f64;
+        let eig = SymmetricEigen::new(cov);
+        let mut order: Vec<usize> = (0..2 * k).collect();
+        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let lam = |j: usize| order.get(j).map_or(0.0, |&o| eig.eigenvalues[o].max(0.0));
+        let total: f64 = (0..2 * k).map(lam).sum();
+        let comps = if obs.dof == 2 { 2 } else { 1 };
+        coherence = if total > 0.0 {
+            (0..comps).map(lam).sum::<f64>() / total
+        } else {
+            0.0
+        };
+        if obs.dof == 2 && lam(0) > 0.0 {
+            separability = Some(((lam(1) - lam(2)).max(0.0) / lam(0)).sqrt());
+        }
+        let v = eig.eigenvectors.column(order[0]).clone_owned();
+        let score: Vec<f64> = (0..t).map(|r| x.row(r).dot(&v.transpose())).collect();
+        let range = quantile(&score, 0.95) - quantile(&score, 0.05);
+        let mut amps = Vec::with_capacity(k);
+        let mut jits = Vec::with_capacity(k);
+        for (c, &i) in trackable.iter().enumerate() {
+            let u = Point::new(v[2 * c], v[2 * c + 1]);
+            let len = u.norm();
+            amps.push(len * range);
+            // Jitter along the point's own motion direction (or x when it
+            // does not move).
+            let dir = if len > 1e-12 {
+                u / len
+            } else {
+                Point::new(1.0, 0.0)
+            };
+            let along: Vec<f64> = obs
+                .frames
+                .iter()
+                .map(|f| f.positions[i].dot(&dir))
+                .collect();
+            if let Some(j) = jitter_of(&along) {
+                jits.push(j);
+            }
+        }
+        amplitude_px = median(&amps);
+        if !jits.is_empty() {
+            jitter_px = median(&jits);
+        }
+    }
+    // A floor: positions are not better than a thousandth of a pixel.
+    let snr = if jitter_px.is_finite() {
+        amplitude_px / jitter_px.max(1e-3)
+    } else {
+        0.0
+    };
+    let levels = [
+        (
+            Reason::Features,
+            level_up(k as f64, p.points_poor as f64, p.points_good as f64)
+                .max(level_up(corner_quality, p.corner_poor, p.corner_good)),
+        ),
+        (
+            Reason::Sliding,
+            level_up(-sliding_share, -p.sliding_poor, -p.sliding_good),
+        ),
+        (
+            Reason::Motion,
+            level_up(amplitude_px, p.amplitude_poor_px, p.amplitude_good_px).max(level_up(
+                snr,
+                p.snr_poor,
+                p.snr_good,
+            )),
+        ),
+        (
+            Reason::Coherence,
+            level_up(coherence, p.coherence_poor, p.coherence_good),
+        ),
+        (
+            Reason::Separability,
+            separability.map_or(Verdict::Good, |s| {
+                level_up(s, p.separability_poor, p.separability_good)
+            }),
+        ),
+    ];
+    let verdict = levels.iter().map(|l| l.1).max().unwrap_or(Verdict::Good);
+    let reason = (verdict != Verdict::Good)
+        .then(|| levels.iter().find(|l| l.1 == verdict).map(|l| l.0))
+        .flatten();
+    Readout {
+        frames: t,
+        points_selected: n,
+        points_trackable: k,
+        corner_quality,
+        amplitude_px,
+        jitter_px: if jitter_px.is_finite() { jitter_px } else { 0.0 },
+        snr,
+        coherence,
+        sliding_share,
+        separability,
+        verdict,
+        reason,
+    }
+}
+
+/// The readout of a placement with no usable points at all.
+pub fn no_features(frames: usize) -> Readout {
+    Readout {
+        frames,
+        points_selected: 0,
+        points_trackable: 0,
+        corner_quality: 0.0,
+        amplitude_px: 0.0,
+        jitter_px: 0.0,
+        snr: 0.0,
+        coherence: 0.0,
+        sliding_share: 0.0,
+        separability: None,
+        verdict: Verdict::Poor,
+        reason: Some(Reason::Features),
+    }
+}
+
+/// Corner quality (grey levels per px along the weakest gradient
+/// direction, over a 7x7 block) of `image` at `points`: OpenCV's
+/// `cornerMinEigenVal` undone of its normalisation (3x3 Sobel, 8-bit).
+pub fn corner_quality(image: &Mat, points: &[Point]) -> opencv::Result<Vec<f64>> {
+    let mut eig = Mat::default();
+    opencv::imgproc::corner_min_eigen_val(
+        image,
+        &mut eig,
+        7,
+        3,
+        opencv::core::BORDER_DEFAULT,
+    )?;
+    let (w, h) = (eig.cols(), eig.rows());
+    points
+        .iter()
+        .map(|q| {
+            let x = (q.x.round() as i32).clamp(0, w - 1);
+            let y = (q.y.round() as i32).clamp(0, h - 1);
+            Ok((*eig.at_2d::<f32>(y, x)? as f64).max(0.0).sqrt() * 127.5)
+        })
+        .collect()
+}
+
+/// Collects an [`Observation`] from frames: points selected on the first,
+/// tracked by the anchored tracker without re-finding, the newest
+/// `max_frames` kept.
+pub struct Probe {
+    tracker: AnchoredTracker,
+    dof: u8,
+    reference: Vec<Point>,
+    corner_quality: Vec<f64>,
+    frames: VecDeque<FramePoints>,
+    max_frames: usize,
+}
+
+impl Probe {
+    /// Selects points on `first` (the tracking parameters' selection and
+    /// LK settings) and starts tracking them.
+    pub fn start(
+        first: &Mat,
+        params: &TrackingParams,
+        dof: u8,
+        max_frames: usize,
+    ) -> Result<Probe, SelectError> {
+        let sel = select_points(first, first.cols(), first.rows(), &params.select)?;
+        let rp = RobustParams {
+            refind: false,
+            ..params.robust.clone()
+        };
+        let tracker = AnchoredTracker::new(first, &sel.points, &params.lk, &rp)?;
+        Ok(Probe {
+            tracker,
+            dof,
+            corner_quality: corner_quality(first, &sel.points)?,
+            reference: sel.points,
+            frames: VecDeque::new(),
+            max_frames: max_frames.max(5),
+        })
+    }
+
+    /// Tracks the next frame.
+    pub fn frame(&mut self, image: &Mat) -> opencv::Result<()> {
+        self.tracker.track(image)?;
+        let fallback = self.tracker.stats().fallback;
+        let anchored = self.tracker.ok().iter().map(|o| *o && !fallback).collect();
+        if self.frames.len() == self.max_frames {
+            self.frames.pop_front();
+        }
+        self.frames.push_back(FramePoints {
+            positions: self.tracker.positions().to_vec(),
+            anchored,
+        });
+        Ok(())
+    }
+
+    pub fn frames(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn observation(&self) -> Observation {
+        Observation {
+            dof: self.dof,
+            reference: self.reference.clone(),
+            corner_quality: self.corner_quality.clone(),
+            frames: self.frames.iter().cloned().collect(),
+        }
+    }
+
+    pub fn readout(&self, p: &SuitabilityParams) -> Readout {
+        assess(&self.observation(), p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic noise source for the tests' jitter.
+    struct Lcg(u64);
+    impl Lcg {
+        fn noise(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // Sum of uniforms: roughly normal, sd about 1.
+            let u = |s: u64| (s >> 11) as f64 / (1u64 << 53) as f64;
+            let a = u(self.0);
+            let b = u(self.0.rotate_left(21));
+            let c = u(self.0.rotate_left(42));
+            (a + b + c - 1.5) * 2.0
+        }
+    }
+
+    /// `n` points on a grid, `t` frames; point `i` at frame `k` is moved by
+    /// `motion(i, k)` plus noise of sd `jitter`; `fails(i, k)`: it fails the
+    /// check.
+    fn observe(
+        n: usize,
+        t: usize,
+        dof: u8,
+        jitter: f64,
+        motion: impl Fn(usize, usize) -> Point,
+        fails: impl Fn(usize, usize) -> bool,
+    ) -> Observation {
+        let reference: Vec<Point> = (0..n)
+            .map(|i| Point::new(150.0 + 20.0 * (i % 6) as f64, 150.0 + 20.0 * (i / 6) as f64))
+            .collect();
+        let mut rng = Lcg(7);
+        let frames = (0..t)
+            .map(|k| FramePoints {
+                positions: (0..n)
+                    .map(|i| {
+                        reference[i]
+                            + motion(i, k)
+                            + Point::new(jitter * rng.noise(), jitter * rng.noise())
+                    })
+                    .collect(),
+                anchored: (0..n).map(|i| !fails(i, k)).collect(),
+            })
+            .collect();
+        Observation {
+            dof,
+            corner_quality: vec![10.0; n],
+            reference,
+            frames,
+        }
+    }
+
+    /// Up and down a few times over `amp` px, with rests between.
+    fn wave(k: usize) -> f64 {
+        let s = (k as f64 / 60.0 * std::f64::consts::TAU).sin();
+        s.max(0.0)
+    }
+
+    #[test]
+    fn rich_texture_and_a_clear_motion_is_good() {
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
+            |_, _| false,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert_eq!(r.verdict, Verdict::Good, "{r:?}");
+        assert_eq!(r.reason, None);
+        assert_eq!(r.points_trackable, 24);
+        assert!((r.amplitude_px - 10.3).abs() < 1.0, "{r:?}");
+        // The jitter is measured, not the motion: sd 0.05 x the noise's sd
+        // (about 1).
+        assert!(r.jitter_px > 0.02 && r.jitter_px < 0.08, "{r:?}");
+        assert!(r.coherence > 0.95, "{r:?}");
+        assert_eq!(r.sliding_share, 0.0);
+        assert!(r.verdict_line().starts_with("verdict=good reason=\"\""));
+    }
+
+    #[test]
+    fn a_motion_lost_in_the_jitter_is_poor_for_the_motion() {
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.5,
+            |_, k| Point::new(0.0, 1.0 * wave(k)),
+            |_, _| false,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
+        assert_eq!(r.reason, Some(Reason::Motion), "{r:?}");
+        assert!(r.snr < 10.0, "{r:?}");
+    }
+
+    #[test]
+    fn few_trackable_points_say_move_the_probe_first() {
+        // 20 of 24 points fail the check at rest too: features, whatever
+        // else is wrong (the motion is small as well).
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |_, k| Point::new(0.0, 1.0 * wave(k)),
+            |i, k| i >= 4 && k % 3 != 0,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert_eq!(r.points_trackable, 4);
+        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Features)));
+        assert!(r.verdict_line().contains("too few features: move the probe"));
+    }
+
+    #[test]
+    fn points_that_fail_only_when_moved_are_sliding() {
+        // Half the points fail whenever the tissue is well away from rest.
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |_, k| Point::new(0.0, 10.0 * wave(k)),
+            |i, k| i % 2 == 0 && wave(k) > 0.4,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert_eq!(r.points_trackable, 24, "they pass at rest: trackable");
+        assert!((r.sliding_share - 0.5).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.reason, Some(Reason::Sliding), "{r:?}");
+        assert_eq!(r.verdict, Verdict::Marginal);
+    }
+
+    #[test]
+    fn points_moving_each_their_own_way_are_incoherent() {
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| {
+                let ph = i as f64 * 0.9;
+                let s = (k as f64 / (20.0 + 3.0 * i as f64) * std::f64::consts::TAU + ph).sin();
+                Point::new(4.0 * s * (i as f64).cos(), 4.0 * s * (i as f64).sin())
+            },
+            |_, _| false,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert!(r.coherence < 0.6, "{r:?}");
+        // Their common motion is small too, and motion comes first.
+        assert!(r.amplitude_px < 2.0, "{r:?}");
+        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Motion)));
+        // With a coherent part as large again, coherence is the reason.
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| {
+                let s = (k as f64 / (20.0 + 3.0 * i as f64) * std::f64::consts::TAU).sin();
+                Point::new(6.0 * s * (i as f64).cos(), 10.0 * wave(k) + 6.0 * s * (i as f64).sin())
+            },
+            |_, _| false,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert!(r.amplitude_px >= 5.0, "{r:?}");
+        assert!(r.coherence < 0.85, "{r:?}");
+        assert_eq!(r.reason, Some(Reason::Coherence), "{r:?}");
+    }
+
+    #[test]
+    fn two_motions_alike_are_not_separable_two_distinct_ones_are() {
+        let up = |k: usize| wave(k);
+        let right = |k: usize| wave(k + 150);
+        // Distinct: up moves y, right moves x.
+        let distinct = observe(
+            24,
+            300,
+            2,
+            0.05,
+            |_, k| Point::new(8.0 * right(k), 8.0 * up(k)),
+            |_, _| false,
+        );
+        let r = assess(&distinct, &SuitabilityParams::default());
+        assert_eq!(r.verdict, Verdict::Good, "{r:?}");
+        let sep = r.separability.unwrap();
+        assert!(sep > 0.35, "{r:?}");
+        // Alike: both move the tissue the same way.
+        let alike = observe(
+            24,
+            300,
+            2,
+            0.05,
+            |_, k| Point::new(0.0, 8.0 * up(k) + 8.0 * right(k)),
+            |_, _| false,
+        );
+        let r = assess(&alike, &SuitabilityParams::default());
+        assert!(r.separability.unwrap() < 0.1, "{r:?}");
+        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Separability)));
+    }
+
+    #[test]
+    fn no_frames_or_no_points_is_poor_not_a_panic() {
+        let r = assess(&Observation::default(), &SuitabilityParams::default());
+        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Features)));
+        let obs = observe(24, 2, 1, 0.05, |_, _| Point::zeros(), |_, _| false);
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
+    }
+}
