@@ -12,6 +12,7 @@ pub mod run;
 pub mod signals;
 pub mod source;
 pub mod streams;
+pub mod suitability;
 pub mod track;
 
 use std::process::ExitCode;
@@ -54,6 +55,8 @@ pub enum Command {
     /// Standard exports of session data (REDCap).
     #[command(subcommand)]
     Export(export::ExportCommand),
+    /// Is a placement any good? The suitability readout of a recording.
+    Suitability(suitability::SuitabilityArgs),
     /// Benchmarks (tracking accuracy).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -77,6 +80,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(a) => run::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Bench(c) => bench::run(c),
+        Command::Suitability(a) => suitability::run(a),
         Command::Source(c) => source::run(c),
         Command::Export(c) => export::run(c),
         Command::Check(a) => data::check(a),

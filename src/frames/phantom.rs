@@ -86,6 +86,10 @@ pub struct Conditions {
     /// `motion * min(1, speed / MOTION_FULL_SPEED)`. At rest the tissue
     /// looks as it did; while moving, consecutive frames decorrelate.
     pub motion: f64,
+    /// Poor texture: the tissue's contrast is flattened towards its mean
+    /// grey by this fraction (1: a uniform grey, only the per-frame noise
+    /// left), as a placement with little echogenic structure in view.
+    pub flat: f64,
 }
 
 /// Speckle patterns drawn from for `Conditions::motion`.
@@ -140,6 +144,8 @@ pub struct Phantom {
     tissue_oop: Vec<f32>,
     clutter: Vec<f32>,
     tissue_motion: Vec<Vec<f32>>,
+    /// Mean grey of `tissue` (what `Conditions::flat` flattens towards).
+    tissue_mean: f32,
 }
 
 /// The deformation's trigonometric profiles, tabulated once per pixel over
@@ -207,9 +213,11 @@ impl Phantom {
             sin_half_v: Table::new(-2.0 * m, h + 2.0 * m, |y| (PI * y / h).sin()),
             sin_v: Table::new(-2.0 * m, h + 2.0 * m, |y| (TAU * y / h).sin()),
         };
+        let tissue_mean = tissue.iter().sum::<f32>() / tissue.len() as f32;
         Self {
             field,
             params,
+            tissue_mean,
             tissue,
             tw,
             th,
@@ -371,6 +379,10 @@ impl Phantom {
                 let b = Self::sample_in(t, self.tw, self.th, sx, sy);
                 v = v * (1.0 - mix.motion_w) + b * mix.motion_w;
             }
+        }
+        let flat = self.params.conditions.flat as f32;
+        if flat > 0.0 {
+            v = self.tissue_mean + (v - self.tissue_mean) * (1.0 - flat.min(1.0));
         }
         v *= mix.gain;
         if let Some(c) = self.clutter.get(pixel) {

@@ -98,7 +98,7 @@ impl SyntheticParams {
                         .filter(|d| *d == 1 || *d == 2)
                         .ok_or_else(|| bad("1 or 2"))?
                 }
-                "decorr" | "oop" | "gain" | "motion" => {
+                "decorr" | "oop" | "gain" | "motion" | "flat" => {
                     let x = v
                         .parse()
                         .ok()
@@ -108,6 +108,7 @@ impl SyntheticParams {
                         "decorr" => p.conditions.decorr = x,
                         "oop" => p.conditions.oop = x,
                         "motion" => p.conditions.motion = x,
+                        "flat" => p.conditions.flat = x,
                         _ => p.conditions.gain = x,
                     }
                 }
@@ -121,7 +122,7 @@ impl SyntheticParams {
                 _ => {
                     return Err(format!(
                         "unknown parameter {k:?}; known: seed, fps, frames, size, amp, noise, \
-                         dof, decorr, oop, gain, clutter, motion"
+                         dof, decorr, oop, gain, clutter, motion, flat"
                     ))
                 }
             }
@@ -135,8 +136,13 @@ impl SyntheticParams {
     pub fn to_query(&self) -> String {
         let c = &self.conditions;
         let extra = if c.any() {
+            let flat = if c.flat > 0.0 {
+                format!(",flat={}", c.flat)
+            } else {
+                String::new()
+            };
             format!(
-                ",decorr={},oop={},gain={},clutter={},motion={}",
+                ",decorr={},oop={},gain={},clutter={},motion={}{flat}",
                 c.decorr, c.oop, c.gain, c.clutter, c.motion
             )
         } else {

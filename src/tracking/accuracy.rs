@@ -119,6 +119,7 @@ pub fn scanner_conditions() -> Conditions {
         gain: 0.15,
         clutter: 6.0,
         motion: 0.5,
+        ..Conditions::default()
     }
 }
 

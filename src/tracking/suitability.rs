@@ -11,21 +11,29 @@
 //! reference frame) and returns the figures and the verdict; every threshold
 //! is a named field of [`SuitabilityParams`]. [`Probe`] is the OpenCV side:
 //! it selects points on a first frame (§III-B), measures their corner
-//! quality, and tracks them with the `anchored` tracker without re-finding
-//! (so a point that fails the check is counted as failing), collecting the
-//! observation. It is not the session's tracker and changes nothing the
-//! cursor depends on.
+//! quality, and tracks them frame to frame with the paper's Lucas–Kanade,
+//! checking each step backwards (the forward–backward check with the
+//! `anchored` tracker's tolerance), collecting the observation. Sliding is
+//! judged on positions: a point that slid along the fascia does not come
+//! back with the others when the tissue returns to rest (what the anchored
+//! tracker's check against its reference frame catches, without taking a
+//! real muscle's change of look under a strong contraction for sliding).
+//! It is not the session's tracker and changes nothing the cursor depends
+//! on.
 
 use std::collections::VecDeque;
 
 use nalgebra::{DMatrix, SymmetricEigen};
-use opencv::core::Mat;
+use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
+use opencv::video::calc_optical_flow_pyr_lk;
 use serde::{Deserialize, Serialize};
 
 use super::mapping::Point;
 use super::params::TrackingParams;
-use super::robust::{quantile, AnchoredTracker, RobustParams};
+use super::lk::LkTracker;
+use super::params::LkParams;
+use super::robust::quantile;
 use super::select::{select_points, SelectError};
 
 /// The verdict's thresholds. Each figure is poor below (above, for the
@@ -34,8 +42,8 @@ use super::select::{select_points, SelectError};
 /// that follows (README, "Placement suitability"; `examples/suitability_calibrate.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SuitabilityParams {
-    /// A point is trackable when it passes the forward–backward check on at
-    /// least this share of the frames near rest.
+    /// A point is trackable when it passes the frame-to-frame
+    /// forward–backward check on at least this share of the frames.
     pub trackable_pass: f64,
     /// Trackable points: poor below, good at or above.
     pub points_poor: usize,
@@ -44,9 +52,14 @@ pub struct SuitabilityParams {
     /// direction): poor below, good at or above.
     pub corner_poor: f64,
     pub corner_good: f64,
-    /// A trackable point slides when it fails the check on more than this
-    /// share of the frames far from rest.
-    pub slide_fail: f64,
+    /// The tissue is far from rest when the points' median displacement is
+    /// above half its 95th percentile and above this, px.
+    pub far_px: f64,
+    /// A trackable point slid when, back near rest after being far, it is
+    /// further than this from where the others say (px), or than this
+    /// share of the far displacement, whichever is larger.
+    pub slide_px: f64,
+    pub slide_frac: f64,
     /// Share of trackable points that slide: poor above, good at or below.
     pub sliding_poor: f64,
     pub sliding_good: f64,
@@ -77,7 +90,9 @@ impl Default for SuitabilityParams {
             points_good: 15,
             corner_poor: 2.0,
             corner_good: 4.0,
-            slide_fail: 0.2,
+            far_px: 2.0,
+            slide_px: 1.5,
+            slide_frac: 0.1,
             sliding_poor: 0.5,
             sliding_good: 0.25,
             amplitude_poor_px: 2.0,
@@ -138,12 +153,13 @@ impl Reason {
     }
 }
 
-/// One frame's points: position (px) and whether each passed the
-/// forward–backward check against the reference frame.
+/// One frame's points: position (px) and whether each was tracked into
+/// this frame consistently (found, and its backward track to the previous
+/// frame lands within the tracker's forward–backward tolerance).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FramePoints {
     pub positions: Vec<Point>,
-    pub anchored: Vec<bool>,
+    pub consistent: Vec<bool>,
 }
 
 /// What the readout is computed from.
@@ -176,7 +192,8 @@ pub struct Readout {
     /// `amplitude_px / jitter_px`.
     pub snr: f64,
     pub coherence: f64,
-    /// Share of the trackable points that fail the check when moved.
+    /// Share of the trackable points that did not come back with the
+    /// others when the tissue returned to rest (0 when it never did).
     pub sliding_share: f64,
     /// 2-DOF only.
     pub separability: Option<f64>,
@@ -270,24 +287,43 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
     } else {
         quantile(&moved, 0.95)
     };
-    let rest: Vec<usize> = (0..t)
-        .filter(|&k| moved[k] <= 0.2 * far || moved[k] <= 1.0)
-        .collect();
-    let away: Vec<usize> = (0..t)
-        .filter(|&k| moved[k] > 0.5 * far && moved[k] > 1.0)
-        .collect();
-    let pass_rate = |i: usize, ks: &[usize]| -> Option<f64> {
-        (!ks.is_empty()).then(|| {
-            ks.iter().filter(|&&k| obs.frames[k].anchored[i]).count() as f64 / ks.len() as f64
-        })
+    let pass_rate = |i: usize| -> f64 {
+        if t == 0 {
+            return 1.0;
+        }
+        obs.frames.iter().filter(|f| f.consistent[i]).count() as f64 / t as f64
     };
     let trackable: Vec<usize> = (0..n)
-        .filter(|&i| pass_rate(i, &rest).unwrap_or(1.0) >= p.trackable_pass)
+        .filter(|&i| pass_rate(i) >= p.trackable_pass)
         .collect();
-    let sliding = trackable
-        .iter()
-        .filter(|&&i| pass_rate(i, &away).is_some_and(|r| 1.0 - r > p.slide_fail))
-        .count();
+    // Sliding: back near rest after the tissue was far from it, a point
+    // that slid is not back with the others.
+    let first_far = (0..t).find(|&k| moved[k] > 0.5 * far && moved[k] > p.far_px);
+    let back: Vec<usize> = first_far.map_or(Vec::new(), |k0| {
+        (k0..t)
+            .filter(|&k| moved[k] <= 0.2 * far || moved[k] <= 1.0)
+            .collect()
+    });
+    let sliding = if back.is_empty() {
+        0
+    } else {
+        let tol = p.slide_px.max(p.slide_frac * far);
+        let residual: Vec<Vec<f64>> = back
+            .iter()
+            .map(|&k| {
+                let f = &obs.frames[k];
+                let ds: Vec<Point> = trackable.iter().map(|&i| disp(f, i)).collect();
+                let mx = median(&ds.iter().map(|d| d.x).collect::<Vec<_>>());
+                let my = median(&ds.iter().map(|d| d.y).collect::<Vec<_>>());
+                ds.iter()
+                    .map(|d| (d - Point::new(mx, my)).norm())
+                    .collect()
+            })
+            .collect();
+        (0..trackable.len())
+            .filter(|&c| median(&residual.iter().map(|r| r[c]).collect::<Vec<_>>()) > tol)
+            .count()
+    };
     let sliding_share = if trackable.is_empty() {
         0.0
     } else {
@@ -453,10 +489,13 @@ pub fn corner_quality(image: &Mat, points: &[Point]) -> opencv::Result<Vec<f64>>
 }
 
 /// Collects an [`Observation`] from frames: points selected on the first,
-/// tracked by the anchored tracker without re-finding, the newest
-/// `max_frames` kept.
+/// tracked frame to frame by the paper's Lucas–Kanade, each frame checked
+/// backwards to the one before; the newest `max_frames` kept.
 pub struct Probe {
-    tracker: AnchoredTracker,
+    tracker: LkTracker,
+    lk: LkParams,
+    fb_max_px: f64,
+    previous: Mat,
     dof: u8,
     reference: Vec<Point>,
     corner_quality: Vec<f64>,
@@ -466,7 +505,8 @@ pub struct Probe {
 
 impl Probe {
     /// Selects points on `first` (the tracking parameters' selection and
-    /// LK settings) and starts tracking them.
+    /// LK settings, and the anchored tracker's forward–backward tolerance)
+    /// and starts tracking them.
     pub fn start(
         first: &Mat,
         params: &TrackingParams,
@@ -474,13 +514,12 @@ impl Probe {
         max_frames: usize,
     ) -> Result<Probe, SelectError> {
         let sel = select_points(first, first.cols(), first.rows(), &params.select)?;
-        let rp = RobustParams {
-            refind: false,
-            ..params.robust.clone()
-        };
-        let tracker = AnchoredTracker::new(first, &sel.points, &params.lk, &rp)?;
+        let tracker = LkTracker::new(first, &sel.points, &params.lk)?;
         Ok(Probe {
             tracker,
+            lk: params.lk.clone(),
+            fb_max_px: params.robust.fb_max_px,
+            previous: first.try_clone()?,
             dof,
             corner_quality: corner_quality(first, &sel.points)?,
             reference: sel.points,
@@ -491,15 +530,59 @@ impl Probe {
 
     /// Tracks the next frame.
     pub fn frame(&mut self, image: &Mat) -> opencv::Result<()> {
-        self.tracker.track(image)?;
-        let fallback = self.tracker.stats().fallback;
-        let anchored = self.tracker.ok().iter().map(|o| *o && !fallback).collect();
+        let before: Vector<Point2f> = self
+            .tracker
+            .positions()
+            .iter()
+            .map(|p| Point2f::new(p.x as f32, p.y as f32))
+            .collect();
+        let positions = self.tracker.track(image)?.to_vec();
+        let now: Vector<Point2f> = positions
+            .iter()
+            .map(|p| Point2f::new(p.x as f32, p.y as f32))
+            .collect();
+        let (mut back, mut status, mut err) =
+            (Vector::<Point2f>::new(), Vector::<u8>::new(), Vector::<f32>::new());
+        let w = Size::new(self.lk.win_size, self.lk.win_size);
+        let criteria = TermCriteria::new(
+            TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+            self.lk.max_iterations,
+            self.lk.epsilon,
+        )?;
+        calc_optical_flow_pyr_lk(
+            image,
+            &self.previous,
+            &now,
+            &mut back,
+            &mut status,
+            &mut err,
+            w,
+            self.lk.max_level,
+            criteria,
+            0,
+            self.lk.min_eig_threshold,
+        )?;
+        let consistent = (0..positions.len())
+            .map(|i| {
+                let (b, a) = (back.get(i).ok(), before.get(i).ok());
+                self.tracker.ok()[i]
+                    && status.get(i).is_ok_and(|s| s != 0)
+                    && match (b, a) {
+                        (Some(b), Some(a)) => {
+                            (((b.x - a.x).powi(2) + (b.y - a.y).powi(2)) as f64).sqrt()
+                                <= self.fb_max_px
+                        }
+                        _ => false,
+                    }
+            })
+            .collect();
+        image.copy_to(&mut self.previous)?;
         if self.frames.len() == self.max_frames {
             self.frames.pop_front();
         }
         self.frames.push_back(FramePoints {
-            positions: self.tracker.positions().to_vec(),
-            anchored,
+            positions,
+            consistent,
         });
         Ok(())
     }
@@ -545,7 +628,7 @@ mod tests {
 
     /// `n` points on a grid, `t` frames; point `i` at frame `k` is moved by
     /// `motion(i, k)` plus noise of sd `jitter`; `fails(i, k)`: it fails the
-    /// check.
+    /// forward–backward check.
     fn observe(
         n: usize,
         t: usize,
@@ -567,7 +650,7 @@ mod tests {
                             + Point::new(jitter * rng.noise(), jitter * rng.noise())
                     })
                     .collect(),
-                anchored: (0..n).map(|i| !fails(i, k)).collect(),
+                consistent: (0..n).map(|i| !fails(i, k)).collect(),
             })
             .collect();
         Observation {
@@ -625,8 +708,8 @@ mod tests {
 
     #[test]
     fn few_trackable_points_say_move_the_probe_first() {
-        // 20 of 24 points fail the check at rest too: features, whatever
-        // else is wrong (the motion is small as well).
+        // 20 of 24 points fail the check on most frames: features,
+        // whatever else is wrong (the motion is small as well).
         let obs = observe(
             24,
             300,
@@ -642,21 +725,39 @@ mod tests {
     }
 
     #[test]
-    fn points_that_fail_only_when_moved_are_sliding() {
-        // Half the points fail whenever the tissue is well away from rest.
+    fn points_that_do_not_come_back_with_the_others_slid() {
+        // A third of the points move 4 px further along x than the others while
+        // the tissue is moved, and stay there when it comes back.
+        let slid = |i: usize, k: usize| {
+            if i % 3 == 0 && k >= 15 {
+                Point::new(4.0 * (k as f64 / 15.0).min(1.0), 0.0)
+            } else {
+                Point::zeros()
+            }
+        };
+        let obs = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| Point::new(0.0, 10.0 * wave(k)) + slid(i, k),
+            |_, _| false,
+        );
+        let r = assess(&obs, &SuitabilityParams::default());
+        assert_eq!(r.points_trackable, 24, "{r:?}");
+        assert!((r.sliding_share - 1.0 / 3.0).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.reason, Some(Reason::Sliding), "{r:?}");
+        assert_eq!(r.verdict, Verdict::Marginal);
+        // Without the slide nothing slid.
         let obs = observe(
             24,
             300,
             1,
             0.05,
             |_, k| Point::new(0.0, 10.0 * wave(k)),
-            |i, k| i % 2 == 0 && wave(k) > 0.4,
+            |_, _| false,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
-        assert_eq!(r.points_trackable, 24, "they pass at rest: trackable");
-        assert!((r.sliding_share - 0.5).abs() < 1e-9, "{r:?}");
-        assert_eq!(r.reason, Some(Reason::Sliding), "{r:?}");
-        assert_eq!(r.verdict, Verdict::Marginal);
+        assert_eq!(assess(&obs, &SuitabilityParams::default()).sliding_share, 0.0);
     }
 
     #[test]
