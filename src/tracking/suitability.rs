@@ -92,7 +92,7 @@ impl Default for SuitabilityParams {
             corner_good: 4.0,
             far_px: 2.0,
             slide_px: 1.5,
-            slide_frac: 0.1,
+            slide_frac: 0.25,
             sliding_poor: 0.5,
             sliding_good: 0.25,
             amplitude_poor_px: 2.0,
