@@ -29,10 +29,10 @@ use opencv::prelude::*;
 use opencv::video::calc_optical_flow_pyr_lk;
 use serde::{Deserialize, Serialize};
 
-use super::mapping::Point;
-use super::params::TrackingParams;
 use super::lk::LkTracker;
+use super::mapping::Point;
 use super::params::LkParams;
+use super::params::TrackingParams;
 use super::robust::quantile;
 use super::select::{select_points, SelectError};
 
@@ -145,10 +145,10 @@ impl Reason {
             Reason::Features => "too few features: move the probe",
             Reason::Sliding => "points slide along the fascia: tilt or move the probe",
             Reason::Motion => "motion too small: ask for a larger motion or move along the muscle",
-            Reason::Coherence => "points do not move together: move the probe onto the moving muscle",
-            Reason::Separability => {
-                "the two motions look alike: move the probe where they differ"
+            Reason::Coherence => {
+                "points do not move together: move the probe onto the moving muscle"
             }
+            Reason::Separability => "the two motions look alike: move the probe where they differ",
         }
     }
 }
@@ -315,9 +315,7 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
                 let ds: Vec<Point> = trackable.iter().map(|&i| disp(f, i)).collect();
                 let mx = median(&ds.iter().map(|d| d.x).collect::<Vec<_>>());
                 let my = median(&ds.iter().map(|d| d.y).collect::<Vec<_>>());
-                ds.iter()
-                    .map(|d| (d - Point::new(mx, my)).norm())
-                    .collect()
+                ds.iter().map(|d| (d - Point::new(mx, my)).norm()).collect()
             })
             .collect();
         (0..trackable.len())
@@ -401,8 +399,11 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
     let levels = [
         (
             Reason::Features,
-            level_up(k as f64, p.points_poor as f64, p.points_good as f64)
-                .max(level_up(corner_quality, p.corner_poor, p.corner_good)),
+            level_up(k as f64, p.points_poor as f64, p.points_good as f64).max(level_up(
+                corner_quality,
+                p.corner_poor,
+                p.corner_good,
+            )),
         ),
         (
             Reason::Sliding,
@@ -410,11 +411,8 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
         ),
         (
             Reason::Motion,
-            level_up(amplitude_px, p.amplitude_poor_px, p.amplitude_good_px).max(level_up(
-                snr,
-                p.snr_poor,
-                p.snr_good,
-            )),
+            level_up(amplitude_px, p.amplitude_poor_px, p.amplitude_good_px)
+                .max(level_up(snr, p.snr_poor, p.snr_good)),
         ),
         (
             Reason::Coherence,
@@ -437,7 +435,11 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
         points_trackable: k,
         corner_quality,
         amplitude_px,
-        jitter_px: if jitter_px.is_finite() { jitter_px } else { 0.0 },
+        jitter_px: if jitter_px.is_finite() {
+            jitter_px
+        } else {
+            0.0
+        },
         snr,
         coherence,
         sliding_share,
@@ -470,13 +472,7 @@ pub fn no_features(frames: usize) -> Readout {
 /// `cornerMinEigenVal` undone of its normalisation (3x3 Sobel, 8-bit).
 pub fn corner_quality(image: &Mat, points: &[Point]) -> opencv::Result<Vec<f64>> {
     let mut eig = Mat::default();
-    opencv::imgproc::corner_min_eigen_val(
-        image,
-        &mut eig,
-        7,
-        3,
-        opencv::core::BORDER_DEFAULT,
-    )?;
+    opencv::imgproc::corner_min_eigen_val(image, &mut eig, 7, 3, opencv::core::BORDER_DEFAULT)?;
     let (w, h) = (eig.cols(), eig.rows());
     points
         .iter()
@@ -541,8 +537,11 @@ impl Probe {
             .iter()
             .map(|p| Point2f::new(p.x as f32, p.y as f32))
             .collect();
-        let (mut back, mut status, mut err) =
-            (Vector::<Point2f>::new(), Vector::<u8>::new(), Vector::<f32>::new());
+        let (mut back, mut status, mut err) = (
+            Vector::<Point2f>::new(),
+            Vector::<u8>::new(),
+            Vector::<f32>::new(),
+        );
         let w = Size::new(self.lk.win_size, self.lk.win_size);
         let criteria = TermCriteria::new(
             TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
@@ -720,8 +719,13 @@ mod tests {
         );
         let r = assess(&obs, &SuitabilityParams::default());
         assert_eq!(r.points_trackable, 4);
-        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Features)));
-        assert!(r.verdict_line().contains("too few features: move the probe"));
+        assert_eq!(
+            (r.verdict, r.reason),
+            (Verdict::Poor, Some(Reason::Features))
+        );
+        assert!(r
+            .verdict_line()
+            .contains("too few features: move the probe"));
     }
 
     #[test]
@@ -757,7 +761,10 @@ mod tests {
             |_, k| Point::new(0.0, 10.0 * wave(k)),
             |_, _| false,
         );
-        assert_eq!(assess(&obs, &SuitabilityParams::default()).sliding_share, 0.0);
+        assert_eq!(
+            assess(&obs, &SuitabilityParams::default()).sliding_share,
+            0.0
+        );
     }
 
     #[test]
@@ -787,7 +794,10 @@ mod tests {
             0.05,
             |i, k| {
                 let s = (k as f64 / (20.0 + 3.0 * i as f64) * std::f64::consts::TAU).sin();
-                Point::new(6.0 * s * (i as f64).cos(), 10.0 * wave(k) + 6.0 * s * (i as f64).sin())
+                Point::new(
+                    6.0 * s * (i as f64).cos(),
+                    10.0 * wave(k) + 6.0 * s * (i as f64).sin(),
+                )
             },
             |_, _| false,
         );
@@ -825,13 +835,19 @@ mod tests {
         );
         let r = assess(&alike, &SuitabilityParams::default());
         assert!(r.separability.unwrap() < 0.1, "{r:?}");
-        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Separability)));
+        assert_eq!(
+            (r.verdict, r.reason),
+            (Verdict::Poor, Some(Reason::Separability))
+        );
     }
 
     #[test]
     fn no_frames_or_no_points_is_poor_not_a_panic() {
         let r = assess(&Observation::default(), &SuitabilityParams::default());
-        assert_eq!((r.verdict, r.reason), (Verdict::Poor, Some(Reason::Features)));
+        assert_eq!(
+            (r.verdict, r.reason),
+            (Verdict::Poor, Some(Reason::Features))
+        );
         let obs = observe(24, 2, 1, 0.05, |_, _| Point::zeros(), |_, _| false);
         let r = assess(&obs, &SuitabilityParams::default());
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
