@@ -238,7 +238,7 @@ impl Readout {
 
 /// Level of a figure that is better when larger.
 fn level_up(x: f64, poor: f64, good: f64) -> Verdict {
-    if !(x >= poor) {
+    if x.is_nan() || x < poor {
         Verdict::Poor
     } else if x >= good {
         Verdict::Good
@@ -733,7 +733,7 @@ mod tests {
         // A third of the points move 4 px further along x than the others while
         // the tissue is moved, and stay there when it comes back.
         let slid = |i: usize, k: usize| {
-            if i % 3 == 0 && k >= 15 {
+            if i.is_multiple_of(3) && k >= 15 {
                 Point::new(4.0 * (k as f64 / 15.0).min(1.0), 0.0)
             } else {
                 Point::zeros()
