@@ -144,6 +144,13 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
+    if a.full
+        || a.only
+            .as_deref()
+            .is_some_and(|o| "coupled 2-DOF".contains(o) || o.contains("coupled"))
+    {
+        coupled(&vars, &want)?;
+    }
     if want("cost") {
         let s = crate::tracking::accuracy::scanner_scenario(1);
         println!("\nper-frame cost, one frame at a time as a live session tracks (512x512, {}; pyramid + tracking)", s.name);
@@ -183,4 +190,60 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The coupled 2-DOF sequences (`tracking::accuracy2d`): each tracker once,
+/// each 2-DOF mapping on its points.
+fn coupled(vars: &[(String, TrackingParams)], want: &dyn Fn(&str) -> bool) -> anyhow::Result<()> {
+    use crate::tracking::accuracy2d::{coupled_scenarios, score_mapping, track, with_mapping};
+    use crate::tracking::mapping::TwoDofMapping;
+    for s in coupled_scenarios().iter().filter(|s| want(&s.name)) {
+        println!(
+            "\n{} ({} s, synthetic:{}; truth: the intent, y = 1 + p, x = q)",
+            s.name,
+            s.params.frames as f64 / s.params.fps,
+            s.params.to_query()
+        );
+        println!(
+            "{:<20} {:<7} {:>7} {:>7} {:>9} {:>9} {:>6} {:>7} {:>7} {:>7}",
+            "tracker",
+            "mapping",
+            "MAE x",
+            "MAE y",
+            "y per x",
+            "x per y",
+            "reach",
+            "U err",
+            "angle",
+            "points"
+        );
+        for (name, p) in vars {
+            let tracked = match track(s, p) {
+                Ok(t) => t,
+                Err(e) => {
+                    println!("{name:<20} tracking failed: {e:#}");
+                    continue;
+                }
+            };
+            for kind in [TwoDofMapping::Paper, TwoDofMapping::Joint] {
+                match score_mapping(&tracked, &with_mapping(p, kind), s.params.fps) {
+                    Ok(f) => println!(
+                        "{:<20} {:<7} {:>7.4} {:>7.4} {:>9.3} {:>9.3} {:>5.0}% {:>7.4} {:>7} {:>7}",
+                        name,
+                        kind.to_string(),
+                        f.mae_x,
+                        f.mae_y,
+                        f.xtalk_y_per_x,
+                        f.xtalk_x_per_y,
+                        f.reach * 100.0,
+                        f.u_error,
+                        f.angle_deg.map_or("-".to_string(), |a| format!("{a:.0}°")),
+                        format!("{}/{}", f.points.0, f.points.1),
+                    ),
+                    Err(e) => println!("{name:<20} {:<7} refused: {e}", kind.to_string()),
+                }
+            }
+        }
+    }
+    Ok(())
 }

@@ -60,6 +60,11 @@ pub struct PhantomParams {
     /// Scanner-like degradations (all off by default: the rendering is then
     /// exactly the plain phantom's).
     pub conditions: Conditions,
+    /// 2-DOF signal coupling: the right pose (`q`) also moves the tissue by
+    /// this fraction of the up pose's field (`p = -1`), as when a wrist
+    /// motion drags the finger flexors along. The participant's intent stays
+    /// `(p, q)`; 0 (the default) is the uncoupled phantom, bit for bit.
+    pub coupling: f64,
 }
 
 /// Scanner-like conditions that make frame-to-frame tracking drift, each 0
@@ -241,7 +246,14 @@ impl Phantom {
         // q: a lateral shear, stronger with depth.
         let qx = a * (0.4 + 0.6 * v) * (0.85 + 0.15 * f.sin_v.at(x0.1));
         let qy = 0.1 * a * 2.0 * (u - 0.5);
-        (pose.p * px + pose.q * qx, pose.p * py + pose.q * qy)
+        // Coupling: q also applies `coupling` times the up pose's field
+        // (p = -1), i.e. the p field is driven by p - coupling * q.
+        let p = if self.params.coupling != 0.0 {
+            pose.p - self.params.coupling * pose.q
+        } else {
+            pose.p
+        };
+        (p * px + pose.q * qx, p * py + pose.q * qy)
     }
 
     /// Where tissue point `x0` (its image position at the rest pose) is at
@@ -522,6 +534,7 @@ mod tests {
             amp_px: 10.0,
             noise,
             conditions: Conditions::default(),
+            coupling: 0.0,
         })
     }
 
@@ -588,6 +601,39 @@ mod tests {
             "{best:?} vs {fx},{fy}"
         );
         assert!(fy - cy as f64 > 3.0, "p moves tissue down: {fy}");
+    }
+
+    #[test]
+    fn coupling_adds_a_fraction_of_the_up_field_to_the_right_pose() {
+        let plain = small(0.0);
+        let coupled = Phantom::new(PhantomParams {
+            coupling: 0.5,
+            ..plain.params().clone()
+        });
+        let up = Pose { p: -1.0, q: 0.0 };
+        for &(x, y) in &[(20.0, 30.0), (64.0, 64.0), (100.0, 110.0)] {
+            // Poses without q are the same; q adds half the up field.
+            assert_eq!(
+                coupled.displacement((x, y), up),
+                plain.displacement((x, y), up)
+            );
+            let pose = Pose { p: -0.3, q: 0.8 };
+            let (c, r, u) = (
+                coupled.displacement((x, y), pose),
+                plain.displacement((x, y), pose),
+                plain.displacement((x, y), up),
+            );
+            assert!(
+                (c.0 - (r.0 + 0.5 * 0.8 * u.0)).abs() < 1e-9,
+                "{c:?} {r:?} {u:?}"
+            );
+            assert!(
+                (c.1 - (r.1 + 0.5 * 0.8 * u.1)).abs() < 1e-9,
+                "{c:?} {r:?} {u:?}"
+            );
+            // The up field is large: the right pose now moves tissue up a lot.
+            assert!(c.1 < r.1 - 0.1 * plain.params().amp_px, "{c:?} vs {r:?}");
+        }
     }
 
     #[test]

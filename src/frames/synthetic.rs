@@ -30,6 +30,9 @@ pub struct SyntheticParams {
     /// Scanner-like conditions (`decorr`, `oop`, `gain`, `clutter`, `motion`), all off
     /// by default; see `phantom::Conditions`.
     pub conditions: Conditions,
+    /// 2-DOF coupling of the right pose to the up pose's field, 0 to 1
+    /// (`phantom::PhantomParams::coupling`); 0 by default.
+    pub coupling: f64,
 }
 
 impl Default for SyntheticParams {
@@ -44,6 +47,7 @@ impl Default for SyntheticParams {
             noise: 6.0,
             dof: 1,
             conditions: Conditions::default(),
+            coupling: 0.0,
         }
     }
 }
@@ -118,10 +122,17 @@ impl SyntheticParams {
                         .filter(|a: &f64| (0.0..=100.0).contains(a))
                         .ok_or_else(|| bad("grey levels from 0 to 100"))?
                 }
+                "coupling" => {
+                    p.coupling = v
+                        .parse()
+                        .ok()
+                        .filter(|a: &f64| (0.0..=1.0).contains(a))
+                        .ok_or_else(|| bad("a fraction from 0 to 1"))?
+                }
                 _ => {
                     return Err(format!(
                         "unknown parameter {k:?}; known: seed, fps, frames, size, amp, noise, \
-                         dof, decorr, oop, gain, clutter, motion"
+                         dof, decorr, oop, gain, clutter, motion, coupling"
                     ))
                 }
             }
@@ -153,7 +164,13 @@ impl SyntheticParams {
             self.noise,
             self.dof
         );
-        base + &extra
+        // Coupling only when on, for the same reason.
+        let coupling = if self.coupling != 0.0 {
+            format!(",coupling={}", self.coupling)
+        } else {
+            String::new()
+        };
+        base + &extra + &coupling
     }
 
     pub fn phantom_params(&self) -> PhantomParams {
@@ -164,6 +181,7 @@ impl SyntheticParams {
             amp_px: self.amp,
             noise: self.noise,
             conditions: self.conditions,
+            coupling: self.coupling,
         }
     }
 }
@@ -391,6 +409,14 @@ mod tests {
         );
         assert_eq!(SyntheticParams::parse(&c.to_query()).unwrap(), c);
         assert!(!SyntheticParams::default().to_query().contains("decorr"));
+        let k = SyntheticParams::parse("dof=2,coupling=0.5").unwrap();
+        assert_eq!(k.coupling, 0.5);
+        assert!(k.to_query().ends_with(",coupling=0.5"), "{}", k.to_query());
+        assert_eq!(SyntheticParams::parse(&k.to_query()).unwrap(), k);
+        assert!(!SyntheticParams::default().to_query().contains("coupling"));
+        assert!(SyntheticParams::parse("coupling=1.5")
+            .unwrap_err()
+            .contains("coupling=\"1.5\": expected a fraction"));
         assert!(SyntheticParams::parse("decorr=2")
             .unwrap_err()
             .contains("decorr"));

@@ -140,6 +140,9 @@ mod tests {
         }
         let u = SourceUri::parse("synthetic:seed=3,amp=5,dof=2").unwrap();
         assert_eq!(SourceUri::parse(&u.to_string()).unwrap(), u);
+        let c = SourceUri::parse("synthetic:dof=2,coupling=0.5").unwrap();
+        assert!(c.to_string().ends_with(",dof=2,coupling=0.5"), "{c}");
+        assert_eq!(SourceUri::parse(&c.to_string()).unwrap(), c);
     }
 
     #[test]

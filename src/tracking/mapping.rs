@@ -13,6 +13,8 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
+use super::joint::{JointFit, JointModel};
+
 /// A point in image pixels (x to the right, y down).
 pub type Point = Vector2<f64>;
 
@@ -33,6 +35,40 @@ pub struct MappingParams {
     /// 2-DOF: fraction of available points that must qualify before the right
     /// pose can be accepted (paper: 50 %).
     pub min_ortho_fraction: f64,
+    /// 2-DOF: which mapping (absent from manifests written before the joint
+    /// mapping existed: those ran the paper's).
+    #[serde(default)]
+    pub two_dof: TwoDofMapping,
+    /// 2-DOF joint mapping: a calibration whose pooled up and right motions
+    /// are closer than this many degrees is refused (they cannot be told
+    /// apart; noise would be amplified more than 1 / sin of it).
+    #[serde(default = "default_min_joint_angle_deg")]
+    pub min_joint_angle_deg: f64,
+}
+
+fn default_min_joint_angle_deg() -> f64 {
+    10.0
+}
+
+/// The 2-DOF mappings: the seed paper's (§III-D: each axis on its own,
+/// over the points whose right motion is within 30° of orthogonal to their
+/// up motion) and the joint least-squares fit of `joint` (both axes at
+/// once, over every point, robustly).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum TwoDofMapping {
+    #[default]
+    Paper,
+    Joint,
+}
+
+impl std::fmt::Display for TwoDofMapping {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TwoDofMapping::Paper => "paper",
+            TwoDofMapping::Joint => "joint",
+        })
+    }
 }
 
 impl Default for MappingParams {
@@ -43,6 +79,8 @@ impl Default for MappingParams {
             min_points: 3,
             ortho_tolerance_deg: 30.0,
             min_ortho_fraction: 0.5,
+            two_dof: TwoDofMapping::Paper,
+            min_joint_angle_deg: default_min_joint_angle_deg(),
         }
     }
 }
@@ -70,6 +108,16 @@ pub enum CalibrationError {
         tolerance_deg: f64,
         fraction_pct: f64,
     },
+    #[error(
+        "right pose: the up and right motions cannot be told apart (pooled angle {angle_deg:.1}°, \
+         at least {min_deg}° needed); make the right motion differently"
+    )]
+    Indistinct { angle_deg: f64, min_deg: f64 },
+    #[error(
+        "right pose: the points moved {rms_px:.2} px RMS from neutral (at least {min_px} px \
+         needed); was the right motion made?"
+    )]
+    NoRightMotion { rms_px: f64, min_px: f64 },
 }
 
 /// One cursor value with the count of points it rests on.
@@ -246,13 +294,16 @@ pub fn orthogonal_mask(
 }
 
 /// The 2-DOF mapping of §III-D: eq. (1) per axis over the qualifying points,
-/// with `y_i = |u_i − n_i|` and `x_i = |r_i − n_i|`.
+/// with `y_i = |u_i − n_i|` and `x_i = |r_i − n_i|`; or, when
+/// `MappingParams::two_dof` is `Joint`, the joint fit of `joint`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mapping2 {
     y_axes: Vec<Option<Axis>>,
     x_axes: Vec<Option<Axis>>,
     qualifying: usize,
     available: usize,
+    /// The joint mapping (`None`: the paper's).
+    joint: Option<JointModel>,
 }
 
 impl Mapping2 {
@@ -265,6 +316,16 @@ impl Mapping2 {
     ) -> Result<Self, CalibrationError> {
         check_lengths(neutral.len(), &[up.len(), right.len(), valid.len()])?;
         let available = valid.iter().filter(|v| **v).count();
+        if params.two_dof == TwoDofMapping::Joint {
+            let joint = JointModel::calibrate(neutral, up, right, valid, params)?;
+            return Ok(Self {
+                y_axes: Vec::new(),
+                x_axes: Vec::new(),
+                qualifying: joint.conditioning().points,
+                available,
+                joint: Some(joint),
+            });
+        }
         let mean_span_px = if available > 0 {
             (0..neutral.len())
                 .filter(|i| valid[*i])
@@ -325,10 +386,14 @@ impl Mapping2 {
             x_axes,
             qualifying,
             available,
+            joint: None,
         })
     }
 
     pub fn cursor(&self, current: &[Point], ok: &[bool]) -> Option<Sample2> {
+        if let Some(j) = &self.joint {
+            return j.fit(current, ok).map(|f| joint_sample(&f));
+        }
         let (sy, count) = mean_fraction(&self.y_axes, current, ok);
         let (sx, _) = mean_fraction(&self.x_axes, current, ok);
         (count > 0).then(|| {
@@ -345,16 +410,51 @@ impl Mapping2 {
 
     /// Per qualifying point tracked now: its (y, x) fractions, the terms
     /// the two means average.
+    /// The joint mapping: each point's own (y, x) with the other axis held
+    /// at the joint fit's value (empty when there is no fit).
     pub fn fractions(&self, current: &[Point], ok: &[bool]) -> (Vec<f64>, Vec<f64>) {
+        if let Some(j) = &self.joint {
+            return match j.fit(current, ok) {
+                Some(f) => j.terms(current, ok, &f),
+                None => (Vec::new(), Vec::new()),
+            };
+        }
         (
             fractions(&self.y_axes, current, ok),
             fractions(&self.x_axes, current, ok),
         )
     }
 
-    /// Points that passed the orthogonality test, and points available to it.
+    /// Points that passed the orthogonality test, and points available to it
+    /// (joint mapping: points in the model, and points available).
     pub fn qualifying(&self) -> (usize, usize) {
         (self.qualifying, self.available)
+    }
+
+    /// The joint mapping's calibration (`None` for the paper's).
+    pub fn joint(&self) -> Option<&JointModel> {
+        self.joint.as_ref()
+    }
+
+    /// Which mapping this is.
+    pub fn kind(&self) -> TwoDofMapping {
+        if self.joint.is_some() {
+            TwoDofMapping::Joint
+        } else {
+            TwoDofMapping::Paper
+        }
+    }
+}
+
+/// A joint fit as a cursor sample: `cursor_y` is 0 at up and 1 at neutral.
+pub fn joint_sample(f: &JointFit) -> Sample2 {
+    let (raw_x, raw_y) = (f.x, 1.0 - f.s);
+    Sample2 {
+        cursor_x: clamp01(raw_x),
+        cursor_y: clamp01(raw_y),
+        raw_x,
+        raw_y,
+        points_ok: f.used,
     }
 }
 

@@ -217,6 +217,11 @@ impl CursorMaker {
         if self.params.config == TrackerConfig::Paper {
             return m.cursor(positions, ok);
         }
+        if m.joint().is_some() {
+            // The joint fit is itself the robust combination; only filter.
+            let s = m.cursor(positions, ok)?;
+            return Some(self.filter2(t_s, s.raw_y, s.raw_x, s.points_ok));
+        }
         let (ry, rx) = (self.combine(&ty)?, self.combine(&tx)?);
         let raw_y = match &mut self.fy {
             Some(f) => f.filter(t_s, ry),
@@ -233,5 +238,26 @@ impl CursorMaker {
             raw_y,
             points_ok: ty.len(),
         })
+    }
+}
+
+impl CursorMaker {
+    /// The filtered 2-DOF sample from raw axis values.
+    fn filter2(&mut self, t_s: f64, ry: f64, rx: f64, points_ok: usize) -> Sample2 {
+        let raw_y = match &mut self.fy {
+            Some(f) => f.filter(t_s, ry),
+            None => ry,
+        };
+        let raw_x = match &mut self.fx {
+            Some(f) => f.filter(t_s, rx),
+            None => rx,
+        };
+        Sample2 {
+            cursor_x: clamp01(raw_x),
+            cursor_y: clamp01(raw_y),
+            raw_x,
+            raw_y,
+            points_ok,
+        }
     }
 }
