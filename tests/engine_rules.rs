@@ -612,6 +612,38 @@ fn the_right_pose_is_guided_by_qualifying_points_and_needs_half_of_them() {
 }
 
 #[test]
+fn the_joint_mapping_accepts_a_coupled_right_pose_and_reads_out_its_conditioning_per_pose() {
+    let p = quick();
+    let mut opts = options();
+    opts.mapping.two_dof = smg::tracking::mapping::TwoDofMapping::Joint;
+    let mut d = Driver::with_engine(smg::session::engine::Engine::new(&p, 7, opts));
+    d.advance_to(&p, "two_dof.calibrate");
+    d.capture(Pose::Neutral, points(0.0, 0.0));
+    d.capture(Pose::Up, points(0.0, -10.0));
+    // Only 5 of 12 points orthogonal: the paper's mapping refuses this
+    // (the test above); the joint fit tells the motions apart.
+    d.capture(Pose::Right, right_pose(5));
+    let status = d.engine.view().prompt.status;
+    assert!(status.contains("calibration usable"), "{status}");
+    // Pooled angle: cos = 7*80 / sqrt(12*100 * (5*100 + 7*64)) -> 58°.
+    assert!(
+        status.contains("joint mapping, up and right motions 58° apart"),
+        "{status}"
+    );
+    for want in [
+        "neutral → x 0.00 y 1.00",
+        "up → x 0.00 y 0.00",
+        "right → x 1.00 y 1.00",
+    ] {
+        assert!(status.contains(want), "{want}: {status}");
+    }
+    let out = d.act(Action::AcceptCalibration);
+    assert!(out.iter().any(|e| matches!(e,
+        Effect::UseMapping(smg::session::engine::Calibrated::Two(m)) if m.qualifying() == (12, 12))));
+    assert_eq!(d.step_id(), "two_dof.practice");
+}
+
+#[test]
 fn repositioning_is_limited_and_restarts_the_two_dof_calibration() {
     // quick.toml: one repositioning.
     let p = quick();

@@ -109,6 +109,22 @@ pub struct DemoArgs {
     /// Tracker configuration (recorded in session.json).
     #[arg(long, value_enum, default_value_t = TrackerConfig::default(), conflicts_with = "resume")]
     pub tracker: TrackerConfig,
+    /// Couple the phantom's second motion to the first (0 to 1): the
+    /// right motion also moves the tissue by this fraction of the up
+    /// motion's (`synthetic:coupling=C`), for the 2-DOF phase.
+    #[arg(long, value_name = "C", value_parser = fraction, default_value_t = 0.0, conflicts_with = "resume")]
+    pub coupling: f64,
+    /// The 2-DOF mapping (default: the tracker configuration's own,
+    /// `joint` for anchored, `paper` for paper).
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
+}
+
+fn fraction(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| (0.0..=1.0).contains(v))
+        .ok_or_else(|| format!("expected a fraction from 0 to 1, got {s:?}"))
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -222,6 +238,8 @@ fn participant_config(a: &DemoArgs, label: &str, seed: u64, number: usize) -> De
     }
     cfg.record = a.record;
     cfg.tracker = a.tracker;
+    cfg.coupling = a.coupling;
+    cfg.mapping2 = a.mapping2;
     cfg
 }
 

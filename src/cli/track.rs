@@ -91,10 +91,7 @@ pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
         )),
         None => Box::new(io::BufWriter::new(io::stdout().lock())),
     };
-    let params = TrackingParams {
-        config: a.tracker,
-        ..TrackingParams::default()
-    };
+    let params = TrackingParams::for_config(a.tracker);
     // A live OpenIGTLink stream ends when the sender stops: a lost
     // connection ends the rows (kept) instead of failing the command.
     let (inner, igtl): (Box<dyn FrameSource>, _) = match &a.source {

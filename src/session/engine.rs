@@ -197,6 +197,33 @@ fn to_points(p: &[TrackedPoint]) -> Vec<Point> {
     p.iter().map(|p| Vector2::new(p.x, p.y)).collect()
 }
 
+/// A usable 2-DOF calibration's readout for the investigator: which
+/// mapping, its conditioning (joint: the angle between the pooled up and
+/// right motions), and where the cursor lands at each captured pose
+/// (neutral should be x 0 y 1, up x 0 y 0, right x 1 y 1; the paper's
+/// mapping moves y at the right pose by the motions' coupling).
+fn two_dof_readout(m: &Mapping2, captured: &[(Pose, Vec<TrackedPoint>)]) -> String {
+    let mut s = match m.joint() {
+        Some(j) => format!(
+            "; joint mapping, up and right motions {:.0}° apart",
+            j.conditioning().angle_deg
+        ),
+        None => "; paper mapping".to_string(),
+    };
+    for (pose, pts) in captured {
+        let ok: Vec<bool> = pts.iter().map(|p| p.tracked).collect();
+        if let Some(c) = m.cursor(&to_points(pts), &ok) {
+            s.push_str(&format!(
+                "; {} → x {:.2} y {:.2}",
+                pose.id(),
+                c.cursor_x,
+                c.cursor_y
+            ));
+        }
+    }
+    s
+}
+
 impl Engine {
     /// An engine at the first step of `protocol`'s plan. `seed` is the
     /// trajectory seed the session logs. The first effects (entering the
@@ -1318,7 +1345,14 @@ impl Engine {
             Calibrated::One(m) => format!("accepted: {} points calibrated", m.calibrated_points()),
             Calibrated::Two(m) => {
                 let (q, a) = m.qualifying();
-                format!("accepted: {q} of {a} points qualify for the right pose")
+                match m.joint() {
+                    Some(j) => format!(
+                        "accepted: joint mapping over {q} of {a} points, up and right motions \
+                         {:.0}° apart",
+                        j.conditioning().angle_deg
+                    ),
+                    None => format!("accepted: {q} of {a} points qualify for the right pose"),
+                }
             }
         };
         self.updown_px = match &mapping {
@@ -1872,6 +1906,10 @@ impl Engine {
                     (None, Some(HoldCue::Holding { .. }) | None) => {}
                 }
                 match &cal.result {
+                    Some(Ok(Calibrated::Two(m))) => {
+                        s.push_str("; calibration usable");
+                        s.push_str(&two_dof_readout(m, &cal.captured));
+                    }
                     Some(Ok(_)) => s.push_str("; calibration usable"),
                     Some(Err(e)) => s.push_str(&format!("; cannot be used: {e}")),
                     None => {}

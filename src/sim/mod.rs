@@ -74,6 +74,13 @@ pub struct DemoConfig {
     /// The participant's cohort in `session.json` (`sci`, `uninjured`).
     #[serde(default = "default_cohort")]
     pub cohort: String,
+    /// 2-DOF coupling of the phantom (`synthetic:coupling=C`): the right
+    /// motion also moves the tissue by this fraction of the up motion's.
+    #[serde(default)]
+    pub coupling: f64,
+    /// The 2-DOF mapping, where not the tracker configuration's own.
+    #[serde(default)]
+    pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
 }
 
 fn default_cohort() -> String {
@@ -112,6 +119,8 @@ impl DemoConfig {
             record: false,
             tracker: Default::default(),
             cohort: default_cohort(),
+            coupling: 0.0,
+            mapping2: None,
         }
     }
 
@@ -126,6 +135,7 @@ impl DemoConfig {
             amp: self.amp_px,
             noise: self.noise,
             dof: 1,
+            coupling: self.coupling,
             ..SyntheticParams::default()
         }
     }
@@ -178,7 +188,10 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     let protocol = Protocol::from_file(&cfg.protocol)?;
     let participant = Label::new(&cfg.participant)
         .with_context(|| format!("participant label {:?}", cfg.participant))?;
-    let tracking = TrackingParams::for_config(cfg.tracker);
+    let mut tracking = TrackingParams::for_config(cfg.tracker);
+    if let Some(m) = cfg.mapping2 {
+        tracking.mapping.two_dof = m;
+    }
     let params = cfg.source_params();
     let trajectory_seed = protocol.seed();
     let new = NewSession {

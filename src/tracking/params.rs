@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::mapping::MappingParams;
+use super::mapping::{MappingParams, TwoDofMapping};
 use super::robust::RobustParams;
 
 /// Point selection (§III-B).
@@ -177,11 +177,18 @@ impl PoseHoldParams {
 }
 
 impl TrackingParams {
-    /// The defaults of configuration `config`.
+    /// The defaults of configuration `config`. `anchored` maps 2-DOF with
+    /// the joint fit (`joint`; measured better than the paper's at every
+    /// coupling, README "2-DOF mappings"); `paper` with the paper's.
     pub fn for_config(config: TrackerConfig) -> Self {
-        Self {
+        let mut p = Self {
             config,
             ..Self::default()
-        }
+        };
+        p.mapping.two_dof = match config {
+            TrackerConfig::Paper => TwoDofMapping::Paper,
+            TrackerConfig::Anchored => TwoDofMapping::Joint,
+        };
+        p
     }
 }
