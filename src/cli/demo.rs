@@ -115,6 +115,22 @@ pub struct DemoArgs {
     #[arg(long, value_name = "S", default_value_t = PoseHoldParams::default().hold_s,
           value_parser = super::run::pose_hold_s, conflicts_with = "resume")]
     pub pose_hold: f64,
+    /// Couple the phantom's second motion to the first (0 to 1): the
+    /// right motion also moves the tissue by this fraction of the up
+    /// motion's (`synthetic:coupling=C`), for the 2-DOF phase.
+    #[arg(long, value_name = "C", value_parser = fraction, default_value_t = 0.0, conflicts_with = "resume")]
+    pub coupling: f64,
+    /// The 2-DOF mapping (default: the tracker configuration's own,
+    /// `joint` for anchored, `paper` for paper).
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
+}
+
+fn fraction(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| (0.0..=1.0).contains(v))
+        .ok_or_else(|| format!("expected a fraction from 0 to 1, got {s:?}"))
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -229,6 +245,8 @@ fn participant_config(a: &DemoArgs, label: &str, seed: u64, number: usize) -> De
     cfg.record = a.record;
     cfg.tracker = a.tracker;
     cfg.pose_hold_s = a.pose_hold;
+    cfg.coupling = a.coupling;
+    cfg.mapping2 = a.mapping2;
     cfg
 }
 

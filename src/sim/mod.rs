@@ -78,6 +78,13 @@ pub struct DemoConfig {
     /// (`--pose-hold`; the session's own value is in `session.json`).
     #[serde(default = "default_pose_hold_s")]
     pub pose_hold_s: f64,
+    /// 2-DOF coupling of the phantom (`synthetic:coupling=C`): the right
+    /// motion also moves the tissue by this fraction of the up motion's.
+    #[serde(default)]
+    pub coupling: f64,
+    /// The 2-DOF mapping, where not the tracker configuration's own.
+    #[serde(default)]
+    pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
 }
 
 fn default_cohort() -> String {
@@ -121,6 +128,8 @@ impl DemoConfig {
             tracker: Default::default(),
             cohort: default_cohort(),
             pose_hold_s: default_pose_hold_s(),
+            coupling: 0.0,
+            mapping2: None,
         }
     }
 
@@ -135,6 +144,7 @@ impl DemoConfig {
             amp: self.amp_px,
             noise: self.noise,
             dof: 1,
+            coupling: self.coupling,
             ..SyntheticParams::default()
         }
     }
@@ -187,10 +197,13 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     let protocol = Protocol::from_file(&cfg.protocol)?;
     let participant = Label::new(&cfg.participant)
         .with_context(|| format!("participant label {:?}", cfg.participant))?;
-    let tracking = TrackingParams {
+    let mut tracking = TrackingParams {
         hold: PoseHoldParams::held_for(cfg.pose_hold_s),
         ..TrackingParams::for_config(cfg.tracker)
     };
+    if let Some(m) = cfg.mapping2 {
+        tracking.mapping.two_dof = m;
+    }
     let params = cfg.source_params();
     let trajectory_seed = protocol.seed();
     let new = NewSession {

@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::mapping::MappingParams;
+use super::mapping::{MappingParams, TwoDofMapping};
 use super::robust::RobustParams;
 
 /// Point selection (§III-B).
@@ -137,8 +137,10 @@ impl Default for PoseHoldParams {
     }
 }
 
-/// All tracking parameters together, as logged.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+/// All tracking parameters together, as logged. The default is
+/// [`TrackingParams::for_config`] of the default configuration, so that
+/// `default()` and `for_config(TrackerConfig::Anchored)` are one thing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackingParams {
     pub config: TrackerConfig,
     pub select: SelectParams,
@@ -178,11 +180,30 @@ impl PoseHoldParams {
 }
 
 impl TrackingParams {
-    /// The defaults of configuration `config`.
+    /// The defaults of configuration `config`. `anchored` maps 2-DOF with
+    /// the joint fit (`joint`; measured better than the paper's at every
+    /// coupling, README "2-DOF mappings"); `paper` with the paper's.
     pub fn for_config(config: TrackerConfig) -> Self {
+        let mapping = MappingParams {
+            two_dof: match config {
+                TrackerConfig::Paper => TwoDofMapping::Paper,
+                TrackerConfig::Anchored => TwoDofMapping::Joint,
+            },
+            ..MappingParams::default()
+        };
         Self {
             config,
-            ..Self::default()
+            select: SelectParams::default(),
+            lk: LkParams::default(),
+            mapping,
+            robust: RobustParams::default(),
+            hold: PoseHoldParams::default(),
         }
+    }
+}
+
+impl Default for TrackingParams {
+    fn default() -> Self {
+        Self::for_config(TrackerConfig::default())
     }
 }
