@@ -1,7 +1,8 @@
 //! `smg bench accuracy [--full] [--ablation] [--tracker NAME]... [--data DIR]`:
 //! the accuracy benchmark (`tracking::accuracy`). By default a short set
-//! (one 2-minute scanner-like phantom sequence and the real isometric
-//! recording, about a minute and a half); `--full` runs every sequence
+//! (one 2-minute scanner-like phantom sequence, issue #22's held large
+//! slide and strong contractions, and the real isometric recording, about
+//! two and a half minutes); `--full` runs every sequence
 //! (clean to noisy, slow and fast, small and large, 1- and 2-DOF, 2 and 5
 //! minutes). `--ablation` adds the anchored configuration with one part
 //! switched off at a time: what each part buys. Prints one table per
@@ -65,6 +66,15 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
         .iter()
         .map(|c| (c.to_string(), TrackingParams::for_config(*c)))
         .collect();
+    // Every calibration pose a reference (issue #22), beside the anchored
+    // default while it is not the default.
+    if trackers.contains(&TrackerConfig::Anchored)
+        && !TrackingParams::default().robust.multi_reference
+    {
+        let mut p = TrackingParams::for_config(TrackerConfig::Anchored);
+        p.robust.multi_reference = true;
+        v.push(("anchored multi-ref".to_string(), p));
+    }
     if ablation {
         let a = TrackingParams::for_config(TrackerConfig::Anchored);
         let mut add = |name: &str, f: &dyn Fn(&mut TrackingParams)| {
@@ -124,13 +134,23 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
             s.motion
         );
         println!(
-            "{:<20} {:>8} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7}",
-            "tracker", "MAE", "drift", "sat (s)", "lag (fr)", "jitter", "ms/frame", "warned"
+            "{:<20} {:>8} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7} {:>9} {:>8} {:>7}",
+            "tracker",
+            "MAE",
+            "drift",
+            "sat (s)",
+            "lag (fr)",
+            "jitter",
+            "ms/frame",
+            "warned",
+            "held end",
+            "fallback",
+            "min pts"
         );
         for (name, p) in &vars {
             match run_scenario(s, p) {
                 Ok(f) => println!(
-                    "{:<20} {:>8.4} {:>8.4} {:>9.2} {:>9.2} {:>8.4} {:>8.2} {:>7}",
+                    "{:<20} {:>8.4} {:>8.4} {:>9.2} {:>9.2} {:>8.4} {:>8.2} {:>7} {:>9.4} {:>8} {:>7}",
                     name,
                     f.mae,
                     f.drift,
@@ -138,7 +158,10 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
                     f.latency_frames,
                     f.jitter,
                     f.ms_per_frame,
-                    f.warned_frames
+                    f.warned_frames,
+                    f.hold_extreme_mae,
+                    f.fallback_frames,
+                    f.min_points
                 ),
                 Err(e) => println!("{name:<20} failed: {e}"),
             }
@@ -170,14 +193,30 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
         "\nreal isometric recording (neutral 0, up 60, down 0; cursor 1 at rest, 0 contracted)"
     );
     println!(
-        "{:<20} {:>7} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8}",
-        "tracker", "rest", "plateau", "after", "residual", "min points", "fb (px)", "ms/frame"
+        "{:<20} {:>7} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8} {:>16}",
+        "tracker",
+        "rest",
+        "plateau",
+        "after",
+        "residual",
+        "min points",
+        "fb (px)",
+        "ms/frame",
+        "contr. fallback"
     );
     for (name, p) in &vars {
         match run_isometric(&dir, p) {
             Ok(f) => println!(
-                "{:<20} {:>7.3} {:>8.3} {:>7.3} {:>9.3} {:>10} {:>9.2} {:>8.2}",
-                name, f.rest, f.plateau, f.after, f.residual, f.min_points, f.fb_px, f.ms_per_frame
+                "{:<20} {:>7.3} {:>8.3} {:>7.3} {:>9.3} {:>10} {:>9.2} {:>8.2} {:>16}",
+                name,
+                f.rest,
+                f.plateau,
+                f.after,
+                f.residual,
+                f.min_points,
+                f.fb_px,
+                f.ms_per_frame,
+                format!("{} of {}", f.contraction_fallback, f.contraction_frames)
             ),
             Err(e) => println!("{name:<20} failed: {e:#}"),
         }

@@ -38,6 +38,14 @@ pub enum Motion {
     Slow,
     /// Quick moves (0.12–0.25 s) with short holds.
     Fast,
+    /// Large slides held at the far end, then only partly undone: 1 s to
+    /// the end of the range (down, then up), held 4 s, 0.8 s back to a
+    /// third of the way, held 3 s, then to rest and held 2 s (issue #22's
+    /// gastrocnemius recording).
+    SlideHold,
+    /// Repeated strong contractions: 0.6 s to 75–100 % of the up pose,
+    /// a 3 s plateau, 0.6 s back to rest, 2 s at rest.
+    Contractions,
 }
 
 /// One phantom sequence.
@@ -78,6 +86,37 @@ impl Scenario {
                     q: qhi / 2.0 * (1.0 - env * (0.7 * ph).cos()),
                 }
             }),
+            Motion::SlideHold | Motion::Contractions => {
+                let mut rng = Rng::new(p.seed ^ 0x511D);
+                let mut moves = vec![];
+                let mut t = FREE_MOTION_START_S;
+                let mut far = hi;
+                while t < self.duration_s() + 2.0 {
+                    let pose = |p| Pose { p, q: 0.0 };
+                    if self.motion == Motion::SlideHold {
+                        moves.push((t, 1.0, pose(far)));
+                        moves.push((t + 5.0, 0.8, pose(far / 3.0)));
+                        moves.push((t + 8.8, 0.6, pose(0.0)));
+                        t += 11.4;
+                        far = if far == hi { lo } else { hi };
+                    } else {
+                        moves.push((t, 0.6, pose(lo * (0.75 + 0.25 * rng.uniform()))));
+                        moves.push((t + 3.6, 0.6, pose(0.0)));
+                        t += 6.2;
+                    }
+                }
+                let free = crate::frames::synthetic::HoldScript {
+                    start: Pose::default(),
+                    moves,
+                };
+                Arc::new(move |t| {
+                    if t < FREE_MOTION_START_S {
+                        base(t)
+                    } else {
+                        free.at(t)
+                    }
+                })
+            }
             Motion::Fast => {
                 let mut rng = Rng::new(p.seed ^ 0xFA57);
                 let mut moves = vec![];
@@ -138,6 +177,57 @@ pub fn scanner_scenario(seed: u64) -> Scenario {
     }
 }
 
+/// Issue #22's first sequence: a 1-DOF phantom whose tissue slides 30–50 px
+/// (amp 56: a full pose moves the tracked points 27–49 px, the median
+/// about 38), held at the far end and partly undone, its speckle
+/// decorrelating with the distance from rest (`oop` 0.7: at the far end
+/// 70 % of it is another pattern, so the neutral frame no longer matches)
+/// and while it moves, on the scanner-like noise and gain drift, with
+/// strong clutter fixed to the probe (12 grey levels, twice the
+/// scanner-like sequence's: it holds frame-to-frame LK back, so that a
+/// tracker that loses its reference reads the slide short, as on the
+/// recording).
+pub fn slide_hold_scenario() -> Scenario {
+    let mut params = SyntheticParams {
+        seed: 1,
+        frames: 1800,
+        noise: 18.0,
+        amp: 56.0,
+        ..SyntheticParams::default()
+    };
+    params.conditions = Conditions {
+        oop: 0.7,
+        clutter: 12.0,
+        ..scanner_conditions()
+    };
+    Scenario {
+        name: "slide 30-50 px held, partial return 1 min".into(),
+        params,
+        motion: Motion::SlideHold,
+    }
+}
+
+/// Issue #22's second sequence: repeated strong contractions (75–100 % of
+/// the up pose, 24 px) whose speckle decorrelates so far (`oop` 0.85) that
+/// on the plateau the neutral frame keeps few of its points.
+pub fn contractions_scenario() -> Scenario {
+    let mut params = SyntheticParams {
+        seed: 1,
+        frames: 1800,
+        noise: 18.0,
+        ..SyntheticParams::default()
+    };
+    params.conditions = Conditions {
+        oop: 0.85,
+        ..scanner_conditions()
+    };
+    Scenario {
+        name: "strong contractions 1 min".into(),
+        params,
+        motion: Motion::Contractions,
+    }
+}
+
 /// The sequences: `quick` is the short default set, else everything.
 pub fn scenarios(quick: bool) -> Vec<Scenario> {
     let mk = |name: &str, noise: f64, c: Conditions, amp: f64, dof: u8, motion, secs: u64| {
@@ -159,9 +249,15 @@ pub fn scenarios(quick: bool) -> Vec<Scenario> {
     let none = Conditions::default();
     let scan = scanner_conditions();
     if quick {
-        return vec![scanner_scenario(1)];
+        return vec![
+            scanner_scenario(1),
+            slide_hold_scenario(),
+            contractions_scenario(),
+        ];
     }
     vec![
+        slide_hold_scenario(),
+        contractions_scenario(),
         mk("clean 1-DOF 2 min", 0.0, none, 24.0, 1, Motion::Mixed, 120),
         mk(
             "plain (noise 6) 1-DOF 2 min",
@@ -250,6 +346,15 @@ pub struct Figures {
     pub ms_per_frame: f64,
     /// Frames with a quality warning.
     pub warned_frames: usize,
+    /// Mean absolute error while the ideal cursor holds still near a bound
+    /// (within 0.15 of 0 or 1, for 1-DOF `cursor_y`; both axes for 2-DOF):
+    /// the held extremes. NaN when the sequence has none.
+    pub hold_extreme_mae: f64,
+    /// Frames on which the anchored tracker fell back on frame-to-frame
+    /// positions (0 for `paper`, which has no reference).
+    pub fallback_frames: usize,
+    /// Points in use, fewest over the free motion.
+    pub min_points: usize,
 }
 
 /// Tracks `s` with `params` and scores it against the ideal cursor.
@@ -351,6 +456,16 @@ pub fn score(out: &TrackOutput, ideal: &[(f64, f64)], dof: u8, fps: f64) -> Figu
         .map(|k| (got[k].0 - got[k - 1].0).powi(2))
         .collect();
     let jitter = (holds.iter().sum::<f64>() / holds.len().max(1) as f64).sqrt();
+    let extreme = |v: f64| !(0.15..=0.85).contains(&v);
+    let held_far: Vec<f64> = (2..rows.len())
+        .filter(|&k| {
+            (ideal[k].0 - ideal[k - 1].0).abs() < 1e-5
+                && (ideal[k - 1].0 - ideal[k - 2].0).abs() < 1e-5
+                && (extreme(ideal[k].0) || (dof == 2 && extreme(ideal[k].1)))
+        })
+        .map(err)
+        .collect();
+    let hold_extreme_mae = held_far.iter().sum::<f64>() / held_far.len() as f64;
     let latency_frames = lag_frames(
         &got.iter().map(|g| g.0).collect::<Vec<_>>(),
         &ideal.iter().map(|g| g.0).collect::<Vec<_>>(),
@@ -366,6 +481,12 @@ pub fn score(out: &TrackOutput, ideal: &[(f64, f64)], dof: u8, fps: f64) -> Figu
             .iter()
             .filter(|q| q.warning.is_some())
             .count(),
+        hold_extreme_mae,
+        fallback_frames: out.stats[start..]
+            .iter()
+            .filter(|s| s.is_some_and(|s| s.fallback))
+            .count(),
+        min_points: rows.iter().map(|r| r.points_ok).min().unwrap_or(0),
     }
 }
 
@@ -418,6 +539,11 @@ pub struct RealFigures {
     pub residual: f64,
     /// Points in use, fewest over the clip.
     pub min_points: usize,
+    /// Frames from the end of rest to relaxation (3–164: the contraction,
+    /// its plateau and its release), and of those the ones on which the
+    /// anchored tracker fell back on frame-to-frame positions.
+    pub contraction_frames: usize,
+    pub contraction_fallback: usize,
     /// Forward–backward consistency: the median distance, px, between where
     /// the tracker ends each point and where LK puts it tracking the last
     /// frame directly from the first (the tissue returns to rest).
@@ -486,6 +612,7 @@ pub fn run_isometric(dir: &Path, params: &TrackingParams) -> anyhow::Result<Real
     } else {
         quantile(&dists, 0.5)
     };
+    let contraction = (0..out.rows.len()).filter(|&k| (3..165).contains(&out.rows[k].frame));
     Ok(RealFigures {
         fb_px,
         rest,
@@ -493,6 +620,10 @@ pub fn run_isometric(dir: &Path, params: &TrackingParams) -> anyhow::Result<Real
         after,
         residual: (rest - after).abs() / (rest - plateau).abs().max(1e-9),
         min_points: out.rows.iter().map(|r| r.points_ok).min().unwrap_or(0),
+        contraction_frames: contraction.clone().count(),
+        contraction_fallback: contraction
+            .filter(|&k| out.stats[k].is_some_and(|s| s.fallback))
+            .count(),
         ms_per_frame: out.tracking_time.as_secs_f64() * 1e3 / out.frames().max(1) as f64,
     })
 }

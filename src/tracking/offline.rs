@@ -70,6 +70,8 @@ pub struct TrackOutput {
     pub quality: Vec<TrackQuality>,
     /// Per frame: the uncapped cursor (`raw_y`), where there is one.
     pub raw_y: Vec<Option<f64>>,
+    /// Per frame: the anchored tracker's figures (`None` for `paper`).
+    pub stats: Vec<Option<FrameStats>>,
 }
 
 /// Records the anchored tracker's figures frame by frame.
@@ -137,6 +139,114 @@ pub enum TrackError {
     OpenCv { frame: u64, err: opencv::Error },
 }
 
+/// Frames kept to re-track the calibration sequence with every reference
+/// (`MultiReference`): about 240 MiB at 512x512.
+const PREFIX_LIMIT: usize = 900;
+
+/// `RobustParams::multi_reference` offline: the frames of the calibration
+/// poses become further references of the anchored tracker as they are
+/// reached (with the positions tracked there, which the calibration uses),
+/// as a live session's captures would; once the last is reached, the
+/// frames up to it are tracked again from the start with every reference,
+/// so that the whole source is tracked as a session's trials are, with the
+/// calibration done (the frames up to the last pose are kept for that,
+/// when there are at most `PREFIX_LIMIT` of them; otherwise those before
+/// each pose keep the fewer references they were tracked with).
+struct MultiReference {
+    /// The calibration poses' frame indices still to be reached.
+    pending: Vec<u64>,
+    /// Those reached: (index into the per-frame vectors).
+    reached: Vec<usize>,
+    /// The frames so far, while the last pose is still to come.
+    prefix: Option<Vec<opencv::core::Mat>>,
+}
+
+impl MultiReference {
+    fn new(cal: CalibrationFrames, params: &TrackingParams) -> Self {
+        let on = params.config == super::params::TrackerConfig::Anchored
+            && params.robust.multi_reference;
+        let second = match cal.second {
+            SecondPose::Down(f) | SecondPose::Right(f) => f,
+        };
+        let mut pending = if on {
+            vec![cal.neutral, cal.up, second]
+        } else {
+            Vec::new()
+        };
+        pending.sort_unstable();
+        pending.dedup();
+        let keep = pending
+            .last()
+            .is_some_and(|&last| last < PREFIX_LIMIT as u64);
+        Self {
+            pending,
+            reached: Vec::new(),
+            prefix: keep.then(Vec::new),
+        }
+    }
+
+    fn is_reference(&self, index: u64) -> bool {
+        self.pending.contains(&index)
+    }
+
+    /// After a chunk is tracked: keeps its frames while the last pose is to
+    /// come; makes a pose's frame (the chunk's last) a reference; after
+    /// the last pose, tracks the frames so far again with every reference.
+    fn after_chunk(
+        &mut self,
+        chunk: &[crate::frames::Frame],
+        tracker: &mut Option<PointTracker>,
+        positions: &mut [Vec<Point>],
+        oks: &mut [Vec<bool>],
+        stats: &mut [(Option<FrameStats>, u64)],
+        params: &TrackingParams,
+    ) -> opencv::Result<()> {
+        let (Some(last), Some(t)) = (chunk.last(), tracker.as_mut()) else {
+            return Ok(());
+        };
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        if let Some(prefix) = &mut self.prefix {
+            prefix.extend(chunk.iter().map(|f| f.image.clone()));
+        }
+        let k = positions.len() - 1;
+        if !self.pending.contains(&last.index) {
+            return Ok(());
+        }
+        self.pending.retain(|&i| i != last.index);
+        if k > 0 {
+            self.reached.push(k);
+            t.add_reference(&last.image, &positions[k], &oks[k])?;
+        }
+        if !self.pending.is_empty() {
+            return Ok(());
+        }
+        let Some(prefix) = self.prefix.take() else {
+            return Ok(());
+        };
+        // Again from the start, with every reference.
+        let mut again = PointTracker::new(&prefix[0], &positions[0], params)?;
+        for &r in &self.reached {
+            again.add_reference(&prefix[r], &positions[r], &oks[r])?;
+        }
+        let mut st = Vec::with_capacity(prefix.len());
+        let images: Vec<&opencv::core::Mat> = prefix[1..].iter().collect();
+        let mut rec = Recorder {
+            t: &mut again,
+            stats: &mut st,
+        };
+        let tracked = track_frames(&mut rec, &images, &params.lk)?;
+        for (j, ((p, ok), s)) in tracked.into_iter().zip(st).enumerate() {
+            positions[j + 1] = p;
+            oks[j + 1] = ok;
+            stats[j + 1] = s;
+        }
+        *tracker = Some(again);
+        Ok(())
+    }
+}
+
 /// Tracks `source` to its end and maps every frame to the cursor.
 pub fn track_source(
     source: &mut dyn FrameSource,
@@ -154,6 +264,7 @@ pub fn track_source(
     let mut busy = Duration::ZERO;
     let mut last_index = None;
     let mut ended = false;
+    let mut multi = MultiReference::new(cal, params);
     // Frames are decoded a chunk at a time (untimed), then tracked on two
     // threads (`pipeline`, timed): decoding stays out of the figure, and
     // memory stays bounded however long the source.
@@ -167,7 +278,13 @@ pub fn track_source(
             match source.next_event() {
                 SourceEvent::Frame(f) => {
                     last_index = Some(f.index);
+                    let reference = multi.is_reference(f.index);
                     chunk.push(f);
+                    if reference {
+                        // A calibration pose's frame ends the chunk: it
+                        // becomes a reference before the next is tracked.
+                        break;
+                    }
                 }
                 SourceEvent::End => {
                     ended = true;
@@ -212,12 +329,25 @@ pub fn track_source(
                 frame: rest.first().map_or(0, |f| f.index),
                 err,
             })?;
-        busy += t0.elapsed();
         for (f, (p, ok)) in rest.iter().zip(tracked) {
             positions.push(p);
             oks.push(ok);
             frame_ids.push((f.index, f.t_s));
         }
+        multi
+            .after_chunk(
+                &chunk,
+                &mut tracker,
+                &mut positions,
+                &mut oks,
+                &mut stats,
+                params,
+            )
+            .map_err(|err| TrackError::OpenCv {
+                frame: chunk.last().map_or(0, |f| f.index),
+                err,
+            })?;
+        busy += t0.elapsed();
     }
     let selection = selection.ok_or(TrackError::Empty)?;
     let total = last_index.map_or(0, |i| i + 1);
@@ -353,5 +483,6 @@ pub fn track_source(
         ok: oks,
         quality,
         raw_y: raws,
+        stats: stats.iter().map(|s| s.0).collect(),
     })
 }

@@ -193,6 +193,17 @@ pub struct RobustParams {
     pub aggregate: Aggregate,
     /// The smoothing filter, or none.
     pub filter: Option<OneEuroParams>,
+    /// Every calibration pose a reference (issue #22): the frames of the
+    /// other calibration poses (up, down or right, and the neutral capture)
+    /// are references too, with the points where the calibration found
+    /// them. Each frame is re-tracked from the reference its points are
+    /// nearest first; points that fail the forward–backward check there
+    /// are tried from the others, nearest first. Off by default; absent
+    /// from manifests written before it existed (off). Only `smg track`
+    /// and `smg bench accuracy` (offline tracking, `offline`) give the
+    /// tracker its extra references so far.
+    #[serde(default)]
+    pub multi_reference: bool,
 }
 
 impl Default for RobustParams {
@@ -206,6 +217,7 @@ impl Default for RobustParams {
             min_anchored_frac: 0.3,
             aggregate: Aggregate::Trimmed(0.25),
             filter: Some(OneEuroParams::default()),
+            multi_reference: false,
         }
     }
 }
@@ -397,6 +409,16 @@ pub struct AnchoredTracker {
     /// The reference frame itself, kept for [`AnchoredTracker::snapshot`].
     reference: GrayFrame,
     work: Work,
+    /// The other calibration poses' frames (`RobustParams::multi_reference`).
+    extra: Vec<Reference>,
+}
+
+/// A calibration pose's frame as a further reference: its pyramid and
+/// derivatives (whole, once), and where each point is on it (`None`: not
+/// tracked there, never solved from it).
+struct Reference {
+    frame: Frame,
+    pts: Vec<Option<Point2f>>,
 }
 
 /// One solve's output: positions and status per point.
@@ -452,7 +474,199 @@ impl AnchoredTracker {
             refound_total: 0,
             reference,
             work,
+            extra: Vec::new(),
         })
+    }
+
+    /// Adds `frame`, a calibration pose's, as a further reference with the
+    /// points at `points` on it (those not `ok` are not solved from it).
+    /// Used only when `RobustParams::multi_reference` is on.
+    pub fn add_reference(
+        &mut self,
+        frame: &Mat,
+        points: &[Point],
+        ok: &[bool],
+    ) -> opencv::Result<()> {
+        use opencv::prelude::MatTraitConst;
+        if frame.size()? != self.size || points.len() != self.ref_pts.len() {
+            return Err(opencv::Error::new(
+                opencv::core::StsUnmatchedSizes,
+                "a further reference must match the reference frame's size and points",
+            ));
+        }
+        let mut f = Frame::new(
+            build_pyramid_for(frame, &self.lk)?,
+            None,
+            self.win,
+            self.solver,
+            &self.lk,
+        )?;
+        f.derive_all(&mut self.work.scharr)?;
+        let pts = points
+            .iter()
+            .zip(ok)
+            .map(|(p, ok)| ok.then(|| pf(*p)))
+            .collect();
+        self.extra.push(Reference { frame: f, pts });
+        Ok(())
+    }
+
+    /// Whether this tracker uses further references.
+    pub fn multi_reference(&self) -> bool {
+        self.rp.multi_reference
+    }
+
+    /// Further references held.
+    pub fn extra_references(&self) -> usize {
+        self.extra.len()
+    }
+
+    /// Anchored track of points `idx` from reference `r` (0: the primary,
+    /// `k`: `extra[k - 1]`) starting at `guess`, with the forward–backward
+    /// check; per point of `idx`, the position if it passed.
+    fn anchored_from(
+        &mut self,
+        r: usize,
+        cur: &mut Frame,
+        idx: &[usize],
+        guess: &[Point2f],
+    ) -> opencv::Result<Vec<Option<Point>>> {
+        let cfg = (&self.lk, self.criteria, self.win);
+        let (frame, pts): (&mut Frame, Vec<Point2f>) = if r == 0 {
+            (
+                &mut self.reference_frame,
+                idx.iter().map(|&i| self.ref_pts[i]).collect(),
+            )
+        } else {
+            let e = &mut self.extra[r - 1];
+            (
+                &mut e.frame,
+                idx.iter()
+                    .map(|&i| e.pts[i].expect("only valid points"))
+                    .collect(),
+            )
+        };
+        let g: Vec<Point2f> = idx.iter().map(|&i| guess[i]).collect();
+        let (a, st_a) = Self::solve(&mut self.work, cfg, frame, cur, &pts, Some(&g))?;
+        let (b, st_b) = Self::solve(&mut self.work, cfg, cur, frame, &a, None)?;
+        let (w, h) = (self.size.width as f32, self.size.height as f32);
+        let inside = |q: Point2f| {
+            q.x.is_finite()
+                && q.y.is_finite()
+                && q.x >= 0.0
+                && q.y >= 0.0
+                && q.x <= w - 1.0
+                && q.y <= h - 1.0
+        };
+        Ok((0..a.len())
+            .map(|k| {
+                let (ak, bk, rk) = (a[k], b[k], pts[k]);
+                let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
+                let pass =
+                    st_a[k] && st_b[k] && inside(ak) && fb.is_finite() && fb <= self.rp.fb_max_px;
+                pass.then(|| Point::new(ak.x as f64, ak.y as f64))
+            })
+            .collect())
+    }
+
+    /// The references in the order they are tried: nearest first, by the
+    /// median distance from `guess` of the points on them.
+    fn reference_order(&self, guess: &[Point2f]) -> Vec<usize> {
+        let d = |pts: &mut dyn Iterator<Item = Option<Point2f>>| -> f64 {
+            let v: Vec<f64> = pts
+                .zip(guess)
+                .filter_map(|(p, g)| p.map(|p| ((p.x - g.x).hypot(p.y - g.y)) as f64))
+                .collect();
+            if v.is_empty() {
+                f64::INFINITY
+            } else {
+                quantile(&v, 0.5)
+            }
+        };
+        let mut ds = vec![(d(&mut self.ref_pts.iter().map(|p| Some(*p))), 0usize)];
+        for (k, e) in self.extra.iter().enumerate() {
+            ds.push((d(&mut e.pts.iter().copied()), k + 1));
+        }
+        ds.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        ds.into_iter().map(|(_, r)| r).collect()
+    }
+
+    /// The one-reference anchored track with re-finding (the default).
+    fn anchored_single(
+        &mut self,
+        cur: &mut Frame,
+        guess: &[Point2f],
+        refs: &[Point],
+    ) -> opencv::Result<(Vec<Option<Point>>, Vec<bool>)> {
+        let n = guess.len();
+        let mut acc = self.anchored(cur, guess)?;
+        let mut refound = vec![false; n];
+        let passed = acc.iter().flatten().count();
+        if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
+            let guess2: Vec<Point2f> = (0..n)
+                .map(|i| match acc[i] {
+                    Some(p) => pf(p),
+                    None => pf(neighbour_guess(refs, &acc, i, self.rp.neighbour_sigma_px)),
+                })
+                .collect();
+            let again = self.anchored(cur, &guess2)?;
+            for i in 0..n {
+                if acc[i].is_none() && again[i].is_some() {
+                    acc[i] = again[i];
+                    refound[i] = true;
+                }
+            }
+        }
+        Ok((acc, refound))
+    }
+
+    /// Every calibration pose a reference: each point from the nearest
+    /// reference that has it, then those that failed from the next, and
+    /// so on; then re-finding from the nearest, as `step` does with one.
+    fn anchored_multi(
+        &mut self,
+        cur: &mut Frame,
+        guess: &[Point2f],
+    ) -> opencv::Result<(Vec<Option<Point>>, Vec<bool>)> {
+        let n = guess.len();
+        let order = self.reference_order(guess);
+        let has = |t: &Self, r: usize, i: usize| r == 0 || t.extra[r - 1].pts[i].is_some();
+        let mut acc: Vec<Option<Point>> = vec![None; n];
+        for &r in &order {
+            let idx: Vec<usize> = (0..n)
+                .filter(|&i| acc[i].is_none() && has(self, r, i))
+                .collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let got = self.anchored_from(r, cur, &idx, guess)?;
+            for (&i, g) in idx.iter().zip(got) {
+                acc[i] = g;
+            }
+        }
+        let mut refound = vec![false; n];
+        let passed = acc.iter().flatten().count();
+        if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
+            let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
+            let near = order[0];
+            let idx: Vec<usize> = (0..n)
+                .filter(|&i| acc[i].is_none() && has(self, near, i))
+                .collect();
+            let guess2: Vec<Point2f> = (0..n)
+                .map(|i| match acc[i] {
+                    Some(p) => pf(p),
+                    None => pf(neighbour_guess(&refs, &acc, i, self.rp.neighbour_sigma_px)),
+                })
+                .collect();
+            let again = self.anchored_from(near, cur, &idx, &guess2)?;
+            for (&i, g) in idx.iter().zip(again) {
+                if g.is_some() {
+                    acc[i] = g;
+                    refound[i] = true;
+                }
+            }
+        }
+        Ok((acc, refound))
     }
 
     /// Tracks the points into `next`: its pyramid is built into a retired
@@ -602,25 +816,12 @@ impl AnchoredTracker {
             let guess: Vec<Point2f> = (0..n)
                 .map(|i| pf(f2f[i].unwrap_or(self.positions[i])))
                 .collect();
-            let mut acc = self.anchored(cur, &guess)?;
-            let mut refound = vec![false; n];
-            let passed = acc.iter().flatten().count();
             let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
-            if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
-                let guess2: Vec<Point2f> = (0..n)
-                    .map(|i| match acc[i] {
-                        Some(p) => pf(p),
-                        None => pf(neighbour_guess(&refs, &acc, i, self.rp.neighbour_sigma_px)),
-                    })
-                    .collect();
-                let again = self.anchored(cur, &guess2)?;
-                for i in 0..n {
-                    if acc[i].is_none() && again[i].is_some() {
-                        acc[i] = again[i];
-                        refound[i] = true;
-                    }
-                }
-            }
+            let (acc, refound) = if self.rp.multi_reference && !self.extra.is_empty() {
+                self.anchored_multi(cur, &guess)?
+            } else {
+                self.anchored_single(cur, &guess, &refs)?
+            };
             let passed = acc.iter().flatten().count();
             let enough = passed >= self.rp.min_anchored
                 && passed as f64 >= self.rp.min_anchored_frac * n as f64;

@@ -89,6 +89,20 @@ impl PointTracker {
         }
     }
 
+    /// Adds a calibration pose's frame as a further reference (the anchored
+    /// tracker with `multi_reference`; nothing otherwise).
+    pub fn add_reference(
+        &mut self,
+        frame: &Mat,
+        points: &[Point],
+        ok: &[bool],
+    ) -> opencv::Result<()> {
+        match self {
+            PointTracker::Anchored(t) if t.multi_reference() => t.add_reference(frame, points, ok),
+            _ => Ok(()),
+        }
+    }
+
     /// Points re-found since the start (always 0 for paper: it never does).
     pub fn refound_total(&self) -> u64 {
         match self {
