@@ -319,7 +319,7 @@ mod tests {
         // Series colours: a, b, b.
         assert_eq!(bars[0].4.to_lowercase(), colour_hex(0));
         assert_eq!(bars[2].4.to_lowercase(), colour_hex(1));
-        assert!(svg.contains(">P1<") && svg.contains("y %"), "{svg}");
+        assert!(svg.contains("\nP1\n") && svg.contains("y %"), "{svg}");
     }
 
     #[test]
