@@ -44,34 +44,34 @@ pub fn survey(dirs: &[PathBuf], deep: bool) -> Survey {
         .map_or(1, |n| n.get())
         .min(found.sessions.len().max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<(usize, Result<(SessionFolder, Checked), String>)> =
-        std::thread::scope(|s| {
-            let handles: Vec<_> = (0..workers)
-                .map(|_| {
-                    s.spawn(|| {
-                        let mut mine = Vec::new();
-                        loop {
-                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            let Some(dir) = found.sessions.get(i) else {
-                                break;
-                            };
-                            let r = SessionFolder::open(dir)
-                                .map(|f| {
-                                    let c = check_session(&f, deep);
-                                    (f, c)
-                                })
-                                .map_err(|e| e.to_string());
-                            mine.push((i, r));
-                        }
-                        mine
-                    })
+    type Outcome = Result<(SessionFolder, Checked), String>;
+    let mut results: Vec<(usize, Outcome)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(dir) = found.sessions.get(i) else {
+                            break;
+                        };
+                        let r = SessionFolder::open(dir)
+                            .map(|f| {
+                                let c = check_session(&f, deep);
+                                (f, c)
+                            })
+                            .map_err(|e| e.to_string());
+                        mine.push((i, r));
+                    }
+                    mine
                 })
-                .collect();
-            handles
-                .into_iter()
-                .flat_map(|h| h.join().expect("a check thread panicked"))
-                .collect()
-        });
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a check thread panicked"))
+            .collect()
+    });
     results.sort_by_key(|r| r.0);
     for (_, r) in results {
         match r {

@@ -1669,8 +1669,7 @@ impl Engine {
 
     // ------------------------------------------------------------- views
 
-    /// Emits the display and prompt when they changed.
-
+    /// What the participant's screen shows now.
     fn display(&self) -> Display {
         let rest = || Display::Instruction {
             text: "Please rest while the investigator prepares the next step.".into(),
