@@ -561,6 +561,8 @@ fn replay_restores_the_quality_monitor_and_warns_on_the_same_frames() {
         start.quality = Some(Default::default());
         std::fs::remove_file(&path).unwrap();
         std::fs::write(&path, serde_json::to_string(&start).unwrap()).unwrap();
+        // An edit, not damage: the sums are signed again for the new file.
+        resign(&dir, f);
         let stem = f.trim_end_matches("_frames.csv");
         let r = &replay_session(&dir, Some(stem)).unwrap()[0];
         assert_eq!(r.verdict, Verdict::Differs, "{}", r.summary());
@@ -574,6 +576,7 @@ fn replay_restores_the_quality_monitor_and_warns_on_the_same_frames() {
         );
         std::fs::remove_file(&path).unwrap();
         std::fs::write(&path, text).unwrap();
+        resign(&dir, f);
         let r = &replay_session(&dir, Some(stem)).unwrap()[0];
         assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
     }

@@ -231,6 +231,25 @@ fn two_dof_right_pose_not_orthogonal() {
         "--right",
         "150",
     ]);
+    // The default (anchored, joint mapping) refuses because the two
+    // motions cannot be told apart; the paper's mapping because too few
+    // points moved within 30° of orthogonal.
+    fails_with(
+        &out,
+        "right pose: the up and right motions cannot be told apart",
+    );
+    let out = smg(&[
+        "track",
+        SHORT,
+        "--tracker",
+        "paper",
+        "--neutral",
+        "30",
+        "--up",
+        "90",
+        "--right",
+        "150",
+    ]);
     fails_with(&out, "right pose: only");
 }
 

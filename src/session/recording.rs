@@ -597,6 +597,9 @@ mod tests {
             anchored: None,
             quality: None,
         };
+        // The per-frame file the store writes beside the recording (the
+        // recording's checksums cover it).
+        std::fs::write(dir.join(frames_file), "frame\n").unwrap();
         let mut rec = TrialRecorder::create(&dir, &start, None, 30.0).unwrap();
         let frames: Vec<Mat> = (0..12).map(|i| noise_frame(i + 1, 96, 64)).collect();
         for (i, f) in frames.iter().enumerate() {
