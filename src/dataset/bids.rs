@@ -24,7 +24,9 @@ use serde_json::{json, Map, Value};
 
 use crate::protocol::{InstrumentKind, IntakeKind, Protocol};
 use crate::session::folder::SessionFolder;
-use crate::session::records::{EventKind, SurveyStatus, TrialRecord, SIMULATED_MARK};
+use crate::session::records::{
+    EventKind, SurveyStatus, TrialRecord, PAUSE_END, PAUSE_START, SIMULATED_MARK,
+};
 use crate::session::store::SessionStatus;
 
 /// The BIDS specification version the export follows (the newest release,
@@ -461,8 +463,6 @@ fn beh_sidecar(i: &Input, t: &TrialRecord) -> Value {
         "SessionProvenance": provenance(i.folder),
     })
 }
-
-pub use crate::session::records::{PAUSE_END, PAUSE_START};
 
 const EVENT_COLUMNS: &[&str] = &["onset", "duration", "trial_type", "step", "detail"];
 
