@@ -233,4 +233,38 @@ fn replay_tells_a_damaged_file_from_a_mismatch() {
         "{}",
         text(&o)
     );
+
+    // The session's own logs are read by the one session-folder reader: a
+    // row of calibrations.csv that does not parse gives no verdict (exit 2)
+    // naming the file and its line, not a silent skip of the checks.
+    let cal = dir.join("calibrations.csv");
+    let saved_cal = std::fs::read(&cal).unwrap();
+    let mut rows = csv_rows(&cal);
+    let k = rows[0].iter().position(|h| h == "x").unwrap();
+    rows[3][k] = "not-a-number".into();
+    let mut w = csv::Writer::from_path(&cal).unwrap();
+    for r in &rows {
+        w.write_record(r).unwrap();
+    }
+    w.flush().unwrap();
+    drop(w);
+    let o = replay(&dir);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("calibrations.csv line 4"), "{}", text(&o));
+    std::fs::write(&cal, &saved_cal).unwrap();
+
+    // A manifest the reader cannot read: exit 2 naming session.json.
+    let manifest = dir.join("session.json");
+    let saved_manifest = std::fs::read(&manifest).unwrap();
+    std::fs::write(&manifest, b"{\"format\": \"smg-session-0\"").unwrap();
+    let o = replay(&dir);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("session.json"),
+        "{}",
+        text(&o)
+    );
+    std::fs::write(&manifest, &saved_manifest).unwrap();
+    assert!(replay(&dir).status.success());
 }

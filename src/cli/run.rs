@@ -46,10 +46,11 @@ use crate::frames::{
     WorkingSource,
 };
 use crate::protocol::Protocol;
-use crate::session::engine::{Engine, EngineOptions};
+use crate::session::engine::Engine;
 use crate::session::records::{EventKind, EventRow, Stamp};
+use crate::session::runner::start::{start, Start, Started};
 use crate::session::runner::{ClockMode, Runner, RunnerHandle, RunnerOptions};
-use crate::session::store::{NewSession, ProtocolRef, SourceRef, Store};
+use crate::session::store::{SourceRef, Store};
 use crate::sim::participant::{Profile, SimParticipant};
 use crate::tracking::params::{PoseHoldParams, TrackerConfig, TrackingParams};
 use crate::tui::app::App;
@@ -205,37 +206,27 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         hold: PoseHoldParams::held_for(a.pose_hold),
         ..TrackingParams::for_config(a.tracker)
     };
-    let seed = protocol.seed();
-    let mut seeds = BTreeMap::from([("trajectory".to_string(), seed)]);
+    let mut extra_seeds = BTreeMap::new();
     if let SourceUri::Synthetic(p) = &uri {
-        seeds.insert("phantom".into(), p.seed);
-        seeds.insert("sim_participant".into(), p.seed);
+        extra_seeds.insert("phantom".into(), p.seed);
+        extra_seeds.insert("sim_participant".into(), p.seed);
     }
-    let new = NewSession {
+    // From here on a SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
+    let signals = StopSignals::install().context("install the signal handlers")?;
+    let Started { mut store, engine } = start(Start {
+        sessions: &a.sessions,
+        protocol_path: &protocol_path,
+        protocol: &protocol,
         participant: setup.participant.clone(),
         cohort: setup.cohort.clone(),
         investigator: setup.investigator.clone(),
-        protocol: ProtocolRef::from_file(&protocol_path)?,
         source: SourceRef {
             uri: uri_string(&uri, &setup.source),
-            roi: roi.map(|r| crate::session::store::Roi {
-                x: r.x as u32,
-                y: r.y as u32,
-                w: r.w as u32,
-                h: r.h as u32,
-            }),
+            roi,
         },
-        tracking: serde_json::to_value(&tracking)?,
-        seeds,
-        trial_segments: protocol.trial_segment_ids(seed),
-        started_at: chrono::Utc::now(),
-    };
-    // From here on a SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
-    let signals = StopSignals::install().context("install the signal handlers")?;
-    std::fs::create_dir_all(&a.sessions)
-        .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
-    let mut store = Store::create(&a.sessions, new)?;
-    store.keep_protocol_copy()?;
+        tracking: &tracking,
+        extra_seeds,
+    })?;
     if let Some(c) = &done.check {
         // Provenance: what the source delivered just before the session.
         let detail = format!(
@@ -254,7 +245,6 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             detail,
         ))?;
     }
-    let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
     session(
         &protocol,
         engine,
@@ -288,12 +278,7 @@ fn resume(
         engine,
     } = crate::session::runner::reopen::reopen(dir)?;
     let uri = SourceUri::parse(&m.source.uri)?;
-    let roi = m.source.roi.map(|r| Roi {
-        x: r.x as i32,
-        y: r.y as i32,
-        w: r.w as i32,
-        h: r.h as i32,
-    });
+    let roi = m.source.roi;
     check_roi(roi, &uri)?;
     need_terminal()?;
     session(

@@ -87,8 +87,10 @@ pub trait FrameSource: Send {
     }
 }
 
-/// Region of interest in source pixels: x, y, width, height.
+/// Region of interest in source pixels: x, y, width, height (x, y >= 0 and
+/// w, h > 0 as [`Roi::parse`] checks; the session manifest stores it as is).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Roi {
     pub x: i32,
     pub y: i32,

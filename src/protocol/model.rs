@@ -226,8 +226,10 @@ impl fmt::Display for Limit {
     }
 }
 
-/// A calibration pose (§III-C/D).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// A calibration pose (§III-C/D); the data files name it in lowercase
+/// (`calibrations.csv`'s `pose`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Pose {
     Neutral,
     Up,

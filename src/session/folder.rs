@@ -306,6 +306,35 @@ fn read_manifest(dir: &Path) -> Result<Manifest, FolderError> {
     Ok(m)
 }
 
+/// Any CSV log of a session as maps of column → cell, for a reader that
+/// wants cells by column name (the demo's summary, the tests) rather than
+/// typed rows: read by the same reader as every table here, with the
+/// header taken from the file's first line; a cut last row (a crash
+/// mid-write) is left out, any other damage is an error naming the file
+/// and line.
+pub fn read_maps(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| anyhow::anyhow!("{}: no header: {e}", path.display()))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let back = super::csvfile::read_csv(path, &header, &[])?;
+    Ok(back
+        .records
+        .iter()
+        .map(|(_, rec)| {
+            header
+                .iter()
+                .zip(rec.iter())
+                .map(|(h, v)| (h.clone(), v.to_string()))
+                .collect()
+        })
+        .collect())
+}
+
 /// The cells of one CSV file read leniently, with its damage.
 fn read_cells(
     dir: &Path,

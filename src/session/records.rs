@@ -193,15 +193,9 @@ pub const SURVEYS_HEADER: &[&str] = &[
     "reason",
 ];
 
-/// A calibration pose (paper §III-C, §III-D).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Pose {
-    Neutral,
-    Up,
-    Down,
-    Right,
-}
+/// A calibration pose (paper §III-C, §III-D): the protocol's, which the
+/// data files name in lowercase.
+pub use crate::protocol::Pose;
 
 /// One row of `calibrations.csv`: one tracked point at one pose of one
 /// calibration attempt.

@@ -16,28 +16,23 @@
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use opencv::core::Mat;
-use serde::de::DeserializeOwned;
 
-use crate::session::csvfile::read_csv;
 use crate::session::engine::{Calibrated, TrackedPoint};
-use crate::session::folder::SessionFolder;
+use crate::session::folder::{DamageKind, SessionFolder, Table};
 use crate::session::live::AnchoredResume;
 use crate::session::live::LiveTracker;
 use crate::session::recording::{
     file_sha256, read_checksums, read_reference, recording_names, TrackerStart, VideoIndexRow,
-    VideoReader, RECORDING_STOPPED, TRACKER_FORMAT, TRACKER_FORMAT_1, VIDEO_INDEX_HEADER,
-    VIDEO_INDEX_HEADER_1,
+    VideoReader, RECORDING_STOPPED, TRACKER_FORMAT, TRACKER_FORMAT_1,
 };
 use crate::session::records::{
     CalibrationRow, EventKind, EventRow, FrameRow, Pose, TrialRecord, TrialStatus,
-    CALIBRATIONS_HEADER, EVENTS_HEADER, FRAMES_HEADER,
 };
-use crate::session::store::{Manifest, CALIBRATIONS_FILE, EVENTS_FILE, MANIFEST_FILE, TRIALS_FILE};
+use crate::session::store::{CALIBRATIONS_FILE, EVENTS_FILE, MANIFEST_FILE, TRIALS_FILE};
 use crate::tracking::mapping::{Mapping1, Mapping2, Point};
 use crate::tracking::params::TrackingParams;
 
@@ -238,17 +233,14 @@ fn stopped_reason(events: &[EventRow], file: &str) -> Option<String> {
         .map(|why| format!("the recording stopped: {why}"))
 }
 
-/// The per-frame files of the session folder `dir`, by name.
-fn frames_files(dir: &Path) -> anyhow::Result<Vec<String>> {
-    let mut out = Vec::new();
-    for e in fs::read_dir(dir).with_context(|| format!("list {}", dir.display()))? {
-        let name = e?.file_name().to_string_lossy().into_owned();
-        if crate::session::store::parse_frames_file_name(&name).is_some() {
-            out.push(name);
-        }
-    }
-    out.sort();
-    Ok(out)
+/// The per-frame files of the session folder, by name.
+fn frames_files(folder: &SessionFolder) -> Vec<String> {
+    folder
+        .trial_files
+        .iter()
+        .filter(|t| t.frames)
+        .map(|t| t.frames_file())
+        .collect()
 }
 
 /// Does trial id `want` name the per-frame file `stem`? The whole stem, or
@@ -260,26 +252,15 @@ fn names(stem: &str, want: &str) -> bool {
 /// Replays the recorded trials of the session folder `dir` (only `trial`
 /// when given: see [`TrialReplay::id`]).
 pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<TrialReplay>> {
+    let folder = SessionFolder::open(dir)?;
     let manifest_path = dir.join(MANIFEST_FILE);
-    let manifest: Manifest = serde_json::from_slice(
-        &fs::read(&manifest_path).with_context(|| format!("read {}", manifest_path.display()))?,
-    )
-    .with_context(|| format!("{}: not a session manifest", manifest_path.display()))?;
-    let tracking: TrackingParams = serde_json::from_value(manifest.tracking.clone())
+    let tracking: TrackingParams = serde_json::from_value(folder.manifest.tracking.clone())
         .with_context(|| format!("{}: tracking parameters", manifest_path.display()))?;
-    let skip = |file: &str| -> Vec<Range<u64>> {
-        manifest
-            .damaged
-            .iter()
-            .filter(|d| d.file == file)
-            .map(|d| d.offset..d.offset + d.len)
-            .collect()
-    };
-    let mut files = frames_files(dir)?;
+    let mut files = frames_files(&folder);
     if let Some(want) = trial {
         files.retain(|f| names(f.strip_suffix("_frames.csv").unwrap_or(f), want));
         if files.is_empty() {
-            let all: Vec<String> = frames_files(dir)?
+            let all: Vec<String> = frames_files(&folder)
                 .iter()
                 .map(|f| f.trim_end_matches("_frames.csv").to_string())
                 .collect();
@@ -294,21 +275,17 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
             );
         }
     }
-    let cal_path = dir.join(CALIBRATIONS_FILE);
-    let calibrations: Vec<CalibrationRow> =
-        typed(&cal_path, CALIBRATIONS_HEADER, &skip(CALIBRATIONS_FILE))?;
-    let events: Vec<EventRow> = typed(&dir.join(EVENTS_FILE), EVENTS_HEADER, &skip(EVENTS_FILE))?;
+    let calibrations: Vec<CalibrationRow> = strict(dir, &folder.calibrations)?.0;
+    let events: Vec<EventRow> = strict(dir, &folder.events)?.0;
     // Each trial's status, as far as `trials.csv` can be read (a damaged
-    // row there only loses the damage checks against it).
-    let trials: Vec<TrialRecord> = SessionFolder::open(dir)
-        .map(|s| s.trials.values().cloned().collect())
-        .unwrap_or_default();
+    // row there only loses the damage checks against it, and `smg check`
+    // reports it).
+    let trials: Vec<TrialRecord> = folder.trials.values().cloned().collect();
     let mut out = Vec::new();
     for f in files {
         let names = recording_names(&f).expect("a per-frame file name");
         let id = f.trim_end_matches("_frames.csv").to_string();
-        let (rows, cut_row): (Vec<FrameRow>, _) =
-            typed_cut(&dir.join(&f), FRAMES_HEADER, &skip(&f))?;
+        let (rows, cut_row): (Vec<FrameRow>, _) = strict(dir, &folder.frames(&f))?;
         let tracker_path = dir.join(&names.tracker);
         if !tracker_path.exists() {
             if trial.is_some() {
@@ -386,7 +363,7 @@ pub fn replay_session(dir: &Path, trial: Option<&str>) -> anyhow::Result<Vec<Tri
                 rows: &rows,
                 warnings: &logged,
             },
-            &skip,
+            &folder,
         )
         .with_context(|| format!("replay {id}"))?;
         r.stopped = stopped_reason(&events, &f);
@@ -421,7 +398,7 @@ fn replay_trial(
     tracking: &TrackingParams,
     calibrations: &[CalibrationRow],
     logged: Logged<'_>,
-    skip: &dyn Fn(&str) -> Vec<Range<u64>>,
+    folder: &SessionFolder,
 ) -> anyhow::Result<TrialReplay> {
     let (rows, logged_warnings) = (logged.rows, logged.warnings);
     let start: TrackerStart = serde_json::from_slice(
@@ -463,15 +440,7 @@ fn replay_trial(
         ),
     };
     let index_path = dir.join(&start.video_index_file);
-    let index: Vec<VideoIndexRow> = typed(
-        &index_path,
-        if format_1 {
-            VIDEO_INDEX_HEADER_1
-        } else {
-            VIDEO_INDEX_HEADER
-        },
-        &skip(&start.video_index_file),
-    )?;
+    let index: Vec<VideoIndexRow> = strict(dir, &folder.video_index(&start.video_index_file))?.0;
     // The time the tracker was given with each frame: logged exactly since
     // format 2 (the One Euro filter depends on it); format 1 replays only
     // `paper`, which does not use it.
@@ -712,32 +681,21 @@ fn rebuild_mapping(
     })
 }
 
-/// The rows of a CSV file of the session, typed.
-fn typed<T: DeserializeOwned>(
-    path: &Path,
-    header: &[&str],
-    skip: &[Range<u64>],
-) -> anyhow::Result<Vec<T>> {
-    Ok(typed_cut(path, header, skip)?.0)
-}
-
-/// [`typed`], with the line of a cut last row (a crash mid-write) if any.
-fn typed_cut<T: DeserializeOwned>(
-    path: &Path,
-    header: &[&str],
-    skip: &[Range<u64>],
-) -> anyhow::Result<(Vec<T>, Option<u64>)> {
-    let back = read_csv(path, header, skip)?;
-    let h = csv::StringRecord::from(header.to_vec());
-    let rows = back
-        .records
-        .iter()
-        .map(|(line, rec)| {
-            rec.deserialize(Some(&h))
-                .with_context(|| format!("{} line {line}", path.display()))
-        })
-        .collect::<anyhow::Result<Vec<T>>>()?;
-    Ok((rows, back.fragment.map(|f| f.line)))
+/// The rows of a table of the session folder `dir` as replay needs them:
+/// every row sound, with the line of a cut last row (a crash mid-write) if
+/// any; ranges the store recorded as cut on a resume are left out. Any other
+/// damage (a missing file, a wrong header, a row that does not parse) is an
+/// error naming the file and line: replay gives no verdict on such data.
+fn strict<T: Clone>(dir: &Path, t: &Table<T>) -> anyhow::Result<(Vec<T>, Option<u64>)> {
+    let mut cut = None;
+    for d in &t.damage {
+        match d.kind {
+            DamageKind::Recorded => {}
+            DamageKind::CutRow => cut = d.line,
+            _ => bail!("{}: {d}", dir.display()),
+        }
+    }
+    Ok((t.values().cloned().collect(), cut))
 }
 
 /// What is wrong with a trial's files by its checksums file `name` in

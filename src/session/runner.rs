@@ -26,6 +26,7 @@ pub mod apply;
 pub mod handle;
 pub mod reopen;
 pub mod sink;
+pub mod start;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

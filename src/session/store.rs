@@ -190,15 +190,8 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// A region of interest in source pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Roi {
-    pub x: u32,
-    pub y: u32,
-    pub w: u32,
-    pub h: u32,
-}
+/// A region of interest in source pixels (the frames layer's, stored as is).
+pub use crate::frames::Roi;
 
 /// The frame source of a session.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

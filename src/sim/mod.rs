@@ -31,10 +31,11 @@ use serde::{Deserialize, Serialize};
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource};
 use crate::frames::{SourceUri, SyntheticFrames};
 use crate::protocol::Protocol;
-use crate::session::engine::{Engine, EngineOptions};
+use crate::session::engine::Engine;
 use crate::session::records::EventKind;
+use crate::session::runner::start::{start, Start, Started};
 use crate::session::runner::{ClockMode, RunOutcome, Runner, RunnerOptions, SIMULATED_MARK};
-use crate::session::store::{NewSession, ProtocolRef, SourceRef, Store, TRIALS_FILE};
+use crate::session::store::{SourceRef, Store, TRIALS_FILE};
 use crate::session::Label;
 use crate::tracking::params::{PoseHoldParams, TrackingParams};
 use investigator::{InvestigatorParams, SimInvestigator};
@@ -205,35 +206,24 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
         tracking.mapping.two_dof = m;
     }
     let params = cfg.source_params();
-    let trajectory_seed = protocol.seed();
-    let new = NewSession {
+    let Started { store, engine } = start(Start {
+        sessions: &cfg.sessions,
+        protocol_path: &cfg.protocol,
+        protocol: &protocol,
         participant,
         cohort: cfg.cohort.clone(),
         investigator: "simulated".into(),
-        protocol: ProtocolRef::from_file(&cfg.protocol)?,
         source: SourceRef {
             uri: format!("synthetic:{}", params.to_query()),
             roi: None,
         },
-        tracking: serde_json::to_value(&tracking)?,
-        seeds: BTreeMap::from([
-            ("trajectory".to_string(), trajectory_seed),
+        tracking: &tracking,
+        extra_seeds: BTreeMap::from([
             ("phantom".to_string(), cfg.seed),
             ("sim_participant".to_string(), cfg.profile.seed),
             ("sim_investigator".to_string(), cfg.investigator.seed),
         ]),
-        trial_segments: protocol.trial_segment_ids(trajectory_seed),
-        started_at: chrono::Utc::now(),
-    };
-    std::fs::create_dir_all(&cfg.sessions)
-        .with_context(|| format!("create the sessions folder {}", cfg.sessions.display()))?;
-    let store = Store::create(&cfg.sessions, new)?;
-    store.keep_protocol_copy()?;
-    let engine = Engine::new(
-        &protocol,
-        trajectory_seed,
-        EngineOptions::from_tracking(&tracking),
-    );
+    })?;
     let mut runner = build_runner(engine, store, &protocol, cfg, tracking)?;
     runner.log_event(
         EventKind::Note,
@@ -386,20 +376,6 @@ pub fn resume_demo_runner(
     Ok((runner, protocol, cfg))
 }
 
-/// A CSV file as maps of column → cell.
-pub fn read_table(path: &Path) -> anyhow::Result<Vec<BTreeMap<String, String>>> {
-    let mut r = csv::Reader::from_path(path).with_context(|| format!("read {}", path.display()))?;
-    let header = r.headers()?.clone();
-    let mut out = Vec::new();
-    for rec in r.records() {
-        let rec = rec.with_context(|| format!("read {}", path.display()))?;
-        out.push(
-            header
-                .iter()
-                .zip(rec.iter())
-                .map(|(h, v)| (h.to_string(), v.to_string()))
-                .collect(),
-        );
-    }
-    Ok(out)
-}
+/// A CSV log of a session as maps of column → cell (the one session-folder
+/// reader's [`crate::session::folder::read_maps`]).
+pub use crate::session::folder::read_maps as read_table;

@@ -13,7 +13,7 @@ use crate::protocol::Pose;
 use crate::session::metrics::TrialErrors;
 use chrono::{DateTime, Utc};
 
-use crate::session::records::{self, CalibrationRow, EventKind, FrameRow, TrialStatus};
+use crate::session::records::{CalibrationRow, EventKind, FrameRow, TrialStatus};
 use crate::tracking::mapping::{Mapping1, Mapping2};
 
 /// Something that happened, in the order the runner saw it.
@@ -228,7 +228,7 @@ impl CalibrationAttempt {
                 placement: self.placement.clone(),
                 motion: self.motion.clone(),
                 attempt: self.attempt,
-                pose: record_pose(p.pose),
+                pose: p.pose,
                 point: p.point,
                 x: p.x,
                 y: p.y,
@@ -237,16 +237,6 @@ impl CalibrationAttempt {
                 reason: self.reason.clone(),
             })
             .collect()
-    }
-}
-
-/// The protocol's pose as the data files name it.
-pub fn record_pose(p: Pose) -> records::Pose {
-    match p {
-        Pose::Neutral => records::Pose::Neutral,
-        Pose::Up => records::Pose::Up,
-        Pose::Down => records::Pose::Down,
-        Pose::Right => records::Pose::Right,
     }
 }
 
