@@ -6,7 +6,8 @@
 //! - [`frames`]: sources of ultrasound images behind one interface, named by
 //!   URI (the phantom, video files, frame grabbers, OpenIGTLink), and the
 //!   preprocessing they share; [`protocol`]: study scripts, read, validated
-//!   and planned.
+//!   and planned; [`rng`]: the one random generator (SplitMix64), under
+//!   everything, so a logged seed reproduces the same stream forever.
 //! - [`tracking`]: the seed paper's tracking core (point selection,
 //!   Lucas–Kanade, the 1- and 2-DOF mappings) in its `paper` and `anchored`
 //!   configurations.
@@ -26,6 +27,7 @@ pub mod display;
 pub mod figures;
 pub mod frames;
 pub mod protocol;
+pub mod rng;
 pub mod session;
 pub mod sim;
 pub mod streams;

@@ -4,7 +4,8 @@
 //! its own, or a sibling its layer keeps apart, fails the test with the file
 //! and line.
 //!
-//! Layers, bottom up: `frames` and `protocol` (0; neither uses the other),
+//! Layers, bottom up: `rng` (the one random generator, which every layer
+//! may use and which uses nothing), `frames` and `protocol` (0; neither uses the other),
 //! `tracking` (1), `session` without its runner (2), `session::runner`,
 //! `display`, `streams`, `sim` and `dataset` (3; these may use the runner —
 //! its sink trait, its loop — but the runner uses none of them, and they do
@@ -21,6 +22,7 @@ fn unit_of(path: &[&str]) -> Option<(&'static str, u8)> {
         "frames" => ("frames", 0),
         "protocol" => ("protocol", 0),
         "figures" => ("figures", 0),
+        "rng" => ("rng", 0),
         "tracking" => ("tracking", 1),
         "session" if path.get(1) == Some(&"runner") => ("runner", 3),
         "session" => ("session", 2),
@@ -44,10 +46,11 @@ fn allowed(from: (&str, u8), to: (&str, u8)) -> bool {
         return false;
     }
     // The runner's siblings may use the runner (its sink trait, its loop);
-    // the runner uses none of them, and they do not use each other.
+    // the runner uses none of them, and they do not use each other. The
+    // random generator is a leaf under everything (it uses nothing).
     matches!(
         (from.0, to.0),
-        ("sim" | "dataset" | "display" | "streams", "runner")
+        ("sim" | "dataset" | "display" | "streams", "runner") | (_, "rng")
     )
 }
 
@@ -231,5 +234,7 @@ fn the_scanner_reads_grouped_imports_and_ignores_comments() {
     assert!(allowed(("sim", 3), ("runner", 3)));
     assert!(!allowed(("session", 2), ("runner", 3)));
     assert!(!allowed(("frames", 0), ("protocol", 0)));
+    assert!(allowed(("frames", 0), ("rng", 0)));
+    assert!(!allowed(("rng", 0), ("frames", 0)));
     assert!(allowed(("tui", 4), ("session", 2)));
 }

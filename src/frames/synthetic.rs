@@ -10,7 +10,8 @@
 
 use std::sync::Arc;
 
-use super::phantom::{Conditions, Phantom, PhantomParams, Pose, Rng};
+use super::phantom::{Conditions, Phantom, PhantomParams, Pose};
+use crate::rng::Rng;
 
 /// `synthetic:k=v,...` parameters, with defaults.
 #[derive(Debug, Clone, PartialEq)]

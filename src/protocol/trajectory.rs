@@ -6,11 +6,13 @@
 //! traversed at constant speed. Everything here is a pure function of time
 //! and, for rapid transitions only, of a seed that the caller supplies and
 //! logs: the same seed always gives the same trajectory, on every platform
-//! (our own SplitMix64, no library RNG whose stream could change). Values are
+//! (the crate's own SplitMix64, `crate::rng`, no library RNG whose stream
+//! could change). Values are
 //! screen fractions, 0 at the top / left (docs/architecture.md, Conventions). This module does not
 //! decide when a trial runs or how error is measured.
 
 use super::model::{OneDof, Segment, SegmentKind, Task2d};
+use crate::rng::{Rng, GOLDEN};
 
 /// A 1-D trial trajectory for one seed, built from a validated [`OneDof`].
 #[derive(Debug, Clone, PartialEq)]
@@ -71,12 +73,12 @@ impl Trajectory1d {
                 } => {
                     // Each segment draws from its own stream, so editing one
                     // segment leaves the others' sequences unchanged.
-                    let mut rng = SplitMix64::new(seed ^ (index as u64 + 1).wrapping_mul(GOLDEN));
-                    let entry = prev_end.unwrap_or_else(|| rng.uniform(*min, *max));
+                    let mut rng = Rng::from_state(seed ^ (index as u64 + 1).wrapping_mul(GOLDEN));
+                    let entry = prev_end.unwrap_or_else(|| rng.between(*min, *max));
                     let mut moves = Vec::new();
                     let (mut t, mut cur) = (seg.start_s, entry);
                     loop {
-                        let t0 = t + rng.uniform(*dwell_min_s, *dwell_max_s);
+                        let t0 = t + rng.between(*dwell_min_s, *dwell_max_s);
                         if t0 >= seg.end_s {
                             break;
                         }
@@ -141,8 +143,6 @@ impl Trajectory1d {
     }
 }
 
-const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
-
 fn eval(seg: &Segment, plan: &Plan, t: f64) -> f64 {
     let rel = (t - seg.start_s).max(0.0);
     match (&seg.kind, plan) {
@@ -200,10 +200,10 @@ fn ease(from: f64, to: f64, u: f64) -> f64 {
 
 /// A level in `[min, max]` at least `min_jump` from `cur`, uniform over the
 /// admissible set (no rejection loop, so the stream length is fixed).
-fn next_level(rng: &mut SplitMix64, cur: f64, min: f64, max: f64, min_jump: f64) -> f64 {
+fn next_level(rng: &mut Rng, cur: f64, min: f64, max: f64, min_jump: f64) -> f64 {
     let below = ((cur - min_jump) - min).max(0.0);
     let above = (max - (cur + min_jump)).max(0.0);
-    let u = rng.next_f64() * (below + above);
+    let u = rng.uniform() * (below + above);
     if below + above <= 0.0 {
         // Only reachable at min_jump == half the range from the centre.
         if cur - min > max - cur {
@@ -215,34 +215,6 @@ fn next_level(rng: &mut SplitMix64, cur: f64, min: f64, max: f64, min_jump: f64)
         min + u
     } else {
         cur + min_jump + (u - below)
-    }
-}
-
-/// SplitMix64 (Steele et al. 2014): tiny, fast, and fixed forever, so a
-/// logged seed reproduces a trajectory in any later version of smg.
-#[derive(Debug, Clone)]
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn new(seed: u64) -> SplitMix64 {
-        SplitMix64(seed)
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(GOLDEN);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)` with 53 bits.
-    fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next_f64()
     }
 }
 
@@ -327,14 +299,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn splitmix_is_the_published_sequence() {
-        // Reference values for seed 0 (Vigna's splitmix64.c).
-        let mut r = SplitMix64::new(0);
-        assert_eq!(r.next_u64(), 0xE220_A839_7B1D_CDAF);
-        assert_eq!(r.next_u64(), 0x6E78_9E6A_A1B9_65F4);
-    }
-
-    #[test]
     fn ease_hits_both_ends_and_the_midpoint() {
         assert_eq!(ease(0.2, 0.8, 0.0), 0.2);
         assert!((ease(0.2, 0.8, 1.0) - 0.8).abs() < 1e-12);
@@ -343,7 +307,7 @@ mod tests {
 
     #[test]
     fn next_level_respects_min_jump_and_range() {
-        let mut rng = SplitMix64::new(7);
+        let mut rng = Rng::from_state(7);
         let mut cur = 0.5;
         for _ in 0..10_000 {
             let next = next_level(&mut rng, cur, 0.1, 0.9, 0.3);

@@ -17,8 +17,8 @@ use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
-use crate::frames::phantom::Rng;
 use crate::protocol::{InstrumentKind, IntakeKind, PlanKind, Pose, Protocol};
+use crate::rng::Rng;
 use crate::session::engine::{
     Action, ActionKind, Display, DisplayPoint, HoldCue, PointColour, Refused, View,
 };

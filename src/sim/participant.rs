@@ -24,9 +24,10 @@ use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use crate::frames::phantom::{Pose as PhantomPose, Rng};
+use crate::frames::phantom::Pose as PhantomPose;
 use crate::frames::synthetic::PoseFn;
 use crate::protocol::{PlanKind, Pose};
+use crate::rng::Rng;
 use crate::session::engine::{Display, PointColour, View};
 use crate::session::Label;
 

@@ -19,7 +19,7 @@ use super::mapping::{Mapping1, Mapping2, Point};
 use super::offline::{track_source, CalibrationFrames, SecondPose, TrackError, TrackOutput};
 use super::params::TrackingParams;
 use super::robust::quantile;
-use crate::frames::phantom::{Conditions, Pose, Rng};
+use crate::frames::phantom::{Conditions, Pose};
 use crate::frames::synthetic::{
     default_calibration_frames, default_script, min_jerk, PoseFn, SyntheticParams,
     FREE_MOTION_START_S,
@@ -28,6 +28,7 @@ use crate::frames::{
     open_working, FaultKind, FrameSource, Roi, SourceEvent, SourceUri, SyntheticFrames,
     SyntheticSource,
 };
+use crate::rng::Rng;
 
 /// How the pose moves after the calibration holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
