@@ -17,6 +17,13 @@ fn main() -> ExitCode {
             std::env::set_var(k, v);
         }
     }
+    // OpenCV reads OPENCV_LOG_LEVEL while the library loads, before main:
+    // the variable set above reaches only its FFmpeg backend, so the level
+    // is also set by call (without it `capture:N` printed the GStreamer and
+    // V4L2 backends' WARN lines before smg's own, issue 21).
+    if std::env::var("OPENCV_LOG_LEVEL").as_deref() == Ok("ERROR") {
+        let _ = opencv::core::set_log_level(opencv::core::LogLevel::LOG_LEVEL_ERROR);
+    }
     let cli = match smg::cli::Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

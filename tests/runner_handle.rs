@@ -152,3 +152,43 @@ fn every_trial_and_the_session_end_have_their_frame_counts() {
         "a finished run does not stop"
     );
 }
+
+/// A runner that stops on an error publishes it in the last snapshot as
+/// one line, each cause once (issue 21, item 10), the same line the
+/// command line prints for the error `join` returns: here a per-frame file
+/// of the first trial that something other than this session left in its
+/// folder (nothing is overwritten, so the store takes run 02 and the
+/// runner stops rather than number the trial wrongly).
+#[test]
+fn a_runner_error_is_published_as_one_line() {
+    let root = TempRoot::new("runner-error");
+    let cfg = DemoConfig::new(QUICK, root.path(), 2);
+    let (runner, protocol) = new_demo_runner(&cfg).unwrap();
+    let dir = runner.store().dir().to_path_buf();
+    let ses = dir.file_name().unwrap().to_string_lossy().into_owned();
+    let sub = dir.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned();
+    let squatter = dir.join(format!(
+        "{sub}_{ses}_place-BIC_motion-prescribed_run-01_frames.csv"
+    ));
+    std::fs::write(&squatter, "not this session's\n").unwrap();
+    let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
+    let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
+    wait_for(&handle, "the runner's end", |s| s.finished.is_some());
+    let shown = match handle.snapshot().finished {
+        Some(Err(e)) => e,
+        other => panic!("expected an error, got {other:?}"),
+    };
+    let err = handle.join().expect_err("the runner stopped on an error");
+    assert_eq!(shown, smg::session::error_line::one_line(&err));
+    assert!(!shown.contains('\n'), "{shown:?}");
+    assert!(
+        shown.starts_with("session data: the engine numbers this trial run 1 but the store's next run is 2"),
+        "{shown}"
+    );
+    assert_eq!(shown.matches("run 1").count(), 1, "{shown}");
+    // The squatter is untouched.
+    assert_eq!(
+        std::fs::read_to_string(&squatter).unwrap(),
+        "not this session's\n"
+    );
+}

@@ -202,6 +202,28 @@ fn a_truncated_png_is_named() {
     fails_with(&out, &f.display().to_string());
 }
 
+/// A frame grabber that is not there: smg's own line, and nothing of
+/// OpenCV's (its GStreamer and V4L2 backends log `[ WARN:…]` lines unless
+/// told not to before they are loaded, issue 21). Skipped where
+/// /dev/video99 exists.
+#[test]
+fn a_missing_capture_device_is_one_line_without_opencvs_warnings() {
+    if std::path::Path::new("/dev/video99").exists() {
+        eprintln!("SKIPPED a_missing_capture_device: /dev/video99 exists here");
+        return;
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .args(["track", "capture:99", "--neutral", "0", "--up", "1", "--down", "2"])
+        .env_remove("OPENCV_LOG_LEVEL")
+        .env_remove("OPENCV_VIDEOIO_DEBUG")
+        .env_remove("GST_DEBUG")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("WARN"), "{err}");
+    fails_with(&out, "smg: capture:99: no such device");
+}
+
 #[test]
 fn degenerate_calibration_up_equals_neutral() {
     let out = smg(&[

@@ -118,18 +118,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 /// `cannot write FILE: No space left on device (os error 28)` does) is not
 /// repeated after it, as `{:#}` would.
 pub fn one_line(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if out.contains(&text) {
-            continue;
-        }
-        if !out.is_empty() {
-            out.push_str(": ");
-        }
-        out.push_str(&text);
-    }
-    out
+    crate::session::error_line::one_line(e.as_ref())
 }
 
 #[cfg(test)]

@@ -29,12 +29,14 @@ pub enum LabelError {
     Empty,
     /// The string is longer than [`MAX_LABEL_LEN`] characters.
     #[error(
-        "label {label:?} is {len} characters long: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9)"
+        "label {} is {len} characters long: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9)",
+        quoted(label)
     )]
     TooLong { label: String, len: usize },
     /// The string holds a character other than an ASCII letter or digit.
     #[error(
-        "label {label:?} has {found:?} at position {position}: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9), with no spaces, punctuation, path separators or accents"
+        "label {} has {found:?} at position {position}: a label is 1-{MAX_LABEL_LEN} ASCII letters and digits (A-Z, a-z, 0-9), with no spaces, punctuation, path separators or accents",
+        quoted(label)
     )]
     BadChar {
         label: String,
@@ -42,6 +44,18 @@ pub enum LabelError {
         /// 0-based character position.
         position: usize,
     },
+}
+
+/// `s` quoted for a message: whole up to 40 characters, else its first 32
+/// and an ellipsis, so that a pasted paragraph does not push the reason
+/// off the investigator's screen (the length is in the message).
+fn quoted(s: &str) -> String {
+    if s.chars().count() <= 40 {
+        format!("{s:?}")
+    } else {
+        let head: String = s.chars().take(MAX_LABEL_LEN).collect();
+        format!("{:?}", format!("{head}…"))
+    }
 }
 
 impl Label {
@@ -197,6 +211,23 @@ mod tests {
         for bad in ["P٣", "Ｐ03", "Pß"] {
             assert!(Label::new(bad).is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn a_long_label_is_quoted_short_and_the_reason_is_whole() {
+        let long = "P".repeat(300);
+        let msg = Label::new(&long).unwrap_err().to_string();
+        assert!(
+            msg.starts_with(&format!("label \"{}…\" is 300 characters long: ", "P".repeat(32))),
+            "{msg}"
+        );
+        assert!(msg.ends_with("(A-Z, a-z, 0-9)"), "{msg}");
+        assert!(msg.len() < 160, "{msg}");
+        let msg = Label::new(&format!("{long}!")).unwrap_err().to_string();
+        assert!(msg.contains("…\" has '!' at position 300"), "{msg}");
+        // A label short enough to read is quoted whole.
+        let msg = Label::new(&"a".repeat(40)).unwrap_err().to_string();
+        assert!(msg.contains(&format!("\"{}\"", "a".repeat(40))), "{msg}");
     }
 
     #[test]

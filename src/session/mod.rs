@@ -10,6 +10,7 @@
 //! - [`live`]: the live tracker (points, LK, mapping, quality) the runner and
 //!   replay share; [`recording`]: lossless trial recordings; [`replay`]:
 //!   re-tracking them offline, bit for bit; [`metrics`]: trial errors.
+//! - [`error_line`]: an error and its causes as one line, each cause once.
 //! - [`runner`] (layer 3): the loop that connects a source, the live
 //!   tracker, the engine and the store, and hands what happened to its
 //!   sinks.
@@ -21,6 +22,7 @@ pub mod check;
 pub mod collect;
 mod csvfile;
 pub mod engine;
+pub mod error_line;
 pub mod folder;
 pub mod label;
 pub mod live;

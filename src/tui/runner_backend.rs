@@ -125,8 +125,10 @@ impl SessionBackend for RunnerBackend {
             return Err("the session runner has stopped".into());
         };
         let before = h.snapshot();
-        if let Some(end) = &before.finished {
-            return Err(format!("the session runner has ended: {end:?}"));
+        match &before.finished {
+            Some(Ok(end)) => return Err(format!("the session runner has ended ({end:?})")),
+            Some(Err(e)) => return Err(format!("the session runner stopped: {e}")),
+            None => {}
         }
         if !h.send(action) {
             return Err("the session runner has ended".into());

@@ -12,7 +12,7 @@
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Block, Borders, Paragraph, Wrap};
+use ratatui::widgets::{Block, Borders, Paragraph};
 use ratatui::Frame;
 
 use super::component::{plain, Command, EventState, Keys};
@@ -20,6 +20,7 @@ use super::source_check::{CheckChoice, Finished, SourceCheckScreen};
 use super::style::Theme;
 use crate::frames::{Roi, SourceUri};
 use crate::protocol::{IntakeKind, Protocol};
+use crate::session::error_line::one_line;
 use crate::session::label::Label;
 
 /// What the form collects.
@@ -110,7 +111,7 @@ impl SetupForm {
         let v = &self.values;
         let participant =
             Label::new(v[0].trim()).map_err(|e| (0, format!("participant label: {e}")))?;
-        let protocol = Protocol::from_file(v[3].trim()).map_err(|e| (3, format!("{e:#}")))?;
+        let protocol = Protocol::from_file(v[3].trim()).map_err(|e| (3, one_line(&e)))?;
         let cohort = v[1].trim().to_string();
         let cohorts: Vec<String> = protocol
             .intake()
@@ -151,10 +152,17 @@ impl SetupForm {
 
     pub fn draw(&self, f: &mut Frame, theme: Theme) {
         let area = f.area();
+        // The reason is wrapped here, whole: the message area grows to hold
+        // it (at least two lines, as before), the form above gives way.
+        let reason = self
+            .error
+            .as_deref()
+            .map(|e| wrap(e, area.width as usize))
+            .unwrap_or_default();
         let [title, body, msg, bar] = Layout::vertical([
             Constraint::Length(1),
             Constraint::Fill(1),
-            Constraint::Length(2),
+            Constraint::Length((reason.len() as u16).max(2)),
             Constraint::Length(1),
         ])
         .areas(area);
@@ -187,13 +195,9 @@ impl SetupForm {
             Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" setup ")),
             body,
         );
-        if let Some(e) = &self.error {
-            f.render_widget(
-                Paragraph::new(e.clone())
-                    .style(theme.error())
-                    .wrap(Wrap { trim: true }),
-                msg,
-            );
+        if !reason.is_empty() {
+            let lines: Vec<Line> = reason.into_iter().map(Line::raw).collect();
+            f.render_widget(Paragraph::new(lines).style(theme.error()), msg);
         }
         let mut spans = Vec::new();
         for c in self.commands() {
@@ -203,6 +207,39 @@ impl SetupForm {
         f.render_widget(Paragraph::new(Line::from(spans)), bar);
         let _ = Rect::default();
     }
+}
+
+/// `text` wrapped at word boundaries to lines of at most `width`
+/// characters; a word longer than a line is split across lines. Nothing is
+/// dropped but the spaces where lines break.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let width = width.max(1);
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    let mut used = 0;
+    for word in text.split_whitespace() {
+        let mut rest: Vec<char> = word.chars().collect();
+        if used > 0 && used + 1 + rest.len() > width {
+            lines.push(std::mem::take(&mut line));
+            used = 0;
+        }
+        if used > 0 {
+            line.push(' ');
+            used += 1;
+        }
+        while used + rest.len() > width {
+            let take = width - used;
+            line.extend(rest.drain(..take));
+            lines.push(std::mem::take(&mut line));
+            used = 0;
+        }
+        used += rest.len();
+        line.extend(rest);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
 }
 
 /// What the setup hands back: the form's values and, for a live source,

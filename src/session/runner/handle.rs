@@ -109,7 +109,7 @@ impl RunnerHandle {
                 let mut snap = runner.snapshot();
                 snap.finished = Some(match &result {
                     Ok(o) => Ok(*o),
-                    Err(e) => Err(format!("{e:#}")),
+                    Err(e) => Err(crate::session::error_line::one_line(e)),
                 });
                 *out.lock().unwrap_or_else(|e| e.into_inner()) = snap;
                 result
