@@ -8,7 +8,7 @@
 
 use std::io::{BufRead, BufReader, Lines};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::Mutex;
 
 static VENV: Mutex<Option<PathBuf>> = Mutex::new(None);
@@ -102,6 +102,32 @@ impl Peer {
         Peer { child, lines, port }
     }
 
+    /// A live peer fed frames by the test (`--frames -`): write each as
+    /// [`live_frame`] makes it to the returned stdin; closing it ends the
+    /// peer.
+    pub fn start_live(extra: &[&str]) -> (Peer, ChildStdin) {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/igtl_server.py");
+        let mut child = Command::new(python())
+            .arg(script)
+            .args(["--frames", "-", "--width", "1", "--height", "1"])
+            .args(extra)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start tests/peers/igtl_server.py");
+        let stdin = child.stdin.take().unwrap();
+        let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+        let first = lines
+            .next()
+            .and_then(|l| l.ok())
+            .unwrap_or_else(|| panic!("peer exited before listening: {:?}", child.wait()));
+        let port = first
+            .strip_prefix("PORT ")
+            .and_then(|p| p.parse().ok())
+            .unwrap_or_else(|| panic!("peer said {first:?}, expected PORT <n>"));
+        (Peer { child, lines, port }, stdin)
+    }
+
     /// Waits for the peer to exit cleanly and returns the lines it printed
     /// after `PORT`.
     pub fn finish(mut self) -> Vec<String> {
@@ -110,6 +136,14 @@ impl Peer {
         assert!(status.success(), "peer failed: {status}; said {lines:?}");
         lines
     }
+}
+
+/// One frame for a live peer's stdin: `WIDTH HEIGHT` and the pixels.
+pub fn live_frame(width: usize, height: usize, pixels: &[u8]) -> Vec<u8> {
+    assert_eq!(pixels.len(), width * height);
+    let mut out = format!("{width} {height}\n").into_bytes();
+    out.extend_from_slice(pixels);
+    out
 }
 
 impl Drop for Peer {

@@ -21,6 +21,13 @@ one hangs up and goes on streaming to it, as PlusServer does (`smg run`
 checks a source, closes, then connects again for the session). With --pace it prints "SPAN <s>" before its
 last line: the seconds from the first frame written to the last.
 
+With --frames - it is a live scanner fed by the test: frames come on
+stdin, each a line "WIDTH HEIGHT" and then WIDTH*HEIGHT uint8 pixels, and
+each is sent as it comes to the client connected then (none: it is dropped,
+as a scanner's frames are), with the next client taken when one leaves,
+until stdin ends; it prints "SENT <n>". The size may change from one frame
+to the next (tests/runner_frame_size.rs: a depth change mid-trial).
+
 Used by tests/igtl_pyigtl.rs; loopback only.
 """
 
@@ -67,6 +74,8 @@ def main():
     ap.add_argument("--resize-after", type=int, default=-1, help="half-width frames from here")
     ap.add_argument("--serve-again", action="store_true", help="after a client, the next one")
     a = ap.parse_args()
+    if a.frames == "-":
+        return live_from_stdin(a)
 
     dtype = np.dtype("<u2") if a.dtype == "uint16" else np.dtype("u1")
     data = np.fromfile(a.frames, dtype=dtype)
@@ -136,6 +145,37 @@ def main():
         if a.pace and len(sent_at) > 1:
             print(f"SPAN {sent_at[-1] - sent_at[0]:.6f}", flush=True)
         print(f"SENT {count}", flush=True)
+    server.stop()
+
+
+def live_from_stdin(a):
+    """Frames from stdin, sent as they come (see the module's text)."""
+    sx, sy = (float(v) for v in a.spacing.split(","))
+    matrix = np.diag([sx, sy, 1.0, 1.0])
+    server = pyigtl.OpenIGTLinkServer(port=a.port, local_server=True)
+    print(f"PORT {server.server_address[1]}", flush=True)
+    stdin = sys.stdin.buffer
+    sent = 0
+    i = 0
+    while True:
+        head = stdin.readline()
+        if not head:
+            break
+        w, h = (int(v) for v in head.split())
+        px = stdin.read(w * h)
+        if len(px) < w * h:
+            break
+        if not server.is_connected():
+            i += 1
+            continue
+        frame = np.frombuffer(px, dtype=np.uint8).reshape(1, h, w)
+        msg = pyigtl.ImageMessage(frame, ijk_to_world_matrix=matrix,
+                                  timestamp=time.time(), device_name="Image_Reference")
+        msg.header_version = a.header_version
+        if send(server, msg):
+            sent += 1
+        i += 1
+    print(f"SENT {sent}", flush=True)
     server.stop()
 
 
