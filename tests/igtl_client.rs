@@ -91,14 +91,25 @@ fn stalled_sender_is_a_disconnect_after_the_timeout() {
     let mut src = IgtlSource::connect("127.0.0.1", port, quick()).unwrap();
     expect_frame(src.next_event(), 0);
     let t0 = Instant::now();
-    match src.next_event() {
+    let logged = match src.next_event() {
         SourceEvent::Fault(f) => {
             assert_eq!(f.kind, FaultKind::Disconnected);
-            assert!(f.message.contains("stalled: no data for"), "{f}");
             assert!(f.message.contains("igtl://127.0.0.1:"), "{f}");
+            // The idle time the source measured, as the fault logs it.
+            f.message
+                .split("stalled: no data for ")
+                .nth(1)
+                .and_then(|r| r.split(" s (stall timeout 0.4 s)").next())
+                .and_then(|x| x.parse::<f64>().ok())
+                .unwrap_or_else(|| panic!("no idle time and stall timeout in {f}"))
         }
         other => panic!("{other:?}"),
-    }
+    };
+    // Never given up before the timeout (the give-up time of the README's
+    // reliability table: the stall timeout, plus at most a 0.1 s read poll
+    // and scheduling).
+    assert!(logged >= 0.4, "gave up after {logged} s, before 0.4 s");
+    assert!(logged < 1.4, "gave up only after {logged} s");
     let waited = t0.elapsed();
     assert!(
         waited >= Duration::from_millis(400) && waited < Duration::from_millis(1400),
