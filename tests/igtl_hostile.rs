@@ -36,7 +36,9 @@ fn peak_mib(pid: u32) -> Option<f64> {
 }
 
 fn frame(i: u64) -> Vec<u8> {
-    let px: Vec<u8> = (0..128 * 128).map(|k| ((k * 7 + i as usize * 13) % 251) as u8).collect();
+    let px: Vec<u8> = (0..128 * 128)
+        .map(|k| ((k * 7 + i as usize * 13) % 251) as u8)
+        .collect();
     message(
         1,
         "IMAGE",
@@ -106,7 +108,10 @@ fn hostile_igtl_input_keeps_memory_bounded() {
     let pid = child.id();
     let until = Instant::now() + Duration::from_secs(60);
     while !hostile_sent.load(Ordering::Relaxed) {
-        assert!(Instant::now() < until, "the hostile messages were never sent");
+        assert!(
+            Instant::now() < until,
+            "the hostile messages were never sent"
+        );
         assert!(child.try_wait().unwrap().is_none(), "smg ended early");
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -131,7 +136,10 @@ fn hostile_igtl_input_keeps_memory_bounded() {
         .and_then(|l| l.split_whitespace().next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no frames line:\n{stdout}"));
-    assert!(frames > 30, "{frames} frames: the stream did not go on\n{stdout}");
+    assert!(
+        frames > 30,
+        "{frames} frames: the stream did not go on\n{stdout}"
+    );
     assert!(
         peak < BOUND_MIB,
         "peak resident {peak:.0} MiB, over {BOUND_MIB} MiB\n{stdout}"
@@ -188,7 +196,10 @@ fn a_stalled_stream_is_given_up_at_the_stall_timeout() {
         .and_then(|r| r.split(" s (stall timeout 5.0 s)").next())
         .and_then(|x| x.parse().ok())
         .unwrap_or_else(|| panic!("no stall and its timeout in the verdict:\n{stdout}"));
-    assert!((5.0..5.5).contains(&logged), "idle {logged} s logged\n{stdout}");
+    assert!(
+        (5.0..5.5).contains(&logged),
+        "idle {logged} s logged\n{stdout}"
+    );
     assert!(
         (5.0..6.0).contains(&gave_up),
         "gave up {gave_up:.2} s after the last byte\n{stdout}"

@@ -288,10 +288,14 @@ fn a_frame_size_change_mid_trial_interrupts_it_and_requires_a_new_calibration() 
     let fault_t: f64 = fault["t_s"].parse().unwrap();
     let frames = read_table(&dir.join(&run1["frames_file"])).unwrap();
     let last_t: f64 = frames.last().unwrap()["t_s"].parse().unwrap();
-    assert!(last_t <= fault_t, "a row at {last_t} s after the fault at {fault_t} s");
     assert!(
-        ev.iter().any(|e| e["kind"] == "fault"
-            && e["detail"].starts_with(&format!("reconnected to {uri}"))),
+        last_t <= fault_t,
+        "a row at {last_t} s after the fault at {fault_t} s"
+    );
+    assert!(
+        ev.iter()
+            .any(|e| e["kind"] == "fault"
+                && e["detail"].starts_with(&format!("reconnected to {uri}"))),
         "{ev:#?}"
     );
     // No trial started again before a new calibration.
@@ -311,5 +315,9 @@ fn a_frame_size_change_mid_trial_interrupts_it_and_requires_a_new_calibration() 
         serde_json::from_slice(&std::fs::read(dir.join("session.json")).unwrap()).unwrap();
     assert_eq!(serde_json::to_value(m.status).unwrap(), "in_progress");
     assert!(!dir.join(".lock").exists(), "the lock is left");
-    assert!(ev.last().unwrap()["kind"] == "session_stop", "{:?}", ev.last());
+    assert!(
+        ev.last().unwrap()["kind"] == "session_stop",
+        "{:?}",
+        ev.last()
+    );
 }

@@ -166,7 +166,13 @@ fn a_runner_error_is_published_as_one_line() {
     let (runner, protocol) = new_demo_runner(&cfg).unwrap();
     let dir = runner.store().dir().to_path_buf();
     let ses = dir.file_name().unwrap().to_string_lossy().into_owned();
-    let sub = dir.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned();
+    let sub = dir
+        .parent()
+        .unwrap()
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
     let squatter = dir.join(format!(
         "{sub}_{ses}_place-BIC_motion-prescribed_run-01_frames.csv"
     ));
@@ -182,7 +188,9 @@ fn a_runner_error_is_published_as_one_line() {
     assert_eq!(shown, smg::session::error_line::one_line(&err));
     assert!(!shown.contains('\n'), "{shown:?}");
     assert!(
-        shown.starts_with("session data: the engine numbers this trial run 1 but the store's next run is 2"),
+        shown.starts_with(
+            "session data: the engine numbers this trial run 1 but the store's next run is 2"
+        ),
         "{shown}"
     );
     assert_eq!(shown.matches("run 1").count(), 1, "{shown}");

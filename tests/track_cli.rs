@@ -213,7 +213,16 @@ fn a_missing_capture_device_is_one_line_without_opencvs_warnings() {
         return;
     }
     let out = Command::new(env!("CARGO_BIN_EXE_smg"))
-        .args(["track", "capture:99", "--neutral", "0", "--up", "1", "--down", "2"])
+        .args([
+            "track",
+            "capture:99",
+            "--neutral",
+            "0",
+            "--up",
+            "1",
+            "--down",
+            "2",
+        ])
         .env_remove("OPENCV_LOG_LEVEL")
         .env_remove("OPENCV_VIDEOIO_DEBUG")
         .env_remove("GST_DEBUG")

@@ -42,7 +42,10 @@ fn a_long_labels_reason_is_wrapped_whole_never_cut() {
     let why = form.error.clone().expect("the label is refused");
     assert!(why.starts_with("participant label: label \""), "{why}");
     assert!(why.contains("is 300 characters long"), "{why}");
-    assert!(why.ends_with("ASCII letters and digits (A-Z, a-z, 0-9)"), "{why}");
+    assert!(
+        why.ends_with("ASCII letters and digits (A-Z, a-z, 0-9)"),
+        "{why}"
+    );
     assert!(!why.contains('\n'), "{why:?}");
     for (w, h) in [(80, 24), (40, 24)] {
         let (screen, shown) = screen_words(&form, w, h);

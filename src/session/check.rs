@@ -212,7 +212,10 @@ pub fn check_session(f: &SessionFolder, deep: bool) -> Checked {
     }
     if deep {
         match replay_session(&f.dir, None) {
-            Err(e) => p.push(format!("replay: {}", super::error_line::one_line(e.as_ref()))),
+            Err(e) => p.push(format!(
+                "replay: {}",
+                super::error_line::one_line(e.as_ref())
+            )),
             Ok(trials) => {
                 for t in trials {
                     if matches!(

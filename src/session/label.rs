@@ -218,7 +218,10 @@ mod tests {
         let long = "P".repeat(300);
         let msg = Label::new(&long).unwrap_err().to_string();
         assert!(
-            msg.starts_with(&format!("label \"{}…\" is 300 characters long: ", "P".repeat(32))),
+            msg.starts_with(&format!(
+                "label \"{}…\" is 300 characters long: ",
+                "P".repeat(32)
+            )),
             "{msg}"
         );
         assert!(msg.ends_with("(A-Z, a-z, 0-9)"), "{msg}");
