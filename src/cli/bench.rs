@@ -181,7 +181,7 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
         for (name, p) in &vars {
             match crate::tracking::accuracy::per_frame_cost_ms(&s, p, 600) {
                 Ok((m, p95)) => println!("{name:<20} {m:>10.2} {p95:>10.2}"),
-                Err(e) => println!("{name:<20} failed: {e:#}"),
+                Err(e) => println!("{name:<20} failed: {}", super::one_line(&e)),
             }
         }
     }
@@ -225,7 +225,7 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
                 f.ms_per_frame,
                 format!("{} of {}", f.contraction_fallback, f.contraction_frames)
             ),
-            Err(e) => println!("{name:<20} failed: {e:#}"),
+            Err(e) => println!("{name:<20} failed: {}", super::one_line(&e)),
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -260,7 +260,7 @@ fn coupled(vars: &[(String, TrackingParams)], want: &dyn Fn(&str) -> bool) -> an
             let tracked = match track(s, p) {
                 Ok(t) => t,
                 Err(e) => {
-                    println!("{name:<20} tracking failed: {e:#}");
+                    println!("{name:<20} tracking failed: {}", super::one_line(&e));
                     continue;
                 }
             };
