@@ -67,9 +67,9 @@ fn run_and_fill(t: &mut Tmux, root: &Path, source: &str) {
         ),
     );
     t.wait_for("start session");
-    // The focus is on the cohort (the participant was given).
-    t.text("uninjured");
-    t.key("Down");
+    // The focus is on the cohort (the participant was given); it is
+    // picked: 1 is the first choice, and the focus moves on.
+    t.text("1");
     t.text("AB");
     t.key("Enter");
 }

@@ -50,10 +50,15 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
     let cohort = s
         .lines()
         .find_map(|l| l.split("cohort: one of ").nth(1))
-        .and_then(|r| r.split([',', ' ']).next())
+        .and_then(|r| r.split([',', ' ', ';']).next())
         .unwrap()
         .to_string();
+    // The cohort is picked, not typed (issue #15 item 6): letters do
+    // nothing there, 1 picks the first choice.
     t.text(&cohort);
+    t.key("Enter");
+    t.wait_for("cohort: one of ");
+    t.text("1");
     t.key("Enter");
     t.wait_for("investigator initials: 1 to 4 letters");
     t.text("AB");

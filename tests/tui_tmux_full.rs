@@ -331,10 +331,15 @@ fn setup(t: &Tmux) {
     let cohort = s
         .lines()
         .find_map(|l| l.split("cohort: one of ").nth(1))
-        .and_then(|r| r.split([',', ' ']).next())
+        .and_then(|r| r.split([',', ' ', ';']).next())
         .unwrap()
         .to_string();
+    // The cohort is picked, not typed (issue #15 item 6): letters do
+    // nothing there, 1 picks the first choice.
     t.text(&cohort);
+    t.key("Enter");
+    t.wait_for("cohort: one of ");
+    t.text("1");
     t.key("Enter");
     t.wait_for("investigator initials: 1 to 4 letters");
     t.text("AB");

@@ -136,14 +136,38 @@ pub fn tmux_available() -> bool {
         .is_ok_and(|o| o.status.success())
 }
 
-/// The id of the step on screen, from its box title `┌ kind: id ─…`.
+/// The step on screen as (kind, plan step id), from the header's
+/// `step i/N` (or `ended`) looked up in `protocols/quick.toml`'s plan, the
+/// protocol every tmux test walks: the screens show no internal ids
+/// (issue #15 item 8), so the test names the step from the plan the way
+/// the UI numbers it.
 pub fn step_on_screen(s: &str) -> Option<(String, String)> {
-    s.lines().find_map(|l| {
-        let t = l.strip_prefix('┌')?.trim_start();
-        let (kind, rest) = t.split_once(": ")?;
-        let id = rest.split_whitespace().next()?;
-        (!kind.contains(' ')).then(|| (kind.to_string(), id.to_string()))
-    })
+    static PLAN: std::sync::OnceLock<Vec<(String, String)>> = std::sync::OnceLock::new();
+    let plan = PLAN.get_or_init(|| {
+        smg::protocol::Protocol::from_file(format!(
+            "{}/protocols/quick.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .expect("protocols/quick.toml")
+        .plan()
+        .iter()
+        .map(|p| (p.kind.name().to_string(), p.id.clone()))
+        .collect()
+    });
+    let header = s.lines().find(|l| l.contains(" · sub-"))?;
+    if header.contains(" · ended") {
+        // The end screen says so in its box.
+        return s
+            .contains("The session is complete.")
+            .then(|| ("end".to_string(), "end".to_string()));
+    }
+    let i = header.split(" · ").find_map(|part| {
+        let (i, n) = part.trim().strip_prefix("step ")?.split_once('/')?;
+        (n.trim().parse::<usize>().ok()? == plan.len()).then_some(i.parse::<usize>().ok()?)
+    })?;
+    // The body must be a step's box (not the setup form or a modal alone).
+    s.lines().any(|l| l.starts_with('┌')).then_some(())?;
+    plan.get(i.checked_sub(1)?).cloned()
 }
 
 /// The help bar: the last non-empty lines, joined.
@@ -235,7 +259,7 @@ pub fn complete_form(t: &Tmux, step: &str) {
         }
         let value = &shown[focus].value;
         let h = help(&s);
-        if value.contains("Enter, type a number") {
+        if value.contains("type a number") {
             t.key("Enter");
             t.text("30");
             t.key("Enter");

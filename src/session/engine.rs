@@ -36,6 +36,9 @@ use crate::session::records::{
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
 use crate::tracking::params::PoseHoldParams;
 use answers::Answers;
+/// One intake answer checked alone, as the engine checks it at commit: a
+/// form refuses a value at its field with the engine's own words.
+pub use answers::check_intake;
 
 /// Settings of an engine that are not in the protocol.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,6 +88,39 @@ pub struct View {
     /// The running trial and its run number (the store's, the per-frame
     /// file's), so a UI never has to guess it.
     pub running: Option<(TrialId, u32)>,
+    /// The trial the current step belongs to (its attach, choice,
+    /// calibration and practice steps too), named as its trials are: the
+    /// one source of a step's placement and motion for titles. `None` for
+    /// consent, surveys and the 2-DOF steps before a placement is chosen.
+    pub combination: Option<TrialId>,
+    /// Where a skip now would continue: the plan index after the steps it
+    /// passes over (from the current one), so a UI can say what a skip
+    /// also skips before it is confirmed. `None` once the session is over.
+    pub skip_to: Option<usize>,
+}
+
+impl TrialId {
+    /// Whether this is a trial of the 2-DOF phase.
+    pub fn is_two_dof(&self) -> bool {
+        self.motion == label(TWO_DOF_MOTION)
+    }
+
+    /// How people read it: `BIC prescribed`, `2-DOF workspace at SCM`.
+    pub fn title(&self) -> String {
+        if self.is_two_dof() {
+            let task = self.task.as_deref().unwrap_or("phase");
+            if self.placement.is_empty() {
+                format!("2-DOF {task}")
+            } else {
+                format!("2-DOF {task} at {}", self.placement)
+            }
+        } else {
+            match &self.task {
+                Some(t) => format!("{} {} {t}", self.placement, self.motion),
+                None => format!("{} {}", self.placement, self.motion),
+            }
+        }
+    }
 }
 
 /// Start of the decision event that records a self-selected motion
@@ -365,6 +401,23 @@ impl Engine {
             outcome: self.outcome,
             t_s: self.now,
             running: self.running().map(|r| (r.id.clone(), r.run)),
+            combination: self.combination(),
+            skip_to: (self.index < self.plan.len()).then(|| self.skip_span()),
+        }
+    }
+
+    /// See [`View::combination`].
+    fn combination(&self) -> Option<TrialId> {
+        let step = self.plan.get(self.index)?;
+        if is_2d_kind(&step.kind) {
+            let task = match &step.kind {
+                PlanKind::Task2d { task, .. } => Some(task.as_str()),
+                _ => None,
+            };
+            self.placement_2d.as_ref()?;
+            Some(self.trial_id_2d(task))
+        } else {
+            (step.placement.is_some() && step.motion.is_some()).then(|| self.trial_id_1d(step))
         }
     }
 
@@ -1908,7 +1961,31 @@ impl Engine {
                 }
                 s
             }
-            StepState::Practising { since } => format!("practising for {:.0} s", self.now - since),
+            StepState::Practising { since } => {
+                let done = (self.now - since).max(0.0);
+                match step.kind {
+                    PlanKind::Practice {
+                        limit_s: Some(limit),
+                    }
+                    | PlanKind::Practice2d {
+                        limit_s: Some(limit),
+                    } => {
+                        // Said before the limit ends it (the last 5 s, or
+                        // the last third of a short practice).
+                        let left = (limit - done).max(0.0);
+                        let warn = left <= (limit / 3.0).min(5.0);
+                        let mut s = format!("practising: {:.0} of {limit:.0} s", done.floor());
+                        if warn {
+                            s.push_str(&format!(
+                                "; ends by itself in {:.0} s",
+                                left.ceil().max(1.0)
+                            ));
+                        }
+                        s
+                    }
+                    _ => format!("practising for {done:.0} s"),
+                }
+            }
             StepState::Trial { phase, completed } => match phase {
                 TrialPhase::Ready => format!("{completed} complete; ready to start"),
                 TrialPhase::Countdown { until } => {

@@ -18,7 +18,7 @@ use super::component::{
 };
 use super::screens::{is_trial_running, Screen};
 use super::style::Theme;
-use super::widgets::{draw_overview, draw_trial_result};
+use super::widgets::{draw_overview, draw_trial_result, overview_rows};
 use crate::session::engine::{Action, ActionKind};
 use crate::session::records::{PAUSE_END, PAUSE_START};
 
@@ -59,6 +59,9 @@ pub struct App<B> {
     pub participant: String,
     /// The cohort given at setup, offered as the intake's answer.
     pub cohort: Option<String>,
+    /// A simulated session (`smg demo`): the header says so and the quit
+    /// dialog names `smg demo --resume`.
+    pub simulated: bool,
 }
 
 impl<B: Clone> Clone for App<B> {
@@ -76,6 +79,7 @@ impl<B: Clone> Clone for App<B> {
             results_seen: self.results_seen,
             participant: self.participant.clone(),
             cohort: self.cohort.clone(),
+            simulated: self.simulated,
         }
     }
 }
@@ -97,6 +101,7 @@ impl<B: SessionBackend> App<B> {
             results_seen,
             participant: participant.to_string(),
             cohort,
+            simulated: false,
         };
         app.refresh();
         app.screen_step = Some("(none)".into());
@@ -120,7 +125,9 @@ impl<B: SessionBackend> App<B> {
         let n = self.snap.trials.finished.len();
         if n > self.results_seen {
             self.results_seen = n;
-            if self.modal.is_none() {
+            // A newer result replaces an older one still shown: only the
+            // newest trial keeps its trace, so the older chart would be empty.
+            if matches!(self.modal, None | Some(Modal::Result(_))) {
                 self.modal = Some(Modal::Result(n - 1));
             }
         }
@@ -238,7 +245,9 @@ impl<B: SessionBackend> App<B> {
             KeyCode::Char('p') => Msg::TogglePause,
             KeyCode::Char('s') => Msg::AskText {
                 title: "Skip: why?".into(),
-                then: TextPurpose::Skip,
+                then: TextPurpose::Skip {
+                    scope: self.skip_scope(),
+                },
             },
             KeyCode::Char('a') => Msg::AskText {
                 title: if running {
@@ -330,9 +339,76 @@ impl<B: SessionBackend> App<B> {
     }
 
     fn send(&mut self, a: Action) {
-        // Success shows as the engine's new status; a refusal says why.
-        self.message = self.backend.send(a).err().map(|e| (true, e));
+        // Success shows as the engine's new status (a note, which changes
+        // no status, is confirmed here); a refusal says why.
+        let note = match &a {
+            Action::Note { text } if !text.starts_with(PAUSE_START) && !text.starts_with(PAUSE_END) => {
+                Some(text.clone())
+            }
+            _ => None,
+        };
+        self.message = match self.backend.send(a) {
+            Err(e) => Some((true, e)),
+            Ok(()) => note.map(|text| {
+                (
+                    false,
+                    format!(
+                        "note saved to events.csv at {} into the session: {text}",
+                        clock(self.snap.view.t_s)
+                    ),
+                )
+            }),
+        };
         self.refresh();
+    }
+
+    /// What a skip here passes over, in words: `this calibration, and the
+    /// practice and trial 1 of BIC prescribed that follow`.
+    pub fn skip_scope(&self) -> String {
+        let v = &self.snap.view;
+        let (Some(i), Some(to)) = (v.prompt.step_index, v.skip_to) else {
+            return "this step".into();
+        };
+        let plan = self.backend.protocol().plan();
+        let word = |k: &crate::protocol::PlanKind, trial: Option<u32>| -> String {
+            use crate::protocol::PlanKind as K;
+            match k {
+                K::Attach => "the probe's attachment".into(),
+                K::ChooseMotion { .. } => "the motion's choice".into(),
+                K::ChoosePlacement2d { .. } => "the 2-DOF placement's choice".into(),
+                K::Calibrate { .. } | K::Calibrate2d { .. } => "calibration".into(),
+                K::Practice { .. } | K::Practice2d { .. } => "practice".into(),
+                K::Trial { .. } => match trial {
+                    Some(n) => format!("trial {n}"),
+                    None => "trial".into(),
+                },
+                K::Task2d { task, .. } => format!("the {task} task"),
+                k => k.name().replace('_', " "),
+            }
+        };
+        let Some(cur) = plan.get(i) else {
+            return "this step".into();
+        };
+        let what = v
+            .combination
+            .as_ref()
+            .map(|c| format!(" of {}", c.title()))
+            .unwrap_or_default();
+        let here = format!("this {}", word(&cur.kind, cur.trial));
+        let rest: Vec<String> = plan
+            .get(i + 1..to.min(plan.len()))
+            .unwrap_or(&[])
+            .iter()
+            .map(|s| word(&s.kind, s.trial))
+            .collect();
+        match rest.as_slice() {
+            [] => format!("{here}{what}"),
+            [one] => format!("{here}, and also the {one}{what} that follows"),
+            [init @ .., last] => format!(
+                "{here}, and also the {} and {last}{what} that follow",
+                init.join(", ")
+            ),
+        }
     }
 
     // ------------------------------------------------------------ draw
@@ -362,10 +438,22 @@ impl<B: SessionBackend> App<B> {
         if self.overview && !wide {
             draw_overview(f, body, ctx.protocol, &self.snap, t);
         } else if wide {
+            // The overview as tall as its rows; under it the screen's
+            // figures or live trace, so the preview and the participant's
+            // screen can use the main column (issue #15 item 12).
             let [main, side] =
                 Layout::horizontal([Constraint::Fill(1), Constraint::Length(54)]).areas(body);
-            self.screen.draw(f, main, &ctx);
-            draw_overview(f, side, ctx.protocol, &self.snap, t);
+            let ov_h = (overview_rows(ctx.protocol, &self.snap).len() as u16 + 3)
+                .min(side.height.saturating_sub(10));
+            if self.screen.uses_extra() {
+                let [ov, extra] =
+                    Layout::vertical([Constraint::Length(ov_h), Constraint::Fill(1)]).areas(side);
+                self.screen.draw_in(f, main, &ctx, Some(extra));
+                draw_overview(f, ov, ctx.protocol, &self.snap, t);
+            } else {
+                self.screen.draw(f, main, &ctx);
+                draw_overview(f, side, ctx.protocol, &self.snap, t);
+            }
         } else {
             self.screen.draw(f, body, &ctx);
         }
@@ -393,7 +481,12 @@ impl<B: SessionBackend> App<B> {
         };
         let t = v.t_s.max(0.0) as u64;
         format!(
-            " smg run · sub-{} · {} · {step} · {}:{:02}:{:02}",
+            " {} · sub-{} · {} · {step} · {}:{:02}:{:02}",
+            if self.simulated {
+                "smg demo · SIMULATED"
+            } else {
+                "smg run"
+            },
             self.participant,
             self.backend.protocol().meta().id,
             t / 3600,
@@ -556,24 +649,44 @@ impl<B: SessionBackend> App<B> {
                     area,
                 );
             }
-            Modal::Confirm { question, .. } => self.question(f, centered(64, 5), question),
-            Modal::Quit => self.question(
-                f,
-                centered(64, 5),
-                "Quit now? Everything so far is saved; continue later with smg run --resume DIR.",
-            ),
+            Modal::Confirm { question, .. } => {
+                let h = (question.chars().count() as u16 / 56 + 3).max(5);
+                self.question(f, centered(64, h), question)
+            }
+            Modal::Quit => {
+                let q = self.quit_question();
+                let h = (q.chars().count() as u16 / 56 + 3).max(5);
+                self.question(f, centered(64, h), &q)
+            }
             Modal::Paused { since_s } => {
                 let area = centered(50, 5);
                 f.render_widget(Clear, area);
                 f.render_widget(
                     Paragraph::new(vec![
                         Line::styled("PAUSED — rest break", t.bold()),
-                        Line::raw(format!("since {:.0} s into the session", since_s)),
+                        Line::raw(format!(
+                            "paused for {} (since {} into the session)",
+                            duration(self.snap.view.t_s - since_s),
+                            clock(*since_s)
+                        )),
                     ])
+                    .wrap(Wrap { trim: true })
                     .block(Block::default().borders(Borders::ALL)),
                     area,
                 );
             }
+        }
+    }
+
+    /// The quit dialog's question, with the command that continues this
+    /// very session.
+    pub fn quit_question(&self) -> String {
+        let cmd = if self.simulated { "smg demo" } else { "smg run" };
+        match &self.snap.session_dir {
+            Some(d) => format!(
+                "Quit now? Everything so far is saved; continue later with {cmd} --resume {d}"
+            ),
+            None => format!("Quit now? Everything so far is saved; continue later with {cmd} --resume <the session folder>"),
         }
     }
 
@@ -664,7 +777,12 @@ fn modal_event(m: &mut Modal, key: KeyEvent, out: &mut Vec<Msg>) -> EventState {
 fn text_msg(then: TextPurpose, text: String) -> Msg {
     match then {
         TextPurpose::Note => Msg::Send(Action::Note { text }),
-        TextPurpose::Skip => Msg::Send(Action::Skip { reason: text }),
+        // Said before it happens: a skip at a calibration also skips the
+        // practice and trial that need it (issue #15 item 9).
+        TextPurpose::Skip { scope } => Msg::AskConfirm {
+            question: format!("Skip {scope} ({text})?"),
+            then: Action::Skip { reason: text },
+        },
         TextPurpose::Reject => Msg::Send(Action::RejectCalibration { reason: text }),
         TextPurpose::Choose => Msg::Send(Action::Choose { value: text }),
         TextPurpose::Abort { trial_running } => Msg::AskConfirm {
@@ -700,6 +818,26 @@ pub fn help_bar(cmds: &[Command], t: Theme, width: u16) -> Vec<Line<'static>> {
         lines.push(Line::from(spans));
     }
     lines
+}
+
+/// Session time as `m:ss` (`h:mm:ss` from an hour on).
+fn clock(t_s: f64) -> String {
+    let t = t_s.max(0.0) as u64;
+    if t >= 3600 {
+        format!("{}:{:02}:{:02}", t / 3600, t / 60 % 60, t % 60)
+    } else {
+        format!("{}:{:02}", t / 60, t % 60)
+    }
+}
+
+/// A length of time: `12 s`, `3 min 05 s`.
+fn duration(s: f64) -> String {
+    let t = s.max(0.0) as u64;
+    if t < 60 {
+        format!("{t} s")
+    } else {
+        format!("{} min {:02} s", t / 60, t % 60)
+    }
 }
 
 /// Intake answers known from the setup form (the cohort).

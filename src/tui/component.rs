@@ -102,7 +102,11 @@ pub enum Msg {
 #[derive(Debug, Clone, PartialEq)]
 pub enum TextPurpose {
     Note,
-    Skip,
+    /// Skip with this reason (confirmed next, saying what is skipped:
+    /// `scope`, from [`crate::tui::app::App::skip_scope`]).
+    Skip {
+        scope: String,
+    },
     /// Abort with this reason (confirmed next).
     Abort {
         trial_running: bool,

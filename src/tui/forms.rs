@@ -20,7 +20,7 @@ use ratatui::Frame;
 
 use super::component::{handles, plain, Command, Component, Ctx, EventState, Keys, Msg};
 use crate::protocol::{Choice, Instrument, InstrumentKind, IntakeField, IntakeKind};
-use crate::session::engine::ActionKind;
+use crate::session::engine::{check_intake, ActionKind};
 
 /// How one item is answered.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,9 +34,11 @@ pub enum ItemKind {
     Choice {
         choices: Vec<Choice>,
     },
-    /// Free text, or a number typed as text.
+    /// Free text, or a number typed as text (digits start typing at
+    /// once), with its allowed range in words (`18 to 110`).
     Text {
         numeric: bool,
+        range: Option<String>,
     },
     Rank {
         n: usize,
@@ -70,6 +72,12 @@ pub struct Form {
     pub draft: BTreeMap<String, String>,
     focus: usize,
     mode: Mode,
+    /// The intake's fields (empty for a survey): a typed value is checked
+    /// at its field with the engine's [`check_intake`].
+    intake: Vec<IntakeField>,
+    /// Why the value typed at the focused field was refused, shown under
+    /// it in full until it is corrected.
+    pub field_error: Option<String>,
 }
 
 impl Form {
@@ -99,7 +107,10 @@ impl Form {
                     id: it.id.clone(),
                     text: it.text.clone(),
                     kind: match kind {
-                        InstrumentKind::FreeText => ItemKind::Text { numeric: false },
+                        InstrumentKind::FreeText => ItemKind::Text {
+                            numeric: false,
+                            range: None,
+                        },
                         InstrumentKind::Choice { choices, .. } => ItemKind::Choice {
                             choices: choices.clone(),
                         },
@@ -135,10 +146,18 @@ impl Form {
                     IntakeKind::Choice { choices } => ItemKind::Choice {
                         choices: choices.clone(),
                     },
-                    IntakeKind::Integer { .. } | IntakeKind::Number { .. } => {
-                        ItemKind::Text { numeric: true }
-                    }
-                    IntakeKind::Text => ItemKind::Text { numeric: false },
+                    IntakeKind::Integer { min, max } => ItemKind::Text {
+                        numeric: true,
+                        range: range_words(min, max),
+                    },
+                    IntakeKind::Number { min, max } => ItemKind::Text {
+                        numeric: true,
+                        range: range_words(min, max),
+                    },
+                    IntakeKind::Text => ItemKind::Text {
+                        numeric: false,
+                        range: None,
+                    },
                 },
                 required: f.required,
                 only_if: f
@@ -147,7 +166,9 @@ impl Form {
                     .map(|c| (c.field.clone(), c.equals.clone())),
             })
             .collect();
-        Form::new("Intake (no names)".into(), items)
+        let mut form = Form::new("Intake (no names)".into(), items);
+        form.intake = fields.to_vec();
+        form
     }
 
     fn new(title: String, items: Vec<FormItem>) -> Form {
@@ -157,6 +178,8 @@ impl Form {
             draft: BTreeMap::new(),
             focus: 0,
             mode: Mode::Edit,
+            intake: Vec::new(),
+            field_error: None,
         }
     }
 
@@ -317,6 +340,13 @@ impl Component for Form {
                     ) {
                         v.push(Command::char('x', "never"));
                     }
+                    if matches!(it.kind, ItemKind::Text { numeric: true, .. }) {
+                        v.push(Command::new(
+                            Keys::Codes(('0'..='9').map(KeyCode::Char).collect()),
+                            "0-9",
+                            "type the number",
+                        ));
+                    }
                     if matches!(it.kind, ItemKind::Text { .. }) {
                         v.push(Command::code(KeyCode::Enter, "Enter", "type answer"));
                     }
@@ -353,6 +383,15 @@ impl Component for Form {
                 KeyCode::Enter => {
                     let value = buf.trim().to_string();
                     let id = self.focused().map(|i| i.id.clone()).unwrap_or_default();
+                    // Refused at the field, in the engine's words, not
+                    // first at the commit (issue #15 item 6).
+                    if !value.is_empty() && self.intake.iter().any(|f| f.id == id) {
+                        if let Err(e) = check_intake(&self.intake, &self.draft, &id, &value) {
+                            self.field_error = Some(e);
+                            return EventState::Consumed;
+                        }
+                    }
+                    self.field_error = None;
                     self.mode = Mode::Edit;
                     if value.is_empty() {
                         self.draft.remove(&id);
@@ -361,7 +400,10 @@ impl Component for Form {
                         self.move_focus(1);
                     }
                 }
-                _ => self.mode = Mode::Edit,
+                _ => {
+                    self.field_error = None;
+                    self.mode = Mode::Edit
+                }
             },
             Mode::Review => match code {
                 KeyCode::Enter => out.push(Msg::Commit(self.answers())),
@@ -388,6 +430,16 @@ impl Component for Form {
                     let id = self.focused().map(|i| i.id.clone()).unwrap_or_default();
                     self.set(&id, "never".into());
                     self.move_focus(1);
+                }
+                KeyCode::Char(c)
+                    if c.is_ascii_digit()
+                        && matches!(
+                            self.focused().map(|i| &i.kind),
+                            Some(ItemKind::Text { numeric: true, .. })
+                        ) =>
+                {
+                    // A number's digits are taken as typed.
+                    self.mode = Mode::Typing(c.to_string());
                 }
                 KeyCode::Char(c) => {
                     let Some((_, value)) = self.digit_values().into_iter().find(|(d, _)| *d == c)
@@ -456,16 +508,30 @@ impl Component for Form {
                 }),
             };
             let style = if focused { t.focus() } else { t.bold() };
-            lines.push(Line::from(vec![
+            let mut head = vec![
                 Span::raw(marker),
                 Span::styled(format!("{}: ", it.id), style),
                 Span::raw(it.text.clone()),
-            ]));
+            ];
+            if it.required {
+                head.push(Span::styled(" (required)", t.dim()));
+            }
+            lines.push(Line::from(head));
             let mut answer_line = vec![Span::raw("    "), Span::styled(shown, t.key())];
-            if focused && !matches!(self.mode, Mode::Typing(_)) {
-                answer_line.push(Span::styled(format!("   {}", choices_hint(it)), t.dim()));
+            if focused {
+                let hint = match (&self.mode, &it.kind) {
+                    (Mode::Typing(_), ItemKind::Text { range: Some(r), .. }) => {
+                        format!("   allowed: {r}; Enter keeps it")
+                    }
+                    (Mode::Typing(_), _) => String::new(),
+                    _ => format!("   {}", choices_hint(it)),
+                };
+                answer_line.push(Span::styled(hint, t.dim()));
             }
             lines.push(Line::from(answer_line));
+            if let (true, Some(e)) = (focused, &self.field_error) {
+                lines.push(Line::styled(format!("    refused: {e}"), t.error()));
+            }
         }
         if review {
             let missing = self.missing();
@@ -544,7 +610,21 @@ fn choices_hint(it: &FormItem) -> String {
             "1 = most preferred … {n}{}",
             if *allow_never { ", x = never" } else { "" }
         ),
-        ItemKind::Text { numeric: true } => "Enter, type a number".into(),
-        ItemKind::Text { numeric: false } => "Enter, type text".into(),
+        ItemKind::Text {
+            numeric: true,
+            range: Some(r),
+        } => format!("type a number, {r} (digits or Enter)"),
+        ItemKind::Text { numeric: true, .. } => "type a number (digits or Enter)".into(),
+        ItemKind::Text { numeric: false, .. } => "Enter, type text".into(),
+    }
+}
+
+/// An intake field's allowed range in words: `18 to 110`, `at least 0`.
+fn range_words<T: std::fmt::Display>(min: &Option<T>, max: &Option<T>) -> Option<String> {
+    match (min, max) {
+        (Some(a), Some(b)) => Some(format!("{a} to {b}")),
+        (Some(a), None) => Some(format!("at least {a}")),
+        (None, Some(b)) => Some(format!("at most {b}")),
+        (None, None) => None,
     }
 }

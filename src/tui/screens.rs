@@ -248,13 +248,28 @@ impl Component for Screen {
     }
 
     fn draw(&self, f: &mut Frame, area: Rect, ctx: &Ctx) {
+        self.draw_in(f, area, ctx, None)
+    }
+}
+
+impl Screen {
+    /// Whether the screen puts something in the wide layout's room under
+    /// the overview ([`Screen::draw_in`]'s `extra`).
+    pub fn uses_extra(&self) -> bool {
+        matches!(
+            self,
+            Screen::Attach | Screen::Calibrate | Screen::Practice | Screen::Trial
+        )
+    }
+
+    /// Draws the screen in `area`; with `extra` (at 120 columns and more,
+    /// issue #15 item 12) the preview or the participant's screen grows
+    /// and the figures or the live trace go there instead.
+    pub fn draw_in(&self, f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
         let t = ctx.theme;
         let view = &ctx.snap.view;
-        // The title keeps `kind: step id`: the tmux tests read the step
-        // from it (issue #15 item 8 is left for that reason).
-        let kind = view.step.as_ref().map(|s| s.kind.name()).unwrap_or("end");
         let block = Block::default().borders(Borders::ALL).title(Span::styled(
-            format!(" {kind}: {} ", view.prompt.step_id),
+            format!(" {} ", step_title(ctx)),
             t.bold(),
         ));
         let inner = block.inner(area);
@@ -286,9 +301,15 @@ impl Component for Screen {
             }
             Screen::Form(form) => form.draw(f, body, ctx),
             Screen::Attach => {
+                let img_w = if extra.is_some() {
+                    (body.height * 2).min(body.width)
+                } else {
+                    body.height * 2
+                };
                 let [img, info] =
-                    Layout::horizontal([Constraint::Length(body.height * 2), Constraint::Fill(1)])
+                    Layout::horizontal([Constraint::Length(img_w), Constraint::Fill(1)])
                         .areas(body);
+                let info = extra.unwrap_or(info);
                 let live: Vec<DisplayPoint> = ctx
                     .snap
                     .preview
@@ -348,17 +369,92 @@ impl Component for Screen {
                 }
                 f.render_widget(Paragraph::new(lines), body);
             }
-            Screen::Calibrate => draw_calibration(f, body, ctx),
-            Screen::Practice | Screen::Trial => draw_task(f, body, ctx),
+            Screen::Calibrate => draw_calibration(f, body, ctx, extra),
+            Screen::Practice | Screen::Trial => draw_task(f, body, ctx, extra),
             Screen::Over => {
-                // The prompt ("The session is complete.") is above already.
+                // The prompt ("The session is complete.") is above already;
+                // then the results, as `smg demo` prints them (item 16).
                 let mut lines = Vec::new();
                 if let Some(d) = &ctx.snap.session_dir {
                     lines.push(Line::raw(format!("Files: {d}")));
                 }
                 lines.push(Line::raw("Press q to leave."));
-                f.render_widget(Paragraph::new(lines), body);
+                let [files, results] = Layout::vertical([
+                    Constraint::Length(lines.len() as u16),
+                    Constraint::Fill(1),
+                ])
+                .areas(body);
+                f.render_widget(Paragraph::new(lines), files);
+                super::widgets::draw_session_results(f, results, &ctx.snap.trials, t);
             }
+        }
+    }
+}
+
+/// The step as people name it: what is done, where, which trial of how
+/// many, which run; never the plan's internal step id (issue #15 item 8).
+/// Placement and motion come from the engine's trial id of the step
+/// ([`crate::session::engine::View::combination`]), as in `trials.csv`.
+pub fn step_title(ctx: &Ctx) -> String {
+    let view = &ctx.snap.view;
+    let Some(step) = view.step.as_ref() else {
+        return "Session over".into();
+    };
+    let plan = ctx.protocol.plan();
+    let combination = view.combination.as_ref().map(|c| c.title());
+    let place = || {
+        step.placement
+            .as_deref()
+            .and_then(|id| ctx.protocol.placement(id))
+            .map(|p| format!("{} ({})", p.id, p.location))
+    };
+    // Trial n of N within the placement–motion combination.
+    let of_n = || -> Option<String> {
+        let n = step.trial?;
+        let total = plan
+            .iter()
+            .filter(|s| {
+                matches!(s.kind, PlanKind::Trial { .. })
+                    && s.placement == step.placement
+                    && s.motion == step.motion
+            })
+            .count();
+        Some(format!("trial {n} of {total}"))
+    };
+    let run = view.running.as_ref().map(|(_, r)| format!("run {r}"));
+    let join = |parts: Vec<Option<String>>| -> String {
+        parts.into_iter().flatten().collect::<Vec<_>>().join(" · ")
+    };
+    match &step.kind {
+        PlanKind::Consent => "Consent".into(),
+        PlanKind::Intake => "Intake".into(),
+        PlanKind::Survey { instrument } => {
+            let name = ctx
+                .protocol
+                .instrument(instrument)
+                .map_or_else(|| instrument.clone(), |i| i.title.clone());
+            join(vec![Some(format!("Survey: {name}")), place()])
+        }
+        PlanKind::Attach => join(vec![Some("Attach the probe".into()), place()]),
+        PlanKind::ChooseMotion { .. } => join(vec![Some("Choose the motion".into()), place()]),
+        PlanKind::ChoosePlacement2d { .. } => "Choose the 2-DOF placement".into(),
+        PlanKind::Calibrate { .. } => join(vec![Some("Calibrate".into()), combination, of_n()]),
+        PlanKind::Calibrate2d { .. } => {
+            join(vec![Some("Calibrate 2-DOF".into()), combination])
+        }
+        PlanKind::Practice { .. } => join(vec![Some("Practice".into()), combination, of_n()]),
+        PlanKind::Practice2d { .. } => join(vec![Some("Practice 2-DOF".into()), combination]),
+        PlanKind::Trial { .. } => join(vec![Some("Trial".into()), combination, of_n(), run]),
+        PlanKind::Task2d { task, .. } => {
+            let tasks = ctx.protocol.two_dof().map(|d| d.tasks.as_slice()).unwrap_or(&[]);
+            let n = tasks.iter().position(|k| &k.id == task).map(|i| i + 1);
+            let task_of = n.map(|n| format!("task {n} of {}", tasks.len()));
+            join(vec![
+                Some("2-DOF task".into()),
+                combination.or_else(|| Some(task.clone())),
+                task_of,
+                run,
+            ])
         }
     }
 }
@@ -447,7 +543,7 @@ fn recalibrations(status: &str) -> Option<(u32, String)> {
     Some((n.saturating_sub(1), max))
 }
 
-fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
+fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
     let t = ctx.theme;
     let view = &ctx.snap.view;
     let Display::Calibration {
@@ -468,9 +564,13 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
         Some(PlanKind::Calibrate { poses, .. }) => (false, 0.0, poses.to_vec()),
         _ => (false, 0.0, Vec::new()),
     };
-    let img_w = (area.height * 2).min(area.width / 2);
+    let img_w = match extra {
+        Some(_) => (area.height * 2).min(area.width),
+        None => (area.height * 2).min(area.width / 2),
+    };
     let [img, info] =
         Layout::horizontal([Constraint::Length(img_w), Constraint::Fill(1)]).areas(area);
+    let info = extra.unwrap_or(info);
     match &ctx.snap.preview {
         Some(p) => draw_preview(f.buffer_mut(), img, p, points, t),
         None => f.render_widget(Paragraph::new("no image yet"), img),
@@ -537,14 +637,20 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
     f.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), info);
 }
 
-fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx) {
+/// Practice and trials: the investigator's own view of the participant's
+/// screen, the countdown gauge, the figures and, while a trial runs, the
+/// live trace of target and cursor. `extra` (the wide layout's room under
+/// the overview) takes the trace, so the screen gets half the width.
+fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
     let t = ctx.theme;
     let view = &ctx.snap.view;
-    let [screen, info] = Layout::horizontal([
-        Constraint::Length((area.width / 3).max(12)),
-        Constraint::Fill(1),
-    ])
-    .areas(area);
+    let screen_w = if extra.is_some() {
+        area.width / 2
+    } else {
+        (area.width / 3).max(12)
+    };
+    let [screen, info] =
+        Layout::horizontal([Constraint::Length(screen_w), Constraint::Fill(1)]).areas(area);
     match &view.display {
         Display::Task1d { target_y, cursor_y } => draw_column(f, screen, *target_y, *cursor_y, t),
         Display::Task2d {
@@ -564,10 +670,60 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx) {
         }
         Display::Calibration { .. } => {}
     }
-    let [gauge, figures] =
-        Layout::vertical([Constraint::Length(3), Constraint::Fill(1)]).areas(info);
     let mut lines = Vec::new();
-    if let Some(r) = &ctx.snap.trials.running {
+    let running = ctx.snap.trials.running.as_ref();
+    if let Some(r) = running {
+        let fig = |v: Option<f64>| v.map_or_else(|| "—".into(), super::widgets::percent);
+        lines.push(Line::raw(format!(
+            "run {} · frames {} · error {} · RMSE {} (of the screen)",
+            r.run,
+            r.frames,
+            fig(r.mae),
+            fig(r.rmse)
+        )));
+    }
+    let cursor = match &view.display {
+        Display::Task1d { cursor_y, .. } => Some(format!(
+            "cursor y {}",
+            cursor_y.map_or_else(|| "—".into(), |v| format!("{v:.2}"))
+        )),
+        Display::Task2d { cursor, .. } => Some(format!(
+            "cursor x, y {}",
+            cursor.map_or_else(|| "—".into(), |(x, y)| format!("{x:.2}, {y:.2}"))
+        )),
+        _ => None,
+    };
+    let mut tracked = tracked_line(ctx);
+    if let Some(c) = cursor {
+        tracked.spans.insert(0, Span::raw(format!("{c} · ")));
+    }
+    lines.push(tracked);
+    if trial_running(ctx) {
+        // No pause or skip mid-trial: a paused trajectory would no longer
+        // be the protocol's (its timing is the measure), so a cough is
+        // handled by aborting and redoing; the redo gets the next run.
+        lines.push(Line::styled(
+            "no pause or skip while it runs: a aborts it (a cough?), then Enter redoes it \
+             as the next run",
+            t.dim(),
+        ));
+    }
+    let text_h: u16 = lines
+        .iter()
+        .map(|l| wrapped_height(&l.to_string(), info.width))
+        .sum();
+    let trace_here = running.is_some() && extra.is_none();
+    let [gauge, figures, trace] = Layout::vertical([
+        Constraint::Length(3),
+        if trace_here {
+            Constraint::Length(text_h)
+        } else {
+            Constraint::Fill(1)
+        },
+        Constraint::Fill(1),
+    ])
+    .areas(info);
+    if let Some(r) = running {
         let length = trial_length(ctx).max(1e-9);
         let left = (length - r.t_s).max(0.0);
         let ratio = (r.t_s / length).clamp(0.0, 1.0);
@@ -584,41 +740,22 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx) {
                 .label(format!("{segment} · {left:.0} s left")),
             gauge,
         );
-        let fig = |v: Option<f64>| v.map_or_else(|| "—".into(), super::widgets::percent);
-        lines.push(Line::raw(format!("run {} · frames {}", r.run, r.frames)));
-        lines.push(Line::raw(format!(
-            "running error {} · RMSE {} (of the screen)",
-            fig(r.mae),
-            fig(r.rmse)
-        )));
+        let trace_area = extra.unwrap_or(trace);
+        super::widgets::draw_live_trace(f, trace_area, r, t);
     } else {
+        // Practice ("practising: 3 of 5 s; ends by itself in 2 s") and
+        // the trial's countdown, warned in colour before the end.
+        let status = view.prompt.status.clone();
+        let style = if status.contains("ends by itself") {
+            t.key()
+        } else {
+            ratatui::style::Style::new()
+        };
         f.render_widget(
-            Paragraph::new(view.prompt.status.clone())
+            Paragraph::new(Span::styled(status, style))
                 .block(Block::default().borders(Borders::ALL)),
             gauge,
         );
-    }
-    match &view.display {
-        Display::Task1d { cursor_y, .. } => lines.push(Line::raw(format!(
-            "cursor y {}",
-            cursor_y.map_or_else(|| "—".into(), |v| format!("{v:.2}"))
-        ))),
-        Display::Task2d { cursor, .. } => lines.push(Line::raw(format!(
-            "cursor x, y {}",
-            cursor.map_or_else(|| "—".into(), |(x, y)| format!("{x:.2}, {y:.2}"))
-        ))),
-        _ => {}
-    }
-    lines.push(tracked_line(ctx));
-    if trial_running(ctx) {
-        // No pause or skip mid-trial: a paused trajectory would no longer
-        // be the protocol's (its timing is the measure), so a cough is
-        // handled by aborting and redoing; the redo gets the next run.
-        lines.push(Line::styled(
-            "no pause or skip while it runs: a aborts it (a cough?), then Enter redoes it \
-             as the next run",
-            t.dim(),
-        ));
     }
     f.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), figures);
 }

@@ -1,8 +1,10 @@
 //! The session setup form shown before a session exists: participant label
 //! (validated as a BIDS-style label, so no input can name a path outside
 //! `sessions/`), cohort, investigator initials, protocol file and frame
-//! source. Every field is typed; ↑/↓ or Tab move; Enter on the last field
-//! (or anywhere once all are valid) starts. It does not create the session:
+//! source. The cohort is picked from the protocol's choices (a digit, or
+//! ←/→), the other fields are typed; required fields are marked; ↑/↓ or
+//! Tab move; Enter starts once all are valid, else names the field and
+//! what it needs, in full (wrapped, never cut). It does not create the session:
 //! the caller does, with the values it returns.
 //!
 //! [`SetupScreen`] is the whole setup: the form, then, for a live source,
@@ -10,7 +12,7 @@
 //! back, so that no session folder is made for a source that fails.
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
-use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::layout::{Constraint, Layout};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Paragraph, Wrap};
 use ratatui::Frame;
@@ -42,11 +44,45 @@ const FIELDS: [&str; 5] = [
     "source",
 ];
 
+/// Which setup fields must be filled (all but the cohort when the
+/// protocol defines no cohort choice).
+const REQUIRED: [bool; 5] = [true, true, true, true, true];
+
+/// The setup field that is picked, not typed, when the protocol lists its
+/// choices.
+const COHORT: usize = 1;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct SetupForm {
     pub values: [String; 5],
     focus: usize,
     pub error: Option<String>,
+    /// The protocol's cohort choices (id, label), read from the protocol
+    /// file field; empty when it cannot be read or defines none.
+    cohorts: Vec<(String, String)>,
+    /// The protocol file `cohorts` was read from.
+    cohorts_from: String,
+}
+
+/// The intake's cohort choices of the protocol at `path`.
+fn cohort_choices(path: &str) -> Vec<(String, String)> {
+    Protocol::from_file(path.trim())
+        .ok()
+        .and_then(|p| {
+            p.intake()
+                .iter()
+                .find(|f| f.id == "cohort")
+                .and_then(|f| match &f.kind {
+                    IntakeKind::Choice { choices } => Some(
+                        choices
+                            .iter()
+                            .map(|c| (c.id.clone(), c.label.clone()))
+                            .collect(),
+                    ),
+                    _ => None,
+                })
+        })
+        .unwrap_or_default()
 }
 
 impl SetupForm {
@@ -61,13 +97,47 @@ impl SetupForm {
             ],
             focus: if participant.is_empty() { 0 } else { 1 },
             error: None,
+            cohorts: cohort_choices(protocol),
+            cohorts_from: protocol.to_string(),
+        }
+    }
+
+    /// Whether the focused field is picked from choices, not typed.
+    fn picking(&self) -> bool {
+        self.focus == COHORT && !self.cohorts.is_empty()
+    }
+
+    /// Reads the cohort choices again after the protocol field changed.
+    fn sync_cohorts(&mut self) {
+        if self.values[3] != self.cohorts_from {
+            self.cohorts = cohort_choices(&self.values[3]);
+            self.cohorts_from = self.values[3].clone();
         }
     }
 
     pub fn commands(&self) -> Vec<Command> {
-        vec![
-            Command::new(Keys::AnyChar, "type", FIELDS[self.focus]),
-            Command::code(KeyCode::Backspace, "Bksp", "delete"),
+        let n = self.cohorts.len().min(9);
+        let entry = if self.picking() {
+            vec![
+                Command::new(
+                    Keys::Codes(
+                        (0..n)
+                            .map(|i| KeyCode::Char((b'1' + i as u8) as char))
+                            .collect(),
+                    ),
+                    if n > 1 { format!("1-{n}") } else { "1".into() },
+                    "pick cohort",
+                ),
+                Command::new(Keys::Codes(vec![KeyCode::Left, KeyCode::Right]), "←→", "change"),
+            ]
+        } else {
+            vec![
+                Command::new(Keys::AnyChar, "type", FIELDS[self.focus]),
+                Command::code(KeyCode::Backspace, "Bksp", "delete"),
+            ]
+        };
+        let mut v = entry;
+        v.extend([
             Command::new(
                 Keys::Codes(vec![KeyCode::Up, KeyCode::Down, KeyCode::Tab]),
                 "↑↓",
@@ -75,7 +145,8 @@ impl SetupForm {
             ),
             Command::code(KeyCode::Enter, "Enter", "start session"),
             Command::code(KeyCode::Esc, "Esc", "leave"),
-        ]
+        ]);
+        v
     }
 
     /// `Some(Ok)` when the form is done, `Some(Err(()))` when left.
@@ -87,6 +158,23 @@ impl SetupForm {
             return (EventState::NotConsumed, None);
         }
         match code {
+            KeyCode::Char(c) if self.picking() => {
+                let i = (c as u8 - b'1') as usize;
+                self.values[COHORT] = self.cohorts[i].0.clone();
+                self.error = None;
+                self.focus += 1;
+            }
+            KeyCode::Left | KeyCode::Right => {
+                let n = self.cohorts.len();
+                let at = self.cohorts.iter().position(|c| c.0 == self.values[COHORT]);
+                let next = match (at, code == KeyCode::Right) {
+                    (None, true) => 0,
+                    (None, false) => n - 1,
+                    (Some(i), true) => (i + 1) % n,
+                    (Some(i), false) => (i + n - 1) % n,
+                };
+                self.values[COHORT] = self.cohorts[next].0.clone();
+            }
             KeyCode::Char(c) => self.values[self.focus].push(c),
             KeyCode::Backspace => {
                 self.values[self.focus].pop();
@@ -102,6 +190,7 @@ impl SetupForm {
             },
             _ => return (EventState::Consumed, Some(Err(()))),
         }
+        self.sync_cohorts();
         (EventState::Consumed, None)
     }
 
@@ -124,7 +213,15 @@ impl SetupForm {
             })
             .unwrap_or_default();
         if !cohorts.is_empty() && !cohorts.contains(&cohort) {
-            return Err((1, format!("cohort: one of {}", cohorts.join(", "))));
+            let n = cohorts.len().min(9);
+            return Err((
+                1,
+                format!(
+                    "cohort: one of {}; pick it with {}",
+                    cohorts.join(", "),
+                    if n > 1 { format!("1-{n}") } else { "1".into() }
+                ),
+            ));
         }
         let investigator = v[2].trim().to_string();
         if investigator.is_empty()
@@ -151,11 +248,17 @@ impl SetupForm {
 
     pub fn draw(&self, f: &mut Frame, theme: Theme) {
         let area = f.area();
+        // The error in full: as many lines as it wraps to (never cut).
+        let err_h = self.error.as_ref().map_or(1, |e| {
+            let w = area.width.max(1) as usize;
+            (e.chars().count().div_ceil(w) as u16 + 1).clamp(2, area.height / 3)
+        });
+        let bar_lines = super::app::help_bar(&self.commands(), theme, area.width);
         let [title, body, msg, bar] = Layout::vertical([
             Constraint::Length(1),
             Constraint::Fill(1),
-            Constraint::Length(2),
-            Constraint::Length(1),
+            Constraint::Length(err_h),
+            Constraint::Length(bar_lines.len().max(1) as u16),
         ])
         .areas(area);
         f.render_widget(
@@ -165,26 +268,47 @@ impl SetupForm {
         let mut lines = Vec::new();
         for (i, name) in FIELDS.iter().enumerate() {
             let focused = i == self.focus;
-            lines.push(Line::from(vec![
+            let mark = if REQUIRED[i] && !(i == COHORT && self.cohorts.is_empty()) {
+                " *"
+            } else {
+                ""
+            };
+            let mut spans = vec![
                 Span::raw(if focused { "▶ " } else { "  " }),
                 Span::styled(
-                    format!("{name:<22}"),
+                    format!("{:<24}", format!("{name}{mark}")),
                     if focused { theme.focus() } else { theme.bold() },
                 ),
                 Span::raw(" "),
-                Span::styled(
+            ];
+            if i == COHORT && !self.cohorts.is_empty() {
+                // Picked, not typed: the choices with the current one marked.
+                for (k, (id, label)) in self.cohorts.iter().take(9).enumerate() {
+                    let chosen = self.values[COHORT] == *id;
+                    spans.push(Span::styled(
+                        format!("{} {label}", k + 1),
+                        if chosen { theme.focus() } else { theme.key() },
+                    ));
+                    spans.push(Span::raw(if chosen { " ✓  " } else { "    " }));
+                }
+            } else {
+                spans.push(Span::styled(
                     format!("{}{}", self.values[i], if focused { "▏" } else { "" }),
                     theme.key(),
-                ),
-            ]));
+                ));
+            }
+            lines.push(Line::from(spans));
         }
         lines.push(Line::raw(""));
+        lines.push(Line::styled("* required", theme.dim()));
         lines.push(Line::styled(
             "Participant labels are letters and digits only (e.g. P03); no names anywhere.",
             theme.dim(),
         ));
         f.render_widget(
-            Paragraph::new(lines).block(Block::default().borders(Borders::ALL).title(" setup ")),
+            Paragraph::new(lines)
+                .wrap(Wrap { trim: false })
+                .block(Block::default().borders(Borders::ALL).title(" setup ")),
             body,
         );
         if let Some(e) = &self.error {
@@ -195,13 +319,7 @@ impl SetupForm {
                 msg,
             );
         }
-        let mut spans = Vec::new();
-        for c in self.commands() {
-            spans.push(Span::styled(c.key_label, theme.key()));
-            spans.push(Span::raw(format!(" {}  ", c.label)));
-        }
-        f.render_widget(Paragraph::new(Line::from(spans)), bar);
-        let _ = Rect::default();
+        f.render_widget(Paragraph::new(bar_lines), bar);
     }
 }
 

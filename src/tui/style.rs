@@ -76,6 +76,11 @@ impl Theme {
     pub fn target(&self) -> Style {
         self.pick(Style::new().fg(Color::Yellow), Style::new())
     }
+    /// A tracked point's letter on the preview without colour: reversed
+    /// and bold, so it stands out of the gray-level characters.
+    pub fn point_mark(&self) -> Style {
+        Style::new().add_modifier(Modifier::BOLD | Modifier::REVERSED)
+    }
     pub fn cursor(&self) -> Style {
         self.pick(
             Style::new().fg(Color::Cyan),

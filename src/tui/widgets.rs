@@ -71,14 +71,16 @@ pub fn draw_preview(
                 let bg = mark(cx, bottom).map_or(g(px(cx, bottom)), point_colour);
                 cell.set_symbol("▀").set_style(Style::new().fg(fg).bg(bg));
             } else {
-                let ch = match mark(cx, top).or(mark(cx, bottom)) {
-                    Some(c) => point_char(c),
+                // A point's letter in a reversed, bold cell: the texture's
+                // characters never hide it (issue #15 item 15).
+                let (ch, style) = match mark(cx, top).or(mark(cx, bottom)) {
+                    Some(c) => (point_char(c), theme.point_mark()),
                     None => {
                         let v = (px(cx, top) as usize + px(cx, bottom) as usize) / 2;
-                        RAMP[v * (RAMP.len() - 1) / 255] as char
+                        (RAMP[v * (RAMP.len() - 1) / 255] as char, Style::new())
                     }
                 };
-                cell.set_char(ch).set_style(Style::new());
+                cell.set_char(ch).set_style(style);
             }
         }
     }
@@ -254,7 +256,7 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
     .areas(area);
     let chart = Chart::new(datasets)
         .block(Block::default().borders(Borders::ALL).title(format!(
-            " {} run {} — {} ",
+            " {} · run {} — {} ",
             trial_name(&s.id),
             s.run,
             status_word(s.status)
@@ -316,11 +318,9 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
     f.render_widget(table, table_area);
 }
 
+/// A trial as people name it: the engine's [`TrialId::title`].
 pub fn trial_name(id: &TrialId) -> String {
-    match &id.task {
-        Some(t) => format!("{} {} {}", id.placement, id.motion, t),
-        None => format!("{} {}", id.placement, id.motion),
-    }
+    id.title()
 }
 
 fn status_word(s: TrialStatus) -> &'static str {
@@ -409,7 +409,7 @@ pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
                 .any(|t| matches(&t.summary.id) && t.summary.status == TrialStatus::Interrupted);
             let not_viable = log.not_viable.iter().find(|(id, _)| {
                 if is_2d {
-                    id.motion == "twoDof"
+                    id.is_two_dof()
                 } else {
                     matches(id)
                 }
@@ -510,4 +510,234 @@ pub fn placeholder(text: &str) -> Paragraph<'_> {
 /// (errors are fractions of the screen's height or width).
 pub fn percent(v: f64) -> String {
     format!("{:.1} %", 100.0 * v)
+}
+
+/// One line of the session's results: a placement–motion combination (or
+/// a 2-DOF task) with its complete trials' mean errors, or why it has none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultRow {
+    pub what: String,
+    /// `2 complete`, `not viable`, `skipped`, `interrupted`.
+    pub status: String,
+    /// Mean of the complete trials' mean absolute / RMS errors, % of the
+    /// screen, as `smg demo` prints them.
+    pub mae: Option<f64>,
+    pub rmse: Option<f64>,
+    /// The reason of a not-viable, skipped or interrupted one.
+    pub reason: String,
+}
+
+/// The session's results in trial order (issue #15 item 16): the error
+/// per placement and motion, then the not-viable and skipped ones.
+pub fn session_results(log: &crate::session::trial_log::TrialLog) -> Vec<ResultRow> {
+    let mut rows: Vec<(TrialId, ResultRow, Vec<(f64, f64)>)> = Vec::new();
+    for t in &log.finished {
+        let s = &t.summary;
+        let i = match rows.iter().position(|r| r.0 == s.id) {
+            Some(i) => i,
+            None => {
+                rows.push((
+                    s.id.clone(),
+                    ResultRow {
+                        what: s.id.title(),
+                        status: String::new(),
+                        mae: None,
+                        rmse: None,
+                        reason: String::new(),
+                    },
+                    Vec::new(),
+                ));
+                rows.len() - 1
+            }
+        };
+        let row = &mut rows[i];
+        match (s.status, s.errors.as_ref().and_then(|e| e.overall.as_ref())) {
+            (TrialStatus::Complete, Some(e)) => row.2.push((e.mae, e.rmse)),
+            (TrialStatus::Complete, None) => {}
+            _ => {
+                if row.1.reason.is_empty() {
+                    row.1.reason = s.reason.clone();
+                }
+            }
+        }
+        let complete = log
+            .finished
+            .iter()
+            .filter(|f| f.summary.id == s.id && f.summary.status == TrialStatus::Complete)
+            .count();
+        let interrupted = log
+            .finished
+            .iter()
+            .filter(|f| f.summary.id == s.id && f.summary.status == TrialStatus::Interrupted)
+            .count();
+        row.1.status = match (complete, interrupted) {
+            (c, 0) => format!("{c} complete"),
+            (0, i) => format!("{i} interrupted"),
+            (c, i) => format!("{c} complete, {i} interrupted"),
+        };
+    }
+    let mut out: Vec<ResultRow> = rows
+        .into_iter()
+        .map(|(_, mut r, errs)| {
+            if !errs.is_empty() {
+                let n = errs.len() as f64;
+                r.mae = Some(errs.iter().map(|e| e.0).sum::<f64>() / n);
+                r.rmse = Some(errs.iter().map(|e| e.1).sum::<f64>() / n);
+            }
+            r
+        })
+        .collect();
+    for (id, why) in &log.not_viable {
+        out.push(ResultRow {
+            what: id.title(),
+            status: "not viable".into(),
+            mae: None,
+            rmse: None,
+            reason: why.clone(),
+        });
+    }
+    for (id, why) in &log.skipped {
+        out.push(ResultRow {
+            what: id.title(),
+            status: "skipped".into(),
+            mae: None,
+            rmse: None,
+            reason: why.clone(),
+        });
+    }
+    out
+}
+
+/// The session's results as a table (the end screen).
+pub fn draw_session_results(
+    f: &mut Frame,
+    area: Rect,
+    log: &crate::session::trial_log::TrialLog,
+    theme: Theme,
+) {
+    let fig = |v: Option<f64>| v.map_or_else(|| "—".to_string(), percent);
+    let rows: Vec<Row> = session_results(log)
+        .into_iter()
+        .map(|r| {
+            let style = if r.mae.is_some() {
+                Style::new()
+            } else {
+                theme.dim()
+            };
+            Row::new(vec![r.what, r.status, fig(r.mae), fig(r.rmse), r.reason]).style(style)
+        })
+        .collect();
+    let empty = rows.is_empty();
+    let table = Table::new(
+        rows,
+        [
+            Constraint::Length(24),
+            Constraint::Length(12),
+            Constraint::Length(8),
+            Constraint::Length(8),
+            Constraint::Fill(1),
+        ],
+    )
+    .header(Row::new(vec!["placement, motion", "trials", "mae", "rmse", "why"]).style(theme.dim()))
+    .block(
+        Block::default()
+            .borders(Borders::TOP)
+            .title(" results · error in % of the screen "),
+    );
+    if empty {
+        f.render_widget(
+            Paragraph::new("No trials were run.")
+                .block(Block::default().borders(Borders::TOP).title(" results ")),
+            area,
+        );
+    } else {
+        f.render_widget(table, area);
+    }
+}
+
+/// Seconds of the live trace during a trial.
+pub const LIVE_TRACE_S: f64 = 8.0;
+
+/// The running trial's target and cursor over its last [`LIVE_TRACE_S`]
+/// seconds (issue #15 item 11): 1-D as height against time, 2-D as the
+/// two coordinates' paths in the plane. What the participant does, beside
+/// the countdown.
+pub fn draw_live_trace(
+    f: &mut Frame,
+    area: Rect,
+    running: &crate::session::trial_log::RunningTrial,
+    theme: Theme,
+) {
+    if area.height < 4 || area.width < 12 {
+        return;
+    }
+    let from = running.t_s - LIVE_TRACE_S;
+    let recent: Vec<&crate::session::records::FrameRow> =
+        running.trace.iter().filter(|r| r.t_s >= from).collect();
+    let two_d = running.id.task.is_some();
+    type Trace = Vec<(f64, f64)>;
+    let (target, cursor): (Trace, Trace) = if two_d {
+        (
+            recent
+                .iter()
+                .filter_map(|r| Some((r.target_x?, 1.0 - r.target_y?)))
+                .collect(),
+            recent
+                .iter()
+                .filter_map(|r| Some((r.cursor_x?, 1.0 - r.cursor_y?)))
+                .collect(),
+        )
+    } else {
+        (
+            recent
+                .iter()
+                .filter_map(|r| Some((r.t_s, 1.0 - r.target_y?)))
+                .collect(),
+            recent
+                .iter()
+                .filter_map(|r| Some((r.t_s, 1.0 - r.cursor_y?)))
+                .collect(),
+        )
+    };
+    let style = |c: Color| {
+        if theme.color {
+            Style::new().fg(c)
+        } else {
+            Style::new()
+        }
+    };
+    let datasets = vec![
+        Dataset::default()
+            .name("target")
+            .marker(symbols::Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(style(Color::Yellow))
+            .data(&target),
+        Dataset::default()
+            .name("cursor")
+            .marker(if theme.color {
+                symbols::Marker::Braille
+            } else {
+                symbols::Marker::Dot
+            })
+            .graph_type(GraphType::Scatter)
+            .style(style(Color::Cyan))
+            .data(&cursor),
+    ];
+    let x_bounds = if two_d {
+        [0.0, 1.0]
+    } else {
+        [from.max(0.0), from.max(0.0) + LIVE_TRACE_S]
+    };
+    let title = if two_d {
+        format!(" last {LIVE_TRACE_S:.0} s in the plane: target line, cursor dots ")
+    } else {
+        format!(" last {LIVE_TRACE_S:.0} s: target line, cursor dots ")
+    };
+    let chart = Chart::new(datasets)
+        .block(Block::default().borders(Borders::ALL).title(title))
+        .x_axis(Axis::default().bounds(x_bounds))
+        .y_axis(Axis::default().bounds([0.0, 1.0]))
+        .hidden_legend_constraints((Constraint::Length(0), Constraint::Length(0)));
+    f.render_widget(chart, area);
 }
