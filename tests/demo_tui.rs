@@ -4,8 +4,9 @@
 //! display starts on the X display and shows the demo's cursor, the UI
 //! closes by itself when the session is over and prints the summary, and
 //! the session folder is complete, with each trial's frame-to-screen
-//! latency in `trials.csv`. Without an X display the demo still runs in
-//! the UI and says the display was not started.
+//! latency in `trials.csv`. Without an X display (`--display` naming one
+//! with no server) the demo still runs in the UI, says it is simulated,
+//! and says the display was not started.
 //!
 //! Skipped, loudly, when tmux or Xvfb is not installed.
 
@@ -131,11 +132,20 @@ fn without_an_x_display_the_demo_runs_in_the_ui_and_says_why() {
     t.start_sized(
         "demo",
         &format!(
-            "DISPLAY=:987 {SMG} demo --protocol protocols/quick.toml --skill skilled --sessions {}",
+            "DISPLAY=:986 {SMG} demo --display :987 --protocol protocols/quick.toml --skill skilled --sessions {}",
             root.display()
         ),
         110,
         32,
+    );
+    // `--display` as in `smg run` (issue #15 item 20): it names the X
+    // display over $DISPLAY; the header says the session is simulated.
+    let live = t.wait_up_to(Duration::from_secs(60), "the terminal UI", |s| {
+        s.contains("sub-SIM01") && s.contains("points")
+    });
+    assert!(
+        live.lines().any(|l| l.contains("smg demo · SIMULATED · sub-SIM01")),
+        "{live}"
     );
     let end = t.wait_up_to(Duration::from_secs(180), "the demo's end", |s| {
         s.contains("SMG-EXITED")

@@ -102,6 +102,14 @@ pub struct DemoArgs {
     /// when an X display is there.
     #[arg(long)]
     pub no_display: bool,
+    /// X display of the participant's screen in the terminal UI (as
+    /// `smg run --display`, e.g. :0). Default: $DISPLAY.
+    #[arg(long, value_name = "X_DISPLAY", conflicts_with_all = ["display_addr", "no_display"])]
+    pub display: Option<String>,
+    /// Use the `smg display` already running at HOST:PORT (as `smg run
+    /// --display-addr`).
+    #[arg(long, value_name = "HOST:PORT", conflicts_with = "no_display")]
+    pub display_addr: Option<String>,
     /// Record every trial's frames losslessly beside its per-frame file
     /// (FFV1 video, its index and the tracker's start state), for
     /// `smg replay`. Off by default: the demo stays fast.
@@ -296,14 +304,26 @@ fn run_cohort(a: &DemoArgs) -> anyhow::Result<ExitCode> {
 const LINGER: Duration = Duration::from_secs(3);
 const RESULT_SHOWN: Duration = Duration::from_secs(4);
 
-/// The participant's display for the demo, when an X display answers.
-fn demo_display(no_display: bool) -> Result<Arc<DisplayClient>, String> {
-    if no_display {
-        return Err("off (--no-display)".into());
+/// The participant's display for the demo, with the options of `smg
+/// run` (`--display`, `--display-addr`, `--no-display`): one started on
+/// the X display when it answers (else why not), or one already running.
+/// Returns the client, or why there is none, and where it is.
+fn demo_display(a: &DemoArgs) -> (Result<Arc<DisplayClient>, String>, String) {
+    if a.no_display {
+        return (Err("off (--no-display)".into()), String::new());
     }
-    let x = std::env::var("DISPLAY").ok();
-    crate::display::xserver::probe(x.as_deref()).map_err(|why| format!("not started: {why}"))?;
-    super::run::open_display(false, None, x.as_deref())
+    if let Some(addr) = &a.display_addr {
+        return (
+            super::run::open_display(false, Some(addr), None),
+            format!("at {addr}"),
+        );
+    }
+    let x = a.display.clone().or_else(|| std::env::var("DISPLAY").ok());
+    let at = format!("on DISPLAY={}", x.as_deref().unwrap_or_default());
+    if let Err(why) = crate::display::xserver::probe(x.as_deref()) {
+        return (Err(format!("not started: {why}")), at);
+    }
+    (super::run::open_display(false, None, x.as_deref()), at)
 }
 
 /// The demo in the terminal UI, with the participant's display when one
@@ -323,12 +343,9 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
     let signals = StopSignals::install().context("install the signal handlers")?;
     let dir = runner.store().dir().to_path_buf();
     let manifest = runner.store().manifest().clone();
-    let display = demo_display(a.no_display);
+    let (display, at) = demo_display(&a);
     let how = match &display {
-        Ok(_) => format!(
-            "terminal UI, participant's display on DISPLAY={}",
-            std::env::var("DISPLAY").unwrap_or_default()
-        ),
+        Ok(_) => format!("terminal UI, participant's display {at}"),
         Err(why) => format!("terminal UI, no participant's display: {why}"),
     };
     if let Ok(client) = &display {
@@ -348,8 +365,10 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
         Some(manifest.cohort.clone()),
         Theme::from_env(),
     );
+    app.simulated = true;
     let mut ended: Option<Instant> = None;
-    let mut result_since: Option<(usize, Instant)> = None;
+    // The result shown, since when, and the step it came up at.
+    let mut result_since: Option<(usize, Instant, Option<usize>)> = None;
     let ui = crate::tui::run_session_until(
         &mut app,
         &mut |app| {
@@ -358,14 +377,20 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
             }
             // A trial's result goes after a while: the simulated investigator
             // does not press keys.
+            // It goes, too, once the session is past the step it came up at
+            // or a trial runs: it never hides the next steps (item 20).
+            let step = app.snap.view.prompt.step_index;
+            let running = app.snap.trials.running.is_some();
             match (&app.modal, result_since) {
-                (Some(Modal::Result(i)), Some((j, t))) if *i == j => {
-                    if t.elapsed() >= RESULT_SHOWN {
+                (Some(Modal::Result(i)), Some((j, t, at))) if *i == j => {
+                    if t.elapsed() >= RESULT_SHOWN || step != at || running {
                         app.modal = None;
                         result_since = None;
                     }
                 }
-                (Some(Modal::Result(i)), _) => result_since = Some((*i, Instant::now())),
+                (Some(Modal::Result(i)), _) => {
+                    result_since = Some((*i, Instant::now(), step))
+                }
                 _ => result_since = None,
             }
             if app.backend.runner_snapshot().finished.is_some() {
