@@ -144,7 +144,8 @@ fn without_an_x_display_the_demo_runs_in_the_ui_and_says_why() {
         s.contains("sub-SIM01") && s.contains("points")
     });
     assert!(
-        live.lines().any(|l| l.contains("smg demo · SIMULATED · sub-SIM01")),
+        live.lines()
+            .any(|l| l.contains("smg demo · SIMULATED · sub-SIM01")),
         "{live}"
     );
     let end = t.wait_up_to(Duration::from_secs(180), "the demo's end", |s| {

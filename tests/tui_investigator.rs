@@ -34,7 +34,9 @@ fn key(c: KeyCode) -> KeyEvent {
 /// The screen without spaces or box lines: a message wrapped mid-word
 /// reads as one.
 fn squeezed(s: &str) -> String {
-    s.chars().filter(|c| !c.is_whitespace() && *c != '│').collect()
+    s.chars()
+        .filter(|c| !c.is_whitespace() && *c != '│')
+        .collect()
 }
 
 /// The text of the `┌ confirm` box on screen, its lines joined.
@@ -42,8 +44,7 @@ fn confirm_box(s: &str) -> String {
     let lines: Vec<Vec<char>> = s.lines().map(|l| l.chars().collect()).collect();
     let Some((row, col)) = lines.iter().enumerate().find_map(|(i, l)| {
         let t: String = l.iter().collect();
-        t.find("┌ confirm")
-            .map(|b| (i, t[..b].chars().count()))
+        t.find("┌ confirm").map(|b| (i, t[..b].chars().count()))
     }) else {
         return String::new();
     };
@@ -93,7 +94,10 @@ fn the_setup_cohort_is_picked_and_required_fields_are_marked() {
 /// Item 6: a refusal is never cut off, however long.
 #[test]
 fn a_long_setup_refusal_is_shown_in_full() {
-    let long = format!("protocols/{}/missing.toml", "a-very-long-folder-name".repeat(6));
+    let long = format!(
+        "protocols/{}/missing.toml",
+        "a-very-long-folder-name".repeat(6)
+    );
     let mut form = SetupForm::new("P01", &long, "synthetic");
     form.values[2] = "AB".into();
     form.event(key(KeyCode::Enter));
@@ -153,7 +157,10 @@ use smg::tui::screens::Screen;
 fn titles_show_placement_motion_trial_and_run_not_ids() {
     let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
     let s = render(&a, 80, 24);
-    assert!(s.contains("┌ Calibrate · BIC prescribed · trial 1 of 1 "), "{s}");
+    assert!(
+        s.contains("┌ Calibrate · BIC prescribed · trial 1 of 1 "),
+        "{s}"
+    );
     walk_to(&mut a, "one_dof.BIC.prescribed.trial1.trial");
     press(&mut a, KeyCode::Enter);
     tick(&mut a, 5.0);
@@ -183,7 +190,10 @@ fn practice_shows_its_limit_and_warns_before_it_ends() {
     assert!(!s.contains("ends by itself"), "{s}");
     tick(&mut a, 3.0);
     let s = render(&a, 80, 24);
-    assert!(s.contains("practising: 4 of 5 s; ends by itself in 1 s"), "{s}");
+    assert!(
+        s.contains("practising: 4 of 5 s; ends by itself in 1 s"),
+        "{s}"
+    );
 }
 
 /// Item 9: pause says how long it has lasted; a note is confirmed; the

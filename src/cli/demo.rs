@@ -388,9 +388,7 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
                         result_since = None;
                     }
                 }
-                (Some(Modal::Result(i)), _) => {
-                    result_since = Some((*i, Instant::now(), step))
-                }
+                (Some(Modal::Result(i)), _) => result_since = Some((*i, Instant::now(), step)),
                 _ => result_since = None,
             }
             if app.backend.runner_snapshot().finished.is_some() {

@@ -35,10 +35,10 @@ use crate::session::records::{
 };
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
 use crate::tracking::params::PoseHoldParams;
-use answers::Answers;
 /// One intake answer checked alone, as the engine checks it at commit: a
 /// form refuses a value at its field with the engine's own words.
 pub use answers::check_intake;
+use answers::Answers;
 
 /// Settings of an engine that are not in the protocol.
 #[derive(Debug, Clone, PartialEq)]

@@ -342,7 +342,9 @@ impl<B: SessionBackend> App<B> {
         // Success shows as the engine's new status (a note, which changes
         // no status, is confirmed here); a refusal says why.
         let note = match &a {
-            Action::Note { text } if !text.starts_with(PAUSE_START) && !text.starts_with(PAUSE_END) => {
+            Action::Note { text }
+                if !text.starts_with(PAUSE_START) && !text.starts_with(PAUSE_END) =>
+            {
                 Some(text.clone())
             }
             _ => None,
@@ -681,7 +683,11 @@ impl<B: SessionBackend> App<B> {
     /// The quit dialog's question, with the command that continues this
     /// very session.
     pub fn quit_question(&self) -> String {
-        let cmd = if self.simulated { "smg demo" } else { "smg run" };
+        let cmd = if self.simulated {
+            "smg demo"
+        } else {
+            "smg run"
+        };
         match &self.snap.session_dir {
             Some(d) => format!(
                 "Quit now? Everything so far is saved; continue later with {cmd} --resume {d}"

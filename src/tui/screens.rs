@@ -268,10 +268,9 @@ impl Screen {
     pub fn draw_in(&self, f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
         let t = ctx.theme;
         let view = &ctx.snap.view;
-        let block = Block::default().borders(Borders::ALL).title(Span::styled(
-            format!(" {} ", step_title(ctx)),
-            t.bold(),
-        ));
+        let block = Block::default()
+            .borders(Borders::ALL)
+            .title(Span::styled(format!(" {} ", step_title(ctx)), t.bold()));
         let inner = block.inner(area);
         f.render_widget(block, area);
         let prompt_lines = wrapped_height(&view.prompt.text, inner.width).min(4);
@@ -379,11 +378,9 @@ impl Screen {
                     lines.push(Line::raw(format!("Files: {d}")));
                 }
                 lines.push(Line::raw("Press q to leave."));
-                let [files, results] = Layout::vertical([
-                    Constraint::Length(lines.len() as u16),
-                    Constraint::Fill(1),
-                ])
-                .areas(body);
+                let [files, results] =
+                    Layout::vertical([Constraint::Length(lines.len() as u16), Constraint::Fill(1)])
+                        .areas(body);
                 f.render_widget(Paragraph::new(lines), files);
                 super::widgets::draw_session_results(f, results, &ctx.snap.trials, t);
             }
@@ -439,14 +436,16 @@ pub fn step_title(ctx: &Ctx) -> String {
         PlanKind::ChooseMotion { .. } => join(vec![Some("Choose the motion".into()), place()]),
         PlanKind::ChoosePlacement2d { .. } => "Choose the 2-DOF placement".into(),
         PlanKind::Calibrate { .. } => join(vec![Some("Calibrate".into()), combination, of_n()]),
-        PlanKind::Calibrate2d { .. } => {
-            join(vec![Some("Calibrate 2-DOF".into()), combination])
-        }
+        PlanKind::Calibrate2d { .. } => join(vec![Some("Calibrate 2-DOF".into()), combination]),
         PlanKind::Practice { .. } => join(vec![Some("Practice".into()), combination, of_n()]),
         PlanKind::Practice2d { .. } => join(vec![Some("Practice 2-DOF".into()), combination]),
         PlanKind::Trial { .. } => join(vec![Some("Trial".into()), combination, of_n(), run]),
         PlanKind::Task2d { task, .. } => {
-            let tasks = ctx.protocol.two_dof().map(|d| d.tasks.as_slice()).unwrap_or(&[]);
+            let tasks = ctx
+                .protocol
+                .two_dof()
+                .map(|d| d.tasks.as_slice())
+                .unwrap_or(&[]);
             let n = tasks.iter().position(|k| &k.id == task).map(|i| i + 1);
             let task_of = n.map(|n| format!("task {n} of {}", tasks.len()));
             join(vec![

@@ -128,7 +128,11 @@ impl SetupForm {
                     if n > 1 { format!("1-{n}") } else { "1".into() },
                     "pick cohort",
                 ),
-                Command::new(Keys::Codes(vec![KeyCode::Left, KeyCode::Right]), "←→", "change"),
+                Command::new(
+                    Keys::Codes(vec![KeyCode::Left, KeyCode::Right]),
+                    "←→",
+                    "change",
+                ),
             ]
         } else {
             vec![

@@ -407,13 +407,16 @@ pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
                 .finished
                 .iter()
                 .any(|t| matches(&t.summary.id) && t.summary.status == TrialStatus::Interrupted);
-            let not_viable = log.not_viable.iter().find(|(id, _)| {
-                if is_2d {
-                    id.is_two_dof()
-                } else {
-                    matches(id)
-                }
-            });
+            let not_viable =
+                log.not_viable.iter().find(
+                    |(id, _)| {
+                        if is_2d {
+                            id.is_two_dof()
+                        } else {
+                            matches(id)
+                        }
+                    },
+                );
             let last = *steps.last().unwrap_or(&0);
             let is_here = here.is_some_and(|h| steps.first().is_some_and(|&a| a <= h) && h <= last);
             let past = here.is_none_or(|h| h > last);
@@ -530,61 +533,63 @@ pub struct ResultRow {
 /// The session's results in trial order (issue #15 item 16): the error
 /// per placement and motion, then the not-viable and skipped ones.
 pub fn session_results(log: &crate::session::trial_log::TrialLog) -> Vec<ResultRow> {
-    let mut rows: Vec<(TrialId, ResultRow, Vec<(f64, f64)>)> = Vec::new();
+    /// A combination's trials gathered in order: complete ones' (mae,
+    /// rmse), how many were interrupted, the first interruption's reason.
+    struct Gathered<'a> {
+        id: &'a TrialId,
+        errors: Vec<(f64, f64)>,
+        complete: usize,
+        interrupted: usize,
+        reason: String,
+    }
+    let mut gathered: Vec<Gathered> = Vec::new();
     for t in &log.finished {
         let s = &t.summary;
-        let i = match rows.iter().position(|r| r.0 == s.id) {
+        // Not-viable and skipped ones are listed from their own records below.
+        if !matches!(s.status, TrialStatus::Complete | TrialStatus::Interrupted) {
+            continue;
+        }
+        let i = match gathered.iter().position(|g| *g.id == s.id) {
             Some(i) => i,
             None => {
-                rows.push((
-                    s.id.clone(),
-                    ResultRow {
-                        what: s.id.title(),
-                        status: String::new(),
-                        mae: None,
-                        rmse: None,
-                        reason: String::new(),
-                    },
-                    Vec::new(),
-                ));
-                rows.len() - 1
+                gathered.push(Gathered {
+                    id: &s.id,
+                    errors: Vec::new(),
+                    complete: 0,
+                    interrupted: 0,
+                    reason: String::new(),
+                });
+                gathered.len() - 1
             }
         };
-        let row = &mut rows[i];
-        match (s.status, s.errors.as_ref().and_then(|e| e.overall.as_ref())) {
-            (TrialStatus::Complete, Some(e)) => row.2.push((e.mae, e.rmse)),
-            (TrialStatus::Complete, None) => {}
-            _ => {
-                if row.1.reason.is_empty() {
-                    row.1.reason = s.reason.clone();
-                }
+        let g = &mut gathered[i];
+        if s.status == TrialStatus::Complete {
+            g.complete += 1;
+            if let Some(e) = s.errors.as_ref().and_then(|e| e.overall.as_ref()) {
+                g.errors.push((e.mae, e.rmse));
+            }
+        } else {
+            g.interrupted += 1;
+            if g.reason.is_empty() {
+                g.reason = s.reason.clone();
             }
         }
-        let complete = log
-            .finished
-            .iter()
-            .filter(|f| f.summary.id == s.id && f.summary.status == TrialStatus::Complete)
-            .count();
-        let interrupted = log
-            .finished
-            .iter()
-            .filter(|f| f.summary.id == s.id && f.summary.status == TrialStatus::Interrupted)
-            .count();
-        row.1.status = match (complete, interrupted) {
-            (c, 0) => format!("{c} complete"),
-            (0, i) => format!("{i} interrupted"),
-            (c, i) => format!("{c} complete, {i} interrupted"),
-        };
     }
-    let mut out: Vec<ResultRow> = rows
+    let mean = |v: &[(f64, f64)], f: fn(&(f64, f64)) -> f64| {
+        (!v.is_empty()).then(|| v.iter().map(f).sum::<f64>() / v.len() as f64)
+    };
+    let mut out: Vec<ResultRow> = gathered
         .into_iter()
-        .map(|(_, mut r, errs)| {
-            if !errs.is_empty() {
-                let n = errs.len() as f64;
-                r.mae = Some(errs.iter().map(|e| e.0).sum::<f64>() / n);
-                r.rmse = Some(errs.iter().map(|e| e.1).sum::<f64>() / n);
-            }
-            r
+        .map(|g| ResultRow {
+            what: g.id.title(),
+            status: match (g.complete, g.interrupted) {
+                (c, 0) => format!("{c} complete"),
+                (0, i) => format!("{i} interrupted"),
+                (c, i) => format!("{c} complete, {i} interrupted"),
+            },
+            mae: mean(&g.errors, |e| e.0),
+            rmse: mean(&g.errors, |e| e.1),
+            reason: g.reason,
         })
         .collect();
     for (id, why) in &log.not_viable {
