@@ -184,7 +184,8 @@ pub struct Item {
 }
 
 /// The form's items, parsed from the inner box: `▶ id: text` or
-/// `  id: text`, each with its value line (`—` when unanswered).
+/// `  id: text`, each with its value line (`—` when unanswered), the
+/// first line under it indented by four spaces.
 pub fn items(s: &str) -> Vec<Item> {
     let inner: Vec<String> = s
         .lines()
@@ -204,7 +205,13 @@ pub fn items(s: &str) -> Vec<Item> {
             !id.is_empty() && id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
         });
         if is_item {
-            let value = inner.get(i + 1).map_or("", |v| v.trim()).to_string();
+            // The value line is the next one indented by four spaces: a
+            // long question wraps (its `(required)` mark too) before it.
+            let value = inner[i + 1..]
+                .iter()
+                .find(|v| v.starts_with("    "))
+                .map_or("", |v| v.trim())
+                .to_string();
             out.push(Item { focused, value });
         }
     }
