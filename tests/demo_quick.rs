@@ -272,6 +272,60 @@ fn a_skilled_participants_session_passes_the_codebook_checks_and_scores_well() {
         ext["1"].1
     );
     assert_eq!(ext["2"].0, "true");
+    // Issue 20: every calibration attempt carries the placement's
+    // suitability readout over its frames, in its rows and as an event;
+    // leaving each attach step logs the readout it was left with.
+    for c in &cal {
+        assert!(
+            ["good", "marginal", "poor"].contains(&c["suitability"].as_str()),
+            "{c:?}"
+        );
+        assert!(f(c, "suitability_frames") >= 5.0, "{c:?}");
+        assert!(f(c, "suitability_points") >= f(c, "suitability_trackable"));
+        assert!(f(c, "suitability_amplitude_px") > 0.0, "{c:?}");
+        assert_eq!(c["suitability"] == "good", c["suitability_reason"].is_empty());
+    }
+    // The skilled participant's accepted 1-D calibrations read as usable.
+    for c in cal
+        .iter()
+        .filter(|c| c["accepted"] == "true" && c["motion"] == "prescribed")
+    {
+        assert_ne!(c["suitability"], "poor", "{c:?}");
+        assert!(f(c, "suitability_snr") > 10.0, "{c:?}");
+    }
+    let events = read_table(&r.dir.join(EVENTS_FILE)).unwrap();
+    let suit: Vec<&str> = events
+        .iter()
+        .filter(|e| e["kind"] == "suitability")
+        .map(|e| e["detail"].as_str())
+        .collect();
+    let attempts: BTreeSet<(String, String, String)> = cal
+        .iter()
+        .map(|c| {
+            (
+                c["placement"].clone(),
+                c["motion"].clone(),
+                c["attempt"].clone(),
+            )
+        })
+        .collect();
+    let logged = suit
+        .iter()
+        .filter(|d| d.starts_with("calibration attempt "))
+        .count();
+    assert_eq!(logged, attempts.len(), "{suit:?}");
+    assert!(suit.iter().all(|d| d.contains(" verdict=")), "{suit:?}");
+    let attach_steps = protocol
+        .plan()
+        .iter()
+        .filter(|s| matches!(s.kind, smg::protocol::PlanKind::Attach))
+        .count();
+    assert!(attach_steps > 0);
+    assert_eq!(
+        suit.iter().filter(|d| d.starts_with("attach: ")).count(),
+        attach_steps,
+        "{suit:?}"
+    );
 }
 
 #[test]

@@ -356,6 +356,18 @@ fn rows_read_back_exactly_including_awkward_text() {
         tracked: false,
         accepted: false,
         reason: "participant felt no control".into(),
+        suitability: Some(smg::tracking::suitability::Verdict::Marginal),
+        suitability_reason: Some(smg::tracking::suitability::Reason::Motion),
+        suitability_frames: Some(210),
+        suitability_points: Some(18),
+        suitability_trackable: Some(16),
+        suitability_corner_quality: Some(6.25),
+        suitability_amplitude_px: Some(3.5),
+        suitability_jitter_px: Some(0.125),
+        suitability_snr: Some(28.0),
+        suitability_coherence: Some(0.9375),
+        suitability_sliding: Some(0.0625),
+        suitability_separability: None,
     };
     store.log_calibration(&cal).unwrap();
     let dir = store.dir().to_path_buf();

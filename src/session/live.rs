@@ -8,6 +8,12 @@
 //! tracker configuration (`paper` or the default `anchored`) comes with the
 //! tracking parameters; `quality` is the last frame's tracking quality
 //! (points in use, lost and re-found, confidence, warning).
+//!
+//! Beside the cursor it keeps the placement's suitability readout
+//! (`tracking::suitability::LiveReadout`, issue 20) over the same points:
+//! started when points are selected (with their corner quality on that
+//! frame), fed each frame's positions and status. It reads the tracker's
+//! points and changes nothing the cursor depends on.
 
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -17,6 +23,7 @@ use crate::tracking::params::TrackingParams;
 use crate::tracking::quality::{FrameFigures, QualityMonitor, QualityMonitorState, TrackQuality};
 use crate::tracking::robust::{AnchoredSnapshot, AnchoredState, AnchoredTracker, StateError};
 use crate::tracking::select::select_points;
+use crate::tracking::suitability::{corner_quality, LiveReadout, Readout, SuitabilityParams};
 use crate::tracking::tracker::{CursorFilterState, CursorMaker, PointTracker};
 
 /// Everything a live `anchored` tracker's next samples depend on besides
@@ -55,6 +62,13 @@ pub struct LiveTracker {
     /// Points lost before the tracker was rebuilt by [`LiveTracker::resume`]
     /// (a replay starting mid-session): they stay lost. Empty otherwise.
     lost_at_start: Vec<bool>,
+    /// The placement's suitability readout over the current points, and
+    /// the motions the participant makes now (1 or 2).
+    suitability: Option<LiveReadout>,
+    suitability_dof: u8,
+    /// Select again by itself when fewer than half of the points are
+    /// still tracked (the attach step: the probe is being moved).
+    follow_probe: bool,
 }
 
 /// What one frame gave.
@@ -78,6 +92,9 @@ impl LiveTracker {
             reselect: false,
             select_error: None,
             lost_at_start: Vec::new(),
+            suitability: None,
+            suitability_dof: 1,
+            follow_probe: false,
         }
     }
 
@@ -185,6 +202,29 @@ impl LiveTracker {
         self.lost_at_start.clear();
     }
 
+    /// The next selection's readout is for `dof` motions (the current
+    /// readout's too, from its next frame).
+    pub fn set_suitability_dof(&mut self, dof: u8) {
+        self.suitability_dof = dof.clamp(1, 2);
+    }
+
+    /// Whether points are selected again by themselves whenever fewer than
+    /// half are still tracked (on while the probe is being attached).
+    pub fn set_follow_probe(&mut self, on: bool) {
+        self.follow_probe = on;
+    }
+
+    /// The placement's suitability readout, once enough frames are in.
+    pub fn suitability(&self) -> Option<&Readout> {
+        self.suitability.as_ref().and_then(LiveReadout::readout)
+    }
+
+    /// The readout over every frame since the selection, assessed now
+    /// (what a calibration attempt logs).
+    pub fn suitability_now(&self) -> Option<Readout> {
+        self.suitability.as_ref().and_then(LiveReadout::readout_now)
+    }
+
     pub fn set_mapping(&mut self, m: Calibrated) {
         self.mapping = Some(m);
         self.cursor.reset();
@@ -196,6 +236,7 @@ impl LiveTracker {
         self.mapping = None;
         self.lost_at_start.clear();
         self.quality = None;
+        self.suitability = None;
     }
 
     /// The last frame's tracking quality (`None` before points are tracked).
@@ -254,11 +295,23 @@ impl LiveTracker {
     ) -> Result<Tracked, opencv::Error> {
         let mut select_failed = None;
         let mut selected = false;
+        if self.follow_probe && !self.reselect {
+            let (ok, all) = self.point_counts();
+            if all > 0 && 2 * ok < all {
+                self.reselect = true;
+            }
+        }
         if self.reselect {
             let (w, h) = (image.cols(), image.rows());
             match select_points(image, w, h, &self.params.select) {
                 Ok(sel) => {
                     self.tracker = Some(PointTracker::new(image, &sel.points, &self.params)?);
+                    self.suitability = Some(LiveReadout::new(
+                        sel.points.clone(),
+                        corner_quality(image, &sel.points)?,
+                        self.suitability_dof,
+                        SuitabilityParams::default(),
+                    ));
                     self.monitor = QualityMonitor::new();
                     self.reselect = false;
                     self.select_error = None;
@@ -271,10 +324,25 @@ impl LiveTracker {
                     }
                     self.select_error = Some(msg);
                     self.tracker = None;
+                    self.suitability = None;
                 }
             }
         } else if let Some(t) = &mut self.tracker {
             t.track(image)?;
+            if let Some(s) = &mut self.suitability {
+                let ok = if self.lost_at_start.is_empty() {
+                    std::borrow::Cow::Borrowed(t.ok())
+                } else {
+                    std::borrow::Cow::Owned(
+                        t.ok()
+                            .iter()
+                            .zip(&self.lost_at_start)
+                            .map(|(ok, lost)| *ok && !lost)
+                            .collect(),
+                    )
+                };
+                s.push(t.positions(), &ok);
+            }
         }
         let (mut cursor_y, mut cursor_x, mut points_ok) = (None, None, 0u32);
         let mut raw = None;

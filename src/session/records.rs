@@ -12,6 +12,7 @@ use chrono::{DateTime, SecondsFormat, Utc};
 use serde::{Deserialize, Serialize};
 
 use super::metrics::TrackingSample;
+use crate::tracking::suitability::{Readout, Reason, Verdict};
 
 /// When something happened: seconds since the session started (a monotonic
 /// clock, or the simulated clock in demos and tests) and the wall clock.
@@ -105,6 +106,10 @@ pub enum EventKind {
     /// warning begins, `<per-frame file> frame <k>: ok` when it clears
     /// (docs/codebook.md); `smg replay` compares them.
     Quality,
+    /// The placement's suitability readout (issue 20) when the probe was
+    /// declared attached and with each calibration attempt:
+    /// `<what>: verdict=… reason="…" <figures>` (docs/codebook.md).
+    Suitability,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in
@@ -230,6 +235,48 @@ pub struct CalibrationRow {
     pub accepted: bool,
     /// Why the attempt was accepted or rejected.
     pub reason: String,
+    /// The placement's suitability readout over the attempt's frames
+    /// (issue 20; `tracking::suitability`): the verdict, its reason, and
+    /// the figures it rests on, the same on every row of the attempt;
+    /// empty when there was none (no points, or fewer than 5 frames).
+    pub suitability: Option<Verdict>,
+    pub suitability_reason: Option<Reason>,
+    pub suitability_frames: Option<usize>,
+    pub suitability_points: Option<usize>,
+    pub suitability_trackable: Option<usize>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_corner_quality: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_amplitude_px: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_jitter_px: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_snr: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_coherence: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_sliding: Option<f64>,
+    #[serde(serialize_with = "crate::session::number::ser_opt")]
+    pub suitability_separability: Option<f64>,
+}
+
+impl CalibrationRow {
+    /// Sets the suitability columns from `r` (all empty for `None`).
+    pub fn with_suitability(mut self, r: Option<&Readout>) -> CalibrationRow {
+        self.suitability = r.map(|r| r.verdict);
+        self.suitability_reason = r.and_then(|r| r.reason);
+        self.suitability_frames = r.map(|r| r.frames);
+        self.suitability_points = r.map(|r| r.points_selected);
+        self.suitability_trackable = r.map(|r| r.points_trackable);
+        self.suitability_corner_quality = r.map(|r| r.corner_quality);
+        self.suitability_amplitude_px = r.map(|r| r.amplitude_px);
+        self.suitability_jitter_px = r.map(|r| r.jitter_px);
+        self.suitability_snr = r.map(|r| r.snr);
+        self.suitability_coherence = r.map(|r| r.coherence);
+        self.suitability_sliding = r.map(|r| r.sliding_share);
+        self.suitability_separability = r.and_then(|r| r.separability);
+        self
+    }
 }
 
 pub const CALIBRATIONS_HEADER: &[&str] = &[
@@ -245,6 +292,18 @@ pub const CALIBRATIONS_HEADER: &[&str] = &[
     "tracked",
     "accepted",
     "reason",
+    "suitability",
+    "suitability_reason",
+    "suitability_frames",
+    "suitability_points",
+    "suitability_trackable",
+    "suitability_corner_quality",
+    "suitability_amplitude_px",
+    "suitability_jitter_px",
+    "suitability_snr",
+    "suitability_coherence",
+    "suitability_sliding",
+    "suitability_separability",
 ];
 
 /// One row of a per-frame trial file. 1-D trials leave the `_x` columns
@@ -613,6 +672,18 @@ mod tests {
             tracked: true,
             accepted: true,
             reason: String::new(),
+            suitability: None,
+            suitability_reason: None,
+            suitability_frames: None,
+            suitability_points: None,
+            suitability_trackable: None,
+            suitability_corner_quality: None,
+            suitability_amplitude_px: None,
+            suitability_jitter_px: None,
+            suitability_snr: None,
+            suitability_coherence: None,
+            suitability_sliding: None,
+            suitability_separability: None,
         };
         assert_eq!(serde_header(&cal), CALIBRATIONS_HEADER);
         let frame = FrameRow {

@@ -160,6 +160,9 @@ pub struct Status {
     /// or not) since the session's runner started.
     pub reconnects: u64,
     pub reconnect_attempts: u64,
+    /// The placement's suitability readout over the current points
+    /// (issue 20), once enough frames are in.
+    pub suitability: Option<crate::tracking::suitability::Readout>,
 }
 
 /// What a UI reads: the engine's view and the runner's status, together.
@@ -537,6 +540,9 @@ pub struct Runner {
     trial_warning: Option<crate::tracking::quality::QualityWarning>,
     /// Session time of the frame being tracked.
     frame_t_s: f64,
+    /// The attach step being shown, whose suitability is logged when it
+    /// is left.
+    attach_step: Option<String>,
 }
 
 /// A frame the runner tracked, kept for a recording.
@@ -627,6 +633,7 @@ impl Runner {
             session_dir: store.dir().to_path_buf(),
             reconnects: 0,
             reconnect_attempts: 0,
+            suitability: None,
         };
         let run_counts = Counts {
             t_s: t_start,
@@ -667,6 +674,7 @@ impl Runner {
             trials,
             trial_warning: None,
             frame_t_s: 0.0,
+            attach_step: None,
         };
         if let Some(why) = trials_error {
             let at = r.stamp(t_start);
@@ -871,15 +879,41 @@ impl Runner {
         let dropped = self.status.frames_dropped;
         for e in &effects {
             match e {
-                Effect::EnterStep { index, .. } => {
-                    self.calibrating = self
-                        .engine
-                        .plan()
-                        .get(*index)
-                        .and_then(|s| s.kind.calibration_dof())
-                        .is_some();
-                    if self.calibrating {
+                Effect::EnterStep { index, t_s, .. } => {
+                    // Leaving the attach step: its suitability readout is
+                    // what the probe was declared attached with.
+                    if let Some(step) = self.attach_step.take() {
+                        let r = self.live.suitability_now();
+                        self.log_suitability(*t_s, &step, "attach", r.as_ref())?;
+                    }
+                    let kind = self.engine.plan().get(*index).map(|s| s.kind.clone());
+                    let dof = kind.as_ref().and_then(|k| k.calibration_dof());
+                    self.calibrating = dof.is_some();
+                    let attach = matches!(kind, Some(crate::protocol::PlanKind::Attach));
+                    self.live.set_follow_probe(attach);
+                    self.live.set_suitability_dof(dof.unwrap_or(1));
+                    if self.calibrating || attach {
+                        // New points on the new image: at the attach step
+                        // the investigator sees this placement's points
+                        // and its suitability, not the last placement's.
                         self.live.reselect();
+                        self.status.suitability = None;
+                    }
+                    if attach {
+                        self.attach_step = self.engine.plan().get(*index).map(|s| s.id.clone());
+                    }
+                }
+                Effect::Calibration(c) => {
+                    let r = self.live.suitability_now();
+                    let what = format!(
+                        "calibration attempt {} ({})",
+                        c.attempt,
+                        if c.accepted { "accepted" } else { "rejected" }
+                    );
+                    self.log_suitability(c.t_s, &c.step, &what, r.as_ref())?;
+                    self.sink.set_calibration_suitability(r);
+                    if c.accepted {
+                        self.calibration = Some(self.calibration_ref(c));
                     }
                 }
                 Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
@@ -904,9 +938,6 @@ impl Runner {
                 Effect::SessionEnd { t_s, .. } => {
                     // Before the store closes the session with its end.
                     self.log_frame_stats(*t_s, None)?;
-                }
-                Effect::Calibration(c) if c.accepted => {
-                    self.calibration = Some(self.calibration_ref(c));
                 }
                 _ => {}
             }
@@ -1004,6 +1035,27 @@ impl Runner {
         let step = self.view.prompt.step_id.clone();
         let at = self.stamp(self.frame_t_s);
         self.sink.event(at, EventKind::Quality, &step, detail)?;
+        Ok(())
+    }
+
+    /// A `suitability` event: `<what>: verdict=… reason="…" <figures>`
+    /// (`no points` for figures when none were tracked).
+    fn log_suitability(
+        &mut self,
+        t_s: f64,
+        step: &str,
+        what: &str,
+        r: Option<&crate::tracking::suitability::Readout>,
+    ) -> Result<(), RunnerError> {
+        let detail = match r {
+            Some(r) => format!("{what}: {} {}", r.verdict_line(), r.figures_line()),
+            None => {
+                let r = crate::tracking::suitability::no_features(0);
+                format!("{what}: {} no points tracked", r.verdict_line())
+            }
+        };
+        let at = self.stamp(t_s);
+        self.sink.event(at, EventKind::Suitability, step, detail)?;
         Ok(())
     }
 
@@ -1228,6 +1280,7 @@ impl Runner {
                 self.status.points_tracked = 0;
                 self.status.points_selected = 0;
                 self.status.quality = None;
+                self.status.suitability = None;
                 self.input(Input::SourceLost { reason })
             }
             Next::Msg(FeedMsg::AttemptFailed {
@@ -1337,6 +1390,11 @@ impl Runner {
         self.status.source = SourceState::Running;
         (self.status.points_tracked, self.status.points_selected) = self.live.point_counts();
         self.status.quality = self.live.quality();
+        if let Some(r) = self.live.suitability() {
+            if self.status.suitability.as_ref() != Some(r) {
+                self.status.suitability = Some(r.clone());
+            }
+        }
         if self.options.preview {
             self.status.preview = Some(Arc::new(Preview {
                 width: f.image.cols().max(0) as usize,

@@ -467,6 +467,105 @@ pub fn no_features(frames: usize) -> Readout {
     }
 }
 
+/// The readout kept up to date while a session runs (issue 20): fed each
+/// frame's point positions and status by the live tracker (the session's
+/// own points, so no tracking of its own), it keeps the newest `window`
+/// frames and assesses them every `every` frames once `min_frames` are in.
+/// Pure: the reference points and their corner quality come from whoever
+/// selected them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiveReadout {
+    obs: Observation,
+    window: usize,
+    every: usize,
+    min_frames: usize,
+    since: usize,
+    params: SuitabilityParams,
+    readout: Option<Readout>,
+}
+
+impl LiveReadout {
+    /// The newest 15 s at 30 Hz, assessed twice a second once 2 s are in.
+    pub const WINDOW: usize = 450;
+    pub const EVERY: usize = 15;
+    pub const MIN_FRAMES: usize = 60;
+
+    /// Starts on points just selected (`reference`, with their corner
+    /// quality) for a participant making `dof` motions.
+    pub fn new(
+        reference: Vec<Point>,
+        corner_quality: Vec<f64>,
+        dof: u8,
+        params: SuitabilityParams,
+    ) -> LiveReadout {
+        LiveReadout {
+            obs: Observation {
+                dof,
+                reference,
+                corner_quality,
+                frames: Vec::new(),
+            },
+            window: Self::WINDOW,
+            every: Self::EVERY,
+            min_frames: Self::MIN_FRAMES,
+            since: 0,
+            params,
+            readout: None,
+        }
+    }
+
+    /// Other window, cadence and warm-up (frames).
+    pub fn with_cadence(mut self, window: usize, every: usize, min_frames: usize) -> Self {
+        self.window = window.max(5);
+        self.every = every.max(1);
+        self.min_frames = min_frames.clamp(5, self.window);
+        self
+    }
+
+    /// One frame's positions and status (per reference point, in order);
+    /// true when the readout was assessed again on it.
+    pub fn push(&mut self, positions: &[Point], ok: &[bool]) -> bool {
+        let n = self.obs.reference.len();
+        if positions.len() != n || ok.len() != n {
+            return false;
+        }
+        if self.obs.frames.len() == self.window {
+            self.obs.frames.remove(0);
+        }
+        self.obs.frames.push(FramePoints {
+            positions: positions.to_vec(),
+            consistent: ok.to_vec(),
+        });
+        self.since += 1;
+        if self.obs.frames.len() >= self.min_frames && self.since >= self.every {
+            self.since = 0;
+            self.readout = Some(assess(&self.obs, &self.params));
+            return true;
+        }
+        false
+    }
+
+    /// The newest readout (`None` until `min_frames` frames are in).
+    pub fn readout(&self) -> Option<&Readout> {
+        self.readout.as_ref()
+    }
+
+    /// The readout of the window assessed now (what a calibration attempt
+    /// logs): with at least 5 frames, so a short attempt still gets its
+    /// figures; `None` with fewer.
+    pub fn readout_now(&self) -> Option<Readout> {
+        (self.obs.frames.len() >= 5).then(|| assess(&self.obs, &self.params))
+    }
+
+    pub fn frames(&self) -> usize {
+        self.obs.frames.len()
+    }
+
+    pub fn dof(&self) -> u8 {
+        self.obs.dof
+    }
+}
+
 /// Corner quality (grey levels per px along the weakest gradient
 /// direction, over a 7x7 block) of `image` at `points`: OpenCV's
 /// `cornerMinEigenVal` undone of its normalisation (3x3 Sobel, 8-bit).

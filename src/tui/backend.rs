@@ -43,6 +43,9 @@ pub struct TrackerStatus {
     /// Tracking quality (in use, lost, re-found, confidence, warning),
     /// where the backend knows it.
     pub quality: Option<crate::tracking::quality::TrackQuality>,
+    /// The placement's suitability readout (issue 20), once enough frames
+    /// are in, where the backend computes it.
+    pub suitability: Option<crate::tracking::suitability::Readout>,
 }
 
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -111,6 +114,9 @@ pub struct EngineBackend {
     display_fault: Option<String>,
     /// Points the simulated tracker has lost (from the end of the list).
     lost_points: usize,
+    /// The suitability readout over the simulated points, restarted at
+    /// each attach and calibration step as the runner's is.
+    suitability: Option<crate::tracking::suitability::LiveReadout>,
 }
 
 impl EngineBackend {
@@ -130,6 +136,7 @@ impl EngineBackend {
             dropped_frames: 0,
             display_fault: None,
             lost_points: 0,
+            suitability: None,
         };
         b.record(effects);
         b
@@ -146,6 +153,32 @@ impl EngineBackend {
     fn record(&mut self, effects: Vec<Effect>) {
         for e in &effects {
             self.trials.apply(e);
+            if let Effect::EnterStep { index, .. } = e {
+                let kind = self.engine.plan().get(*index).map(|s| &s.kind);
+                let dof = kind.and_then(|k| k.calibration_dof());
+                self.suitability = (dof.is_some() || matches!(kind, Some(PlanKind::Attach)))
+                    .then(|| {
+                        // No image here: the simulated points' corner
+                        // quality is a textured image's.
+                        let reference: Vec<crate::tracking::mapping::Point> = self
+                            .points
+                            .iter()
+                            .map(|p| crate::tracking::mapping::Point::new(p.x, p.y))
+                            .collect();
+                        let n = reference.len();
+                        crate::tracking::suitability::LiveReadout::new(
+                            reference,
+                            vec![SIM_CORNER_QUALITY; n],
+                            dof.unwrap_or(1),
+                            Default::default(),
+                        )
+                        .with_cadence(
+                            crate::tracking::suitability::LiveReadout::WINDOW,
+                            8,
+                            32,
+                        )
+                    });
+            }
         }
         self.effects.extend(effects);
     }
@@ -229,6 +262,14 @@ impl EngineBackend {
             p.tracked = false;
         }
         self.points = pts.clone();
+        if let Some(s) = &mut self.suitability {
+            let pos: Vec<crate::tracking::mapping::Point> = pts
+                .iter()
+                .map(|p| crate::tracking::mapping::Point::new(p.x, p.y))
+                .collect();
+            let ok: Vec<bool> = pts.iter().map(|p| p.tracked).collect();
+            s.push(&pos, &ok);
+        }
         let ok = pts.iter().filter(|p| p.tracked).count() as u32;
         Sample {
             t_s: t,
@@ -281,6 +322,10 @@ impl EngineBackend {
 
 const POINT_Y0: f64 = 160.0;
 
+/// The simulated points' corner quality (grey levels per px), that of a
+/// well-textured image.
+const SIM_CORNER_QUALITY: f64 = 10.0;
+
 /// Twelve points across the working image, placed for `pose`: up 12 px
 /// above neutral, down 12 px below, right 12 px to the side; a faint
 /// tremor with time.
@@ -329,6 +374,11 @@ impl SessionBackend for EngineBackend {
                 points_total: self.points.len() as u32,
                 dropped_frames: self.dropped_frames,
                 quality: None,
+                suitability: self
+                    .suitability
+                    .as_ref()
+                    .and_then(|s| s.readout())
+                    .cloned(),
             },
             source: SourceStatus {
                 uri: self.source_uri.clone(),

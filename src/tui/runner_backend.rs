@@ -184,6 +184,7 @@ impl SessionBackend for RunnerBackend {
                 points_total: s.points_selected as u32,
                 dropped_frames: s.frames_dropped,
                 quality: s.quality,
+                suitability: s.suitability.clone(),
             },
             source: SourceStatus {
                 uri: s.source_name.clone(),

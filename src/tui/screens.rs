@@ -313,6 +313,7 @@ impl Component for Screen {
                     None => f.render_widget(Paragraph::new("no image yet"), img),
                 }
                 let mut lines = vec![tracked_line(ctx)];
+                lines.extend(suitability_lines(ctx));
                 if let Some(p) = view
                     .step
                     .as_ref()
@@ -410,6 +411,47 @@ fn tracked_line(ctx: &Ctx) -> Line<'static> {
         }
     }
     Line::from(spans)
+}
+
+/// The placement's suitability readout (issue 20): the verdict with its
+/// one reason, then the figures it rests on; while it is being measured,
+/// what to ask of the participant.
+fn suitability_lines(ctx: &Ctx) -> Vec<Line<'static>> {
+    let t = ctx.theme;
+    let Some(r) = &ctx.snap.tracker.suitability else {
+        return vec![Line::styled(
+            "suitability: measuring… ask for the motion a few times",
+            t.dim(),
+        )];
+    };
+    use crate::tracking::suitability::Verdict;
+    let style = match r.verdict {
+        Verdict::Good => t.ok(),
+        Verdict::Marginal => t.key(),
+        Verdict::Poor => t.error(),
+    };
+    let mut head = vec![
+        Span::raw("suitability: "),
+        Span::styled(r.verdict.to_string().to_uppercase(), style),
+    ];
+    if r.reason.is_some() {
+        head.push(Span::styled(format!(" · {}", r.advice()), style));
+    }
+    let mut figures = format!(
+        "{} of {} points trackable · corners {:.1} · motion {:.1} px · SNR {:.0} · \
+         together {:.2} · sliding {:.0} %",
+        r.points_trackable,
+        r.points_selected,
+        r.corner_quality,
+        r.amplitude_px,
+        r.snr,
+        r.coherence,
+        100.0 * r.sliding_share
+    );
+    if let Some(sep) = r.separability {
+        figures.push_str(&format!(" · 2 motions apart {sep:.2}"));
+    }
+    vec![Line::from(head), Line::styled(figures, t.dim())]
 }
 
 /// Mean distance between the captured up and down points (paired in
@@ -511,6 +553,7 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx) {
     }
     lines.push(point_legend(t, two_dof));
     lines.push(tracked_line(ctx));
+    lines.extend(suitability_lines(ctx));
     if !two_dof {
         lines.push(Line::raw(match updown_px(points) {
             Some(px) => format!("up–down displacement: {px:.1} px"),

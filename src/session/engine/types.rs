@@ -235,6 +235,18 @@ impl CalibrationAttempt {
                 tracked: p.tracked,
                 accepted: self.accepted,
                 reason: self.reason.clone(),
+                suitability: None,
+                suitability_reason: None,
+                suitability_frames: None,
+                suitability_points: None,
+                suitability_trackable: None,
+                suitability_corner_quality: None,
+                suitability_amplitude_px: None,
+                suitability_jitter_px: None,
+                suitability_snr: None,
+                suitability_coherence: None,
+                suitability_sliding: None,
+                suitability_separability: None,
             })
             .collect()
     }

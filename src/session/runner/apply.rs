@@ -48,6 +48,9 @@ pub struct StoreSink {
     /// Frame-to-screen latency of the running trial (median, p99 ms), set
     /// by the runner just before the trial's end is applied.
     latency_ms: (Option<f64>, Option<f64>),
+    /// The placement's suitability readout for the next calibration
+    /// attempt's rows, set by the runner just before it is applied.
+    suitability: Option<crate::tracking::suitability::Readout>,
 }
 
 /// The store's key for an engine trial id.
@@ -76,7 +79,17 @@ impl StoreSink {
             simulated,
             dropped_at_begin: 0,
             latency_ms: (None, None),
+            suitability: None,
         }
+    }
+
+    /// The suitability readout the next calibration attempt's
+    /// `calibrations.csv` rows carry (used once).
+    pub fn set_calibration_suitability(
+        &mut self,
+        r: Option<crate::tracking::suitability::Readout>,
+    ) {
+        self.suitability = r;
     }
 
     /// The running trial's frame-to-screen latency (median and 99th
@@ -191,8 +204,10 @@ impl StoreSink {
                     .record_skipped(&trial_key(id)?, at(*t_s), motion_description, reason)?;
             }
             Effect::Calibration(c) => {
+                let suitability = self.suitability.take();
                 for row in c.rows(wall) {
-                    self.store.log_calibration(&row)?;
+                    self.store
+                        .log_calibration(&row.with_suitability(suitability.as_ref()))?;
                 }
             }
             Effect::BeginTrial { t_s, id, run } => {
