@@ -388,3 +388,107 @@ fn a_placement_the_participant_cannot_use_is_recorded_not_viable() {
         .any(|t| t["placement"] == "EXT" && t["status"] == "complete"));
     check_folder(&r.dir, &Protocol::from_file(QUICK).unwrap());
 }
+
+/// The simulated investigator, held at each attach step until the
+/// placement's suitability readout is in, noting what the runner shows.
+struct AttachWatcher {
+    inner: smg::sim::investigator::SimInvestigator,
+    /// Per attach step: (step, frames at entry, points selected and
+    /// tracked, the readout's frames, frames then).
+    seen: Vec<(String, u64, u32, u32, usize, u64)>,
+    entered: Option<(String, u64)>,
+    /// The protocol's attach steps.
+    attach: Vec<String>,
+}
+
+impl smg::session::runner::Investigator for AttachWatcher {
+    fn decide(
+        &mut self,
+        view: &smg::session::engine::View,
+        status: &smg::session::runner::Status,
+    ) -> smg::session::runner::Decision {
+        let step = view.prompt.step_id.clone();
+        if self.attach.contains(&step) {
+            let entry = match &self.entered {
+                Some((s, f)) if *s == step => *f,
+                _ => {
+                    self.entered = Some((step.clone(), status.frames));
+                    status.frames
+                }
+            };
+            if !self.seen.iter().any(|s| s.0 == step) {
+                match &status.suitability {
+                    Some(r) => self.seen.push((
+                        step,
+                        entry,
+                        status.points_selected as u32,
+                        status.points_tracked as u32,
+                        r.frames,
+                        status.frames,
+                    )),
+                    None => {
+                        assert!(status.frames < entry + 600, "no readout at {step}");
+                        return smg::session::runner::Decision::Wait;
+                    }
+                }
+            }
+        }
+        self.inner.decide(view, status)
+    }
+    fn refused(&mut self, r: &smg::session::engine::Refused) {
+        self.inner.refused(r);
+    }
+}
+
+/// #15 item 13 and issue 20: each attach step shows its own image's points
+/// (selected on entry, not `0 of 0`, not the last placement's) and, once
+/// enough frames are in, the readout over them, restarted at each attach;
+/// leaving the step logs that readout with its figures.
+#[test]
+fn each_attach_step_shows_its_own_points_and_their_readout() {
+    let root = TempRoot::new("demo-attach");
+    let cfg = config(root.path(), Profile::skilled(3));
+    let (mut runner, protocol) = smg::sim::new_demo_runner(&cfg).unwrap();
+    let attach_steps: Vec<String> = protocol
+        .plan()
+        .iter()
+        .filter(|s| matches!(s.kind, smg::protocol::PlanKind::Attach))
+        .map(|s| s.id.clone())
+        .collect();
+    let mut inv = AttachWatcher {
+        inner: smg::sim::investigator::SimInvestigator::new(&protocol, cfg.investigator.clone()),
+        seen: Vec::new(),
+        entered: None,
+        attach: attach_steps.clone(),
+    };
+    let dir = runner.store().dir().to_path_buf();
+    assert_eq!(
+        runner.run(&mut inv).unwrap(),
+        RunOutcome::Finished(SessionOutcome::Completed)
+    );
+    drop(runner);
+    assert!(attach_steps.len() >= 2, "{attach_steps:?}");
+    let seen: Vec<&String> = inv.seen.iter().map(|s| &s.0).collect();
+    assert_eq!(seen, attach_steps.iter().collect::<Vec<_>>());
+    for (step, entry, selected, tracked, readout_frames, now) in &inv.seen {
+        assert!(*selected > 0 && *tracked > 0, "{step}: {tracked} of {selected}");
+        // The readout is over this step's frames only.
+        assert!(
+            (*readout_frames as u64) <= now - entry,
+            "{step}: readout over {readout_frames} frames, {} since entry",
+            now - entry
+        );
+    }
+    let events = read_table(&dir.join(EVENTS_FILE)).unwrap();
+    let attach: Vec<&str> = events
+        .iter()
+        .filter(|e| e["kind"] == "suitability" && e["detail"].starts_with("attach: "))
+        .map(|e| e["detail"].as_str())
+        .collect();
+    assert_eq!(attach.len(), attach_steps.len(), "{attach:?}");
+    for d in &attach {
+        eprintln!("{d}");
+        assert!(d.contains(" frames=") && d.contains(" trackable="), "{d}");
+        assert!(!d.contains("no points tracked"), "{d}");
+    }
+}

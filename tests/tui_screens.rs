@@ -100,6 +100,29 @@ fn calibrate_1d_after_three_poses() {
     snap("calibrate_1d", &a);
 }
 
+/// Issue 20: the calibration screen's suitability readout. While the
+/// participant has not yet moved it says what to ask for; once neutral, up
+/// and down are in, the simulated points (24 px up–down over a faint
+/// tremor, all tracked, but only 12 of them: fewer than the 15 a good
+/// placement has) read as marginal for too few features, with the figures.
+#[test]
+fn calibrate_suitability_readout() {
+    let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
+    let s = render(&a, 120, 40);
+    assert!(s.contains("suitability: measuring"), "{s}");
+    for _ in 0..3 {
+        tick(&mut a, 0.25);
+        capture(&mut a);
+    }
+    tick(&mut a, 0.5);
+    let s = render(&a, 120, 40);
+    assert!(s.contains("suitability: MARGINAL · too few"), "{s}");
+    assert!(s.contains("motion 24.0 px"), "{s}");
+    assert!(s.contains("12 of 12 points trackable"), "{s}");
+    assert!(!s.contains("measuring"), "{s}");
+    insta::assert_snapshot!("calibrate_suitability_120x40", s);
+}
+
 #[test]
 fn calibrate_pose_being_held_counts_down() {
     let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
