@@ -2,7 +2,9 @@
 //! tracker's frame-to-frame step with up to 30 points (what must stay far
 //! below the 33 ms frame interval), point selection, and the phantom's
 //! rendering (what synthetic sessions and tests pay per frame); the default
-//! `anchored` tracker's step with its per-frame median, p95 and p99.
+//! `anchored` tracker's step with its per-frame median, p95 and p99; and
+//! what the live suitability readout (issue 20) adds to a frame, beside the
+//! tracker's step it rides on.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use smg::frames::mat_from_gray;
@@ -169,9 +171,71 @@ fn bench(c: &mut Criterion) {
     });
 }
 
+/// The live suitability readout's cost on the tracking thread: the
+/// `anchored` tracker's points fed to `LiveReadout` frame by frame (the
+/// newest 15 s kept, assessed every 15th frame once 2 s are in), each
+/// frame's push timed on its own beside the tracker's step. The readout
+/// adds its median to every frame and its slowest (an assessment) to one
+/// frame in 15.
+fn bench_suitability(c: &mut Criterion) {
+    use smg::tracking::suitability::{corner_quality, LiveReadout, SuitabilityParams};
+    let fr = frames(64);
+    let sel = select_points(&fr[0], 512, 512, &SelectParams::default()).unwrap();
+    let params = TrackingParams::default();
+    let mut tracker = PointTracker::new(&fr[0], &sel.points, &params).unwrap();
+    let mut live = LiveReadout::new(
+        sel.points.clone(),
+        corner_quality(&fr[0], &sel.points).unwrap(),
+        1,
+        SuitabilityParams::default(),
+    );
+    let idx = |k: usize| {
+        let i = k % 126;
+        (if i < 64 { i } else { 126 - i }).min(63)
+    };
+    let (mut track_ms, mut push_ms, mut assess_ms) = (vec![], vec![], vec![]);
+    for k in 1..=2000 {
+        let t0 = std::time::Instant::now();
+        tracker.track(&fr[idx(k)]).unwrap();
+        track_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = std::time::Instant::now();
+        let assessed = live.push(tracker.positions(), tracker.ok());
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        if assessed {
+            assess_ms.push(ms);
+        } else {
+            push_ms.push(ms);
+        }
+    }
+    assert!(live.readout().is_some());
+    for (name, mut v) in [
+        ("anchored track", track_ms),
+        ("suitability push", push_ms),
+        ("suitability push+assess", assess_ms),
+    ] {
+        v.sort_by(f64::total_cmp);
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        println!(
+            "{name} {}pts: median {:.4} ms, p95 {:.4} ms, p99 {:.4} ms, max {:.4} ms ({} frames)",
+            sel.points.len(),
+            q(0.5),
+            q(0.95),
+            q(0.99),
+            q(1.0),
+            v.len()
+        );
+    }
+    let positions = tracker.positions().to_vec();
+    let ok = tracker.ok().to_vec();
+    c.bench_function(
+        &format!("live_suitability_frame_{}pts", positions.len()),
+        |b| b.iter(|| live.push(&positions, &ok)),
+    );
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(4));
-    targets = bench
+    targets = bench_suitability, bench
 }
 criterion_main!(benches);

@@ -283,7 +283,10 @@ fn a_skilled_participants_session_passes_the_codebook_checks_and_scores_well() {
         assert!(f(c, "suitability_frames") >= 5.0, "{c:?}");
         assert!(f(c, "suitability_points") >= f(c, "suitability_trackable"));
         assert!(f(c, "suitability_amplitude_px") > 0.0, "{c:?}");
-        assert_eq!(c["suitability"] == "good", c["suitability_reason"].is_empty());
+        assert_eq!(
+            c["suitability"] == "good",
+            c["suitability_reason"].is_empty()
+        );
     }
     // The skilled participant's accepted 1-D calibrations read as usable.
     for c in cal
@@ -471,7 +474,10 @@ fn each_attach_step_shows_its_own_points_and_their_readout() {
     let seen: Vec<&String> = inv.seen.iter().map(|s| &s.0).collect();
     assert_eq!(seen, attach_steps.iter().collect::<Vec<_>>());
     for (step, entry, selected, tracked, readout_frames, now) in &inv.seen {
-        assert!(*selected > 0 && *tracked > 0, "{step}: {tracked} of {selected}");
+        assert!(
+            *selected > 0 && *tracked > 0,
+            "{step}: {tracked} of {selected}"
+        );
         // The readout is over this step's frames only.
         assert!(
             (*readout_frames as u64) <= now - entry,

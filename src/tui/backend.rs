@@ -156,8 +156,8 @@ impl EngineBackend {
             if let Effect::EnterStep { index, .. } = e {
                 let kind = self.engine.plan().get(*index).map(|s| &s.kind);
                 let dof = kind.and_then(|k| k.calibration_dof());
-                self.suitability = (dof.is_some() || matches!(kind, Some(PlanKind::Attach)))
-                    .then(|| {
+                self.suitability =
+                    (dof.is_some() || matches!(kind, Some(PlanKind::Attach))).then(|| {
                         // No image here: the simulated points' corner
                         // quality is a textured image's.
                         let reference: Vec<crate::tracking::mapping::Point> = self
@@ -374,11 +374,7 @@ impl SessionBackend for EngineBackend {
                 points_total: self.points.len() as u32,
                 dropped_frames: self.dropped_frames,
                 quality: None,
-                suitability: self
-                    .suitability
-                    .as_ref()
-                    .and_then(|s| s.readout())
-                    .cloned(),
+                suitability: self.suitability.as_ref().and_then(|s| s.readout()).cloned(),
             },
             source: SourceStatus {
                 uri: self.source_uri.clone(),
