@@ -951,4 +951,60 @@ mod tests {
         let r = assess(&obs, &SuitabilityParams::default());
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
     }
+
+    /// The live readout fed frame by frame gives what `assess` gives on the
+    /// same frames: nothing before its warm-up, then an assessment every
+    /// `every` frames over the newest `window` frames only, so a placement
+    /// that stops moving reads poor again once its motion leaves the window.
+    #[test]
+    fn the_live_readout_is_the_assessment_of_its_window() {
+        let moving = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
+            |_, _| false,
+        );
+        let params = SuitabilityParams::default();
+        let mut live = LiveReadout::new(
+            moving.reference.clone(),
+            moving.corner_quality.clone(),
+            1,
+            params.clone(),
+        )
+        .with_cadence(120, 10, 60);
+        assert_eq!(live.readout_now(), None);
+        let mut assessed = Vec::new();
+        for (k, f) in moving.frames.iter().enumerate() {
+            if live.push(&f.positions, &f.consistent) {
+                assessed.push(k + 1);
+            }
+            if k + 1 < 60 {
+                assert_eq!(live.readout(), None, "frame {}", k + 1);
+            }
+        }
+        assert_eq!(assessed.first(), Some(&60));
+        assert!(
+            assessed.windows(2).all(|w| w[1] - w[0] == 10),
+            "{assessed:?}"
+        );
+        assert_eq!(live.frames(), 120);
+        let window = Observation {
+            frames: moving.frames[180..].to_vec(),
+            ..moving.clone()
+        };
+        assert_eq!(live.readout_now(), Some(assess(&window, &params)));
+        assert_eq!(live.readout().unwrap().verdict, Verdict::Good);
+        // A wrong-length frame is not taken.
+        assert!(!live.push(&moving.reference[1..], &[true; 23]));
+        assert_eq!(live.frames(), 120);
+        // The participant stops: once the window holds rest only, poor.
+        for _ in 0..120 {
+            live.push(&moving.reference, &[true; 24]);
+        }
+        let r = live.readout_now().unwrap();
+        assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
+        assert_eq!(r.reason, Some(Reason::Motion), "{r:?}");
+    }
 }
