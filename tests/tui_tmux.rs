@@ -173,7 +173,11 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
     let mut lines = calibrations.lines();
     assert_eq!(
         lines.next(),
-        Some("t_s,wall_time,placement,motion,attempt,pose,point,x,y,tracked,accepted,reason"),
+        Some(
+            smg::session::records::CALIBRATIONS_HEADER
+                .join(",")
+                .as_str()
+        ),
         "calibrations.csv: {calibrations}"
     );
     assert!(
