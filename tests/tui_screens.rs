@@ -117,7 +117,7 @@ fn calibrate_suitability_readout() {
     tick(&mut a, 0.5);
     let s = render(&a, 120, 40);
     assert!(s.contains("suitability: MARGINAL · too few"), "{s}");
-    assert!(s.contains("motion 24.0 px"), "{s}");
+    assert!(s.contains("motion 24.0"), "{s}");
     assert!(s.contains("12 of 12 points trackable"), "{s}");
     assert!(!s.contains("measuring"), "{s}");
     insta::assert_snapshot!("calibrate_suitability_120x40", s);

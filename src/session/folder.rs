@@ -396,14 +396,48 @@ fn read_cells(
     }
 }
 
+/// The header of the CSV file at `path` when it is a proper prefix of
+/// `header` (a file written by an earlier smg, before columns were added at
+/// the end); `None` otherwise, the file then being read against `header`.
+fn earlier_layout(path: &Path, header: &[&str]) -> Option<Vec<String>> {
+    // A header line cut by a crash is damage, not a layout: it has no end.
+    let mut first = Vec::new();
+    std::io::BufRead::read_until(
+        &mut std::io::BufReader::new(fs::File::open(path).ok()?),
+        b'\n',
+        &mut first,
+    )
+    .ok()?;
+    if !first.ends_with(b"\n") {
+        return None;
+    }
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_path(path)
+        .ok()?;
+    let found: Vec<String> = r.headers().ok()?.iter().map(str::to_owned).collect();
+    (!found.is_empty()
+        && found.len() < header.len()
+        && found.iter().zip(header).all(|(a, b)| a == b))
+    .then_some(found)
+}
+
 fn read_table<T: DeserializeOwned>(
     dir: &Path,
     manifest: &Manifest,
     file: &str,
     header: &[&str],
 ) -> Table<T> {
-    let (cells, mut damage) = read_cells(dir, manifest, file, header);
-    let h = csv::StringRecord::from(header.to_vec());
+    // A file of an earlier layout (the same columns, fewer of them at the
+    // end: columns are only ever added last, and they are optional) is read
+    // with its own header; the columns it lacks read as empty.
+    let own = earlier_layout(&dir.join(file), header);
+    let header: Vec<&str> = match &own {
+        Some(h) => h.iter().map(String::as_str).collect(),
+        None => header.to_vec(),
+    };
+    let (cells, mut damage) = read_cells(dir, manifest, file, &header);
+    let h = csv::StringRecord::from(header);
     let mut rows = Vec::new();
     for (line, rec) in cells {
         match rec.deserialize(Some(&h)) {
@@ -736,6 +770,43 @@ mod tests {
         for b in &before {
             assert!(after.contains(b), "{} changed", b.0.display());
         }
+    }
+
+    #[test]
+    fn a_calibrations_file_of_an_earlier_layout_reads_with_its_columns_empty() {
+        let t = tmp("layout");
+        let dir = session(&t.0);
+        // As smg wrote it before the suitability columns were added: the
+        // same columns up to `reason`.
+        let old = &CALIBRATIONS_HEADER[..CALIBRATIONS_HEADER
+            .iter()
+            .position(|c| *c == "reason")
+            .unwrap()
+            + 1];
+        assert!(old.len() < CALIBRATIONS_HEADER.len());
+        let row = "1.5,2026-01-02T03:04:05.000Z,BIC,flex,1,up,0,10.5,20.25,true,true,\"ok, kept\"";
+        fs::write(
+            dir.join(CALIBRATIONS_FILE),
+            format!("{}\n{row}\n", old.join(",")),
+        )
+        .unwrap();
+        let f = SessionFolder::open(&dir).unwrap();
+        assert!(f.damage.is_empty(), "{:?}", f.damage);
+        assert_eq!(f.calibrations.rows.len(), 1);
+        let c = &f.calibrations.rows[0].row;
+        assert_eq!(
+            (c.placement.as_str(), c.x, c.reason.as_str()),
+            ("BIC", 10.5, "ok, kept")
+        );
+        assert!(c.suitability.is_none() && c.suitability_snr.is_none());
+        // A header cut by a crash is still damage, not a layout.
+        fs::write(dir.join(CALIBRATIONS_FILE), old[..3].join(",")).unwrap();
+        let f = SessionFolder::open(&dir).unwrap();
+        assert!(
+            f.damage.iter().any(|d| d.file == CALIBRATIONS_FILE),
+            "{:?}",
+            f.damage
+        );
     }
 
     #[test]
