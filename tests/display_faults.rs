@@ -114,6 +114,7 @@ fn a_display_the_client_started_is_restarted_when_it_dies() {
         program: SMG.into(),
         x_display: Some(x.display.clone()),
         screen: None,
+        linger_s: None,
     });
     client.send(state(0.6), Instant::now());
     client
@@ -145,6 +146,7 @@ fn a_display_that_cannot_start_is_reported_with_its_reason() {
         program: SMG.into(),
         x_display: Some(":64997".into()),
         screen: None,
+        linger_s: None,
     });
     for _ in 0..10 {
         client.send(state(0.5), Instant::now());
@@ -257,6 +259,7 @@ fn a_display_program_that_cannot_start_is_a_failure_with_its_reason() {
         program: "/nonexistent/smg".into(),
         x_display: Some(x.display.clone()),
         screen: None,
+        linger_s: None,
     });
     let end = Instant::now() + T;
     loop {

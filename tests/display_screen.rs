@@ -17,6 +17,8 @@ const H: f64 = 720.0;
 const U: f64 = 720.0;
 const M: f64 = 0.06 * U;
 const RING_MID: f64 = 0.06 * U - 0.015 * U / 2.0;
+// The 2-D workspace is inset by the target radius and 0.04 u more.
+const M2: f64 = 0.1 * U;
 
 const BLACK: [u8; 3] = [0, 0, 0];
 const TRACK: [u8; 3] = [70, 70, 70];
@@ -30,7 +32,7 @@ fn task1d_px(y: f64) -> (f64, f64) {
 }
 
 fn task2d_px(x: f64, y: f64) -> (f64, f64) {
-    let side = U - 2.0 * M;
+    let side = U - 2.0 * M2;
     ((W - side) / 2.0 + x * side, (H - side) / 2.0 + y * side)
 }
 
@@ -108,6 +110,8 @@ fn screenshots_show_what_was_sent_for_every_view() {
             target: Some([0.8, 0.2]),
             cursor: Some([0.25, 0.75]),
             path: vec![[0.1, 0.1], [0.1, 0.5]],
+            start: None,
+            countdown_s: None,
         },
         Instant::now(),
     );

@@ -86,6 +86,7 @@ fn trials_log_latency_and_a_display_killed_mid_trial_loses_nothing_and_comes_bac
         program: SMG.into(),
         x_display: Some(x.display.clone()),
         screen: None,
+        linger_s: None,
     }));
     client
         .wait_connected(T)

@@ -39,6 +39,9 @@ pub struct SpawnOptions {
     pub x_display: Option<String>,
     /// `--screen WxH` for the child; `None` lets it ask the X server.
     pub screen: Option<String>,
+    /// `--linger S` for the child: how long its closing screen stays up
+    /// after this runner is gone; `None` takes the display's default.
+    pub linger_s: Option<f64>,
 }
 
 impl SpawnOptions {
@@ -48,6 +51,7 @@ impl SpawnOptions {
             program: std::env::current_exe()?,
             x_display,
             screen: None,
+            linger_s: None,
         })
     }
 }
@@ -138,6 +142,9 @@ struct Inner {
     stop: AtomicBool,
     restart: AtomicBool,
     child_pid: Mutex<Option<u32>>,
+    /// The closing screen was delivered: on stop, a started display is
+    /// left to show it (it exits by itself, `smg display --linger`).
+    detach: AtomicBool,
 }
 
 impl Inner {
@@ -169,6 +176,7 @@ impl DisplayClient {
             stop: AtomicBool::new(false),
             restart: AtomicBool::new(false),
             child_pid: Mutex::new(None),
+            detach: AtomicBool::new(false),
         });
         let w = inner.clone();
         let worker = std::thread::Builder::new()
@@ -240,6 +248,26 @@ impl DisplayClient {
                 .unwrap_or_else(|e| e.into_inner()),
         );
         LatencyStats::from_ms(&samples)
+    }
+
+    /// The last state before this client goes (the closing screen, e.g.
+    /// `feed::closing_state`): written at once, waiting up to `timeout`
+    /// for it to be written, and a display this client started is then
+    /// not killed when the client is dropped but left to show it; it exits
+    /// by itself after its `--linger` time (docs/display.md, Faults). True
+    /// if the state was written.
+    pub fn close(&self, state: DisplayState, timeout: Duration) -> bool {
+        let before = self.counters().sent;
+        self.submit(state, None);
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            if self.counters().sent > before && self.inner.mailbox.is_empty() {
+                self.inner.detach.store(true, Ordering::SeqCst);
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        false
     }
 
     /// Drops the connection (and, in spawn mode, kills and restarts the
@@ -334,6 +362,12 @@ impl ChildDisplay {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+
+    /// Lets the process run on, not killed and not waited for (its
+    /// output threads read on until it exits or this process does).
+    fn detach(self) {
+        drop(self);
+    }
 }
 
 /// Why an attempt to reach the display failed, and how to report it.
@@ -408,7 +442,12 @@ impl Worker {
         }
         self.conn = None;
         if let Some(mut c) = self.child.take() {
-            c.kill();
+            if self.inner.detach.load(Ordering::SeqCst) {
+                // Left to show the closing screen; it exits by itself.
+                c.detach();
+            } else {
+                c.kill();
+            }
         }
     }
 
@@ -617,6 +656,9 @@ fn start_child(opts: &SpawnOptions, inner: &Arc<Inner>) -> Result<ChildDisplay, 
     cmd.arg("--parent-pid").arg(std::process::id().to_string());
     if let Some(s) = &opts.screen {
         cmd.arg("--screen").arg(s);
+    }
+    if let Some(l) = opts.linger_s {
+        cmd.arg("--linger").arg(l.to_string());
     }
     if let Some(d) = &opts.x_display {
         cmd.env("DISPLAY", d);
@@ -839,6 +881,7 @@ mod tests {
             program: "/nonexistent/smg".into(),
             x_display: Some(":987".into()),
             screen: None,
+            linger_s: None,
         });
         let end = Instant::now() + Duration::from_secs(5);
         loop {

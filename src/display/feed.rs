@@ -18,9 +18,13 @@ use std::time::Instant;
 
 use super::client::DisplayClient;
 use super::latency::LatencyStats;
-use super::message::{CalibrationPoint, DisplayState, GrayImage, PointRole};
+use super::message::{
+    CalibrationPoint, DisplayState, GrayImage, PointRole, SamDimension, SurveyItem, SurveyScale,
+};
 use crate::protocol::Pose;
-use crate::session::engine::{Display, HoldCue, PointColour, View};
+use crate::session::engine::{
+    Display, HoldCue, PointColour, SessionOutcome, SurveyKind, SurveyView, View,
+};
 use crate::session::runner::{LatencyFigures, RunnerSink, SinkFrame};
 
 /// A runner's link to the participant's display. See the module docs.
@@ -60,7 +64,10 @@ impl DisplayFeed {
         if !matches!(view.display, Display::Calibration { .. }) {
             self.image = None;
         }
-        let state = state_for(&view.display, self.image.as_ref());
+        let state = match &view.survey {
+            Some(s) => survey_state(s),
+            None => state_for_names(&view.display, self.image.as_ref(), &view.pose_names),
+        };
         let moving = matches!(
             state,
             DisplayState::Task1d { .. }
@@ -91,6 +98,71 @@ impl DisplayFeed {
     }
 }
 
+/// The screen the participant is left with when smg ends: the session is
+/// over (`outcome`), or it stopped and will be continued (`None`).
+pub fn closing_state(outcome: Option<SessionOutcome>) -> DisplayState {
+    match outcome {
+        Some(SessionOutcome::Completed) => DisplayState::Closing {
+            text: "The session is over. Thank you!".into(),
+            detail: Some("You may relax; the investigator will remove the probe.".into()),
+        },
+        Some(SessionOutcome::Aborted) => DisplayState::Closing {
+            text: "The session has ended. Thank you!".into(),
+            detail: Some("You may relax; the investigator will remove the probe.".into()),
+        },
+        None => DisplayState::Closing {
+            text: "The session is paused.".into(),
+            detail: Some("Please rest; the investigator will continue it.".into()),
+        },
+    }
+}
+
+/// The survey state for the participant's screen.
+pub fn survey_state(s: &SurveyView) -> DisplayState {
+    let scale = match &s.kind {
+        SurveyKind::Sam => SurveyScale::Sam,
+        SurveyKind::Scale => SurveyScale::Points,
+        SurveyKind::Choice => SurveyScale::Choice,
+        SurveyKind::Ranking { never } => SurveyScale::Ranking {
+            never: never.clone(),
+        },
+        SurveyKind::Text => SurveyScale::Text,
+    };
+    let items = s
+        .items
+        .iter()
+        .map(|it| SurveyItem {
+            text: it.text.clone(),
+            min: it.min,
+            max: it.max,
+            anchors: it.anchors.clone(),
+            sam: match (&s.kind, it.id.as_str()) {
+                (SurveyKind::Sam, "valence") => Some(SamDimension::Valence),
+                (SurveyKind::Sam, "arousal") => Some(SamDimension::Arousal),
+                (SurveyKind::Sam, _) => Some(SamDimension::Dominance),
+                _ => None,
+            },
+            // A choice by its number on screen (1 = first), not its code.
+            selected: match &s.kind {
+                SurveyKind::Choice => it.selected.as_ref().and_then(|v| {
+                    it.codes
+                        .iter()
+                        .position(|c| c == v)
+                        .map(|i| (i + 1).to_string())
+                }),
+                _ => it.selected.clone(),
+            },
+        })
+        .collect();
+    DisplayState::Survey {
+        title: s.title.clone(),
+        prompt: s.prompt.clone(),
+        scale,
+        items,
+        focus: s.focus,
+    }
+}
+
 impl RunnerSink for DisplayFeed {
     fn view(&mut self, view: &View, frame: Option<&SinkFrame>) {
         self.update(view, frame);
@@ -109,37 +181,48 @@ impl RunnerSink for DisplayFeed {
     }
 }
 
-/// The line above the calibration image.
-fn calibration_text(awaiting: Option<Pose>, hold: Option<&HoldCue>) -> String {
+/// The line above the calibration image: the movement to hold, by its
+/// name (`names`, from the protocol's motion; the pose's id without one).
+fn calibration_text(
+    awaiting: Option<Pose>,
+    hold: Option<&HoldCue>,
+    names: &[(Pose, String)],
+) -> String {
+    let name = |p: Pose| {
+        names
+            .iter()
+            .find(|(q, _)| *q == p)
+            .map_or_else(|| format!("{} pose", p.id()), |(_, n)| n.clone())
+    };
     let ask = match awaiting {
-        Some(p) => format!("Hold your {} pose", p.id()),
+        Some(p) => format!("Hold: {}", name(p)),
         None => "Relax: the calibration is being checked".into(),
     };
     match hold {
         // "hold… 3 2 1 — captured"
         Some(HoldCue::Holding { pose, left }) => {
-            format!("Hold your {} pose still… {left}", pose.id())
+            format!("Hold: {}. Keep still... {left}", name(*pose))
         }
-        Some(HoldCue::Captured(pose)) => format!("{} pose captured. {ask}", capital(pose.id())),
+        Some(HoldCue::Captured(_)) => format!("Captured. {ask}"),
         Some(HoldCue::Moved { pose, .. }) => {
-            format!(
-                "You moved: hold your {} pose still and try again",
-                pose.id()
-            )
+            format!("You moved. Hold: {}, keep still", name(*pose))
         }
         None => ask,
     }
 }
 
-fn capital(s: &str) -> String {
-    let mut c = s.chars();
-    c.next()
-        .map_or_else(String::new, |f| f.to_uppercase().chain(c).collect())
-}
-
 /// The wire state for an engine display. The calibration view needs the
 /// frame's pixels; without them it is an instruction with its text.
 pub fn state_for(display: &Display, image: Option<&GrayImage>) -> DisplayState {
+    state_for_names(display, image, &[])
+}
+
+/// As [`state_for`], the calibration's poses named as `names` says.
+pub fn state_for_names(
+    display: &Display,
+    image: Option<&GrayImage>,
+    names: &[(Pose, String)],
+) -> DisplayState {
     match display {
         Display::Instruction { text, countdown } => DisplayState::Instruction {
             text: text.clone(),
@@ -154,10 +237,14 @@ pub fn state_for(display: &Display, image: Option<&GrayImage>) -> DisplayState {
             target,
             cursor,
             path,
+            start,
+            countdown,
         } => DisplayState::Task2d {
             target: target.map(|(x, y)| [x, y]),
             cursor: cursor.map(|(x, y)| [x, y]),
             path: path.iter().map(|&(x, y)| [x, y]).collect(),
+            start: start.map(|(x, y)| [x, y]),
+            countdown_s: countdown.map(f64::from),
         },
         Display::Calibration {
             awaiting,
@@ -165,7 +252,7 @@ pub fn state_for(display: &Display, image: Option<&GrayImage>) -> DisplayState {
             hold,
             ..
         } => {
-            let text = calibration_text(*awaiting, hold.as_ref());
+            let text = calibration_text(*awaiting, hold.as_ref(), names);
             match image {
                 Some(img) => DisplayState::Calibration {
                     image: img.clone(),
@@ -247,14 +334,14 @@ mod tests {
                     points.iter().map(|p| p.role).collect::<Vec<_>>(),
                     vec![PointRole::Neutral, PointRole::Current]
                 );
-                assert_eq!(text.as_deref(), Some("Hold your up pose still… 2"));
+                assert_eq!(text.as_deref(), Some("Hold: up pose. Keep still... 2"));
             }
             s => panic!("{s:?}"),
         }
         assert_eq!(
             state_for(&cal, None),
             DisplayState::Instruction {
-                text: "Hold your up pose still… 2".into(),
+                text: "Hold: up pose. Keep still... 2".into(),
                 detail: None,
                 countdown_s: None
             }
@@ -276,6 +363,8 @@ mod tests {
                 target: Some((0.1, 0.2)),
                 cursor: Some((0.3, 0.4)),
                 path: vec![(0.0, 0.0), (0.0, 1.0)],
+                start: None,
+                countdown: None,
             },
         ];
         for d in &cases {
@@ -288,8 +377,18 @@ mod tests {
                 target: Some([0.1, 0.2]),
                 cursor: Some([0.3, 0.4]),
                 path: vec![[0.0, 0.0], [0.0, 1.0]],
+                start: None,
+                countdown_s: None,
             }
         );
+        // Named poses: the movement, not the pose's id.
+        let names = vec![(Pose::Up, "elbow flexed".to_string())];
+        match state_for_names(&cal, Some(&img), &names) {
+            DisplayState::Calibration { text, .. } => {
+                assert_eq!(text.as_deref(), Some("Hold: elbow flexed. Keep still... 2"))
+            }
+            s => panic!("{s:?}"),
+        }
         assert!(matches!(
             state_for(&cases[0], None),
             DisplayState::Instruction {

@@ -49,6 +49,11 @@ impl<T> Latest<T> {
         g.take()
     }
 
+    /// True while no value waits to be taken.
+    pub fn is_empty(&self) -> bool {
+        self.slot.lock().unwrap_or_else(|e| e.into_inner()).is_none()
+    }
+
     /// Wakes a waiting taker without a value (used at shutdown).
     pub fn wake(&self) {
         self.ready.notify_all();

@@ -94,10 +94,18 @@ impl Screen {
         0.03 * self.unit()
     }
 
+    /// Inset of the 2-D workspace from the screen's edges: the target
+    /// radius and a gap of `0.04 u`, so that a target or cursor at a corner
+    /// is wholly on screen with black around it, also on a screen whose
+    /// edges the monitor's bezel or a window manager's border hides.
+    pub fn workspace_margin(&self) -> f64 {
+        self.target_radius() + 0.04 * self.unit()
+    }
+
     /// 2-D task: the square workspace as (left, top, side) in px: the
-    /// largest centred square inside the margins.
+    /// largest centred square inside the workspace margin.
     pub fn workspace(&self) -> (f64, f64, f64) {
-        let side = self.unit() - 2.0 * self.margin();
+        let side = self.unit() - 2.0 * self.workspace_margin();
         (
             (self.width as f64 - side) / 2.0,
             (self.height as f64 - side) / 2.0,
@@ -189,10 +197,15 @@ mod tests {
 
     #[test]
     fn task2d_workspace_is_a_centred_square_with_0_at_top_left() {
+        // margin 43.2 + 28.8 = 72
         let (l, t, s) = HD.workspace();
-        assert!((s - (720.0 - 86.4)).abs() < 1e-9);
+        assert!((s - (720.0 - 144.0)).abs() < 1e-9);
         assert!((l - (1280.0 - s) / 2.0).abs() < 1e-9);
-        assert!((t - 43.2).abs() < 1e-9);
+        assert!((t - 72.0).abs() < 1e-9);
+        // A target at the bottom-right corner ends 28.8 px from both edges.
+        let (x, y) = HD.task2d_point([1.0, 1.0]);
+        assert!(720.0 - (y + HD.target_radius()) > 28.0);
+        assert!(1280.0 - (x + HD.target_radius()) > 28.0);
         assert_eq!(HD.task2d_point([0.0, 0.0]), (l, t));
         assert_eq!(HD.task2d_point([1.0, 1.0]), (l + s, t + s));
     }

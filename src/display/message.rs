@@ -57,6 +57,12 @@ pub enum DisplayState {
         cursor: Option<[f64; 2]>,
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         path: Vec<[f64; 2]>,
+        /// Where the target starts, marked while the trial counts down.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        start: Option<[f64; 2]>,
+        /// Seconds before the trial starts, drawn large (rounded up).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        countdown_s: Option<f64>,
     },
     /// The calibration view: the ultrasound image with coloured points.
     Calibration {
@@ -69,6 +75,74 @@ pub enum DisplayState {
     },
     /// A black screen.
     Blank,
+    /// A survey: the item being answered with its scale (SAM as manikins,
+    /// a Likert or rating scale with its anchors, choices, a ranking, free
+    /// text) and the investigator's selection highlighted.
+    Survey {
+        title: String,
+        #[serde(default, skip_serializing_if = "String::is_empty")]
+        prompt: String,
+        scale: SurveyScale,
+        items: Vec<SurveyItem>,
+        /// Index of the item being answered.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        focus: Option<usize>,
+    },
+    /// The screen left when the session ends: a thank-you that stays up
+    /// after the runner is gone (docs/display.md, Closing).
+    Closing {
+        text: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        detail: Option<String>,
+    },
+}
+
+/// How a survey's items are answered.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SurveyScale {
+    /// Self-Assessment Manikin: `min..=max` (9 points) drawn as five
+    /// figures with points between them, per item's `sam` dimension.
+    Sam,
+    /// Numbered points `min..=max` with the item's anchors.
+    Points,
+    /// The item's `anchors` are the choices, numbered from 1.
+    Choice,
+    /// Every item is an option ranked `1..=items`; `never`, if allowed.
+    Ranking {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        never: Option<String>,
+    },
+    /// Free text.
+    Text,
+}
+
+/// A SAM dimension (the figure drawn for it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SamDimension {
+    Valence,
+    Arousal,
+    Dominance,
+}
+
+/// One survey item on screen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurveyItem {
+    pub text: String,
+    #[serde(default)]
+    pub min: i64,
+    #[serde(default)]
+    pub max: i64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub anchors: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sam: Option<SamDimension>,
+    /// The selection: a scale point, a choice's number (1 = first anchor),
+    /// a rank or `never`, or the text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selected: Option<String>,
 }
 
 impl DisplayState {
@@ -80,6 +154,8 @@ impl DisplayState {
             DisplayState::Task2d { .. } => "task_2d",
             DisplayState::Calibration { .. } => "calibration",
             DisplayState::Blank => "blank",
+            DisplayState::Survey { .. } => "survey",
+            DisplayState::Closing { .. } => "closing",
         }
     }
 }
@@ -418,7 +494,20 @@ pub fn validate(state: &DisplayState) -> Result<(), MessageError> {
             target,
             cursor,
             path,
+            start,
+            countdown_s,
         } => {
+            if let Some(c) = countdown_s {
+                if !c.is_finite() || *c < 0.0 {
+                    return Err(MessageError::Invalid(format!(
+                        "countdown_s is {c}: expected seconds left, 0 or more"
+                    )));
+                }
+            }
+            if let Some(t) = start {
+                check_fraction("start[0] (x)", t[0])?;
+                check_fraction("start[1] (y)", t[1])?;
+            }
             if let Some(t) = target {
                 check_fraction("target[0] (x)", t[0])?;
                 check_fraction("target[1] (y)", t[1])?;
@@ -442,7 +531,36 @@ pub fn validate(state: &DisplayState) -> Result<(), MessageError> {
                 }
             }
         }
-        DisplayState::Blank => {}
+        DisplayState::Survey {
+            scale,
+            items,
+            focus,
+            ..
+        } => {
+            if let Some(f) = focus {
+                if *f >= items.len() {
+                    return Err(MessageError::Invalid(format!(
+                        "focus is {f} but the survey has {} items",
+                        items.len()
+                    )));
+                }
+            }
+            for (i, it) in items.iter().enumerate() {
+                let scaled = matches!(scale, SurveyScale::Sam | SurveyScale::Points);
+                if scaled && (it.max < it.min || it.max - it.min > 20) {
+                    return Err(MessageError::Invalid(format!(
+                        "items[{i}] scale is {}..={}: expected at most 21 points, min <= max",
+                        it.min, it.max
+                    )));
+                }
+                if matches!(scale, SurveyScale::Sam) && it.sam.is_none() {
+                    return Err(MessageError::Invalid(format!(
+                        "items[{i}] of a SAM survey has no `sam` dimension"
+                    )));
+                }
+            }
+        }
+        DisplayState::Blank | DisplayState::Closing { .. } => {}
     }
     Ok(())
 }
@@ -481,6 +599,33 @@ mod tests {
                 target: Some([0.1, 0.9]),
                 cursor: None,
                 path: vec![[0.0, 0.0], [0.1, 0.9]],
+                start: None,
+                countdown_s: None,
+            },
+            DisplayState::Task2d {
+                target: None,
+                cursor: Some([0.0, 1.0]),
+                path: vec![[0.0, 0.0], [0.1, 0.9]],
+                start: Some([0.0, 0.0]),
+                countdown_s: Some(2.0),
+            },
+            DisplayState::Survey {
+                title: "Self-Assessment Manikin".into(),
+                prompt: String::new(),
+                scale: SurveyScale::Sam,
+                items: vec![SurveyItem {
+                    text: "How unhappy or happy do you feel?".into(),
+                    min: 1,
+                    max: 9,
+                    anchors: vec!["unhappy".into(), "happy".into()],
+                    sam: Some(SamDimension::Valence),
+                    selected: Some("3".into()),
+                }],
+                focus: Some(0),
+            },
+            DisplayState::Closing {
+                text: "The session is over. Thank you!".into(),
+                detail: None,
             },
             DisplayState::Blank,
         ];

@@ -13,6 +13,7 @@ pub mod layout;
 pub mod message;
 pub mod render;
 pub mod server;
+pub mod survey;
 pub mod xserver;
 
 pub use client::{ClientCounters, DisplayClient, DisplayStatus, DisplayTarget, SpawnOptions};
@@ -20,5 +21,6 @@ pub use feed::DisplayFeed;
 pub use latency::LatencyStats;
 pub use layout::Screen;
 pub use message::{
-    CalibrationPoint, DisplayState, GrayImage, PointRole, DEFAULT_PORT, PROTOCOL_VERSION,
+    CalibrationPoint, DisplayState, GrayImage, PointRole, SamDimension, SurveyItem, SurveyScale,
+    DEFAULT_PORT, PROTOCOL_VERSION,
 };

@@ -9,6 +9,7 @@ use opencv::prelude::*;
 
 use super::layout::{self, Bgr, Screen};
 use super::message::{CalibrationPoint, DisplayState, GrayImage};
+use super::survey;
 
 /// What to draw: a state from the runner, or the screen shown while no
 /// runner is connected.
@@ -75,7 +76,37 @@ pub fn draw(canvas: &mut Mat, screen: Screen, scene: Scene<'_>) -> opencv::Resul
             target,
             cursor,
             path,
-        }) => task2d(canvas, screen, *target, *cursor, path)?,
+            start,
+            countdown_s,
+        }) => {
+            task2d(canvas, screen, *target, *cursor, path)?;
+            if let Some(at) = start {
+                start_mark(canvas, screen, *at)?;
+            }
+            if let Some(c) = countdown_s {
+                // Large digits in the workspace's middle, over the path.
+                let (l, t, side) = screen.workspace();
+                let _ = l;
+                text_centred(
+                    canvas,
+                    screen,
+                    &(c.ceil() as u64).to_string(),
+                    t + side / 2.0,
+                    0.22 * screen.unit(),
+                    layout::CURSOR,
+                )?;
+            }
+        }
+        Scene::State(DisplayState::Survey {
+            title,
+            prompt,
+            scale,
+            items,
+            focus,
+        }) => survey::draw(canvas, screen, title, prompt, scale, items, *focus)?,
+        Scene::State(DisplayState::Closing { text, detail }) => {
+            instruction(canvas, screen, text, detail.as_deref(), None)?
+        }
         Scene::State(DisplayState::Calibration {
             image,
             points,
@@ -87,7 +118,7 @@ pub fn draw(canvas: &mut Mat, screen: Screen, scene: Scene<'_>) -> opencv::Resul
 
 /// Text centred horizontally on `cy`, with capital height about `height`
 /// px, shrunk to fit 90 % of the screen width.
-fn text_centred(
+pub(super) fn text_centred(
     canvas: &mut Mat,
     screen: Screen,
     text: &str,
@@ -163,6 +194,37 @@ fn instruction(
         )?;
     }
     Ok(())
+}
+
+/// The target's start before a 2-D trial: the target ring where it will
+/// appear, and "Start" beside it, inside the workspace.
+fn start_mark(canvas: &mut Mat, screen: Screen, at: [f64; 2]) -> opencv::Result<()> {
+    let c = screen.task2d_point(at);
+    target(canvas, screen, c)?;
+    let r = screen.target_radius();
+    let (l, _, side) = screen.workspace();
+    let scale = 0.05 * screen.unit() / 22.0;
+    let thickness = ((scale * 2.0).round() as i32).max(1);
+    let mut base = 0;
+    let size = imgproc::get_text_size("Start", FONT, scale, thickness, &mut base)?;
+    // Right of the ring unless that leaves the workspace, then left of it.
+    let x = if c.0 + 1.5 * r + size.width as f64 <= l + side {
+        c.0 + 1.5 * r
+    } else {
+        c.0 - 1.5 * r - size.width as f64
+    };
+    let y = (c.1 - r - 0.5 * size.height as f64).max(size.height as f64 + 2.0);
+    imgproc::put_text(
+        canvas,
+        "Start",
+        pt((x, y)),
+        FONT,
+        scale,
+        colour(layout::TARGET),
+        thickness,
+        imgproc::LINE_AA,
+        false,
+    )
 }
 
 fn target(canvas: &mut Mat, screen: Screen, at: (f64, f64)) -> opencv::Result<()> {
@@ -379,6 +441,8 @@ mod tests {
             target: Some([0.9, 0.1]),
             cursor: Some([0.1, 0.9]),
             path: vec![[0.5, 0.2], [0.5, 0.6]],
+            start: None,
+            countdown_s: None,
         };
         draw(&mut m, SCREEN, Scene::State(&state)).unwrap();
         assert_eq!(

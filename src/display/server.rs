@@ -56,7 +56,13 @@ pub struct ServerOptions {
     /// started us is gone, whatever way it went: even a SIGKILL leaves no
     /// orphaned window on the participant's screen).
     pub parent_pid: Option<u32>,
+    /// How long the closing screen stays up once the runner that started
+    /// us is gone (a key pressed in the window ends it sooner).
+    pub linger: Duration,
 }
+
+/// The default of [`ServerOptions::linger`].
+pub const DEFAULT_LINGER: Duration = Duration::from_secs(30);
 
 /// How often the parent is checked for.
 const PARENT_CHECK: Duration = Duration::from_millis(250);
@@ -162,6 +168,7 @@ pub fn run(opts: ServerOptions) -> Result<(), ServerError> {
         &local,
         opts.x_display.as_deref(),
         opts.parent_pid,
+        opts.linger,
     )
 }
 
@@ -188,6 +195,7 @@ fn draw_loop(
     local: &SocketAddr,
     x_display: Option<&str>,
     parent_pid: Option<u32>,
+    linger: Duration,
 ) -> Result<(), ServerError> {
     let listen = local.to_string();
     let mut canvas = render::new_canvas(screen)?;
@@ -199,14 +207,32 @@ fn draw_loop(
         eprintln!("smg display: the mouse pointer stays where it is: {e}");
     }
     let mut checked = Instant::now();
+    // The closing screen is up: it stays when the runner goes (no
+    // "Waiting for the session"), and a started display lingers with it.
+    let mut closing = false;
     loop {
         if let Some(pid) = parent_pid {
             if checked.elapsed() >= PARENT_CHECK {
                 checked = Instant::now();
                 if !parent_alive(pid) {
-                    eprintln!(
-                        "smg display: the session that started me (pid {pid}) is gone; exiting"
-                    );
+                    // Not eprintln!: the runner's end of the pipe may be
+                    // gone, and a failed write must not end the screen.
+                    use std::io::Write as _;
+                    let mut err = std::io::stderr();
+                    if closing {
+                        let _ = writeln!(
+                            err,
+                            "smg display: the session that started me (pid {pid}) is over; \
+                             the closing screen stays {} s",
+                            linger.as_secs_f64()
+                        );
+                        linger_then_exit(linger)?;
+                    } else {
+                        let _ = writeln!(
+                            err,
+                            "smg display: the session that started me (pid {pid}) is gone; exiting"
+                        );
+                    }
                     return Ok(());
                 }
             }
@@ -221,6 +247,7 @@ fn draw_loop(
                 if generation != inbox.current.load(Ordering::SeqCst) {
                     continue;
                 }
+                closing = matches!(msg.state, message::DisplayState::Closing { .. });
                 render::draw(&mut canvas, screen, Scene::State(&msg.state))?;
                 highgui::imshow(WINDOW, &canvas)?;
                 // One turn of the window's event loop paints the new image;
@@ -236,8 +263,23 @@ fn draw_loop(
                 // the write has a timeout and its failure is ignored.
                 let _ = (&*peer).write_all(&message::encode_reply(&ack));
             }
+            Some(Incoming::Disconnected { generation })
+                if closing
+                    && parent_pid.is_some()
+                    && generation == inbox.current.load(Ordering::SeqCst) =>
+            {
+                // The runner that started us said goodbye: the closing
+                // screen stays its time, then this process ends.
+                use std::io::Write as _;
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "smg display: the session is over; the closing screen stays {} s",
+                    linger.as_secs_f64()
+                );
+                return linger_then_exit(linger);
+            }
             Some(Incoming::Disconnected { generation }) => {
-                if generation == inbox.current.load(Ordering::SeqCst) {
+                if generation == inbox.current.load(Ordering::SeqCst) && !closing {
                     render::draw(&mut canvas, screen, Scene::Waiting { listen: &listen })?;
                     highgui::imshow(WINDOW, &canvas)?;
                     highgui::wait_key(1)?;
@@ -249,6 +291,18 @@ fn draw_loop(
             }
         }
     }
+}
+
+/// Keeps the window (the closing screen) up for `linger`, or until a key
+/// is pressed in it.
+fn linger_then_exit(linger: Duration) -> Result<(), ServerError> {
+    let end = Instant::now() + linger;
+    while Instant::now() < end {
+        if highgui::wait_key(20)? >= 0 {
+            break;
+        }
+    }
+    Ok(())
 }
 
 fn accept_loop(listener: TcpListener, inbox: Arc<Inbox>, screen: Screen) {

@@ -13,6 +13,7 @@
 mod error;
 mod model;
 pub mod outline;
+pub mod poses;
 mod plan;
 mod raw;
 mod trajectory;

@@ -31,7 +31,8 @@ use crate::protocol::{
 use crate::session::label::Label;
 use crate::session::metrics::{self, Segment, DEFAULT_COVERAGE_GRID_N};
 use crate::session::records::{
-    CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, SIMULATED_MARK,
+    CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, PAUSE_END,
+    PAUSE_START, SIMULATED_MARK,
 };
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
 use crate::tracking::params::PoseHoldParams;
@@ -85,6 +86,13 @@ pub struct View {
     /// The running trial and its run number (the store's, the per-frame
     /// file's), so a UI never has to guess it.
     pub running: Option<(TrialId, u32)>,
+    /// At a calibration: what each pose of it is called for the
+    /// participant ("elbow flexed"), from the protocol's motion text
+    /// (`protocol::poses`); empty elsewhere.
+    pub pose_names: Vec<(Pose, String)>,
+    /// At a survey step: its question, scale and the selection so far, for
+    /// the participant's display; `None` elsewhere.
+    pub survey: Option<SurveyView>,
 }
 
 /// Start of the decision event that records a self-selected motion
@@ -133,6 +141,12 @@ pub struct Engine {
     newest_points: Option<Vec<TrackedPoint>>,
     newest_cursor: (Option<f64>, Option<f64>),
     out: Vec<Effect>,
+    /// A rest break is on (the terminal UI's pause notes,
+    /// `records::PAUSE_START` .. `PAUSE_END`): the participant sees "Paused".
+    paused: bool,
+    /// The survey answers being entered at this step, not yet committed
+    /// ([`Action::SurveyDraft`]), and the item in focus.
+    draft: Option<(Vec<(String, String)>, Option<String>)>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -309,6 +323,8 @@ impl Engine {
             newest_points: None,
             newest_cursor: (None, None),
             out: Vec::new(),
+            paused: false,
+            draft: None,
         }
     }
 
@@ -365,6 +381,8 @@ impl Engine {
             outcome: self.outcome,
             t_s: self.now,
             running: self.running().map(|r| (r.id.clone(), r.run)),
+            pose_names: self.pose_names(),
+            survey: self.survey_view(),
         }
     }
 
@@ -516,6 +534,11 @@ impl Engine {
                 self.sample(s);
             }
             Input::Tick { t_s } => self.clock(t_s),
+            Input::DiskFull { reason } => {
+                let step = self.step_id();
+                self.event(EventKind::Fault, &step, format!("disk full: {reason}"));
+                self.interrupt(&format!("disk full: {reason}"));
+            }
             Input::SourceLost { reason } => {
                 // The tracker's points went with the source: a pose must
                 // not be captured from them.
@@ -691,6 +714,7 @@ impl Engine {
 
     fn enter(&mut self, index: usize) {
         self.index = index;
+        self.draft = None;
         let Some(step) = self.plan.get(index) else {
             self.state = StepState::Over;
             if self.outcome.is_none() {
@@ -969,7 +993,16 @@ impl Engine {
         let sid = self.step_id();
         match action {
             Action::Note { text } => {
+                if text.starts_with(PAUSE_START) {
+                    self.paused = true;
+                } else if text.starts_with(PAUSE_END) {
+                    self.paused = false;
+                }
                 self.event(EventKind::Note, &sid, text);
+            }
+            Action::SurveyDraft { answers, focus } => {
+                // Shown, never recorded: the commit is what counts.
+                self.draft = Some((answers, focus));
             }
             Action::Abort { reason } => {
                 if self.running().is_some() || self.counting_down() {
@@ -1682,6 +1715,12 @@ impl Engine {
             };
         };
         let (cy, cx) = self.newest_cursor;
+        if self.paused && self.running().is_none() {
+            return Display::Instruction {
+                text: "Paused: take a rest.".into(),
+                countdown: None,
+            };
+        }
         match (&step.kind, &self.state) {
             (PlanKind::Consent, _) => Display::Instruction {
                 text: self.protocol.consent_text().trim().to_string(),
@@ -1710,7 +1749,27 @@ impl Engine {
                 target: None,
                 cursor: cx.zip(cy),
                 path: Vec::new(),
+                start: None,
+                countdown: None,
             },
+            (
+                PlanKind::Task2d { task, .. },
+                StepState::Trial {
+                    phase: TrialPhase::Countdown { until },
+                    ..
+                },
+            ) => {
+                // The participant sees where the target will start and the
+                // path it will take while the seconds count down.
+                let task = self.task(task);
+                Display::Task2d {
+                    target: None,
+                    cursor: cx.zip(cy),
+                    path: task.points.clone(),
+                    start: task.points.first().copied(),
+                    countdown: Some((until - self.now).ceil().max(0.0) as u32),
+                }
+            }
             (_, StepState::Trial { phase, .. }) => match phase {
                 TrialPhase::Ready => Display::Instruction {
                     text: "Get ready to follow the target.".into(),
@@ -1729,6 +1788,8 @@ impl Engine {
                                 target: Some(task.target_2d(t)),
                                 cursor: cx.zip(cy),
                                 path: task.points.clone(),
+                                start: None,
+                                countdown: None,
                             }
                         }
                         _ => Display::Task1d {
@@ -1740,6 +1801,122 @@ impl Engine {
             },
             _ => rest(),
         }
+    }
+
+    /// The names of the current calibration's poses for the participant.
+    fn pose_names(&self) -> Vec<(Pose, String)> {
+        let Some(step) = self.plan.get(self.index) else {
+            return Vec::new();
+        };
+        let (poses, two_dof) = match &step.kind {
+            PlanKind::Calibrate { poses, .. } => (poses, false),
+            PlanKind::Calibrate2d { poses, .. } => (poses, true),
+            _ => return Vec::new(),
+        };
+        let motion = self.motion_description(step);
+        poses
+            .iter()
+            .map(|p| {
+                (
+                    *p,
+                    crate::protocol::poses::pose_name(&motion, *p, two_dof),
+                )
+            })
+            .collect()
+    }
+
+    /// A survey step as the participant sees it: the instrument, and the
+    /// draft being entered (else the answers recorded so far).
+    fn survey_view(&self) -> Option<SurveyView> {
+        let step = self.plan.get(self.index)?;
+        let PlanKind::Survey { instrument } = &step.kind else {
+            return None;
+        };
+        let ins = self.protocol.instrument(instrument)?;
+        let recorded = match &self.state {
+            StepState::Answering(a) => a.clone(),
+            _ => Answers::new(),
+        };
+        let (draft, focus) = match &self.draft {
+            Some((d, f)) => (Some(d), f.clone()),
+            None => (None, None),
+        };
+        let selected = |id: &str| -> Option<String> {
+            match draft {
+                Some(d) => d.iter().find(|(k, _)| k == id).map(|(_, v)| v.clone()),
+                None => recorded.get(id).cloned(),
+            }
+        };
+        let scale = ins.kind.scale();
+        let (kind, items): (SurveyKind, Vec<SurveyItemView>) = match &ins.kind {
+            crate::protocol::InstrumentKind::Ranking {
+                options,
+                allow_never,
+                never_label,
+            } => (
+                SurveyKind::Ranking {
+                    never: allow_never.then(|| never_label.clone()),
+                },
+                options
+                    .iter()
+                    .map(|o| SurveyItemView {
+                        id: o.id.clone(),
+                        text: o.label.clone(),
+                        min: 1,
+                        max: options.len() as i64,
+                        anchors: Vec::new(),
+                        codes: Vec::new(),
+                        selected: selected(&o.id),
+                    })
+                    .collect(),
+            ),
+            k => {
+                let kind = match k {
+                    crate::protocol::InstrumentKind::Sam { .. } => SurveyKind::Sam,
+                    crate::protocol::InstrumentKind::FreeText => SurveyKind::Text,
+                    crate::protocol::InstrumentKind::Choice { .. } => SurveyKind::Choice,
+                    _ => SurveyKind::Scale,
+                };
+                let choices = match k {
+                    crate::protocol::InstrumentKind::Choice { choices, .. } => choices.clone(),
+                    _ => Vec::new(),
+                };
+                (
+                    kind,
+                    ins.items
+                        .iter()
+                        .map(|it| SurveyItemView {
+                            id: it.id.clone(),
+                            text: it.text.clone(),
+                            min: scale.map_or(1, |s| s.min),
+                            max: scale.map_or(choices.len() as i64, |s| s.max),
+                            anchors: if choices.is_empty() {
+                                it.anchors.clone()
+                            } else {
+                                choices.iter().map(|c| c.label.clone()).collect()
+                            },
+                            codes: choices.iter().map(|c| c.id.clone()).collect(),
+                            selected: selected(&it.id),
+                        })
+                        .collect(),
+                )
+            }
+        };
+        let focus = match focus {
+            Some(f) => items.iter().position(|i| i.id == f),
+            // Nothing entered yet: the first item not answered.
+            None => items
+                .iter()
+                .position(|i| i.selected.is_none())
+                .or((!items.is_empty()).then_some(0)),
+        };
+        Some(SurveyView {
+            title: ins.title.clone(),
+            prompt: ins.prompt.clone(),
+            kind,
+            items,
+            focus,
+        })
     }
 
     fn calibration_display(&self, poses: &[Pose; 3], cal: &Cal) -> Display {

@@ -384,12 +384,23 @@ impl Inner {
                 Some(y) => Goal::Follow(pose_1d(*y)),
                 None => Goal::Practice { two_dof: false },
             },
+            // The 2-D countdown shows the path: wait for the target.
+            Display::Task2d {
+                countdown: Some(_), ..
+            } => Goal::Rest,
             Display::Task2d { target, .. } => match target {
                 Some((x, y)) => Goal::Follow(pose_2d(*x, *y)),
                 None => Goal::Practice { two_dof: true },
             },
         };
-        self.task_2d = matches!(view.display, Display::Task2d { .. });
+        // As before the countdown showed the path: not yet the 2-D task.
+        self.task_2d = matches!(
+            view.display,
+            Display::Task2d {
+                countdown: None,
+                ..
+            }
+        );
         self.cue(t, goal);
     }
 

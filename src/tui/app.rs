@@ -219,7 +219,31 @@ impl<B: SessionBackend> App<B> {
         for m in out {
             self.update(m);
         }
+        self.publish_draft();
         state
+    }
+
+    /// The survey answers as they are entered go to the participant's
+    /// display (through the engine's view): sent when the form's draft or
+    /// focus differs from what the view shows. Nothing is recorded.
+    fn publish_draft(&mut self) {
+        let (Screen::Form(form), Some(shown)) = (&self.screen, &self.snap.view.survey) else {
+            return;
+        };
+        let answers = form.answers();
+        let focus = form.focused().map(|i| i.id.clone());
+        let same_answers = shown.items.iter().all(|it| {
+            answers.iter().find(|(k, _)| *k == it.id).map(|(_, v)| v) == it.selected.as_ref()
+        });
+        let same_focus = shown.focus.and_then(|i| shown.items.get(i)).map(|i| &i.id) == focus.as_ref();
+        if same_answers && same_focus {
+            return;
+        }
+        // A refusal (not a survey step any more) changes nothing: ignore it.
+        let _ = self
+            .backend
+            .send(Action::SurveyDraft { answers, focus });
+        self.refresh();
     }
 
     fn global_event(&mut self, key: KeyEvent, out: &mut Vec<Msg>) -> EventState {

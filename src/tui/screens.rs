@@ -551,6 +551,7 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx) {
             target,
             cursor,
             path,
+            ..
         } => draw_plane(f, screen, *target, *cursor, path, t),
         Display::Instruction { countdown, .. } => {
             let text = match countdown {

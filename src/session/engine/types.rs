@@ -29,6 +29,10 @@ pub enum Input {
     /// The frame source failed (disconnect, too many bad frames). A running
     /// trial is interrupted.
     SourceLost { reason: String },
+    /// A write failed because the disk is full (`session::storage`): a
+    /// running trial is interrupted with the reason, its rows so far kept;
+    /// the runner then stops, leaving the session to be resumed.
+    DiskFull { reason: String },
 }
 
 /// An investigator's action.
@@ -75,6 +79,13 @@ pub enum Action {
     Choose {
         value: String,
     },
+    /// The survey answers as the investigator is entering them (not yet
+    /// committed, nothing recorded): shown on the participant's display,
+    /// `focus` the item being answered.
+    SurveyDraft {
+        answers: Vec<(String, String)>,
+        focus: Option<String>,
+    },
 }
 
 /// An action without its payload: what a help bar lists.
@@ -107,7 +118,9 @@ impl Action {
             Action::Skip { .. } => ActionKind::Skip,
             Action::Abort { .. } => ActionKind::Abort,
             Action::Note { .. } => ActionKind::Note,
-            Action::SurveyAnswer { .. } | Action::SurveyAnswers { .. } => ActionKind::SurveyAnswer,
+            Action::SurveyAnswer { .. }
+            | Action::SurveyAnswers { .. }
+            | Action::SurveyDraft { .. } => ActionKind::SurveyAnswer,
             Action::Choose { .. } => ActionKind::Choose,
         }
     }
@@ -307,7 +320,58 @@ pub enum Display {
         cursor: Option<(f64, f64)>,
         /// The task's path, drawn faintly; empty in practice.
         path: Vec<(f64, f64)>,
+        /// Where the target starts (the path's first point), while the
+        /// trial counts down; `None` otherwise.
+        start: Option<(f64, f64)>,
+        /// Whole seconds left before the trial starts, while it counts
+        /// down (the path and its start are shown meanwhile).
+        countdown: Option<u32>,
     },
+}
+
+/// A survey on the participant's screen: the instrument's question and
+/// scale, and the investigator's current selection as it is entered (the
+/// draft of [`Action::SurveyDraft`], or the answers already recorded).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyView {
+    pub title: String,
+    /// The instrument's prompt; empty when it has none.
+    pub prompt: String,
+    pub kind: SurveyKind,
+    pub items: Vec<SurveyItemView>,
+    /// Index into `items` of the item being answered.
+    pub focus: Option<usize>,
+}
+
+/// How a survey's items are answered, as the participant sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SurveyKind {
+    /// Self-Assessment Manikin: each item is a dimension drawn as figures.
+    Sam,
+    /// A numeric scale with anchor words (Likert, rating).
+    Scale,
+    /// One of listed choices (the item's `anchors` are the choice labels).
+    Choice,
+    /// Rank the options 1..=N; `never` is the label of "never", if allowed.
+    Ranking { never: Option<String> },
+    /// Free text.
+    Text,
+}
+
+/// One item of a [`SurveyView`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyItemView {
+    pub id: String,
+    pub text: String,
+    /// Scale bounds (scaled kinds); (1, N) for a ranking.
+    pub min: i64,
+    pub max: i64,
+    /// Endpoint words (low, high) or one per point; choice labels.
+    pub anchors: Vec<String>,
+    /// Choice ids, parallel to `anchors` (choice kind only).
+    pub codes: Vec<String>,
+    /// The selection: a scale point, a choice id, a rank or `never`, text.
+    pub selected: Option<String>,
 }
 
 /// The cue of a calibration pose being held ("hold… 3 2 1 — captured").
