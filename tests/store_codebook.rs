@@ -153,6 +153,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
         ClockSync,
         SourceCheck,
         Quality,
+        Storage,
     ];
     for k in &all {
         match k {
@@ -171,7 +172,8 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
             | NotViable
             | ClockSync
             | SourceCheck
-            | Quality => {}
+            | Quality
+            | Storage => {}
         }
     }
     all

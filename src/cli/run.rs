@@ -230,10 +230,22 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         trial_segments: protocol.trial_segment_ids(seed),
         started_at: chrono::Utc::now(),
     };
-    // From here on a SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
-    let signals = StopSignals::install().context("install the signal handlers")?;
     std::fs::create_dir_all(&a.sessions)
         .with_context(|| format!("create the sessions folder {}", a.sessions.display()))?;
+    // The disk the recordings will need, said before the session starts;
+    // below it, the investigator decides.
+    let storage = if record {
+        let measured = done.check.as_ref().and_then(|c| c.figures.rate_hz);
+        let check = storage_check(&protocol, &uri, measured, &a.sessions)?;
+        if !confirm_storage(&check, &a.sessions)? {
+            return Ok(ExitCode::SUCCESS);
+        }
+        Some(check)
+    } else {
+        None
+    };
+    // From here on a SIGINT/SIGTERM/SIGHUP stops the session as a quit does.
+    let signals = StopSignals::install().context("install the signal handlers")?;
     let mut store = Store::create(&a.sessions, new)?;
     store.keep_protocol_copy()?;
     if let Some(c) = &done.check {
@@ -252,6 +264,17 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             EventKind::SourceCheck,
             "",
             detail,
+        ))?;
+    }
+    if let Some(c) = &storage {
+        store.log_event(&EventRow::new(
+            Stamp {
+                t_s: 0.0,
+                wall: store.manifest().started_at,
+            },
+            EventKind::Storage,
+            "",
+            c.detail(),
         ))?;
     }
     let engine = Engine::new(&protocol, seed, EngineOptions::from_tracking(&tracking));
@@ -369,6 +392,7 @@ fn session(
         runner.add_sink(Box::new(DisplayFeed::new(client.clone())))?;
     }
     outputs.attach(&mut runner)?;
+    let closing_to = display.as_ref().ok().cloned();
     let backend = RunnerBackend::new(protocol, RunnerHandle::spawn(runner));
     let backend = match display {
         Ok(client) => backend.with_display(client),
@@ -393,6 +417,18 @@ fn session(
         outcome,
         Some(crate::session::runner::RunOutcome::Finished(_))
     );
+    // The participant is left a closing screen, not a black one: the
+    // session is over, or paused to be continued.
+    if let Some(client) = closing_to {
+        let over = match &outcome {
+            Some(crate::session::runner::RunOutcome::Finished(o)) => Some(*o),
+            _ => None,
+        };
+        client.close(
+            crate::display::feed::closing_state(over),
+            std::time::Duration::from_secs(1),
+        );
+    }
     // Not println!: after a SIGHUP there may be no terminal to print to.
     use std::io::Write;
     let mut out = std::io::stdout();
@@ -410,6 +446,56 @@ fn session(
         )
     };
     Ok(caught.map_or(ExitCode::SUCCESS, StopSignals::exit_code))
+}
+
+/// What the protocol's recordings need at the frame size they are recorded
+/// at (the phantom's own, else the working size) and the source's rate
+/// (measured by the setup's check, else the protocol's), against the free
+/// space in `sessions`.
+fn storage_check(
+    protocol: &Protocol,
+    uri: &SourceUri,
+    measured_hz: Option<f64>,
+    sessions: &Path,
+) -> anyhow::Result<crate::session::storage::Check> {
+    use crate::session::storage;
+    let (w, h, own_hz) = match uri {
+        SourceUri::Synthetic(p) => (p.width as u32, p.height as u32, Some(p.fps)),
+        _ => (WORKING_SIZE as u32, WORKING_SIZE as u32, None),
+    };
+    let fps = measured_hz
+        .or(own_hz)
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .unwrap_or_else(|| protocol.frame_rate_hz());
+    let need = storage::estimate(
+        crate::protocol::outline::trial_seconds(protocol),
+        w,
+        h,
+        fps,
+    );
+    let free = storage::free_bytes(sessions)
+        .with_context(|| format!("the free space in {}", sessions.display()))?;
+    Ok(storage::Check { need, free })
+}
+
+/// Says what the recordings need and what is free; below it, asks whether
+/// to start anyway (`y`). True to start.
+fn confirm_storage(check: &crate::session::storage::Check, sessions: &Path) -> anyhow::Result<bool> {
+    use std::io::{BufRead, Write};
+    let mut out = std::io::stdout();
+    writeln!(out, "smg run: {}", check.line(sessions))?;
+    if !check.low() {
+        return Ok(true);
+    }
+    write!(out, "Start the session anyway? [y/N] ")?;
+    out.flush()?;
+    let mut answer = String::new();
+    std::io::stdin().lock().read_line(&mut answer)?;
+    let yes = matches!(answer.trim(), "y" | "Y" | "yes" | "Yes");
+    if !yes {
+        writeln!(out, "smg run: not started; no session folder was made")?;
+    }
+    Ok(yes)
 }
 
 /// `smg run` is driven from the investigator's terminal: without one

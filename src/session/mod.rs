@@ -9,7 +9,8 @@
 //!   participants, placements and motions in file names.
 //! - [`live`]: the live tracker (points, LK, mapping, quality) the runner and
 //!   replay share; [`recording`]: lossless trial recordings; [`replay`]:
-//!   re-tracking them offline, bit for bit; [`metrics`]: trial errors.
+//!   re-tracking them offline, bit for bit; [`metrics`]: trial errors;
+//!   [`storage`]: the disk the recordings need, and a full disk told apart.
 //! - [`runner`] (layer 3): the loop that connects a source, the live
 //!   tracker, the engine and the store, and hands what happened to its
 //!   sinks.
@@ -31,6 +32,7 @@ pub mod recording;
 pub mod records;
 pub mod replay;
 pub mod runner;
+pub mod storage;
 pub mod store;
 pub mod trial_log;
 

@@ -105,6 +105,10 @@ pub enum EventKind {
     /// warning begins, `<per-frame file> frame <k>: ok` when it clears
     /// (docs/codebook.md); `smg replay` compares them.
     Quality,
+    /// The disk the recordings need, checked before the session began
+    /// (`session::storage`): `need_bytes=… free_bytes=… trial_s=…
+    /// frame=WxH fps=… verdict=ok|low`.
+    Storage,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in
