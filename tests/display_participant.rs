@@ -34,7 +34,6 @@ const WHITE: [u8; 3] = [255, 255, 255];
 const YELLOW: [u8; 3] = [0, 230, 255];
 const PATH: [u8; 3] = [255, 170, 60];
 const BODY: [u8; 3] = [190, 190, 190];
-const WAITING: [u8; 3] = [150, 150, 150];
 
 const T: Duration = Duration::from_secs(10);
 const SMG: &str = env!("CARGO_BIN_EXE_smg");
@@ -64,11 +63,21 @@ fn some_in_rows(shot: &Shot, y0: f64, y1: f64, want: [u8; 3]) -> Result<(), Stri
     }
 }
 
-fn none_in_rows(shot: &Shot, y0: f64, y1: f64, want: [u8; 3]) -> Result<(), String> {
-    match count_in_rows(shot, y0, y1, want) {
-        0 => Ok(()),
-        n => Err(format!("{n} pixels of {want:?} in rows {y0:.0}..{y1:.0}")),
+/// No pixel of `want` in rows `y0..y1`, columns `x0..x1`.
+fn none_in(
+    shot: &Shot,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    want: [u8; 3],
+) -> Result<(), String> {
+    for y in y0.max(0.0) as u32..(y1.min(H) as u32) {
+        for x in x0.max(0.0) as u32..(x1.min(W) as u32) {
+            if shot.at(x as f64, y as f64) == want {
+                return Err(format!("a pixel of {want:?} at ({x}, {y})"));
+            }
+        }
     }
+    Ok(())
 }
 
 /// docs/display.md, Survey: cell `i` of `n` across the middle 90 % of the
@@ -129,10 +138,17 @@ fn the_participant_sees_whole_targets_the_countdown_sam_and_a_closing_screen() {
         s.expect("ring's right", tx + RING_MID, ty, WHITE)?;
         let (cx, cy) = task2d_px(0.0, 1.0);
         s.expect("cursor", cx, cy, YELLOW)?;
-        // Between the ring's outer edge and the screen's bottom edge:
-        // nothing of the target or cursor.
-        none_in_rows(s, ty + R + 2.0, H, WHITE)?;
-        none_in_rows(s, ty + R + 2.0, H, YELLOW)
+        // Between the ring's outer edge and the screen's bottom and right
+        // edges: nothing of the target or cursor (the parked mouse pointer
+        // in the bottom-right pixel aside).
+        none_in(s, (tx - R - 4.0, tx + R + 4.0), (ty + R + 2.0, H), WHITE)?;
+        none_in(
+            s,
+            (tx + R + 2.0, W - 8.0),
+            (ty - R - 4.0, ty + R + 4.0),
+            WHITE,
+        )?;
+        none_in(s, (cx - R, cx + R), (cy + 0.03 * U + 2.0, H), YELLOW)
     });
 
     // Item 19: the countdown before a 2-D task, the path and the start.
@@ -150,7 +166,8 @@ fn the_participant_sees_whole_targets_the_countdown_sam_and_a_closing_screen() {
         s.expect("the path's second leg", qx, qy, PATH)?;
         let (sx, sy) = task2d_px(0.2, 0.2);
         s.expect("the start ring's left", sx - RING_MID, sy, WHITE)?;
-        s.expect("inside the start ring", sx, sy, BLACK)?;
+        // Inside the ring, off the path (which runs down from its centre).
+        s.expect("inside the start ring", sx + 0.5 * R, sy, BLACK)?;
         // The seconds in large yellow digits in the workspace's middle.
         if count_in_rows(s, 0.5 * H - 0.11 * U, 0.5 * H + 0.11 * U, YELLOW) < 500 {
             return Err("no large yellow digits in the middle".into());
@@ -170,7 +187,12 @@ fn the_participant_sees_whole_targets_the_countdown_sam_and_a_closing_screen() {
                 // The figure's body (an ellipse around 0.62 of its height
                 // from the top) in the body's grey.
                 let top = feet - 0.85 * fig_h;
-                s.expect(&format!("figure {}", i + 1), cx, top + 0.62 * 0.85 * fig_h, BODY)?;
+                s.expect(
+                    &format!("figure {}", i + 1),
+                    cx,
+                    top + 0.62 * 0.85 * fig_h,
+                    BODY,
+                )?;
             } else {
                 s.expect(&format!("dot {}", i + 1), cx, feet - 0.45 * fig_h, BODY)?;
             }
@@ -200,12 +222,25 @@ fn the_participant_sees_whole_targets_the_countdown_sam_and_a_closing_screen() {
         smg::display::feed::closing_state(Some(smg::session::engine::SessionOutcome::Completed)),
         T
     ));
-    drop(client);
-    std::thread::sleep(Duration::from_millis(800));
-    x.wait_for("closing screen after the runner left", T, |s| {
-        some_in_rows(s, 0.42 * H - 0.06 * U, 0.42 * H + 0.06 * U, WHITE)?;
-        none_in_rows(s, 0.45 * H - 0.06 * U, 0.45 * H + 0.06 * U, WAITING)
+    x.wait_for("closing screen", T, |s| {
+        some_in_rows(s, 0.42 * H - 0.06 * U, 0.42 * H + 0.06 * U, WHITE)
     });
+    let before = x.screenshot();
+    drop(client);
+    // Long enough for the hang-up to reach the display and the "Waiting
+    // for the session" screen (with its address) to be drawn, were it.
+    std::thread::sleep(Duration::from_millis(1500));
+    let after = x.screenshot();
+    let changed = before
+        .pixels
+        .iter()
+        .zip(&after.pixels)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(
+        changed, 0,
+        "the closing screen changed when the runner left"
+    );
     drop(display);
 }
 

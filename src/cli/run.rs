@@ -467,12 +467,7 @@ fn storage_check(
         .or(own_hz)
         .filter(|r| r.is_finite() && *r > 0.0)
         .unwrap_or_else(|| protocol.frame_rate_hz());
-    let need = storage::estimate(
-        crate::protocol::outline::trial_seconds(protocol),
-        w,
-        h,
-        fps,
-    );
+    let need = storage::estimate(crate::protocol::outline::trial_seconds(protocol), w, h, fps);
     let free = storage::free_bytes(sessions)
         .with_context(|| format!("the free space in {}", sessions.display()))?;
     Ok(storage::Check { need, free })
@@ -480,7 +475,10 @@ fn storage_check(
 
 /// Says what the recordings need and what is free; below it, asks whether
 /// to start anyway (`y`). True to start.
-fn confirm_storage(check: &crate::session::storage::Check, sessions: &Path) -> anyhow::Result<bool> {
+fn confirm_storage(
+    check: &crate::session::storage::Check,
+    sessions: &Path,
+) -> anyhow::Result<bool> {
     use std::io::{BufRead, Write};
     let mut out = std::io::stdout();
     writeln!(out, "smg run: {}", check.line(sessions))?;

@@ -51,7 +51,10 @@ impl<T> Latest<T> {
 
     /// True while no value waits to be taken.
     pub fn is_empty(&self) -> bool {
-        self.slot.lock().unwrap_or_else(|e| e.into_inner()).is_none()
+        self.slot
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .is_none()
     }
 
     /// Wakes a waiting taker without a value (used at shutdown).

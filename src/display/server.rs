@@ -83,6 +83,9 @@ enum Incoming {
     },
     Disconnected {
         generation: u64,
+        /// The connection's last state, when it was the closing screen:
+        /// drawn even if the hang-up replaced it in the mailbox.
+        closing: Option<message::DisplayState>,
     },
 }
 
@@ -263,7 +266,22 @@ fn draw_loop(
                 // the write has a timeout and its failure is ignored.
                 let _ = (&*peer).write_all(&message::encode_reply(&ack));
             }
-            Some(Incoming::Disconnected { generation })
+            Some(Incoming::Disconnected {
+                generation,
+                closing: Some(state),
+            }) if !closing && generation == inbox.current.load(Ordering::SeqCst) => {
+                // The goodbye came with the hang-up, before it was drawn:
+                // draw it now, then go on as below.
+                closing = true;
+                render::draw(&mut canvas, screen, Scene::State(&state))?;
+                highgui::imshow(WINDOW, &canvas)?;
+                highgui::wait_key(1)?;
+                inbox.latest.put(Incoming::Disconnected {
+                    generation,
+                    closing: None,
+                });
+            }
+            Some(Incoming::Disconnected { generation, .. })
                 if closing
                     && parent_pid.is_some()
                     && generation == inbox.current.load(Ordering::SeqCst) =>
@@ -278,7 +296,7 @@ fn draw_loop(
                 );
                 return linger_then_exit(linger);
             }
-            Some(Incoming::Disconnected { generation }) => {
+            Some(Incoming::Disconnected { generation, .. }) => {
                 if generation == inbox.current.load(Ordering::SeqCst) && !closing {
                     render::draw(&mut canvas, screen, Scene::Waiting { listen: &listen })?;
                     highgui::imshow(WINDOW, &canvas)?;
@@ -346,12 +364,15 @@ fn accept_loop(listener: TcpListener, inbox: Arc<Inbox>, screen: Screen) {
 
 fn read_loop(peer: Arc<TcpStream>, generation: u64, inbox: Arc<Inbox>) {
     let mut reader = BufReader::with_capacity(1 << 18, &*peer);
+    let mut closing = None;
     loop {
         match message::read_state(&mut reader) {
             Ok(Some(msg)) => {
                 if generation != inbox.current.load(Ordering::SeqCst) {
                     return;
                 }
+                closing = matches!(msg.state, message::DisplayState::Closing { .. })
+                    .then(|| msg.state.clone());
                 let replaced = inbox.latest.put(Incoming::State {
                     generation,
                     msg,
@@ -376,6 +397,9 @@ fn read_loop(peer: Arc<TcpStream>, generation: u64, inbox: Arc<Inbox>) {
         }
     }
     if generation == inbox.current.load(Ordering::SeqCst) {
-        inbox.latest.put(Incoming::Disconnected { generation });
+        inbox.latest.put(Incoming::Disconnected {
+            generation,
+            closing,
+        });
     }
 }

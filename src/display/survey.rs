@@ -202,8 +202,26 @@ fn end_anchors(canvas: &mut Mat, screen: Screen, item: &SurveyItem) -> opencv::R
     let (h, u) = (screen.height as f64, screen.unit());
     if let (Some(lo), Some(hi)) = (item.anchors.first(), item.anchors.last()) {
         if item.anchors.len() >= 2 {
-            text_at(canvas, lo, 0.05 * w, 0.91 * h, 0.04 * u, 0.44 * w, false, layout::TEXT)?;
-            text_at(canvas, hi, 0.95 * w, 0.91 * h, 0.04 * u, 0.44 * w, true, layout::TEXT)?;
+            text_at(
+                canvas,
+                lo,
+                0.05 * w,
+                0.91 * h,
+                0.04 * u,
+                0.44 * w,
+                false,
+                layout::TEXT,
+            )?;
+            text_at(
+                canvas,
+                hi,
+                0.95 * w,
+                0.91 * h,
+                0.04 * u,
+                0.44 * w,
+                true,
+                layout::TEXT,
+            )?;
         }
     }
     Ok(())
@@ -225,7 +243,11 @@ fn sam(canvas: &mut Mat, screen: Screen, item: &SurveyItem) -> opencv::Result<()
         // Five figures (first, last and evenly between) with the points
         // between them drawn as dots, as the paper SAM is printed.
         if i % 2 == 0 || n < 5 {
-            let level = if n > 1 { i as f64 / (n - 1) as f64 } else { 0.5 };
+            let level = if n > 1 {
+                i as f64 / (n - 1) as f64
+            } else {
+                0.5
+            };
             manikin(canvas, cx, feet, fig_h, dim, level)?;
         } else {
             imgproc::circle(
@@ -356,15 +378,7 @@ pub fn manikin(
         .collect();
     let mut all = core::Vector::<core::Vector<Point>>::new();
     all.push(mouth);
-    imgproc::polylines(
-        canvas,
-        &all,
-        false,
-        black,
-        line(0.018),
-        imgproc::LINE_AA,
-        0,
-    )?;
+    imgproc::polylines(canvas, &all, false, black, line(0.018), imgproc::LINE_AA, 0)?;
     if dim == SamDimension::Arousal {
         // The burst in the chest: a dot when calm, a large star excited.
         let (bx, by) = (cx, top + 0.6 * hh);
@@ -408,7 +422,14 @@ fn points(canvas: &mut Mat, screen: Screen, item: &SurveyItem) -> opencv::Result
         );
         if on {
             highlight(canvas, screen, cx, cw)?;
-            imgproc::rectangle(canvas, r, colour(SELECTED), imgproc::FILLED, imgproc::LINE_8, 0)?;
+            imgproc::rectangle(
+                canvas,
+                r,
+                colour(SELECTED),
+                imgproc::FILLED,
+                imgproc::LINE_8,
+                0,
+            )?;
         } else {
             let t = (0.004 * u).max(2.0).round() as i32;
             imgproc::rectangle(canvas, r, colour(DIM), t, imgproc::LINE_8, 0)?;
@@ -450,7 +471,16 @@ fn choice(canvas: &mut Mat, screen: Screen, item: &SurveyItem) -> opencv::Result
         let on = selected == Some(i as i64 + 1);
         let c = if on { SELECTED } else { layout::TEXT };
         let text = format!("{}  {label}", i + 1);
-        text_at(canvas, &text, 0.25 * w, y, 0.55 * step.min(0.06 * u), 0.65 * w, false, c)?;
+        text_at(
+            canvas,
+            &text,
+            0.25 * w,
+            y,
+            0.55 * step.min(0.06 * u),
+            0.65 * w,
+            false,
+            c,
+        )?;
         if on {
             imgproc::rectangle(
                 canvas,
@@ -494,13 +524,18 @@ fn ranking(
             None => "-".to_string(),
         };
         let on = focus == Some(i);
-        let c = if it.selected.is_some() {
-            SELECTED
-        } else {
-            DIM
-        };
+        let c = if it.selected.is_some() { SELECTED } else { DIM };
         text_at(canvas, &rank, 0.3 * w, y, size, 0.12 * w, true, c)?;
-        text_at(canvas, &it.text, 0.34 * w, y, size, 0.6 * w, false, layout::TEXT)?;
+        text_at(
+            canvas,
+            &it.text,
+            0.34 * w,
+            y,
+            size,
+            0.6 * w,
+            false,
+            layout::TEXT,
+        )?;
         if on {
             imgproc::rectangle(
                 canvas,

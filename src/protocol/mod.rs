@@ -13,8 +13,8 @@
 mod error;
 mod model;
 pub mod outline;
-pub mod poses;
 mod plan;
+pub mod poses;
 mod raw;
 mod trajectory;
 mod validate;

@@ -95,12 +95,22 @@ mod tests {
         let m = "forearm supination / pronation";
         assert_eq!(pose_name(m, Pose::Down, false), "forearm pronated");
         assert_eq!(pose_name("hand open / close", Pose::Up, false), "hand open");
-        assert_eq!(pose_name("hand open / close", Pose::Down, false), "hand closed");
         assert_eq!(
-            pose_name("wrist radial deviation / ulnar deviation", Pose::Down, false),
+            pose_name("hand open / close", Pose::Down, false),
+            "hand closed"
+        );
+        assert_eq!(
+            pose_name(
+                "wrist radial deviation / ulnar deviation",
+                Pose::Down,
+                false
+            ),
             "ulnar deviated"
         );
-        assert_eq!(pose_name("neck rotation / tilt", Pose::Up, false), "neck rotated");
+        assert_eq!(
+            pose_name("neck rotation / tilt", Pose::Up, false),
+            "neck rotated"
+        );
     }
 
     #[test]

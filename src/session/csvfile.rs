@@ -59,10 +59,14 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> 
 pub(crate) struct Appender {
     path: PathBuf,
     file: File,
-    /// Set when a write failed part way: the file may end in a partial row,
-    /// and appending more would glue rows together. Reopening the session
-    /// (which handles a cut last row) is the way on.
+    /// Set when a write failed part way and the partial row could not be
+    /// cut off again: the file may end in a partial row, and appending more
+    /// would glue rows together. Reopening the session (which handles a cut
+    /// last row) is the way on.
     broken: bool,
+    /// The file's length after the last whole row: a failed write (a full
+    /// disk) is cut back to it, so the file stays whole rows.
+    len: u64,
 }
 
 /// A CSV encoder for one row.
@@ -85,6 +89,7 @@ impl Appender {
             path: path.to_path_buf(),
             file,
             broken: false,
+            len: 0,
         };
         a.record(header.iter().map(|h| h.as_ref()))?;
         a.sync()?;
@@ -98,10 +103,12 @@ impl Appender {
             .append(true)
             .open(path)
             .map_err(io_error("open for appending", path))?;
+        let len = file.metadata().map_err(io_error("stat", path))?.len();
         Ok(Appender {
             path: path.to_path_buf(),
             file,
             broken: false,
+            len,
         })
     }
 
@@ -146,9 +153,13 @@ impl Appender {
             });
         }
         if let Err(e) = self.file.write_all(&bytes) {
-            self.broken = true;
+            // A part of the row may be on disk (a disk that filled mid
+            // row): cut it off, which needs no space, so the file stays
+            // whole rows and later rows may follow once there is room.
+            self.broken = self.file.set_len(self.len).is_err();
             return Err(io_error("append a row to", &self.path)(e));
         }
+        self.len += bytes.len() as u64;
         Ok(())
     }
 
@@ -157,7 +168,9 @@ impl Appender {
     pub(crate) fn terminate_fragment(&mut self) -> Result<(), StoreError> {
         self.file
             .write_all(b"\n")
-            .map_err(io_error("terminate a cut last row of", &self.path))
+            .map_err(io_error("terminate a cut last row of", &self.path))?;
+        self.len += 1;
+        Ok(())
     }
 
     /// fsync the file.

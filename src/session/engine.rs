@@ -1816,12 +1816,7 @@ impl Engine {
         let motion = self.motion_description(step);
         poses
             .iter()
-            .map(|p| {
-                (
-                    *p,
-                    crate::protocol::poses::pose_name(&motion, *p, two_dof),
-                )
-            })
+            .map(|p| (*p, crate::protocol::poses::pose_name(&motion, *p, two_dof)))
             .collect()
     }
 

@@ -223,6 +223,22 @@ pub enum RunnerError {
         step: String,
         dir: PathBuf,
     },
+    #[error(
+        "the disk is full ({cause}) at step {step}: {}; the session is left in progress: free \
+         space, then continue with smg run --resume {}",
+        if *marked {
+            "the running trial is marked interrupted, its rows so far kept"
+        } else {
+            "marking the running trial failed too (it is found on resume)"
+        },
+        dir.display()
+    )]
+    DiskFull {
+        cause: String,
+        step: String,
+        marked: bool,
+        dir: PathBuf,
+    },
     #[error("the investigator is stuck at step {step}: {count} actions refused in a row, the last: {last}")]
     Stuck {
         step: String,
@@ -537,6 +553,73 @@ pub struct Runner {
     trial_warning: Option<crate::tracking::quality::QualityWarning>,
     /// Session time of the frame being tracked.
     frame_t_s: f64,
+    /// Space held back on the session's disk ([`RESERVE_BYTES`], a file in
+    /// the sessions folder), given up when the disk fills so that the
+    /// running trial can still be marked and the stop logged.
+    reserve: Option<PathBuf>,
+    /// The disk filled: the runner is stopping.
+    disk_full: bool,
+}
+
+/// Bytes of [`Runner`]'s reserve: room for the rows that mark a trial cut
+/// short by a full disk and the events of the stop, with a wide margin.
+pub const RESERVE_BYTES: usize = 2 << 20;
+
+/// The reserve's file: in the sessions folder (beside the participants'
+/// folders, so on the same disk), named for this process.
+fn reserve_path(session_dir: &std::path::Path) -> Option<PathBuf> {
+    let root = session_dir.parent()?.parent()?;
+    Some(root.join(format!(".smg-reserve-{}", std::process::id())))
+}
+
+/// Writes the reserve; `None` when that fails (then nothing is held back).
+fn make_reserve(session_dir: &std::path::Path) -> Option<PathBuf> {
+    use std::io::Write;
+    let path = reserve_path(session_dir)?;
+    let written = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&path)
+        .and_then(|mut f| {
+            f.write_all(&vec![0u8; RESERVE_BYTES])?;
+            f.sync_all()
+        });
+    match written {
+        Ok(()) => Some(path),
+        Err(_) => {
+            let _ = std::fs::remove_file(&path);
+            None
+        }
+    }
+}
+
+impl Drop for Runner {
+    fn drop(&mut self) {
+        if let Some(p) = self.reserve.take() {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// The cause, when `e` is a write refused for a full disk.
+fn full_disk_cause(e: &RunnerError) -> Option<String> {
+    let store = match e {
+        RunnerError::Apply(ApplyError::Store(s)) => s,
+        _ => return None,
+    };
+    full_store(store)
+}
+
+fn full_store(e: &crate::session::store::StoreError) -> Option<String> {
+    match e {
+        crate::session::store::StoreError::Io { source, .. }
+            if crate::session::storage::is_disk_full(source) =>
+        {
+            Some(e.to_string())
+        }
+        _ => None,
+    }
 }
 
 /// A frame the runner tracked, kept for a recording.
@@ -667,7 +750,12 @@ impl Runner {
             trials,
             trial_warning: None,
             frame_t_s: 0.0,
+            reserve: None,
+            disk_full: false,
         };
+        if r.options.record {
+            r.reserve = make_reserve(r.sink.store().dir());
+        }
         if let Some(why) = trials_error {
             let at = r.stamp(t_start);
             let step = r.view.prompt.step_id.clone();
@@ -866,7 +954,46 @@ impl Runner {
         self.apply(effects)
     }
 
+    /// Applies `effects`; a write refused for a full disk stops the runner
+    /// cleanly ([`Runner::stop_for_full_disk`]).
     fn apply(&mut self, effects: Vec<Effect>) -> Result<(), RunnerError> {
+        match self.apply_effects(effects) {
+            Err(e) if !self.disk_full => match full_disk_cause(&e) {
+                Some(cause) => Err(self.stop_for_full_disk(cause)),
+                None => Err(e),
+            },
+            r => r,
+        }
+    }
+
+    /// The disk is full: the reserve is given up, the recording stopped,
+    /// the running trial interrupted (`disk full: …`,
+    /// its row in `trials.csv`, its rows so far kept), and the error that
+    /// stops the run returned (the stop is logged by `run_with`).
+    fn stop_for_full_disk(&mut self, cause: String) -> RunnerError {
+        self.disk_full = true;
+        if let Some(p) = self.reserve.take() {
+            let _ = std::fs::remove_file(p);
+        }
+        // The recording stops where the disk filled; it gets no checksums
+        // file (its video may have lost frames the encoder could not
+        // write), as a trial cut short by a killed process.
+        drop(self.recorder.take());
+        let step = self.view.prompt.step_id.clone();
+        let marked = self
+            .input(Input::DiskFull {
+                reason: cause.clone(),
+            })
+            .is_ok();
+        RunnerError::DiskFull {
+            cause,
+            step,
+            marked,
+            dir: self.status.session_dir.clone(),
+        }
+    }
+
+    fn apply_effects(&mut self, effects: Vec<Effect>) -> Result<(), RunnerError> {
         let wall = Utc::now();
         let dropped = self.status.frames_dropped;
         for e in &effects {
@@ -1064,6 +1191,11 @@ impl Runner {
         };
         if let Err(err) = outcome {
             self.recorder = None;
+            if let RecordError::Store(st) = &err {
+                if let Some(cause) = full_store(st).filter(|_| !self.disk_full) {
+                    return Err(self.stop_for_full_disk(cause));
+                }
+            }
             let step = self.view.prompt.step_id.clone();
             let at = self.stamp(self.view.t_s);
             self.sink.event(

@@ -17,16 +17,16 @@ use std::path::Path;
 
 /// Bytes per pixel of a lossless FFV1 recording of ultrasound frames
 /// (`session::recording`): measured on the built-in phantom at 256 x 256
-/// (`smg demo --protocol protocols/quick.toml`: 1.46 MB per second of
-/// trial at 30 frames/s), which matches the 1.5 MB/s investigators report
-/// for real recordings. Speckle compresses poorly: about 0.74 of the raw
-/// 8-bit size.
-pub const FFV1_BYTES_PER_PIXEL: f64 = 0.74;
+/// (`smg demo --protocol protocols/quick.toml --headless --record`: 47.9 MB
+/// of video for 959 frames, 0.761 B/px, 1.50 MB per second of trial at 30
+/// frames/s), as investigators report for real recordings. Speckle
+/// compresses poorly: about three quarters of the raw 8-bit size.
+pub const FFV1_BYTES_PER_PIXEL: f64 = 0.76;
 
 /// Bytes per frame of the text files beside the video: the per-frame CSV
 /// row (`<stem>_frames.csv`) and the video index row
-/// (`<stem>_frames_video.csv`).
-pub const CSV_BYTES_PER_FRAME: f64 = 420.0;
+/// (`<stem>_frames_video.csv`); measured with the figure above: 130.
+pub const CSV_BYTES_PER_FRAME: f64 = 130.0;
 
 /// What a protocol's recordings need, at one frame size and rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,7 +45,8 @@ pub struct Need {
 /// The recordings of `trial_s` seconds of trials at `width x height` and
 /// `fps` frames per second.
 pub fn estimate(trial_s: f64, width: u32, height: u32, fps: f64) -> Need {
-    let per_frame = FFV1_BYTES_PER_PIXEL * f64::from(width) * f64::from(height) + CSV_BYTES_PER_FRAME;
+    let per_frame =
+        FFV1_BYTES_PER_PIXEL * f64::from(width) * f64::from(height) + CSV_BYTES_PER_FRAME;
     let frames = (trial_s.max(0.0) * fps.max(0.0)).ceil();
     Need {
         trial_s,
@@ -174,7 +175,7 @@ mod tests {
     fn the_estimate_scales_with_time_pixels_and_rate() {
         // 60 s at 256x256, 30 frames/s: 1800 frames.
         let n = estimate(60.0, 256, 256, 30.0);
-        let per_frame: f64 = 0.74 * 65536.0 + 420.0;
+        let per_frame: f64 = 0.76 * 65536.0 + 130.0;
         assert_eq!(n.bytes, (1800.0 * per_frame).ceil() as u64);
         // About 1.5 MB per second at 256x256, as reported.
         let per_s = n.bytes as f64 / 60.0;
@@ -210,8 +211,14 @@ mod tests {
         let line = short.line(Path::new("sessions"));
         assert!(line.starts_with("WARNING: not enough disk space"), "{line}");
         assert!(line.contains("--no-record"), "{line}");
-        assert!(short.detail().ends_with("verdict=low"), "{}", short.detail());
-        assert!(ok.detail().starts_with(&format!("need_bytes={} free_bytes=93200000000", need.bytes)));
+        assert!(
+            short.detail().ends_with("verdict=low"),
+            "{}",
+            short.detail()
+        );
+        assert!(ok
+            .detail()
+            .starts_with(&format!("need_bytes={} free_bytes=93200000000", need.bytes)));
         assert_eq!(human(999), "1 kB");
         assert_eq!(human(1_440_000), "1.4 MB");
         assert_eq!(human(3_210_000_000), "3.2 GB");
@@ -231,6 +238,8 @@ mod tests {
         for code in [libc::ENOSPC, libc::EDQUOT, libc::EFBIG] {
             assert!(is_disk_full(&std::io::Error::from_raw_os_error(code)));
         }
-        assert!(!is_disk_full(&std::io::Error::from_raw_os_error(libc::EACCES)));
+        assert!(!is_disk_full(&std::io::Error::from_raw_os_error(
+            libc::EACCES
+        )));
     }
 }

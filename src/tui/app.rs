@@ -235,14 +235,13 @@ impl<B: SessionBackend> App<B> {
         let same_answers = shown.items.iter().all(|it| {
             answers.iter().find(|(k, _)| *k == it.id).map(|(_, v)| v) == it.selected.as_ref()
         });
-        let same_focus = shown.focus.and_then(|i| shown.items.get(i)).map(|i| &i.id) == focus.as_ref();
+        let same_focus =
+            shown.focus.and_then(|i| shown.items.get(i)).map(|i| &i.id) == focus.as_ref();
         if same_answers && same_focus {
             return;
         }
         // A refusal (not a survey step any more) changes nothing: ignore it.
-        let _ = self
-            .backend
-            .send(Action::SurveyDraft { answers, focus });
+        let _ = self.backend.send(Action::SurveyDraft { answers, focus });
         self.refresh();
     }
 
