@@ -105,6 +105,9 @@ const TWO_DOF_MOTION: &str = "two_dof";
 /// came before the 2-DOF placement was chosen.
 pub const SKIPPED_UNCHOSEN_PLACEMENT: &str = "none";
 
+/// Survey answers being entered (item id, value) and the item in focus.
+type SurveyDraft = (Vec<(String, String)>, Option<String>);
+
 /// The walk through one session.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -146,7 +149,7 @@ pub struct Engine {
     paused: bool,
     /// The survey answers being entered at this step, not yet committed
     /// ([`Action::SurveyDraft`]), and the item in focus.
-    draft: Option<(Vec<(String, String)>, Option<String>)>,
+    draft: Option<SurveyDraft>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
