@@ -154,6 +154,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
         SourceCheck,
         Quality,
         Suitability,
+        Storage,
     ];
     for k in &all {
         match k {
@@ -174,6 +175,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
             | SourceCheck
             | Quality
             | Suitability => {}
+            | Storage => {}
         }
     }
     all

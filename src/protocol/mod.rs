@@ -14,6 +14,7 @@ mod error;
 mod model;
 pub mod outline;
 mod plan;
+pub mod poses;
 mod raw;
 mod trajectory;
 mod validate;

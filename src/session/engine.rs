@@ -31,7 +31,8 @@ use crate::protocol::{
 use crate::session::label::Label;
 use crate::session::metrics::{self, Segment, DEFAULT_COVERAGE_GRID_N};
 use crate::session::records::{
-    CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, SIMULATED_MARK,
+    CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, PAUSE_END,
+    PAUSE_START, SIMULATED_MARK,
 };
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
 use crate::tracking::params::PoseHoldParams;
@@ -97,6 +98,13 @@ pub struct View {
     /// passes over (from the current one), so a UI can say what a skip
     /// also skips before it is confirmed. `None` once the session is over.
     pub skip_to: Option<usize>,
+    /// At a calibration: what each pose of it is called for the
+    /// participant ("elbow flexed"), from the protocol's motion text
+    /// (`protocol::poses`); empty elsewhere.
+    pub pose_names: Vec<(Pose, String)>,
+    /// At a survey step: its question, scale and the selection so far, for
+    /// the participant's display; `None` elsewhere.
+    pub survey: Option<SurveyView>,
 }
 
 impl TrialId {
@@ -132,6 +140,9 @@ const TWO_DOF_MOTION: &str = "two_dof";
 /// The placement of a skipped 2-DOF task's `trials.csv` row when the skip
 /// came before the 2-DOF placement was chosen.
 pub const SKIPPED_UNCHOSEN_PLACEMENT: &str = "none";
+
+/// Survey answers being entered (item id, value) and the item in focus.
+type SurveyDraft = (Vec<(String, String)>, Option<String>);
 
 /// The walk through one session.
 #[derive(Debug, Clone)]
@@ -169,6 +180,12 @@ pub struct Engine {
     newest_points: Option<Vec<TrackedPoint>>,
     newest_cursor: (Option<f64>, Option<f64>),
     out: Vec<Effect>,
+    /// A rest break is on (the terminal UI's pause notes,
+    /// `records::PAUSE_START` .. `PAUSE_END`): the participant sees "Paused".
+    paused: bool,
+    /// The survey answers being entered at this step, not yet committed
+    /// ([`Action::SurveyDraft`]), and the item in focus.
+    draft: Option<SurveyDraft>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -345,6 +362,8 @@ impl Engine {
             newest_points: None,
             newest_cursor: (None, None),
             out: Vec::new(),
+            paused: false,
+            draft: None,
         }
     }
 
@@ -403,6 +422,8 @@ impl Engine {
             running: self.running().map(|r| (r.id.clone(), r.run)),
             combination: self.combination(),
             skip_to: (self.index < self.plan.len()).then(|| self.skip_span()),
+            pose_names: self.pose_names(),
+            survey: self.survey_view(),
         }
     }
 
@@ -569,6 +590,11 @@ impl Engine {
                 self.sample(s);
             }
             Input::Tick { t_s } => self.clock(t_s),
+            Input::DiskFull { reason } => {
+                let step = self.step_id();
+                self.event(EventKind::Fault, &step, format!("disk full: {reason}"));
+                self.interrupt(&format!("disk full: {reason}"));
+            }
             Input::SourceLost { reason } => {
                 // The tracker's points went with the source: a pose must
                 // not be captured from them.
@@ -744,6 +770,7 @@ impl Engine {
 
     fn enter(&mut self, index: usize) {
         self.index = index;
+        self.draft = None;
         let Some(step) = self.plan.get(index) else {
             self.state = StepState::Over;
             if self.outcome.is_none() {
@@ -1022,7 +1049,16 @@ impl Engine {
         let sid = self.step_id();
         match action {
             Action::Note { text } => {
+                if text.starts_with(PAUSE_START) {
+                    self.paused = true;
+                } else if text.starts_with(PAUSE_END) {
+                    self.paused = false;
+                }
                 self.event(EventKind::Note, &sid, text);
+            }
+            Action::SurveyDraft { answers, focus } => {
+                // Shown, never recorded: the commit is what counts.
+                self.draft = Some((answers, focus));
             }
             Action::Abort { reason } => {
                 if self.running().is_some() || self.counting_down() {
@@ -1735,6 +1771,12 @@ impl Engine {
             };
         };
         let (cy, cx) = self.newest_cursor;
+        if self.paused && self.running().is_none() {
+            return Display::Instruction {
+                text: "Paused: take a rest.".into(),
+                countdown: None,
+            };
+        }
         match (&step.kind, &self.state) {
             (PlanKind::Consent, _) => Display::Instruction {
                 text: self.protocol.consent_text().trim().to_string(),
@@ -1763,7 +1805,27 @@ impl Engine {
                 target: None,
                 cursor: cx.zip(cy),
                 path: Vec::new(),
+                start: None,
+                countdown: None,
             },
+            (
+                PlanKind::Task2d { task, .. },
+                StepState::Trial {
+                    phase: TrialPhase::Countdown { until },
+                    ..
+                },
+            ) => {
+                // The participant sees where the target will start and the
+                // path it will take while the seconds count down.
+                let task = self.task(task);
+                Display::Task2d {
+                    target: None,
+                    cursor: cx.zip(cy),
+                    path: task.points.clone(),
+                    start: task.points.first().copied(),
+                    countdown: Some((until - self.now).ceil().max(0.0) as u32),
+                }
+            }
             (_, StepState::Trial { phase, .. }) => match phase {
                 TrialPhase::Ready => Display::Instruction {
                     text: "Get ready to follow the target.".into(),
@@ -1782,6 +1844,8 @@ impl Engine {
                                 target: Some(task.target_2d(t)),
                                 cursor: cx.zip(cy),
                                 path: task.points.clone(),
+                                start: None,
+                                countdown: None,
                             }
                         }
                         _ => Display::Task1d {
@@ -1793,6 +1857,117 @@ impl Engine {
             },
             _ => rest(),
         }
+    }
+
+    /// The names of the current calibration's poses for the participant.
+    fn pose_names(&self) -> Vec<(Pose, String)> {
+        let Some(step) = self.plan.get(self.index) else {
+            return Vec::new();
+        };
+        let (poses, two_dof) = match &step.kind {
+            PlanKind::Calibrate { poses, .. } => (poses, false),
+            PlanKind::Calibrate2d { poses, .. } => (poses, true),
+            _ => return Vec::new(),
+        };
+        let motion = self.motion_description(step);
+        poses
+            .iter()
+            .map(|p| (*p, crate::protocol::poses::pose_name(&motion, *p, two_dof)))
+            .collect()
+    }
+
+    /// A survey step as the participant sees it: the instrument, and the
+    /// draft being entered (else the answers recorded so far).
+    fn survey_view(&self) -> Option<SurveyView> {
+        let step = self.plan.get(self.index)?;
+        let PlanKind::Survey { instrument } = &step.kind else {
+            return None;
+        };
+        let ins = self.protocol.instrument(instrument)?;
+        let recorded = match &self.state {
+            StepState::Answering(a) => a.clone(),
+            _ => Answers::new(),
+        };
+        let (draft, focus) = match &self.draft {
+            Some((d, f)) => (Some(d), f.clone()),
+            None => (None, None),
+        };
+        let selected = |id: &str| -> Option<String> {
+            match draft {
+                Some(d) => d.iter().find(|(k, _)| k == id).map(|(_, v)| v.clone()),
+                None => recorded.get(id).cloned(),
+            }
+        };
+        let scale = ins.kind.scale();
+        let (kind, items): (SurveyKind, Vec<SurveyItemView>) = match &ins.kind {
+            crate::protocol::InstrumentKind::Ranking {
+                options,
+                allow_never,
+                never_label,
+            } => (
+                SurveyKind::Ranking {
+                    never: allow_never.then(|| never_label.clone()),
+                },
+                options
+                    .iter()
+                    .map(|o| SurveyItemView {
+                        id: o.id.clone(),
+                        text: o.label.clone(),
+                        min: 1,
+                        max: options.len() as i64,
+                        anchors: Vec::new(),
+                        codes: Vec::new(),
+                        selected: selected(&o.id),
+                    })
+                    .collect(),
+            ),
+            k => {
+                let kind = match k {
+                    crate::protocol::InstrumentKind::Sam { .. } => SurveyKind::Sam,
+                    crate::protocol::InstrumentKind::FreeText => SurveyKind::Text,
+                    crate::protocol::InstrumentKind::Choice { .. } => SurveyKind::Choice,
+                    _ => SurveyKind::Scale,
+                };
+                let choices = match k {
+                    crate::protocol::InstrumentKind::Choice { choices, .. } => choices.clone(),
+                    _ => Vec::new(),
+                };
+                (
+                    kind,
+                    ins.items
+                        .iter()
+                        .map(|it| SurveyItemView {
+                            id: it.id.clone(),
+                            text: it.text.clone(),
+                            min: scale.map_or(1, |s| s.min),
+                            max: scale.map_or(choices.len() as i64, |s| s.max),
+                            anchors: if choices.is_empty() {
+                                it.anchors.clone()
+                            } else {
+                                choices.iter().map(|c| c.label.clone()).collect()
+                            },
+                            codes: choices.iter().map(|c| c.id.clone()).collect(),
+                            selected: selected(&it.id),
+                        })
+                        .collect(),
+                )
+            }
+        };
+        let focus = match focus {
+            Some(f) => items.iter().position(|i| i.id == f),
+            // Nothing entered yet: the first item not answered.
+            None => items
+                .iter()
+                .position(|i| i.selected.is_none())
+                .or((!items.is_empty()).then_some(0)),
+        };
+        Some(SurveyView {
+            title: ins.title.clone(),
+            prompt: ins.prompt.clone(),
+            kind,
+            items,
+            focus,
+        })
     }
 
     fn calibration_display(&self, poses: &[Pose; 3], cal: &Cal) -> Display {

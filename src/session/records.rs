@@ -110,6 +110,10 @@ pub enum EventKind {
     /// declared attached and with each calibration attempt:
     /// `<what>: verdict=… reason="…" <figures>` (docs/codebook.md).
     Suitability,
+    /// The disk the recordings need, checked before the session began
+    /// (`session::storage`): `need_bytes=… free_bytes=… trial_s=…
+    /// frame=WxH fps=… verdict=ok|low`.
+    Storage,
 }
 
 /// Suffix of the decisions and notes of a simulated investigator in

@@ -699,6 +699,7 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
             target,
             cursor,
             path,
+            ..
         } => draw_plane(f, screen, *target, *cursor, path, t),
         Display::Instruction { countdown, .. } => {
             let text = match countdown {
