@@ -79,7 +79,7 @@ pub enum ProtocolCommand {
     Plan {
         #[arg(value_name = "FILE")]
         file: std::path::PathBuf,
-        /// Folder to create with the trajectory figures (SVG).
+        /// Folder to create with the trajectory figures (SVG and PNG).
         #[arg(long, value_name = "DIR")]
         figures: Option<std::path::PathBuf>,
     },

@@ -178,17 +178,18 @@ pub fn plan_figures(p: &Protocol) -> Result<Vec<(String, Vec<u8>)>, String> {
             outline: Vec::new(),
         });
     }
-    let mut out = vec![(
-        "trial_1d.svg".to_string(),
-        figures::line_panels(
+    let mut out = Vec::new();
+    both(
+        &mut out,
+        "trial_1d",
+        &figures::line_panels(
             &format!("{}: the 1-D target (seed {})", p.meta().id, p.seed()),
             &[],
             &panels,
             3,
             (420, 260),
-        )?
-        .into_bytes(),
-    )];
+        ),
+    )?;
     if let Some(two) = p.two_dof() {
         let panels: Vec<LinePanel> = two
             .tasks
@@ -222,18 +223,25 @@ pub fn plan_figures(p: &Protocol) -> Result<Vec<(String, Vec<u8>)>, String> {
             })
             .collect();
         if !panels.is_empty() {
-            out.push((
-                "tasks_2d.svg".to_string(),
-                figures::line_panels(
+            both(
+                &mut out,
+                "tasks_2d",
+                &figures::line_panels(
                     &format!("{}: the 2-D target paths", p.meta().id),
                     &[(7, "target path".into()), (figures::GREY, "screen".into())],
                     &panels,
                     3,
                     (340, 340),
-                )?
-                .into_bytes(),
-            ));
+                ),
+            )?;
         }
     }
     Ok(out)
+}
+
+/// `<name>.svg` and `<name>.png` of one figure.
+fn both(out: &mut Vec<(String, Vec<u8>)>, name: &str, fig: &figures::Figure) -> Result<(), String> {
+    out.push((format!("{name}.svg"), fig.svg()?.into_bytes()));
+    out.push((format!("{name}.png"), fig.png()?));
+    Ok(())
 }

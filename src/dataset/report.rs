@@ -1,9 +1,11 @@
 //! `smg report`'s content: the seed paper's results (section V, figures
-//! 3–8) computed from any set of session folders, as SVG figures, the
-//! numbers behind the main ones as CSV, and one self-contained
-//! `report.html` (figures inline, tables, no script, no network).
+//! 3–8) computed from any set of session folders, as figures (each as SVG
+//! and as PNG, the PNG's text in the bundled font of `crate::figures`),
+//! the numbers behind the main ones as CSV, and one self-contained
+//! `report.html` (the SVGs inline, tables, no script, no network).
 //!
-//! What is drawn, all from the folders' own rows (read by
+//! What is drawn (each `<name>.svg` with its `<name>.png`), all from the
+//! folders' own rows (read by
 //! `session::folder`; the tables of `session::collect`):
 //! - `error_by_placement.svg` (fig. 3): per participant, the mean absolute
 //!   error of the complete 1-D trials per placement and motion, in % of the
@@ -27,7 +29,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 
-use crate::figures::{self, BarGroup, BarPanel, Line, LinePanel};
+use crate::figures::{self, BarGroup, BarPanel, Figure, Line, LinePanel};
 use crate::protocol::Protocol;
 use crate::session::collect::{self, Table};
 use crate::session::folder::SessionFolder;
@@ -38,7 +40,7 @@ use crate::session::store::PROTOCOL_COPY_FILE;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Report {
     pub files: Vec<(String, Vec<u8>)>,
-    /// Figures drawn (SVG files).
+    /// Figures drawn (each an SVG file and a PNG file).
     pub figures: usize,
 }
 
@@ -91,8 +93,14 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
     let mut files: Vec<(String, Vec<u8>)> = Vec::new();
     let mut html = String::new();
     let mut count = 0;
-    let mut svg = |files: &mut Vec<(String, Vec<u8>)>, html: &mut String, name: &str, s: String| {
+    // Each figure as `<name>.svg` (inline in the page) and `<name>.png`.
+    let mut svg = |files: &mut Vec<(String, Vec<u8>)>,
+                   html: &mut String,
+                   name: &str,
+                   fig: Figure|
+     -> Result<(), String> {
         count += 1;
+        let s = fig.svg()?;
         let body = s
             .trim_start()
             .strip_prefix("<?xml")
@@ -101,11 +109,13 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
         let _ = writeln!(
             html,
             "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>",
-            esc(name.trim_end_matches(".svg")),
+            esc(name),
             body,
-            esc(name)
+            esc(&format!("{name}.svg, {name}.png"))
         );
-        files.push((name.to_string(), s.into_bytes()));
+        files.push((format!("{name}.svg"), s.into_bytes()));
+        files.push((format!("{name}.png"), fig.png()?));
+        Ok(())
     };
 
     // Participants, cohorts, placements, motions, segments in a fixed order.
@@ -282,7 +292,7 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
     svg(
         &mut files,
         &mut html,
-        "error_by_placement.svg",
+        "error_by_placement",
         figures::bar_panels(
             "Mean absolute error per placement and motion",
             "MAE (% of screen)",
@@ -290,8 +300,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
             &panels,
             y3,
             3,
-        )?,
-    );
+        ),
+    )?;
     files.push(("error_by_placement.csv".into(), csv3.into_bytes()));
     let _ = write!(
         html,
@@ -324,7 +334,7 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
     svg(
         &mut files,
         &mut html,
-        "error_by_segment.svg",
+        "error_by_segment",
         figures::bar_panels(
             "Mean absolute error by trajectory segment, per cohort",
             "MAE (% of screen)",
@@ -335,8 +345,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
             }],
             figures::nice_max(top * 1.05, 1.0),
             1,
-        )?,
-    );
+        ),
+    )?;
     files.push(("error_by_segment.csv".into(), csv4.into_bytes()));
 
     // Target against cursor per trial, and the 2-D paths, per participant.
@@ -430,8 +440,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
                 &one,
                 4,
                 (300, 200),
-            )?;
-            svg(&mut files, &mut html, &format!("trials_{p}.svg"), s);
+            );
+            svg(&mut files, &mut html, &format!("trials_{p}"), s)?;
         }
         if !two.is_empty() {
             let s = figures::line_panels(
@@ -444,9 +454,9 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
                 &two,
                 4,
                 (300, 300),
-            )?;
+            );
             let mut h = String::new();
-            svg(&mut files, &mut h, &format!("paths_{p}.svg"), s);
+            svg(&mut files, &mut h, &format!("paths_{p}"), s)?;
             paths_html.push_str(&h);
         }
     }
@@ -546,8 +556,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
             }],
             figures::nice_max(top, 1.0),
             1,
-        )?;
-        svg(&mut files, &mut html, &format!("survey_{ins}.svg"), s);
+        );
+        svg(&mut files, &mut html, &format!("survey_{ins}"), s)?;
     }
     table.push_str("</table>\n");
     html.push_str(&table);
@@ -633,8 +643,8 @@ pub fn build(sessions: &[SessionFolder], notes: &[String]) -> Result<Report, Str
             }],
             figures::nice_max(top * 1.05, 1.0),
             1,
-        )?;
-        svg(&mut files, &mut html, "times.svg", s);
+        );
+        svg(&mut files, &mut html, "times", s)?;
         files.push(("times.csv".into(), csv6.into_bytes()));
     }
     let statuses = ["complete", "interrupted", "skipped", "not_viable"];
