@@ -17,16 +17,8 @@ use std::process::{Command, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use support::data::{demo, demo_command, smg, QUICK};
 use support::{skip, TempDir};
-
-const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
-
-fn smg(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smg"))
-        .args(args)
-        .output()
-        .expect("run smg")
-}
 
 fn out(o: &Output) -> String {
     format!(
@@ -47,20 +39,10 @@ fn cohort() -> &'static Path {
         let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("data-report-cohort");
         let _ = fs::remove_dir_all(&dir);
         let root = dir.join("sessions");
-        let o = smg(&[
-            "demo",
-            "--headless",
-            "--protocol",
-            QUICK,
-            "--cohort",
-            "paper",
-            "--participants",
-            "3",
-            "--record",
-            "--sessions",
-            s(&root),
-        ]);
-        assert!(o.status.success(), "demo: {}", out(&o));
+        demo(
+            &root,
+            &["--cohort", "paper", "--participants", "3", "--record"],
+        );
         root
     })
 }
@@ -591,19 +573,7 @@ fn a_running_session_is_read_as_in_progress_and_never_written() {
     copy_dir(&ses(cohort(), "P01"), &ses(&root, "P01"));
     // A session running in real time beside it.
     let demo = Child(
-        Command::new(env!("CARGO_BIN_EXE_smg"))
-            .args([
-                "demo",
-                "--headless",
-                "--speed",
-                "1",
-                "--protocol",
-                QUICK,
-                "--participant",
-                "P05",
-                "--sessions",
-                s(&root),
-            ])
+        demo_command(&root, &["--speed", "1", "--participant", "P05"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -680,6 +650,107 @@ fn polylines(svg: &str) -> Vec<Vec<(f64, f64)>> {
         .collect()
 }
 
+/// The `width` and `height` of an SVG's root element, in pixels.
+fn svg_size(svg: &str) -> (i32, i32) {
+    let head = &svg[svg.find("<svg").expect("an <svg> element")..];
+    let head = &head[..head.find('>').unwrap()];
+    let attr = |name: &str| -> i32 {
+        let i = head.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
+        head[i..].split('"').next().unwrap().parse().unwrap()
+    };
+    (attr("width"), attr("height"))
+}
+
+/// `<name>.png` beside `<name>.svg` draws the same picture: a PNG of the
+/// SVG's size, and at the middle of every filled non-white rectangle of
+/// the SVG (the bars) a pixel of that rectangle's colour. Returns how many
+/// rectangles were compared.
+fn assert_png_matches_svg(svg_path: &Path) -> usize {
+    use opencv::prelude::*;
+    let svg = fs::read_to_string(svg_path).unwrap();
+    let png = svg_path.with_extension("png");
+    let bytes = fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", png.display());
+    let img = opencv::imgcodecs::imdecode(
+        &opencv::core::Vector::<u8>::from_slice(&bytes),
+        opencv::imgcodecs::IMREAD_COLOR,
+    )
+    .unwrap();
+    assert_eq!(
+        (img.cols(), img.rows()),
+        svg_size(&svg),
+        "{}: the PNG's size is the SVG's",
+        png.display()
+    );
+    let mut compared = 0;
+    for t in svg.split("<rect").skip(1) {
+        let t = t.split("/>").next().unwrap();
+        let attr = |name: &str| -> Option<String> {
+            let i = t.find(&format!(" {name}=\""))? + name.len() + 3;
+            Some(t[i..].split('"').next()?.to_string())
+        };
+        let num = |name: &str| attr(name).and_then(|v| v.parse::<f64>().ok());
+        let (Some(fill), Some(x), Some(y), Some(w), Some(h)) =
+            (attr("fill"), num("x"), num("y"), num("width"), num("height"))
+        else {
+            continue;
+        };
+        if fill.to_uppercase() == "#FFFFFF" || w < 4.0 || h < 4.0 {
+            continue;
+        }
+        let want: Vec<i32> = (0..3)
+            .map(|k| i32::from_str_radix(&fill[1 + 2 * k..3 + 2 * k], 16).unwrap())
+            .collect();
+        let p = img
+            .at_2d::<opencv::core::Vec3b>((y + h / 2.0) as i32, (x + w / 2.0) as i32)
+            .unwrap();
+        let got = [p[2] as i32, p[1] as i32, p[0] as i32];
+        assert!(
+            got.iter().zip(&want).all(|(g, w)| (g - w).abs() <= 2),
+            "{}: {got:?} at the middle of the SVG's {fill} bar at ({x}, {y})",
+            png.display()
+        );
+        compared += 1;
+    }
+    // Text is drawn in the PNG too (the bundled font): ink in the title
+    // band at the top left, where the SVG has its title.
+    let mut ink = 0;
+    for yy in 6..26 {
+        for xx in 10..200.min(img.cols()) {
+            let p = img.at_2d::<opencv::core::Vec3b>(yy, xx).unwrap();
+            ink += usize::from(p.iter().map(|&c| c as u32).sum::<u32>() < 3 * 128);
+        }
+    }
+    assert!(ink > 50, "{}: no title drawn ({ink} px)", png.display());
+    compared
+}
+
+#[test]
+fn every_report_figure_is_also_a_png_of_the_same_picture() {
+    let (_, rep) = report();
+    let (mut figures, mut bars) = (0, 0);
+    for e in fs::read_dir(rep).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_some_and(|x| x == "svg") {
+            figures += 1;
+            bars += assert_png_matches_svg(&path);
+        }
+    }
+    assert!(figures >= 10, "{figures} figures");
+    assert!(bars >= 20, "{bars} bars compared");
+    let pngs = fs::read_dir(rep)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert_eq!(pngs, figures, "one PNG per SVG, no other");
+}
+
 #[test]
 fn protocol_plan_prints_the_steps_and_draws_the_targets() {
     let tmp = TempDir::new("plan");
@@ -743,6 +814,10 @@ fn protocol_plan_prints_the_steps_and_draws_the_targets() {
         polylines(&tasks).len() >= p.two_dof().unwrap().tasks.len(),
         "one path per task"
     );
+    // Each also as a PNG of the same size, its text drawn.
+    for f in ["trial_1d.svg", "tasks_2d.svg"] {
+        assert_png_matches_svg(&figs.join(f));
+    }
     // Never over an existing folder.
     let o = smg(&["protocol", "plan", QUICK, "--figures", s(&figs)]);
     assert_eq!(o.status.code(), Some(2), "{}", out(&o));

@@ -63,6 +63,7 @@ pub fn tool_or_skip(test: &str, program: &str, arg: &str, install: &str) -> bool
     ok
 }
 
+pub mod data;
 pub mod patch;
 
 /// A folder of the test's own under the system temp folder, removed when
