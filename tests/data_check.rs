@@ -5,24 +5,14 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn smg(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smg"))
-        .args(args)
-        .output()
-        .expect("run smg")
-}
+mod support;
+
+use support::data::{demo, smg};
 
 fn text(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-struct Tmp(PathBuf);
-impl Drop for Tmp {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -58,32 +48,14 @@ fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 
 #[test]
 fn check_and_collect_real_and_damaged_sessions() {
-    let tmp = Tmp(std::env::temp_dir().join(format!("smg-data-check-{}", std::process::id())));
-    let _ = fs::remove_dir_all(&tmp.0);
+    let tmp = support::TempDir::new("data-check");
     let root = tmp.0.join("sessions");
-    let protocol = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
     for (p, seed, record) in [("P01", "1", false), ("P02", "2", true)] {
-        let mut args = vec![
-            "demo",
-            "--headless",
-            "--protocol",
-            protocol,
-            "--participant",
-            p,
-            "--seed",
-            seed,
-            "--sessions",
-            root.to_str().unwrap(),
-        ];
+        let mut args = vec!["--participant", p, "--seed", seed];
         if record {
             args.push("--record");
         }
-        let o = smg(&args);
-        assert!(
-            o.status.success(),
-            "demo {p}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        demo(&root, &args);
     }
     let before = snapshot(&root);
 

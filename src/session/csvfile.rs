@@ -251,6 +251,35 @@ fn parse_record(path: &Path, line: u64, bytes: &[u8]) -> Result<csv::StringRecor
     }
 }
 
+/// The records of `rows` (one record each, as [`split_records`] found
+/// them) parsed by one CSV reader, when the rows are contiguous (no damaged
+/// range between them) and the reader finds exactly those records; `None`
+/// otherwise, and the caller parses row by row with [`parse_record`], whose
+/// errors name the row. The same records as [`parse_record`] row by row,
+/// without building a reader (its parser tables) per row, which was most
+/// of `smg check`'s time on a paper-protocol dataset (profiled with perf).
+fn parse_contiguous(bytes: &[u8], rows: &[Range<usize>]) -> Option<Vec<csv::StringRecord>> {
+    let (first, last) = (rows.first()?, rows.last()?);
+    if rows.windows(2).any(|w| w[0].end != w[1].start) {
+        return None;
+    }
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(&bytes[first.start..last.end]);
+    let mut out = Vec::with_capacity(rows.len());
+    for r in rows {
+        let mut rec = csv::StringRecord::new();
+        match rdr.read_record(&mut rec) {
+            Ok(true) if rec.position()?.byte() as usize + first.start == r.start => out.push(rec),
+            _ => return None,
+        }
+    }
+    // Nothing left over: each row held exactly one record.
+    let mut rest = csv::StringRecord::new();
+    matches!(rdr.read_record(&mut rest), Ok(false)).then_some(out)
+}
+
 /// Read the CSV file at `path`, whose header must be `header`. `skip` are
 /// byte ranges known to be damaged (cut rows from earlier crashes, each with
 /// the newline added after it): they are left out before parsing, so an
@@ -361,10 +390,16 @@ fn read_csv_collecting(
             expected: expected.join(","),
         });
     }
+    let rows: Vec<Range<usize>> = it.collect();
+    let mut fast = parse_contiguous(&bytes, &rows).map(Vec::into_iter);
     let mut records = Vec::new();
-    for r in it {
+    for r in rows {
         let line = lines.of(r.start);
-        let rec = parse_record(path, line, &bytes[r]).and_then(|rec| {
+        let parsed = match fast.as_mut().and_then(Iterator::next) {
+            Some(rec) => Ok(rec),
+            None => parse_record(path, line, &bytes[r]),
+        };
+        let rec = parsed.and_then(|rec| {
             if rec.len() == expected.len() {
                 Ok(rec)
             } else {
@@ -406,6 +441,29 @@ mod tests {
         let (recs, rest) = split_records(b"a\n", 10);
         assert_eq!(recs, vec![10..12]);
         assert_eq!(rest, None);
+    }
+
+    #[test]
+    fn one_reader_parses_what_a_reader_per_row_parses() {
+        let b = b"a,b\n1,\"x\ny\"\n\"q\"\"\",\n2,3,4\n";
+        let (recs, _) = split_records(b, 0);
+        let fast = parse_contiguous(b, &recs).expect("contiguous rows");
+        let slow: Vec<_> = recs
+            .iter()
+            .map(|r| parse_record(Path::new("t.csv"), 1, &b[r.clone()]).unwrap())
+            .collect();
+        assert_eq!(fast, slow);
+        assert_eq!(fast[1].get(1), Some("x\ny"));
+        assert_eq!(fast[2].get(0), Some("q\""));
+        // Rows with a gap (a damaged range left out), an empty line (which
+        // a reader skips) or bad UTF-8: row by row, for its error.
+        assert!(parse_contiguous(b, &[recs[0].clone(), recs[2].clone()]).is_none());
+        let e = b"a\n\nb\n";
+        let (recs, _) = split_records(e, 0);
+        assert!(parse_contiguous(e, &recs).is_none());
+        let u = b"a\n\xff\n";
+        let (recs, _) = split_records(u, 0);
+        assert!(parse_contiguous(u, &recs).is_none());
     }
 
     #[test]
