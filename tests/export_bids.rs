@@ -17,7 +17,8 @@ use std::process::{Command, Output};
 
 mod support;
 
-const SMG: &str = env!("CARGO_BIN_EXE_smg");
+use support::data::smg;
+
 /// The validator's version on npm that runs on Node (the 2.x one is Deno's).
 const VALIDATOR: &str = "bids-validator@1.15.0";
 /// Warnings the export leaves, each with its reason in README.md
@@ -25,32 +26,9 @@ const VALIDATOR: &str = "bids-validator@1.15.0";
 const KNOWN_WARNINGS: &[&str] = &["MISSING_SESSION"];
 const AUTHORS: [&str; 2] = ["A. Researcher", "B. Researcher"];
 
-fn smg(args: &[&str]) -> Output {
-    Command::new(SMG)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
+/// The quick protocol's demo for `participant` with `seed`.
 fn demo(root: &Path, participant: &str, seed: &str) {
-    let out = smg(&[
-        "demo",
-        "--headless",
-        "--protocol",
-        "protocols/quick.toml",
-        "--participant",
-        participant,
-        "--seed",
-        seed,
-        "--sessions",
-        root.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "demo: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::data::demo(root, &["--participant", participant, "--seed", seed]);
 }
 
 fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {

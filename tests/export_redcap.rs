@@ -11,40 +11,16 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Output};
 
 use smg::dataset::redcap::{check_import, import_columns, Dictionary};
 
 mod support;
 
-const SMG: &str = env!("CARGO_BIN_EXE_smg");
+use support::data::smg;
 
-fn smg(args: &[&str]) -> Output {
-    Command::new(SMG)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
+/// The quick protocol's demo for `participant` with `seed`.
 fn demo(root: &Path, participant: &str, seed: &str) {
-    let out = smg(&[
-        "demo",
-        "--headless",
-        "--protocol",
-        "protocols/quick.toml",
-        "--participant",
-        participant,
-        "--seed",
-        seed,
-        "--sessions",
-        root.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "demo: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::data::demo(root, &["--participant", participant, "--seed", seed]);
 }
 
 fn rows(text: &str) -> Vec<BTreeMap<String, String>> {

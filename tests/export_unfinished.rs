@@ -11,22 +11,14 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use smg::dataset::redcap::{check_import, Dictionary};
 
 mod support;
 
-const SMG: &str = env!("CARGO_BIN_EXE_smg");
-
-fn smg(args: &[&str]) -> Output {
-    Command::new(SMG)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use support::data::{demo, demo_command, smg};
 
 fn tsv(text: &str) -> Vec<BTreeMap<String, String>> {
     let mut lines = text.lines();
@@ -76,43 +68,18 @@ fn export(kind: &str, root: &Path, out: &Path, extra: &[&str]) -> (bool, String)
 fn an_unfinished_session_is_left_out_or_marked_never_exported_as_complete() {
     let tmp = support::TempDir::new("unfinished");
     let root = tmp.path().join("sessions");
-    let done = smg(&[
-        "demo",
-        "--headless",
-        "--protocol",
-        "protocols/quick.toml",
-        "--participant",
-        "P02",
-        "--seed",
-        "2",
-        "--sessions",
-        root.to_str().unwrap(),
-    ]);
-    assert!(
-        done.status.success(),
-        "{}",
-        String::from_utf8_lossy(&done.stderr)
-    );
+    demo(&root, &["--participant", "P02", "--seed", "2"]);
 
     // P01 at real time: it answers the intake and the SAM at once, then
     // calibrates and tracks for a minute.
-    let mut child = Command::new(SMG)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
-        .args([
-            "--participant",
-            "P01",
-            "--seed",
-            "1",
-            "--speed",
-            "1",
-            "--sessions",
-        ])
-        .arg(&root)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = demo_command(
+        &root,
+        &["--participant", "P01", "--seed", "1", "--speed", "1"],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
     let dir = root.join("sub-P01/ses-01");
     let deadline = Instant::now() + Duration::from_secs(60);
     while !std::fs::read_to_string(dir.join("surveys.csv"))
