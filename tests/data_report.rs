@@ -690,9 +690,13 @@ fn assert_png_matches_svg(svg_path: &Path) -> usize {
             Some(t[i..].split('"').next()?.to_string())
         };
         let num = |name: &str| attr(name).and_then(|v| v.parse::<f64>().ok());
-        let (Some(fill), Some(x), Some(y), Some(w), Some(h)) =
-            (attr("fill"), num("x"), num("y"), num("width"), num("height"))
-        else {
+        let (Some(fill), Some(x), Some(y), Some(w), Some(h)) = (
+            attr("fill"),
+            num("x"),
+            num("y"),
+            num("width"),
+            num("height"),
+        ) else {
             continue;
         };
         if fill.to_uppercase() == "#FFFFFF" || w < 4.0 || h < 4.0 {
