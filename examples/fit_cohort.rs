@@ -7,7 +7,7 @@
 //! [-- SEED]` (the README's table: seed 1).
 
 use smg::protocol::Protocol;
-use smg::sim::cohort::{model_cohort, PLACEMENTS};
+use smg::sim::cohort::{linear_fit, model_cohort, PLACEMENTS};
 
 fn main() {
     let seed: u64 = std::env::args()
@@ -46,6 +46,27 @@ fn main() {
             100.0 * mean
         );
     }
+    let (x, y): (Vec<f64>, Vec<f64>) = cohort.iter().flat_map(|m| m.trials.clone()).unzip();
+    let (slope, _, r2, p) = linear_fit(&x, &y);
+    let mut sorted = y.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let small: Vec<f64> = x
+        .iter()
+        .zip(&y)
+        .filter(|(px, _)| **px <= 5.0)
+        .map(|(_, e)| *e)
+        .collect();
+    println!(
+        "error vs up-down distance (px at 512): n {}, slope {:+.4} %/px, R2 {:.4}, p {:.3}; \
+         {} trials at <= 5 px, {} of them below the median error",
+        x.len(),
+        100.0 * slope,
+        r2,
+        p,
+        small.len(),
+        small.iter().filter(|e| **e < median).count()
+    );
     means.sort_by(|a, b| a.1.total_cmp(&b.1));
     println!("median participant: P{}", means[4].0);
 }

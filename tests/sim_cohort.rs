@@ -16,7 +16,10 @@ use std::process::Command;
 use smg::protocol::Protocol;
 use smg::session::engine::SessionOutcome;
 use smg::session::runner::RunOutcome;
-use smg::sim::cohort::{member, model_cohort, participant_seed, PLACEMENTS};
+use smg::sim::cohort::{
+    cohort_figures, linear_fit, member, model_cohort, participant_seed, read_sessions,
+    SessionTrials, PLACEMENTS,
+};
 use smg::sim::{read_table, run_demo};
 use store_support::TempRoot;
 
@@ -151,6 +154,14 @@ fn a_cohort_member_on_the_real_pipeline_keeps_the_profile_and_its_seed() {
         e("mae_fast_sine"),
         e("mae_rapid")
     );
+    // Fig. 4: every segment's error higher than the last on the real
+    // pipeline too (the stair starts at the neutral pose, as the paper
+    // protocol's does: the countdown shows no target).
+    let order = ["mae_stair", "mae_slow_sine", "mae_fast_sine", "mae_rapid"];
+    assert!(
+        order.windows(2).all(|w| e(w[0]) < e(w[1])),
+        "segments not in increasing error: {t:?}"
+    );
     // The rapid segment is the hardest by far, a few times the stair's,
     // and the trial is under the paper's 5.5 %.
     for s in ["mae_stair", "mae_slow_sine", "mae_fast_sine"] {
@@ -210,4 +221,139 @@ fn participants_n_makes_n_sessions_with_their_own_seeds() {
     assert_eq!(trials[0]["status"], "not_viable", "{trials:?}");
     let trials = read_table(&root.path().join("sub-P01/ses-01/trials.csv")).unwrap();
     assert_eq!(trials[0]["status"], "complete", "{trials:?}");
+    // The cohort's figures read back from the folders: P01's one complete
+    // trial at BIC, P02 none (not viable).
+    let sessions = read_sessions(&[root.path().to_path_buf()]).unwrap();
+    let f = cohort_figures(&sessions);
+    assert_eq!(f.participants.len(), 2);
+    let (p1, p2) = (&f.participants[0], &f.participants[1]);
+    assert_eq!(
+        (p1.participant.as_str(), p1.cohort.as_str()),
+        ("P01", "sci")
+    );
+    assert_eq!(sessions[0].width_px, 256.0);
+    assert_eq!(p1.trials_1d, 1);
+    let mae: f64 = trials[0]["mae"].parse().unwrap();
+    assert_eq!(p1.placements[0], Some(mae));
+    assert!(p1.placements[1..].iter().all(|p| p.is_none()));
+    let ids: Vec<&str> = p1.segments.iter().map(|(s, _)| s.as_str()).collect();
+    assert_eq!(ids, ["stair", "slow_sine", "fast_sine", "rapid"]);
+    assert_eq!(p2.trials_1d, 0);
+    assert_eq!(f.motion.n, 1);
+}
+
+#[test]
+fn the_demos_summary_names_the_default_profile() {
+    // `scripts/run` is `smg demo --headless`: without --skill the paper-like
+    // cohort's median participant runs, and the summary says so.
+    let root = TempRoot::new("cohort-default");
+    let o = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .args(["demo", "--headless", "--protocol", SHORT, "--sessions"])
+        .arg(root.path())
+        .current_dir(ROOT)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("simulated participant profile paper-P9 (sci)"),
+        "{out}"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_smg"))
+        .args([
+            "demo",
+            "--headless",
+            "--skill",
+            "skilled",
+            "--protocol",
+            SHORT,
+        ])
+        .arg("--sessions")
+        .arg(root.path())
+        .current_dir(ROOT)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}");
+    assert!(
+        out.contains("simulated participant profile skilled ("),
+        "{out}"
+    );
+}
+
+fn row(pairs: &[(&str, String)]) -> std::collections::BTreeMap<String, String> {
+    pairs
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.clone()))
+        .collect()
+}
+
+#[test]
+fn cohort_figures_average_complete_trials_and_fit_the_motion_relation() {
+    // The least-squares line through exact points, and a weak one.
+    let (slope, icept, r2, p) = linear_fit(&[1.0, 2.0, 3.0, 4.0], &[3.0, 5.0, 7.0, 9.0]);
+    assert!((slope - 2.0).abs() < 1e-12 && (icept - 1.0).abs() < 1e-12);
+    assert!((r2 - 1.0).abs() < 1e-12 && p < 1e-6, "{r2} {p}");
+    let x: Vec<f64> = (0..200).map(|i| i as f64).collect();
+    let y: Vec<f64> = x.iter().map(|v| (v * 7.3).sin() - 0.001 * v).collect();
+    let (slope, _, r2, p) = linear_fit(&x, &y);
+    assert!(slope < 0.0 && r2 < 0.1, "{slope} {r2}");
+    assert!(p > 0.0 && p < 1.0);
+    // Two 1-D trials at BIC (one interrupted: left out), one at SCM, a
+    // workspace and two letter Us; the 256 px phantom's distances double.
+    let one = |pl: &str, status: &str, mae: f64, px: f64| {
+        row(&[
+            ("placement", pl.into()),
+            ("task", String::new()),
+            ("status", status.into()),
+            ("mae", mae.to_string()),
+            ("mae_stair", (mae / 2.0).to_string()),
+            ("mae_rapid", (mae * 2.0).to_string()),
+            ("updown_distance_px", px.to_string()),
+        ])
+    };
+    let two = |task: &str, mae: f64, cov: f64| {
+        row(&[
+            ("placement", "BIC".into()),
+            ("task", task.into()),
+            ("status", "complete".into()),
+            ("mae", mae.to_string()),
+            ("coverage", cov.to_string()),
+        ])
+    };
+    let s = SessionTrials {
+        participant: "P01".into(),
+        cohort: "sci".into(),
+        width_px: 256.0,
+        trials: vec![
+            one("BIC", "complete", 0.02, 2.0),
+            one("BIC", "interrupted", 0.5, 9.0),
+            one("SCM", "complete", 0.04, 10.0),
+            two("workspace", 0.1, 0.3),
+            two("letterU", 0.08, 0.1),
+            two("letterU", 0.06, 0.1),
+        ],
+    };
+    let f = cohort_figures(&[s]);
+    let p = &f.participants[0];
+    assert_eq!(p.trials_1d, 2);
+    assert_eq!(p.placements[0], Some(0.02));
+    assert_eq!(p.placements[1], Some(0.04));
+    assert!((p.overall - 0.03).abs() < 1e-12);
+    let ids: Vec<&str> = p.segments.iter().map(|(s, _)| s.as_str()).collect();
+    assert_eq!(
+        ids,
+        ["stair", "rapid"],
+        "the trial's order, not the alphabet's"
+    );
+    assert!((p.segments[1].1 - 0.06).abs() < 1e-12);
+    assert_eq!(p.workspace_coverage, Some(0.3));
+    assert_eq!(p.letter_u_mae, Some(0.06));
+    let m = &f.motion;
+    assert_eq!((m.n, m.px_min, m.px_max), (2, 4.0, 20.0));
+    assert_eq!((m.small_n, m.small_below_median), (1, 1));
 }

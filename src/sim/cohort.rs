@@ -32,7 +32,10 @@ pub struct Member {
     /// `sci` or `uninjured` (the protocol's intake choices).
     pub cohort: &'static str,
     pub profile: Profile,
-    /// Tissue motion at a full pose, px of the 256 × 256 working image.
+    /// Tissue motion at a full pose, px of a 256 px wide working image
+    /// (what it was fitted at); [`Member::config`] scales it to the
+    /// configuration's width, so the motion is the same fraction of the
+    /// image at any size.
     pub amp_px: f64,
     /// The placement this person elects for the 2-DOF phase.
     pub placement_2d: &'static str,
@@ -93,13 +96,20 @@ pub const BEST: Best = Best {
 /// P5 EXT, P6 FLE, P7 BIC, P8 SCM, P9 EXT, so every placement is somebody's
 /// best (section V-A-2). DEL is poor for the SCI survivors, the shoulder
 /// placements (TRA, DEL) for P7 (adhesive capsulitis).
+///
+/// Motion ranges (figure 5): the poor placements come with smaller motions
+/// (P7's shoulders, the SCI survivors' DEL), so error falls with the
+/// up–down distance; but the three SCI survivors each have one placement of
+/// tiny motion (P1 EXT, P2 SCM, P9 SCM: 0.12-0.13 of the full pose, under
+/// 5 px between up and down in a 512 px image), P2's her best, so the
+/// relation stays weak and some do well on 5 px or less.
 const ROWS: [Row; 9] = [
     // P1: SCI, C5-7 complete, more arm control than most.
     Row {
         cohort: "sci",
         skill: 1.15,
         placement_noise: [1.05, 1.15, 0.5, 1.45, 1.0, 1.1],
-        placement_range: [1.0, 0.45, 0.8, 0.6, 0.7, 0.5],
+        placement_range: [1.0, 0.45, 0.8, 0.6, 0.13, 0.5],
         weak: &[("TRA.selfSelected", Weakness::Recalibrate(1))],
         amp_px: 10.0,
         coupling_2d: 0.0,
@@ -112,7 +122,7 @@ const ROWS: [Row; 9] = [
         cohort: "sci",
         skill: 1.2,
         placement_noise: [1.1, 0.5, 1.1, 1.5, 1.0, 1.2],
-        placement_range: [0.6, 0.5, 0.5, 0.4, 0.35, 0.3],
+        placement_range: [0.6, 0.12, 0.5, 0.4, 0.35, 0.3],
         weak: &[
             ("BIC.prescribed", Weakness::NotViable),
             ("TRA.prescribed", Weakness::NotViable),
@@ -209,7 +219,7 @@ const ROWS: [Row; 9] = [
         cohort: "sci",
         skill: 1.1,
         placement_noise: [1.0, 1.1, 1.05, 1.4, 0.5, 1.0],
-        placement_range: [1.1, 0.4, 0.7, 0.5, 0.9, 0.7],
+        placement_range: [1.1, 0.12, 0.7, 0.5, 0.9, 0.7],
         weak: &[("DEL.prescribed", Weakness::Recalibrate(1))],
         amp_px: 10.0,
         coupling_2d: 0.0,
@@ -287,7 +297,7 @@ impl Member {
         let mut cfg = DemoConfig::new(protocol, sessions, seed);
         cfg.participant = label.to_string();
         cfg.profile = self.profile.clone();
-        cfg.amp_px = self.amp_px;
+        cfg.amp_px = self.amp_px * cfg.width as f64 / 256.0;
         cfg.cohort = self.cohort.to_string();
         cfg.investigator.cohort = Some(self.cohort.to_string());
         cfg.investigator.placement_2d = Some(self.placement_2d.to_string());
@@ -365,6 +375,10 @@ pub struct ModelMember {
     pub segments: Vec<(String, f64)>,
     /// Mean mae per placement ([`PLACEMENTS`] order) over its four trials.
     pub placements: Vec<f64>,
+    /// Every trial's up–down distance (both poses at full range: twice the
+    /// placement's tissue motion, px of a 512 px wide image) and mae, for
+    /// figure 5.
+    pub trials: Vec<(f64, f64)>,
 }
 
 /// The whole cohort model-only (see [`model_trial`]) on `trajectory`: six
@@ -379,7 +393,9 @@ pub fn model_cohort(trajectory: &Trajectory1d, seed: u64) -> Vec<ModelMember> {
             let ids: Vec<String> = trajectory.segments().iter().map(|s| s.id.clone()).collect();
             let mut seg = vec![0.0; ids.len()];
             let mut placements = Vec::new();
+            let mut trials = Vec::new();
             for (i, pl) in PLACEMENTS.iter().enumerate() {
+                let span = 2.0 * m.amp_px * m.profile.placement_range[*pl] * 512.0 / 256.0;
                 let mut sum = 0.0;
                 for k in 0..4 {
                     let t0 = 600.0 + 480.0 * i as f64 + 120.0 * k as f64;
@@ -390,6 +406,7 @@ pub fn model_cohort(trajectory: &Trajectory1d, seed: u64) -> Vec<ModelMember> {
                         seg[j] += e / 24.0;
                     }
                     sum += r.mae / 4.0;
+                    trials.push((span, r.mae));
                 }
                 placements.push(sum);
             }
@@ -398,7 +415,254 @@ pub fn model_cohort(trajectory: &Trajectory1d, seed: u64) -> Vec<ModelMember> {
                 cohort: m.cohort,
                 segments: ids.into_iter().zip(seg).collect(),
                 placements,
+                trials,
             }
         })
         .collect()
+}
+
+/// A simulated (or real) participant's session as the cohort figures read
+/// it: its `trials.csv` rows (column → cell, as [`crate::sim::read_table`]
+/// gives them), cohort, and the working image's width in px (the
+/// up–down distances are scaled to the paper's 512 px wide image).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionTrials {
+    pub participant: String,
+    pub cohort: String,
+    pub width_px: f64,
+    pub trials: Vec<BTreeMap<String, String>>,
+}
+
+/// One participant's figures over a session (the paper's figures 3, 4, 6
+/// and 7): mean `mae` of the complete 1-D trials per segment and per
+/// placement (`None` where no trial completed), and the best 2-DOF
+/// executions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticipantFigures {
+    pub participant: String,
+    pub cohort: String,
+    /// Complete 1-D trials.
+    pub trials_1d: usize,
+    /// Mean over the complete 1-D trials, per segment (`trial_segments`
+    /// order of the first trial), screen fractions.
+    pub segments: Vec<(String, f64)>,
+    /// Mean per placement over its complete trials (both motions), in
+    /// [`PLACEMENTS`] order.
+    pub placements: Vec<Option<f64>>,
+    /// Mean of `placements` where present: the participant's overall error.
+    pub overall: f64,
+    /// Highest `coverage` of a complete workspace traversal (figure 6's
+    /// "best execution"), fraction of the grid's cells.
+    pub workspace_coverage: Option<f64>,
+    /// Lowest `mae` of a complete letter U (figure 7), screen fractions.
+    pub letter_u_mae: Option<f64>,
+}
+
+/// Figure 5: the error of every complete 1-D trial against the mean
+/// distance between its tracked points at the up and down poses, with the
+/// least-squares line `mae = intercept + slope * px` (px of a 512 px wide
+/// image, mae as a fraction).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionRelation {
+    pub n: usize,
+    pub slope_per_px: f64,
+    pub intercept: f64,
+    pub r2: f64,
+    /// Two-sided p of the slope (t statistic, normal approximation: good
+    /// for the hundreds of trials a cohort gives).
+    pub p: f64,
+    /// Smallest up–down distance and the range's upper end, px at 512.
+    pub px_min: f64,
+    pub px_max: f64,
+    /// Trials with an up–down distance of at most 5 px (the paper's
+    /// "5 px or less"), and how many of them score below the median error
+    /// of all trials.
+    pub small_n: usize,
+    pub small_below_median: usize,
+}
+
+/// The whole cohort's figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CohortFigures {
+    pub participants: Vec<ParticipantFigures>,
+    pub motion: MotionRelation,
+}
+
+fn cell(row: &BTreeMap<String, String>, key: &str) -> Option<f64> {
+    row.get(key)
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite())
+}
+
+fn mean_of(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// The two-sided p of a standard normal statistic `z`.
+fn two_sided_p(z: f64) -> f64 {
+    // erfc by Abramowitz and Stegun 7.1.26 (|error| < 1.5e-7).
+    let x = z.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    (poly * (-x * x).exp()).clamp(0.0, 1.0)
+}
+
+/// Least squares of `y` on `x`: (slope, intercept, r², p of the slope).
+pub fn linear_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64, f64) {
+    let n = x.len().min(y.len());
+    if n < 3 {
+        return (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
+    }
+    let (mx, my) = (mean_of(&x[..n]), mean_of(&y[..n]));
+    let sxx: f64 = x[..n].iter().map(|a| (a - mx).powi(2)).sum();
+    let syy: f64 = y[..n].iter().map(|b| (b - my).powi(2)).sum();
+    let sxy: f64 = x[..n]
+        .iter()
+        .zip(&y[..n])
+        .map(|(a, b)| (a - mx) * (b - my))
+        .sum();
+    let slope = sxy / sxx;
+    let r2 = if syy > 0.0 {
+        sxy * sxy / (sxx * syy)
+    } else {
+        0.0
+    };
+    let t = (r2 * (n as f64 - 2.0) / (1.0 - r2).max(1e-300)).sqrt();
+    (slope, my - slope * mx, r2, two_sided_p(t))
+}
+
+/// The cohort's figures from its sessions' trials (complete trials only,
+/// as the paper's figures average "all successful trials").
+pub fn cohort_figures(sessions: &[SessionTrials]) -> CohortFigures {
+    let mut participants = Vec::new();
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for s in sessions {
+        let complete = |t: &&BTreeMap<String, String>| {
+            t.get("status").is_some_and(|v| v == "complete") && cell(t, "mae").is_some()
+        };
+        let one_d: Vec<&BTreeMap<String, String>> = s
+            .trials
+            .iter()
+            .filter(complete)
+            .filter(|t| t.get("task").is_none_or(|v| v.is_empty()))
+            .collect();
+        let ids: Vec<String> = one_d
+            .first()
+            .map(|t| {
+                t.keys()
+                    .filter_map(|k| k.strip_prefix("mae_"))
+                    .map(String::from)
+                    .collect()
+            })
+            .unwrap_or_default();
+        // Segment order: as they start in the trial (their columns come
+        // sorted by name); the paper's segments have known order.
+        let order = ["stair", "slow_sine", "fast_sine", "rapid"];
+        let mut ids = ids;
+        ids.sort_by_key(|id| order.iter().position(|o| o == id).unwrap_or(order.len()));
+        let segments = ids
+            .iter()
+            .map(|id| {
+                let v: Vec<f64> = one_d
+                    .iter()
+                    .filter_map(|t| cell(t, &format!("mae_{id}")))
+                    .collect();
+                (id.clone(), mean_of(&v))
+            })
+            .collect();
+        let placements: Vec<Option<f64>> = PLACEMENTS
+            .iter()
+            .map(|pl| {
+                let v: Vec<f64> = one_d
+                    .iter()
+                    .filter(|t| {
+                        t.get("placement")
+                            .is_some_and(|p| p.eq_ignore_ascii_case(pl))
+                    })
+                    .filter_map(|t| cell(t, "mae"))
+                    .collect();
+                (!v.is_empty()).then(|| mean_of(&v))
+            })
+            .collect();
+        let present: Vec<f64> = placements.iter().flatten().copied().collect();
+        for t in &one_d {
+            if let (Some(px), Some(e)) = (cell(t, "updown_distance_px"), cell(t, "mae")) {
+                xs.push(px * 512.0 / s.width_px);
+                ys.push(e);
+            }
+        }
+        let best = |task: &str, key: &str, highest: bool| {
+            s.trials
+                .iter()
+                .filter(complete)
+                .filter(|t| t.get("task").is_some_and(|v| v == task))
+                .filter_map(|t| cell(t, key))
+                .reduce(|a, b| if (b > a) == highest { b } else { a })
+        };
+        participants.push(ParticipantFigures {
+            participant: s.participant.clone(),
+            cohort: s.cohort.clone(),
+            trials_1d: one_d.len(),
+            segments,
+            placements,
+            overall: mean_of(&present),
+            workspace_coverage: best("workspace", "coverage", true),
+            letter_u_mae: best("letterU", "mae", false),
+        });
+    }
+    let (slope, intercept, r2, p) = linear_fit(&xs, &ys);
+    let mut sorted = ys.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN);
+    let small: Vec<f64> = xs
+        .iter()
+        .zip(&ys)
+        .filter(|(x, _)| **x <= 5.0)
+        .map(|(_, y)| *y)
+        .collect();
+    CohortFigures {
+        participants,
+        motion: MotionRelation {
+            n: xs.len(),
+            slope_per_px: slope,
+            intercept,
+            r2,
+            p,
+            px_min: xs.iter().copied().fold(f64::INFINITY, f64::min),
+            px_max: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            small_n: small.len(),
+            small_below_median: small.iter().filter(|e| **e < median).count(),
+        },
+    }
+}
+
+/// The sessions under `paths` (sessions roots, `sub-*` or `ses-*`
+/// folders, as `smg check` takes them), read for [`cohort_figures`]; the
+/// working width is the phantom's (`synthetic:…size=WxH`), else the
+/// paper's 512 px.
+pub fn read_sessions(paths: &[PathBuf]) -> anyhow::Result<Vec<SessionTrials>> {
+    use crate::frames::SourceUri;
+    use crate::session::folder::{discover, SessionFolder};
+    let found = discover(paths);
+    if let Some(p) = found.problems.first() {
+        anyhow::bail!("{p}");
+    }
+    let mut out = Vec::new();
+    for dir in &found.sessions {
+        let f = SessionFolder::open(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+        let width_px = match SourceUri::parse(&f.manifest.source.uri) {
+            Ok(SourceUri::Synthetic(p)) => p.width as f64,
+            _ => 512.0,
+        };
+        out.push(SessionTrials {
+            participant: f.manifest.participant.to_string(),
+            cohort: f.manifest.cohort.clone(),
+            width_px,
+            trials: super::read_table(&dir.join(crate::session::store::TRIALS_FILE))?,
+        });
+    }
+    Ok(out)
 }
