@@ -103,6 +103,20 @@ fn the_fitted_cohort_reproduces_the_papers_section_v_figures() {
         sci > uninjured && sci < 1.5 * uninjured,
         "SCI {sci:.4}, uninjured {uninjured:.4}"
     );
+    // Fig. 5: error falls with the up–down distance, but weakly (the
+    // paper: R² 0.047, p 0.002; the tracker adds its share on the real
+    // pipeline, so the model's own is at most 0.15), and some trials on
+    // 5 px or less score below the median.
+    let (x, y): (Vec<f64>, Vec<f64>) = cohort.iter().flat_map(|m| m.trials.clone()).unzip();
+    let (slope, _, r2, p) = linear_fit(&x, &y);
+    assert!(slope < 0.0 && r2 < 0.15 && p < 0.05, "{slope} {r2} {p}");
+    let mut sorted = y.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    assert!(
+        x.iter().zip(&y).any(|(px, e)| *px <= 5.0 && *e < median),
+        "nobody does well on 5 px or less"
+    );
     // P7 (adhesive capsulitis): the shoulder placements her worst.
     let p7 = &cohort[6].placements;
     let mut order: Vec<usize> = (0..6).collect();

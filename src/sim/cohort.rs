@@ -14,8 +14,13 @@
 //! "Simulated cohort"); the real pipeline's figures are measured with
 //! `smg demo` and checked in `tests/sim_cohort.rs`.
 //!
+//! And the cohort's figures as the paper draws them (figures 3-7), from
+//! session folders' `trials.csv` ([`read_sessions`], [`cohort_figures`]),
+//! which is how the README's real-pipeline column was measured
+//! (`examples/cohort_figures.rs`).
+//!
 //! Not here: running sessions (`sim`), the participant's behaviour itself
-//! (`participant`), any reading of session folders.
+//! (`participant`).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -97,19 +102,22 @@ pub const BEST: Best = Best {
 /// best (section V-A-2). DEL is poor for the SCI survivors, the shoulder
 /// placements (TRA, DEL) for P7 (adhesive capsulitis).
 ///
-/// Motion ranges (figure 5): the poor placements come with smaller motions
-/// (P7's shoulders, the SCI survivors' DEL), so error falls with the
-/// up–down distance; but the three SCI survivors each have one placement of
-/// tiny motion (P1 EXT, P2 SCM, P9 SCM: 0.12-0.13 of the full pose, under
-/// 5 px between up and down in a 512 px image), P2's her best, so the
-/// relation stays weak and some do well on 5 px or less.
+/// Motion ranges (figure 5): chosen nearly independent of how well each
+/// placement goes (P7's painful shoulders still move the tissue; the best
+/// participant and the uninjured have somewhat larger motions), so the
+/// model-only error falls only weakly with the up–down distance and the
+/// tracker adds the rest of the paper's weak anticorrelation (R² 0.047); the
+/// three SCI survivors each have one placement of tiny motion (P1 EXT,
+/// P2 SCM, P9 SCM: 0.12-0.13 of the full pose, under 5 px between up and
+/// down in a 512 px image), P2's her best, so some do well on 5 px or less.
+/// The 2-DOF placements' ranges were left as first fitted (figure 6).
 const ROWS: [Row; 9] = [
     // P1: SCI, C5-7 complete, more arm control than most.
     Row {
         cohort: "sci",
         skill: 1.15,
         placement_noise: [1.05, 1.15, 0.5, 1.45, 1.0, 1.1],
-        placement_range: [1.0, 0.45, 0.8, 0.6, 0.13, 0.5],
+        placement_range: [1.0, 0.7, 0.8, 1.0, 0.13, 0.5],
         weak: &[("TRA.selfSelected", Weakness::Recalibrate(1))],
         amp_px: 10.0,
         coupling_2d: 0.0,
@@ -122,7 +130,7 @@ const ROWS: [Row; 9] = [
         cohort: "sci",
         skill: 1.2,
         placement_noise: [1.1, 0.5, 1.1, 1.5, 1.0, 1.2],
-        placement_range: [0.6, 0.12, 0.5, 0.4, 0.35, 0.3],
+        placement_range: [0.9, 0.12, 0.5, 0.4, 0.6, 0.7],
         weak: &[
             ("BIC.prescribed", Weakness::NotViable),
             ("TRA.prescribed", Weakness::NotViable),
@@ -139,7 +147,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.05,
         placement_noise: [0.5, 1.1, 1.0, 1.05, 1.15, 1.2],
-        placement_range: [1.3, 0.5, 0.9, 1.0, 0.6, 0.5],
+        placement_range: [0.8, 0.5, 0.9, 1.0, 0.6, 0.5],
         weak: &[],
         amp_px: 11.0,
         coupling_2d: 0.45,
@@ -151,7 +159,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.0,
         placement_noise: [1.0, 1.2, 1.1, 0.5, 1.05, 1.1],
-        placement_range: [1.2, 0.6, 1.0, 1.2, 0.8, 0.6],
+        placement_range: [1.2, 0.6, 0.6, 0.7, 0.8, 0.6],
         weak: &[],
         amp_px: 12.0,
         coupling_2d: 0.35,
@@ -164,7 +172,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.1,
         placement_noise: [1.05, 1.15, 1.3, 1.1, 0.5, 1.0],
-        placement_range: [1.0, 0.4, 0.7, 0.9, 1.1, 0.8],
+        placement_range: [1.0, 0.7, 0.7, 0.9, 0.6, 0.8],
         weak: &[("TRA.prescribed", Weakness::Recalibrate(2))],
         amp_px: 10.0,
         coupling_2d: 0.55,
@@ -190,7 +198,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.15,
         placement_noise: [0.5, 1.1, 2.2, 2.4, 1.0, 1.05],
-        placement_range: [1.0, 0.5, 0.4, 0.35, 0.7, 0.7],
+        placement_range: [1.0, 0.5, 0.9, 0.8, 0.7, 0.7],
         weak: &[
             ("SCM.prescribed", Weakness::NotViable),
             ("TRA.prescribed", Weakness::NotViable),
@@ -219,7 +227,7 @@ const ROWS: [Row; 9] = [
         cohort: "sci",
         skill: 1.1,
         placement_noise: [1.0, 1.1, 1.05, 1.4, 0.5, 1.0],
-        placement_range: [1.1, 0.12, 0.7, 0.5, 0.9, 0.7],
+        placement_range: [1.1, 0.12, 0.7, 0.9, 0.9, 0.9],
         weak: &[("DEL.prescribed", Weakness::Recalibrate(1))],
         amp_px: 10.0,
         coupling_2d: 0.0,
