@@ -4,7 +4,12 @@
 //! second, roughly orthogonal pose `q` (a lateral shear, for 2-DOF).
 //!
 //! Pure Rust and deterministic from a seed, the same on every machine, so a
-//! test's numbers do not depend on the OpenCV build. The deformation is a
+//! test's numbers do not depend on the OpenCV build: the inner loops run
+//! eight pixels at a time with AVX2 where the CPU has it, one at a time
+//! elsewhere, with the same floating-point operations in the same order
+//! either way (no fused multiply-adds), so the same pixels bit for bit
+//! (tested below); at 512x512 a frame costs about a fifth of what it did
+//! one pixel at a time (README, "Speed"). The deformation is a
 //! known displacement field, linear in the pose, so the true position of any
 //! tissue point at any pose is known exactly (`forward` / `inverse`): tests
 //! compare a tracker with the cursor an ideal tracker would give. Rendering a
@@ -292,6 +297,31 @@ impl Phantom {
     /// `speed` pose units per second (what the `Conditions` depend on;
     /// ignored when they are all off).
     pub fn render_at(&self, pose: Pose, noise_seed: u64, t_s: f64, speed: f64, out: &mut Vec<u8>) {
+        #[cfg(target_arch = "x86_64")]
+        let simd = simd::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = false;
+        self.render_with(pose, noise_seed, t_s, speed, simd, out)
+    }
+
+    /// As `render_at` with the scalar loops only, whatever the CPU (what
+    /// CPUs without AVX2 run; the same pixels): for `benches/phantom.rs`'s
+    /// comparison of the two paths.
+    #[doc(hidden)]
+    pub fn render_at_scalar(&self, pose: Pose, noise_seed: u64, t_s: f64, speed: f64, out: &mut Vec<u8>) {
+        self.render_with(pose, noise_seed, t_s, speed, false, out)
+    }
+
+    /// As `render_at`; `simd`: AVX2 may be used (the CPU has it).
+    fn render_with(
+        &self,
+        pose: Pose,
+        noise_seed: u64,
+        t_s: f64,
+        speed: f64,
+        simd: bool,
+        out: &mut Vec<u8>,
+    ) {
         let c = self.params.conditions;
         let mix = FrameMix {
             decorr_w: (c.decorr
@@ -304,31 +334,111 @@ impl Phantom {
             motion_k: (Rng::new(noise_seed ^ 0x3A3A).next_u64() % MOTION_PATTERNS as u64) as usize,
         };
         let (w, h) = (self.params.width, self.params.height);
-        let (gw, gh) = (w.div_ceil(GRID) + 1, h.div_ceil(GRID) + 1);
-        let mut grid = Vec::with_capacity(gw * gh);
-        for gy in 0..gh {
-            for gx in 0..gw {
-                let (x, y) = self.inverse(((gx * GRID) as f64, (gy * GRID) as f64), pose, 5);
-                grid.push(((x + MARGIN as f64) as f32, (y + MARGIN as f64) as f32));
-            }
-        }
         out.clear();
         out.resize(w * h, 0);
-        // Two halves on two threads; noise is seeded per row, so the image
-        // does not depend on how the rows are shared out.
+        // Two bands on two threads, each mapping the grid rows it needs
+        // (the row between them twice: the same numbers either way). Noise
+        // is seeded per row, so the image does not depend on how the rows
+        // are shared out.
         let seed = self.params.seed.wrapping_mul(0x100_0000_01B3) ^ noise_seed;
-        let half = h.div_ceil(2) * w;
-        let (top, bottom) = out.split_at_mut(half);
+        let split = h.div_ceil(2);
+        let (top, bottom) = out.split_at_mut(split * w);
         std::thread::scope(|s| {
-            s.spawn(|| self.render_rows(&grid, gw, 0, top, seed, mix));
-            self.render_rows(&grid, gw, h.div_ceil(2), bottom, seed, mix);
+            s.spawn(|| self.render_band(pose, 0, top, seed, mix, simd));
+            self.render_band(pose, split, bottom, seed, mix, simd);
         });
     }
 
+    /// Image rows from `y0` on, as many as `out` holds: the inverse
+    /// deformation on the grid rows they lie between, then the pixels.
+    fn render_band(
+        &self,
+        pose: Pose,
+        y0: usize,
+        out: &mut [u8],
+        seed: u64,
+        mix: FrameMix,
+        simd: bool,
+    ) {
+        let w = self.params.width;
+        let rows = out.len() / w;
+        if rows == 0 {
+            return;
+        }
+        let gw = w.div_ceil(GRID) + 1;
+        let (g0, g1) = (y0 / GRID, (y0 + rows - 1) / GRID + 1);
+        let mut grid = Vec::with_capacity(gw * (g1 - g0 + 1));
+        for gy in g0..=g1 {
+            self.inverse_grid_row(pose, gy, gw, simd, &mut grid);
+        }
+        self.render_rows(&grid, gw, g0, y0, out, seed, mix, simd);
+    }
+
+    /// The tissue point (texture coordinates, margin included) at each
+    /// node of grid row `gy`: [`Phantom::inverse`] with 5 iterations, four
+    /// nodes at a time with AVX2 (`simd`: the CPU has it; the same
+    /// operations in the same order, so the same numbers).
+    fn inverse_grid_row(
+        &self,
+        pose: Pose,
+        gy: usize,
+        gw: usize,
+        simd: bool,
+        grid: &mut Vec<(f32, f32)>,
+    ) {
+        let m = MARGIN as f64;
+        let y = (gy * GRID) as f64;
+        let mut gx = 0;
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            while gx + 4 <= gw {
+                let xs = [0, 1, 2, 3].map(|k| ((gx + k) * GRID) as f64);
+                // SAFETY: the caller checked that the CPU has AVX2.
+                let got = unsafe { simd::inverse4(self, xs, y, pose, m) };
+                grid.extend_from_slice(&got);
+                gx += 4;
+            }
+        }
+        for gx in gx..gw {
+            let (x, y) = self.inverse(((gx * GRID) as f64, y), pose, 5);
+            grid.push(((x + m) as f32, (y + m) as f32));
+        }
+    }
+
+    /// Renders rows `y0..` into `out` from `grid`, whose first row is grid
+    /// row `g0`: eight pixels at a time with AVX2 (`simd`: the CPU has
+    /// it), else one at a time.
+    #[allow(clippy::too_many_arguments)]
     fn render_rows(
         &self,
         grid: &[(f32, f32)],
         gw: usize,
+        g0: usize,
+        y0: usize,
+        out: &mut [u8],
+        seed: u64,
+        mix: FrameMix,
+        simd: bool,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: the caller checked that the CPU has AVX2.
+            unsafe { simd::rows(self, grid, gw, g0, y0, out, seed, mix) };
+            return;
+        }
+        let _ = simd;
+        self.rows::<false>(grid, gw, g0, y0, out, seed, mix);
+    }
+
+    /// The row loop; `SIMD`: full grid cells by `simd::cell8` (only when
+    /// inlined into a function with AVX2 enabled, `simd::rows`).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rows<const SIMD: bool>(
+        &self,
+        grid: &[(f32, f32)],
+        gw: usize,
+        g0: usize,
         y0: usize,
         out: &mut [u8],
         seed: u64,
@@ -339,11 +449,23 @@ impl Phantom {
         let noise = self.params.noise as f32;
         let inv = 1.0 / GRID as f32;
         let mut row = vec![(0f32, 0f32); gw];
+        // The row's noise: an index into the table of normal values per
+        // pixel, 12 random bits each, five pixels per 64-bit draw (the
+        // last 4 bits unused).
+        let per_draw = (64 / NOISE_BITS) as usize;
+        let mut noise_idx = vec![0u32; w.div_ceil(per_draw) * per_draw];
         for (dy, line) in out.chunks_mut(w).enumerate() {
             let y = y0 + dy;
-            let mut rng = Rng::new(seed ^ (y as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
-            let (mut bits, mut nbits) = (0u64, 0u32);
-            let (gy, fy) = (y / GRID, (y % GRID) as f32 * inv);
+            if noise > 0.0 {
+                let mut rng = Rng::new(seed ^ (y as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+                for five in noise_idx.chunks_exact_mut(per_draw) {
+                    let bits = rng.next_u64();
+                    for (k, n) in five.iter_mut().enumerate() {
+                        *n = ((bits >> (k as u32 * NOISE_BITS)) as u32) & (NOISE_TABLE as u32 - 1);
+                    }
+                }
+            }
+            let (gy, fy) = (y / GRID - g0, (y % GRID) as f32 * inv);
             // The map interpolated to this row at every grid column...
             for (gx, r) in row.iter_mut().enumerate() {
                 let (a, c) = (grid[gy * gw + gx], grid[(gy + 1) * gw + gx]);
@@ -352,22 +474,26 @@ impl Phantom {
             for (gx, cell) in line.chunks_mut(GRID).enumerate() {
                 // ...then along the row, one grid cell at a time.
                 let (a, b) = (row[gx], row[gx + 1]);
-                let (dx, dy) = ((b.0 - a.0) * inv, (b.1 - a.1) * inv);
+                let d = ((b.0 - a.0) * inv, (b.1 - a.1) * inv);
+                let x0 = gx * GRID;
+                let ni = &noise_idx[x0..x0 + cell.len()];
+                #[cfg(target_arch = "x86_64")]
+                if SIMD && cell.len() == GRID {
+                    // SAFETY: only instantiated with SIMD inside
+                    // `simd::rows` (AVX2 enabled); the cell and its noise
+                    // indices are 8 wide.
+                    unsafe { simd::cell8(self, a, d, ni, y * w + x0, mix, conditions, cell) };
+                    continue;
+                }
                 for (k, px) in cell.iter_mut().enumerate() {
                     let kf = k as f32;
-                    let (sx, sy) = (a.0 + dx * kf, a.1 + dy * kf);
+                    let (sx, sy) = (a.0 + d.0 * kf, a.1 + d.1 * kf);
                     let mut v = Self::sample_in(&self.tissue, self.tw, self.th, sx, sy);
                     if conditions {
-                        v = self.condition(v, sx, sy, y * w + gx * GRID + k, mix);
+                        v = self.condition(v, sx, sy, y * w + x0 + k, mix);
                     }
                     if noise > 0.0 {
-                        if nbits < NOISE_BITS {
-                            bits = rng.next_u64();
-                            nbits = 64;
-                        }
-                        v += noise * self.normals[(bits as usize) & (NOISE_TABLE - 1)];
-                        bits >>= NOISE_BITS;
-                        nbits -= NOISE_BITS;
+                        v += noise * self.normals[ni[k] as usize];
                     }
                     // `as u8` saturates: round-and-clamp without a libm call.
                     *px = (v + 0.5) as u8;
@@ -411,6 +537,205 @@ impl Phantom {
         let i = y0 * tw + x0;
         (t[i] * (1.0 - fx) + t[i + 1] * fx) * (1.0 - fy)
             + (t[i + tw] * (1.0 - fx) + t[i + tw + 1] * fx) * fy
+    }
+}
+
+/// The renderer's inner loops with AVX2, where the CPU has it (checked at
+/// run time; other CPUs take the scalar loops): the scalar loops'
+/// floating-point operations, lane by lane in the same order, no fused
+/// multiply-adds, so the same pixels bit for bit (`tests` below compare
+/// the two paths).
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::{FrameMix, Phantom, Pose, Table, GRID};
+    use std::arch::x86_64::*;
+
+    pub fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+
+    /// `Table::at` at four places.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn table4(t: &Table, x: __m256d) -> __m256d {
+        let hi = _mm256_set1_pd((t.values.len() - 2) as f64);
+        let at = _mm256_sub_pd(x, _mm256_set1_pd(t.origin));
+        let at = _mm256_min_pd(_mm256_max_pd(at, _mm256_setzero_pd()), hi);
+        let i = _mm256_cvttpd_epi32(at);
+        let fr = _mm256_sub_pd(at, _mm256_cvtepi32_pd(i));
+        // SAFETY: 0 <= i <= len - 2, so i and i + 1 are in the table.
+        let v0 = _mm256_i32gather_pd::<8>(t.values.as_ptr(), i);
+        let v1 = _mm256_i32gather_pd::<8>(t.values.as_ptr().add(1), i);
+        _mm256_add_pd(
+            _mm256_mul_pd(v0, _mm256_sub_pd(_mm256_set1_pd(1.0), fr)),
+            _mm256_mul_pd(v1, fr),
+        )
+    }
+
+    /// `Phantom::displacement` at four tissue points.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn displacement4(ph: &Phantom, x: __m256d, y: __m256d, pose: Pose) -> (__m256d, __m256d) {
+        let (w, h) = (ph.params.width as f64, ph.params.height as f64);
+        let a = ph.params.amp_px;
+        let f = &ph.field;
+        let s = _mm256_set1_pd;
+        let (add, sub, mul) = (
+            |a, b| _mm256_add_pd(a, b),
+            |a, b| _mm256_sub_pd(a, b),
+            |a, b| _mm256_mul_pd(a, b),
+        );
+        let u = _mm256_div_pd(x, s(w));
+        let v = _mm256_div_pd(y, s(h));
+        let depth = add(s(0.35), mul(s(0.65), v));
+        let lateral = add(s(0.8), mul(s(0.2), table4(&f.cos_u, x)));
+        let py = mul(mul(s(a), depth), lateral);
+        let um = sub(u, s(0.5));
+        let px = mul(mul(mul(s(0.25 * a), table4(&f.sin_half_v, y)), s(2.0)), um);
+        let qx = mul(
+            mul(s(a), add(s(0.4), mul(s(0.6), v))),
+            add(s(0.85), mul(s(0.15), table4(&f.sin_v, y))),
+        );
+        let qy = mul(s(0.1 * a * 2.0), um);
+        let p = if ph.params.coupling != 0.0 {
+            pose.p - ph.params.coupling * pose.q
+        } else {
+            pose.p
+        };
+        let (p, q) = (s(p), s(pose.q));
+        (add(mul(p, px), mul(q, qx)), add(mul(p, py), mul(q, qy)))
+    }
+
+    /// `Phantom::inverse` (5 iterations) at grid nodes `xs` of row `y`,
+    /// plus the margin, as `f32`.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn inverse4(ph: &Phantom, xs: [f64; 4], y: f64, pose: Pose, m: f64) -> [(f32, f32); 4] {
+        let x = _mm256_loadu_pd(xs.as_ptr());
+        let y = _mm256_set1_pd(y);
+        let (mut x0, mut y0) = (x, y);
+        for _ in 0..5 {
+            let (dx, dy) = displacement4(ph, x0, y0, pose);
+            x0 = _mm256_sub_pd(x, dx);
+            y0 = _mm256_sub_pd(y, dy);
+        }
+        let mut ox = [0f32; 4];
+        let mut oy = [0f32; 4];
+        _mm_storeu_ps(ox.as_mut_ptr(), _mm256_cvtpd_ps(_mm256_add_pd(x0, _mm256_set1_pd(m))));
+        _mm_storeu_ps(oy.as_mut_ptr(), _mm256_cvtpd_ps(_mm256_add_pd(y0, _mm256_set1_pd(m))));
+        [0, 1, 2, 3].map(|k| (ox[k], oy[k]))
+    }
+
+    /// `Phantom::sample_in` at eight texture positions.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn sample8(t: &[f32], tw: usize, idx: __m256i, fx: __m256, fy: __m256) -> __m256 {
+        // SAFETY (the caller's): every index <= (th - 2) tw + tw - 2, so
+        // idx + tw + 1 is in the texture.
+        let p = t.as_ptr();
+        let t0 = _mm256_i32gather_ps::<4>(p, idx);
+        let t1 = _mm256_i32gather_ps::<4>(p.add(1), idx);
+        let t2 = _mm256_i32gather_ps::<4>(p.add(tw), idx);
+        let t3 = _mm256_i32gather_ps::<4>(p.add(tw + 1), idx);
+        let one = _mm256_set1_ps(1.0);
+        let (ofx, ofy) = (_mm256_sub_ps(one, fx), _mm256_sub_ps(one, fy));
+        _mm256_add_ps(
+            _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(t0, ofx), _mm256_mul_ps(t1, fx)), ofy),
+            _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(t2, ofx), _mm256_mul_ps(t3, fx)), fy),
+        )
+    }
+
+    /// `v * (1 - w) + b * w`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn blend(v: __m256, b: __m256, w: f32) -> __m256 {
+        _mm256_add_ps(
+            _mm256_mul_ps(v, _mm256_set1_ps(1.0 - w)),
+            _mm256_mul_ps(b, _mm256_set1_ps(w)),
+        )
+    }
+
+    /// `Phantom::rows` with AVX2 enabled, so that its full cells are
+    /// `cell8`'s, inlined.
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn rows(
+        ph: &Phantom,
+        grid: &[(f32, f32)],
+        gw: usize,
+        g0: usize,
+        y0: usize,
+        out: &mut [u8],
+        seed: u64,
+        mix: FrameMix,
+    ) {
+        ph.rows::<true>(grid, gw, g0, y0, out, seed, mix)
+    }
+
+    /// One full grid cell (8 pixels) of `render_rows`: from `a`, stepping
+    /// by `d` per pixel; `noise` the cell's indices into the table of normal
+    /// values, `pixel` the index of its first pixel in the image.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn cell8(
+        ph: &Phantom,
+        a: (f32, f32),
+        d: (f32, f32),
+        noise: &[u32],
+        pixel: usize,
+        mix: FrameMix,
+        conditions: bool,
+        out: &mut [u8],
+    ) {
+        debug_assert!(out.len() == GRID && noise.len() == GRID);
+        let (tw, th) = (ph.tw, ph.th);
+        let kf = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+        let sx = _mm256_add_ps(_mm256_set1_ps(a.0), _mm256_mul_ps(_mm256_set1_ps(d.0), kf));
+        let sy = _mm256_add_ps(_mm256_set1_ps(a.1), _mm256_mul_ps(_mm256_set1_ps(d.1), kf));
+        let zero = _mm256_setzero_ps();
+        let x = _mm256_min_ps(_mm256_max_ps(sx, zero), _mm256_set1_ps((tw - 2) as f32));
+        let y = _mm256_min_ps(_mm256_max_ps(sy, zero), _mm256_set1_ps((th - 2) as f32));
+        let (xi, yi) = (_mm256_cvttps_epi32(x), _mm256_cvttps_epi32(y));
+        let fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(xi));
+        let fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(yi));
+        let idx = _mm256_add_epi32(_mm256_mullo_epi32(yi, _mm256_set1_epi32(tw as i32)), xi);
+        let mut v = sample8(&ph.tissue, tw, idx, fx, fy);
+        if conditions {
+            if mix.decorr_w > 0.0 && !ph.tissue_decorr.is_empty() {
+                v = blend(v, sample8(&ph.tissue_decorr, tw, idx, fx, fy), mix.decorr_w);
+            }
+            if mix.oop_w > 0.0 && !ph.tissue_oop.is_empty() {
+                v = blend(v, sample8(&ph.tissue_oop, tw, idx, fx, fy), mix.oop_w);
+            }
+            if mix.motion_w > 0.0 {
+                if let Some(t) = ph.tissue_motion.get(mix.motion_k) {
+                    v = blend(v, sample8(t, tw, idx, fx, fy), mix.motion_w);
+                }
+            }
+            let flat = ph.params.conditions.flat as f32;
+            if flat > 0.0 {
+                let mean = _mm256_set1_ps(ph.tissue_mean);
+                let keep = _mm256_set1_ps(1.0 - flat.min(1.0));
+                v = _mm256_add_ps(mean, _mm256_mul_ps(_mm256_sub_ps(v, mean), keep));
+            }
+            v = _mm256_mul_ps(v, _mm256_set1_ps(mix.gain));
+            if let Some(c) = ph.clutter.get(pixel..pixel + GRID) {
+                v = _mm256_add_ps(v, _mm256_loadu_ps(c.as_ptr()));
+            }
+        }
+        let sd = ph.params.noise as f32;
+        if sd > 0.0 {
+            // SAFETY: the indices are below NOISE_TABLE, the table's length.
+            let ni = _mm256_loadu_si256(noise.as_ptr() as *const __m256i);
+            let n = _mm256_i32gather_ps::<4>(ph.normals.as_ptr(), ni);
+            v = _mm256_add_ps(v, _mm256_mul_ps(_mm256_set1_ps(sd), n));
+        }
+        // `(v + 0.5) as u8`: NaN and below 0 to 0, above 255 to 255, else
+        // truncated.
+        let r = _mm256_max_ps(_mm256_add_ps(v, _mm256_set1_ps(0.5)), zero);
+        let r = _mm256_cvttps_epi32(_mm256_min_ps(r, _mm256_set1_ps(255.0)));
+        let w16 = _mm_packus_epi32(_mm256_castsi256_si128(r), _mm256_extracti128_si256::<1>(r));
+        _mm_storel_epi64(out.as_mut_ptr() as *mut __m128i, _mm_packus_epi16(w16, w16));
     }
 }
 
@@ -559,6 +884,67 @@ mod tests {
         a.render(Pose::default(), 2, &mut fc);
         assert_eq!(fa, fb);
         assert_ne!(fa, fc);
+    }
+
+    /// Renders with the scalar loops and, where the CPU has AVX2, with the
+    /// vector ones: the same bytes, for the plain phantom, every scanner-like
+    /// condition, coupling, and a size whose rows end in a partial grid cell.
+    #[test]
+    fn vector_and_scalar_loops_render_the_same_pixels() {
+        #[cfg(target_arch = "x86_64")]
+        if !simd::available() {
+            eprintln!("SKIPPED vector_and_scalar_loops_render_the_same_pixels: no AVX2 here");
+            return;
+        }
+        let cases = [
+            (128, 128, Conditions::default(), 0.0, 4.0),
+            (100, 70, Conditions::default(), 0.0, 6.0),
+            (96, 64, Conditions::default(), 0.5, 0.0),
+            (
+                100,
+                90,
+                Conditions {
+                    decorr: 0.3,
+                    oop: 0.3,
+                    gain: 0.15,
+                    clutter: 6.0,
+                    motion: 0.5,
+                    flat: 0.4,
+                },
+                0.25,
+                18.0,
+            ),
+        ];
+        for (width, height, conditions, coupling, noise) in cases {
+            let ph = Phantom::new(PhantomParams {
+                width,
+                height,
+                seed: 3,
+                amp_px: 9.0,
+                noise,
+                conditions,
+                coupling,
+            });
+            let (mut scalar, mut vector) = (vec![], vec![]);
+            for i in 0..12u64 {
+                let t = i as f64 * 1.7;
+                // Poses past the calibrated range too, so that the map
+                // reaches the texture's clamped edges.
+                let pose = Pose {
+                    p: 1.4 * (t * 0.9).sin(),
+                    q: 1.2 * (t * 0.4).cos(),
+                };
+                let speed = i as f64 * 0.3;
+                ph.render_with(pose, i, t, speed, false, &mut scalar);
+                ph.render_with(pose, i, t, speed, true, &mut vector);
+                assert_eq!(scalar.len(), width * height);
+                let differ = scalar.iter().zip(&vector).filter(|(a, b)| a != b).count();
+                assert_eq!(
+                    differ, 0,
+                    "{width}x{height} {conditions:?} coupling {coupling}: frame {i} differs in {differ} pixels"
+                );
+            }
+        }
     }
 
     #[test]
