@@ -8,8 +8,10 @@
 //! it for the next frame. Prints `rust NAME frames=N seconds=S fps=F` per
 //! data set (the best of `SMG_BENCH_PASSES` passes, default 7: the least
 //! disturbed by the machine), and `rust anchored-NAME ...` for the default
-//! `anchored` tracker on the same corners and frames (which
-//! `scripts/bench-python` sets against the Python paper pipeline), then
+//! `anchored` tracker on the same corners and frames and
+//! `rust anchored-predict-NAME ...` for it with the chained guess carried
+//! on from the last motion (both of which `scripts/bench-python` sets
+//! against the Python paper pipeline), then
 //! each stage's cost on one thread. Run by
 //! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
 //! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks;
@@ -76,9 +78,20 @@ fn corners(first: &Mat) -> Vec<Point> {
 /// runs it in a batch (`pipeline::track_frames`: a pyramid thread and a
 /// tracking thread), or frame by frame with `SMG_BENCH_SEQUENTIAL`.
 fn one_pass_anchored(frames: &[Mat]) -> f64 {
+    anchored_pass(frames, smg::tracking::TrackingParams::default())
+}
+
+/// As `one_pass_anchored`, with the chained guess carried on from the last
+/// motion (`ChainedGuess::Predict`: two solves a frame, not three).
+fn one_pass_predict(frames: &[Mat]) -> f64 {
+    let mut params = smg::tracking::TrackingParams::default();
+    params.robust.chained = smg::tracking::robust::ChainedGuess::Predict;
+    anchored_pass(frames, params)
+}
+
+fn anchored_pass(frames: &[Mat], params: smg::tracking::TrackingParams) -> f64 {
     let t0 = Instant::now();
     let pts = corners(&frames[0]);
-    let params = smg::tracking::TrackingParams::default();
     let mut t = smg::tracking::tracker::PointTracker::new(&frames[0], &pts, &params).unwrap();
     if std::env::var_os("SMG_BENCH_SEQUENTIAL").is_some() {
         for f in &frames[1..] {
@@ -169,6 +182,7 @@ fn main() {
         for (row, pass) in [
             (name.to_string(), one_pass as fn(&[Mat]) -> f64),
             (format!("anchored-{name}"), one_pass_anchored),
+            (format!("anchored-predict-{name}"), one_pass_predict),
         ] {
             pass(frames); // warm up
                           // Alternating, so that both rows see the same machine.

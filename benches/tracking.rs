@@ -10,7 +10,7 @@ use smg::frames::phantom::{Phantom, Pose};
 use smg::frames::synthetic::SyntheticParams;
 use smg::tracking::lk::LkTracker;
 use smg::tracking::params::{LkParams, SelectParams, TrackingParams};
-use smg::tracking::robust::{AnchoredTracker, RobustParams, Solver};
+use smg::tracking::robust::{AnchoredTracker, ChainedGuess, RobustParams, Solver};
 use smg::tracking::select::select_points;
 use smg::tracking::tracker::PointTracker;
 
@@ -105,7 +105,19 @@ fn bench(c: &mut Criterion) {
         ..RobustParams::default()
     })
     .unwrap();
-    let mut per: [Vec<f64>; 5] = Default::default();
+    // The cheaper guesses (`ChainedGuess`): the chained step on the
+    // full-size level alone, and no chained step (the last motion).
+    let mut chain_l1 = part(RobustParams {
+        chained: ChainedGuess::Levels(1),
+        ..RobustParams::default()
+    })
+    .unwrap();
+    let mut predict = part(RobustParams {
+        chained: ChainedGuess::Predict,
+        ..RobustParams::default()
+    })
+    .unwrap();
+    let mut per: [Vec<f64>; 7] = Default::default();
     let time = |out: &mut Vec<f64>, f: &mut dyn FnMut()| {
         let t0 = std::time::Instant::now();
         f();
@@ -128,14 +140,22 @@ fn bench(c: &mut Criterion) {
         time(&mut per[4], &mut || {
             chained.track(f).unwrap();
         });
+        time(&mut per[5], &mut || {
+            chain_l1.track(f).unwrap();
+        });
+        time(&mut per[6], &mut || {
+            predict.track(f).unwrap();
+        });
     }
-    let [per_a, per_p, per_b, per_n, per_c] = per;
+    let [per_a, per_p, per_b, per_n, per_c, per_l1, per_pr] = per;
     for (name, mut v) in [
         ("anchored", per_a),
         ("paper", per_p),
         ("anchored-on-opencv-calls", per_b),
         ("anchored-without-refinding", per_n),
         ("anchored-chained-step-only", per_c),
+        ("anchored-chain-L1", per_l1),
+        ("anchored-predict", per_pr),
     ] {
         v.sort_by(f64::total_cmp);
         let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];

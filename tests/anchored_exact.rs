@@ -14,7 +14,7 @@ use frames_support::{load, real_clip};
 use opencv::core::Mat;
 use smg::tracking::params::LkParams;
 use smg::tracking::pipeline::track_frames;
-use smg::tracking::robust::{AnchoredTracker, FrameStats, RobustParams, Solver};
+use smg::tracking::robust::{AnchoredTracker, ChainedGuess, FrameStats, RobustParams, Solver};
 use smg::tracking::tracker::PointTracker;
 use smg::tracking::{Point, TrackerConfig, TrackingParams};
 
@@ -81,6 +81,44 @@ fn anchored_on_lkflow_matches_opencv_on_the_phantom() {
         refound > 0 && fallback > 0,
         "refound {refound}, fallback {fallback}: not exercised"
     );
+}
+
+/// The cheaper guesses (`ChainedGuess`): the chained solve on fewer levels
+/// is OpenCV's call with a lower `maxLevel`, bit for bit; with `Predict`
+/// the chained solve is made only on a fallback frame, and that one too
+/// matches OpenCV's.
+#[test]
+fn cheaper_chained_guesses_match_opencv_on_the_phantom() {
+    let frames = load("synthetic:frames=100", None, 100);
+    let mut refound_all = 0;
+    for chained in [ChainedGuess::Levels(1), ChainedGuess::Levels(2), ChainedGuess::Predict] {
+        let what = format!("phantom, {chained:?}");
+        let rp = RobustParams {
+            chained,
+            ..RobustParams::default()
+        };
+        let (anchored, _, _) = compare(&frames, &rp, &what);
+        assert!(anchored > 99 * 10, "{what}: only {anchored} anchored point-frames");
+        // Checks of several strictness, so that points are re-found on
+        // some frames and too few pass on others.
+        let (mut refound, mut fallback) = (0, 0);
+        for (fb_max_px, min_anchored_frac) in [(0.02, 0.6), (0.05, 0.3), (0.1, 0.9)] {
+            let rp = RobustParams {
+                chained,
+                fb_max_px,
+                min_anchored_frac,
+                ..strict()
+            };
+            let (_, r, f) = compare(&frames, &rp, &format!("{what}, fb {fb_max_px}"));
+            refound += r;
+            fallback += f;
+        }
+        assert!(fallback > 0, "{what}: no fallback frame: not exercised");
+        refound_all += refound;
+    }
+    // Re-finding starts from the neighbours, not from the guess: the same
+    // code whichever guess, exercised by some of them.
+    assert!(refound_all > 0, "no point re-found with any cheaper guess");
 }
 
 #[test]

@@ -13,7 +13,9 @@ mod frames_support;
 use frames_support::load;
 use opencv::core::Mat;
 use smg::tracking::params::LkParams;
-use smg::tracking::robust::{AnchoredState, AnchoredTracker, FrameStats, RobustParams, StateError};
+use smg::tracking::robust::{
+    AnchoredState, AnchoredTracker, ChainedGuess, FrameStats, RobustParams, StateError,
+};
 use smg::tracking::tracker::{CursorFilterState, CursorMaker};
 use smg::tracking::TrackingParams;
 
@@ -122,6 +124,48 @@ fn all_paths(frames: &[Mat], at: &[usize]) {
 fn a_restored_anchored_tracker_continues_exactly_on_the_phantom() {
     let frames = load("synthetic:frames=160", None, 160);
     all_paths(&frames, &[0, 1, 37, 120]);
+}
+
+/// `ChainedGuess::Predict` carries each point's last motion on: the state
+/// holds it, and without it the restored tracker would guess otherwise.
+#[test]
+fn a_restored_predicting_tracker_continues_exactly() {
+    let frames = load("synthetic:frames=100", None, 100);
+    for (fb, frac) in [(1.0, 0.3), (0.02, 0.9)] {
+        let rp = RobustParams {
+            chained: ChainedGuess::Predict,
+            fb_max_px: fb,
+            min_anchored_frac: frac,
+            ..RobustParams::default()
+        };
+        roundtrip(&frames, &rp, &[0, 1, 41]);
+    }
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let rp = RobustParams {
+        chained: ChainedGuess::Predict,
+        ..RobustParams::default()
+    };
+    let mut t = AnchoredTracker::new(&frames[0], &sel.points, &LkParams::default(), &rp).unwrap();
+    t.track(&frames[1]).unwrap();
+    t.track(&frames[2]).unwrap();
+    let mut state = t.snapshot().state;
+    let motion = state.motion.as_ref().expect("the motion is saved");
+    assert!(
+        motion.iter().any(|m| m[0].0 != 0.0 || m[1].0 != 0.0),
+        "no point moved: the test would not tell"
+    );
+    state.motion.as_mut().unwrap().pop();
+    let err = AnchoredTracker::from_snapshot(
+        &state,
+        &frames[0],
+        Some(&frames[2]),
+        &LkParams::default(),
+        &rp,
+    )
+    .err()
+    .expect("a short motion list is refused");
+    assert!(err.to_string().contains("field `motion`"), "{err}");
 }
 
 #[test]

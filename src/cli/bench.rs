@@ -97,6 +97,18 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
                 d_cutoff_hz: 1.0,
             })
         });
+        // Cheaper guesses for the reference solve (step 1): the chained
+        // frame-to-frame solve on the full-size level alone, on two levels,
+        // or no solve (the last motion carried on).
+        add("anchored chain L1", &|p| {
+            p.robust.chained = crate::tracking::robust::ChainedGuess::Levels(1)
+        });
+        add("anchored chain L2", &|p| {
+            p.robust.chained = crate::tracking::robust::ChainedGuess::Levels(2)
+        });
+        add("anchored predict", &|p| {
+            p.robust.chained = crate::tracking::robust::ChainedGuess::Predict
+        });
         add("anchored 2Hz b8", &|p| {
             p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
                 min_cutoff_hz: 2.0,

@@ -204,6 +204,30 @@ pub struct RobustParams {
     /// tracker its extra references so far.
     #[serde(default)]
     pub multi_reference: bool,
+    /// How the guess the reference solve starts from is made (step 1).
+    /// Absent from manifests written before it existed (`Lk`, what they
+    /// ran).
+    #[serde(default)]
+    pub chained: ChainedGuess,
+}
+
+/// The guess each frame's anchored solve starts from (module docs, step 1).
+/// The guess changes where LK starts, so any choice but `Lk` changes the
+/// numbers; `smg bench accuracy --ablation` measures them (README).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChainedGuess {
+    /// Frame-to-frame LK from the last accepted positions with the LK
+    /// parameters (every level): the default.
+    #[default]
+    Lk,
+    /// Frame-to-frame LK on the finest `n` pyramid levels only (1: the
+    /// full-size image alone); frame-to-frame motion is small.
+    Levels(u32),
+    /// No frame-to-frame solve: the last accepted positions moved on by
+    /// their last frame's motion. The frame-to-frame solve is made only
+    /// when the frame falls back to it (too few points pass the check).
+    Predict,
 }
 
 impl Default for RobustParams {
@@ -218,6 +242,7 @@ impl Default for RobustParams {
             aggregate: Aggregate::Trimmed(0.25),
             filter: Some(OneEuroParams::default()),
             multi_reference: false,
+            chained: ChainedGuess::Lk,
         }
     }
 }
@@ -411,6 +436,8 @@ pub struct AnchoredTracker {
     work: Work,
     /// The other calibration poses' frames (`RobustParams::multi_reference`).
     extra: Vec<Reference>,
+    /// Each point's motion on the last frame (`ChainedGuess::Predict`).
+    motion: Vec<Point>,
 }
 
 /// A calibration pose's frame as a further reference: its pyramid and
@@ -475,6 +502,7 @@ impl AnchoredTracker {
             reference,
             work,
             extra: Vec::new(),
+            motion: vec![Point::new(0.0, 0.0); points.len()],
         })
     }
 
@@ -609,10 +637,15 @@ impl AnchoredTracker {
                     None => pf(neighbour_guess(refs, &acc, i, self.rp.neighbour_sigma_px)),
                 })
                 .collect();
-            let again = self.anchored(cur, &guess2)?;
-            for i in 0..n {
-                if acc[i].is_none() && again[i].is_some() {
-                    acc[i] = again[i];
+            // Only the rejected points are solved again: each point's
+            // solve is its own (LK's arithmetic per point does not depend
+            // on the others), so the passed ones would come out as they
+            // are, and are not used anyway.
+            let failed: Vec<usize> = (0..n).filter(|&i| acc[i].is_none()).collect();
+            let again = self.anchored_from(0, cur, &failed, &guess2)?;
+            for (&i, g) in failed.iter().zip(again) {
+                if g.is_some() {
+                    acc[i] = g;
                     refound[i] = true;
                 }
             }
@@ -696,15 +729,33 @@ impl AnchoredTracker {
         pts: &[Point2f],
         guess: Option<&[Point2f]>,
     ) -> opencv::Result<Solved> {
+        Self::solve_levels(work, solver_cfg, from, to, pts, guess, usize::MAX)
+    }
+
+    /// As `solve`, on the finest `max_levels` levels at most.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_levels(
+        work: &mut Work,
+        solver_cfg: (&LkParams, TermCriteria, Size),
+        from: &mut Frame,
+        to: &Frame,
+        pts: &[Point2f],
+        guess: Option<&[Point2f]>,
+        max_levels: usize,
+    ) -> opencv::Result<Solved> {
         let (lk, criteria, win) = solver_cfg;
         if let (Some(a), Some(b)) = (&from.cv, &to.cv) {
-            return opencv_lk(a, b, pts, guess, lk, criteria, win);
+            let mut lk = lk.clone();
+            let top = i32::try_from(max_levels.max(1) - 1).unwrap_or(i32::MAX);
+            lk.max_level = lk.max_level.min(top);
+            return opencv_lk(a, b, pts, guess, &lk, criteria, win);
         }
         let levels = from
             .imgs
             .len()
             .min(to.imgs.len())
-            .min(lk.max_level.max(0) as usize + 1);
+            .min(lk.max_level.max(0) as usize + 1)
+            .min(max_levels.max(1));
         from.derive_around(pts, win, levels, &mut work.regions, &mut work.scharr)?;
         let w = (win.width, win.height);
         let lv = (0..levels)
@@ -795,17 +846,22 @@ impl AnchoredTracker {
         if n == 0 {
             return Ok(());
         }
-        let prev: Vec<Point2f> = self.positions.iter().map(|p| pf(*p)).collect();
-        let cfg = (&self.lk, self.criteria, self.win);
-        let from = self.prev.as_mut().unwrap_or(&mut self.reference_frame);
-        let (f, st_f) = Self::solve(&mut self.work, cfg, from, cur, &prev, None)?;
-        let f2f: Vec<Option<Point>> = (0..n)
-            .map(|i| (st_f[i] && self.inside(f[i])).then(|| pt(f[i])))
-            .collect();
+        let predict = self.rp.anchor && self.rp.chained == ChainedGuess::Predict;
+        let before = if predict {
+            self.positions.clone()
+        } else {
+            Vec::new()
+        };
+        let mut f2f = if predict {
+            None
+        } else {
+            Some(self.chained(cur)?)
+        };
         let mut stats = FrameStats::default();
         if !self.rp.anchor {
             // Frame-to-frame only (the paper's motion, with re-tracking of
             // points it lost from their last position).
+            let f2f = f2f.as_ref().expect("solved unless predicting");
             for (i, f) in f2f.iter().enumerate() {
                 if let Some(p) = f {
                     self.positions[i] = *p;
@@ -813,9 +869,17 @@ impl AnchoredTracker {
                 self.ok[i] = f.is_some();
             }
         } else {
-            let guess: Vec<Point2f> = (0..n)
-                .map(|i| pf(f2f[i].unwrap_or(self.positions[i])))
-                .collect();
+            let guess: Vec<Point2f> = match &f2f {
+                Some(f2f) => (0..n)
+                    .map(|i| pf(f2f[i].unwrap_or(self.positions[i])))
+                    .collect(),
+                None => (0..n)
+                    .map(|i| {
+                        let (p, m) = (self.positions[i], self.motion[i]);
+                        pf(Point::new(p.x + m.x, p.y + m.y))
+                    })
+                    .collect(),
+            };
             let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
             let (acc, refound) = if self.rp.multi_reference && !self.extra.is_empty() {
                 self.anchored_multi(cur, &guess)?
@@ -845,6 +909,10 @@ impl AnchoredTracker {
                 }
             } else {
                 stats.fallback = true;
+                if f2f.is_none() {
+                    f2f = Some(self.chained(cur)?);
+                }
+                let f2f = f2f.as_ref().expect("solved just now");
                 for (i, f) in f2f.iter().enumerate() {
                     if let Some(p) = f {
                         self.positions[i] = *p;
@@ -855,7 +923,29 @@ impl AnchoredTracker {
         }
         self.refound_total += stats.refound as u64;
         self.stats = stats;
+        if predict {
+            for (m, (p, b)) in self.motion.iter_mut().zip(self.positions.iter().zip(&before)) {
+                *m = Point::new(p.x - b.x, p.y - b.y);
+            }
+        }
         Ok(())
+    }
+
+    /// The frame-to-frame track from the previous frame into `cur` (step 1;
+    /// `ChainedGuess::Levels`: on the finest levels only): per point, its
+    /// position if it was tracked and is inside the image.
+    fn chained(&mut self, cur: &Frame) -> opencv::Result<Vec<Option<Point>>> {
+        let prev: Vec<Point2f> = self.positions.iter().map(|p| pf(*p)).collect();
+        let cfg = (&self.lk, self.criteria, self.win);
+        let levels = match self.rp.chained {
+            ChainedGuess::Levels(n) if self.rp.anchor => n as usize,
+            _ => usize::MAX,
+        };
+        let from = self.prev.as_mut().unwrap_or(&mut self.reference_frame);
+        let (f, st_f) = Self::solve_levels(&mut self.work, cfg, from, cur, &prev, None, levels)?;
+        Ok((0..prev.len())
+            .map(|i| (st_f[i] && self.inside(f[i])).then(|| pt(f[i])))
+            .collect())
     }
 
     pub fn positions(&self) -> &[Point] {
@@ -994,6 +1084,11 @@ pub struct AnchoredState {
     pub stats: FrameStats,
     /// Points re-found since the reference.
     pub refound_total: u64,
+    /// `ChainedGuess::Predict` only: each point's motion on the last
+    /// frame `[dx, dy]`, px (absent otherwise, and in states written before
+    /// it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<Vec<[F64; 2]>>,
 }
 
 /// An anchored tracker's state with its reference frame.
@@ -1043,6 +1138,8 @@ impl AnchoredTracker {
                 previous_is_reference: self.prev.is_none(),
                 stats: self.stats,
                 refound_total: self.refound_total,
+                motion: (self.rp.chained == ChainedGuess::Predict)
+                    .then(|| self.motion.iter().map(|p| [F64(p.x), F64(p.y)]).collect()),
             },
         }
     }
@@ -1134,6 +1231,13 @@ impl AnchoredTracker {
             .map(|[x, y]| Point::new(x.0, y.0))
             .collect();
         t.ok = state.ok.clone();
+        t.motion = match &state.motion {
+            Some(m) if m.len() != n => {
+                return bad("motion", format!("{} entries for {n} reference points", m.len()))
+            }
+            Some(m) => m.iter().map(|[x, y]| Point::new(x.0, y.0)).collect(),
+            None => vec![Point::new(0.0, 0.0); n],
+        };
         t.stats = state.stats;
         t.refound_total = state.refound_total;
         if let Some(pyr) = previous {
