@@ -93,11 +93,18 @@ pub struct DemoArgs {
     /// ((i - 1) mod 9) + 1, its seed derived from --seed and i.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=99))]
     pub participants: Option<u32>,
-    /// Tissue motion at a full pose, px of the 256x256 working image: the
-    /// participant's motion range (e.g. 2 for tiny motions); default 12
-    /// for `--skill`, the paper-like participant's own otherwise.
+    /// Tissue motion at a full pose, px of a 256x256 working image (scaled
+    /// with `--size`: twice that at 512x512): the participant's motion
+    /// range (e.g. 2 for tiny motions); default 12 for `--skill`, the
+    /// paper-like participant's own otherwise.
     #[arg(long, value_parser = positive)]
     pub amp: Option<f64>,
+    /// Working size of the phantom: the scanner's and the paper's 512x512
+    /// by default (256x256 before issue 26: a quarter of the pixels, other
+    /// numbers for the same seed). Recorded in `session.json` (the source).
+    #[arg(long, value_name = "WxH", default_value = "512x512",
+          value_parser = crate::frames::parse_size, conflicts_with = "resume")]
+    pub size: (i32, i32),
     /// In the terminal UI, do not start the participant's display even
     /// when an X display is there.
     #[arg(long)]
@@ -242,6 +249,12 @@ fn participant_config(a: &DemoArgs, label: &str, seed: u64, number: usize) -> De
     if let Some(amp) = a.amp {
         cfg.amp_px = amp;
     }
+    // Motion ranges are given in px of a 256-wide image: the same fraction
+    // of the image at any size.
+    let (w, h) = a.size;
+    cfg.width = w as usize;
+    cfg.height = h as usize;
+    cfg.amp_px *= f64::from(w) / 256.0;
     cfg.record = a.record;
     cfg.tracker = a.tracker;
     cfg.pose_hold_s = a.pose_hold;

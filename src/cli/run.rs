@@ -428,7 +428,7 @@ fn need_terminal() -> anyhow::Result<()> {
 
 /// Parses a source URI; a synthetic one gets the dry-run stand-in's
 /// settings for whatever it leaves out: a source that never ends within a
-/// session, the demo's 256 x 256 phantom and its 12 px motion range.
+/// session, a 256 x 256 phantom (`sim::DemoConfig::new`'s) and its 12 px motion range.
 fn resolve_source(s: &str) -> anyhow::Result<SourceUri> {
     let uri = SourceUri::parse(s).with_context(|| format!("source {s:?}"))?;
     Ok(match uri {

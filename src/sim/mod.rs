@@ -4,10 +4,11 @@
 //! the real runner, tracker and store ([`run_demo`], [`resume_demo`]): what
 //! `smg demo` and the end-to-end tests run.
 //!
-//! The demo renders the phantom at a working size of its own (256 × 256 by
-//! default rather than the paper's 512 × 512: a quarter of the pixels, so the
-//! whole paper protocol runs in minutes; the tracker works at any size and
-//! the tissue motion, `amp`, is given in pixels of that size). Everything
+//! The demo renders the phantom at a working size of its own: `smg demo`
+//! at the paper's and the scanner's 512 × 512 by default (`--size`), a
+//! [`DemoConfig::new`] at 256 × 256 (a quarter of the pixels, what the
+//! tests run; the tracker works at any size and the tissue motion,
+//! `amp_px`, is given in pixels of that size). Everything
 //! simulated is marked as such in the session's data: `investigator` is
 //! `simulated` in `session.json` and the simulated seeds are listed there,
 //! survey rows have `simulated = true`, the investigator's decisions carry
