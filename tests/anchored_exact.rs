@@ -91,14 +91,21 @@ fn anchored_on_lkflow_matches_opencv_on_the_phantom() {
 fn cheaper_chained_guesses_match_opencv_on_the_phantom() {
     let frames = load("synthetic:frames=100", None, 100);
     let mut refound_all = 0;
-    for chained in [ChainedGuess::Levels(1), ChainedGuess::Levels(2), ChainedGuess::Predict] {
+    for chained in [
+        ChainedGuess::Levels(1),
+        ChainedGuess::Levels(2),
+        ChainedGuess::Predict,
+    ] {
         let what = format!("phantom, {chained:?}");
         let rp = RobustParams {
             chained,
             ..RobustParams::default()
         };
         let (anchored, _, _) = compare(&frames, &rp, &what);
-        assert!(anchored > 99 * 10, "{what}: only {anchored} anchored point-frames");
+        assert!(
+            anchored > 99 * 10,
+            "{what}: only {anchored} anchored point-frames"
+        );
         // Checks of several strictness, so that points are re-found on
         // some frames and too few pass on others.
         let (mut refound, mut fallback) = (0, 0);

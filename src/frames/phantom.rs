@@ -8,8 +8,8 @@
 //! eight pixels at a time with AVX2 where the CPU has it, one at a time
 //! elsewhere, with the same floating-point operations in the same order
 //! either way (no fused multiply-adds), so the same pixels bit for bit
-//! (tested below); at 512x512 a frame costs about a fifth of what it did
-//! one pixel at a time (README, "Speed"). The deformation is a
+//! (tested below); what a frame costs either way is in the README
+//! ("Speed", `benches/phantom.rs`). The deformation is a
 //! known displacement field, linear in the pose, so the true position of any
 //! tissue point at any pose is known exactly (`forward` / `inverse`): tests
 //! compare a tracker with the cursor an ideal tracker would give. Rendering a
@@ -308,7 +308,14 @@ impl Phantom {
     /// CPUs without AVX2 run; the same pixels): for `benches/phantom.rs`'s
     /// comparison of the two paths.
     #[doc(hidden)]
-    pub fn render_at_scalar(&self, pose: Pose, noise_seed: u64, t_s: f64, speed: f64, out: &mut Vec<u8>) {
+    pub fn render_at_scalar(
+        &self,
+        pose: Pose,
+        noise_seed: u64,
+        t_s: f64,
+        speed: f64,
+        out: &mut Vec<u8>,
+    ) {
         self.render_with(pose, noise_seed, t_s, speed, false, out)
     }
 
@@ -575,7 +582,12 @@ mod simd {
     /// `Phantom::displacement` at four tissue points.
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn displacement4(ph: &Phantom, x: __m256d, y: __m256d, pose: Pose) -> (__m256d, __m256d) {
+    unsafe fn displacement4(
+        ph: &Phantom,
+        x: __m256d,
+        y: __m256d,
+        pose: Pose,
+    ) -> (__m256d, __m256d) {
         let (w, h) = (ph.params.width as f64, ph.params.height as f64);
         let a = ph.params.amp_px;
         let f = &ph.field;
@@ -609,7 +621,13 @@ mod simd {
     /// `Phantom::inverse` (5 iterations) at grid nodes `xs` of row `y`,
     /// plus the margin, as `f32`.
     #[target_feature(enable = "avx2")]
-    pub unsafe fn inverse4(ph: &Phantom, xs: [f64; 4], y: f64, pose: Pose, m: f64) -> [(f32, f32); 4] {
+    pub unsafe fn inverse4(
+        ph: &Phantom,
+        xs: [f64; 4],
+        y: f64,
+        pose: Pose,
+        m: f64,
+    ) -> [(f32, f32); 4] {
         let x = _mm256_loadu_pd(xs.as_ptr());
         let y = _mm256_set1_pd(y);
         let (mut x0, mut y0) = (x, y);
@@ -620,8 +638,14 @@ mod simd {
         }
         let mut ox = [0f32; 4];
         let mut oy = [0f32; 4];
-        _mm_storeu_ps(ox.as_mut_ptr(), _mm256_cvtpd_ps(_mm256_add_pd(x0, _mm256_set1_pd(m))));
-        _mm_storeu_ps(oy.as_mut_ptr(), _mm256_cvtpd_ps(_mm256_add_pd(y0, _mm256_set1_pd(m))));
+        _mm_storeu_ps(
+            ox.as_mut_ptr(),
+            _mm256_cvtpd_ps(_mm256_add_pd(x0, _mm256_set1_pd(m))),
+        );
+        _mm_storeu_ps(
+            oy.as_mut_ptr(),
+            _mm256_cvtpd_ps(_mm256_add_pd(y0, _mm256_set1_pd(m))),
+        );
         [0, 1, 2, 3].map(|k| (ox[k], oy[k]))
     }
 
@@ -639,8 +663,14 @@ mod simd {
         let one = _mm256_set1_ps(1.0);
         let (ofx, ofy) = (_mm256_sub_ps(one, fx), _mm256_sub_ps(one, fy));
         _mm256_add_ps(
-            _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(t0, ofx), _mm256_mul_ps(t1, fx)), ofy),
-            _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(t2, ofx), _mm256_mul_ps(t3, fx)), fy),
+            _mm256_mul_ps(
+                _mm256_add_ps(_mm256_mul_ps(t0, ofx), _mm256_mul_ps(t1, fx)),
+                ofy,
+            ),
+            _mm256_mul_ps(
+                _mm256_add_ps(_mm256_mul_ps(t2, ofx), _mm256_mul_ps(t3, fx)),
+                fy,
+            ),
         )
     }
 

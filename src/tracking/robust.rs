@@ -924,7 +924,11 @@ impl AnchoredTracker {
         self.refound_total += stats.refound as u64;
         self.stats = stats;
         if predict {
-            for (m, (p, b)) in self.motion.iter_mut().zip(self.positions.iter().zip(&before)) {
+            for (m, (p, b)) in self
+                .motion
+                .iter_mut()
+                .zip(self.positions.iter().zip(&before))
+            {
                 *m = Point::new(p.x - b.x, p.y - b.y);
             }
         }
@@ -1233,7 +1237,10 @@ impl AnchoredTracker {
         t.ok = state.ok.clone();
         t.motion = match &state.motion {
             Some(m) if m.len() != n => {
-                return bad("motion", format!("{} entries for {n} reference points", m.len()))
+                return bad(
+                    "motion",
+                    format!("{} entries for {n} reference points", m.len()),
+                )
             }
             Some(m) => m.iter().map(|[x, y]| Point::new(x.0, y.0)).collect(),
             None => vec![Point::new(0.0, 0.0); n],
