@@ -175,7 +175,7 @@ fn all_event_kinds() -> Vec<smg::session::records::EventKind> {
             | SourceCheck
             | Quality
             | Suitability => {}
-            | Storage => {}
+            Storage => {}
         }
     }
     all
