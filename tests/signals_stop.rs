@@ -171,3 +171,62 @@ fn a_signal_restores_the_terminal_of_the_session_ui() {
         check_stopped(&dir, &format!("SIG{sig} in the UI"));
     }
 }
+
+/// Whether process `pid` has ended (gone, or a zombie nobody reaped yet).
+fn ended(pid: u32) -> bool {
+    match fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        // `pid (comm) S …`: the state follows the command's closing paren.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state == "Z" || state == "X"),
+    }
+}
+
+/// A terminal that goes away entirely (the tmux server killed, as a dropped
+/// SSH connection takes its pty with it): the session stops as a quit does
+/// and the process ends, instead of spinning for ever in the UI's input
+/// loop, which the dead terminal keeps readable (crossterm issue 793).
+#[test]
+fn a_terminal_that_goes_away_stops_the_session_ui() {
+    if !tmux_available() {
+        assert!(
+            std::env::var("SMG_REQUIRE_ALL").as_deref() != Ok("1"),
+            "tmux is required (SMG_REQUIRE_ALL=1)"
+        );
+        eprintln!("SKIPPED a_terminal_that_goes_away_stops_the_session_ui: no tmux");
+        return;
+    }
+    let root = TempRoot::new("signal-ui-gone");
+    let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
+    let mut t = Tmux::new("siggone");
+    t.start(
+        "sig",
+        &format!(
+            "{BIN} demo --no-display --record --protocol protocols/quick.toml --speed 1 --seed 4 --sessions {}",
+            root.path().display()
+        ),
+    );
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while rows(&dir.join(FIRST)) < 30 {
+        assert!(
+            Instant::now() < deadline,
+            "the trial never started:\n{}",
+            t.screen()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pid = pane_child(&t).expect("the demo's pid");
+    t.cmd(&["kill-server"]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !ended(pid) {
+        if Instant::now() > deadline {
+            let stat = fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+            panic!("smg demo (pid {pid}) still running a minute after its terminal went away: {stat}");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    check_stopped(&dir, "terminal gone");
+}

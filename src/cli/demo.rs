@@ -367,6 +367,8 @@ fn run_tui(a: DemoArgs, outputs: &super::streams::Outputs) -> anyhow::Result<Exi
     outputs.attach(&mut runner)?;
     let inv = SimInvestigator::new(&protocol, cfg.investigator.clone());
     let handle = RunnerHandle::spawn_with(runner, Some(Box::new(inv)));
+    // A terminal that goes away leaves the UI thread stuck: stopped here.
+    signals.watch_terminal(handle.stopper());
     let backend = RunnerBackend::new(&protocol, handle);
     let backend = match display {
         Ok(c) => backend.with_display(c),

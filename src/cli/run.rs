@@ -380,7 +380,10 @@ fn session(
     }
     outputs.attach(&mut runner)?;
     let closing_to = display.as_ref().ok().cloned();
-    let backend = RunnerBackend::new(protocol, RunnerHandle::spawn(runner));
+    let handle = RunnerHandle::spawn(runner);
+    // A terminal that goes away leaves the UI thread stuck: stopped here.
+    signals.watch_terminal(handle.stopper());
+    let backend = RunnerBackend::new(protocol, handle);
     let backend = match display {
         Ok(client) => backend.with_display(client),
         Err(why) => backend.without_display(why),

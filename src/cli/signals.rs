@@ -15,12 +15,24 @@
 //! lowest free descriptors: std has no `dup2`). A terminal that survived
 //! the hang-up (a tmux pane) gets its screen back.
 //!
+//! A terminal that goes away entirely (the SSH connection dropped, the tmux
+//! server killed) is watched for too ([`StopSignals::watch_terminal`]):
+//! crossterm's event loop then spins forever inside `event::poll` (its
+//! issue 793: the dead terminal stays readable, and reads return nothing),
+//! so the UI thread never turns to see a signal. A watchdog thread sees the
+//! hang-up on standard input, stops the runner as a quit does, waits for
+//! it to close the session, and exits with 128 + SIGHUP (or the signal that
+//! came).
+//!
 //! It is not a general signal facility: no other signal is touched, and a
 //! second signal while stopping is not treated differently (SIGKILL remains
 //! the way to stop at once; every row written so far is on disk anyway).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
+
+use crate::session::runner::handle::Stopper;
 
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
@@ -63,6 +75,34 @@ impl StopSignals {
         }
     }
 
+    /// Watches standard input for the terminal's hang-up on a thread of its
+    /// own; when it comes, stops the session through `stopper`, waits for
+    /// the runner to close it (up to a minute: a recording is finished
+    /// first), and ends the process with 128 + the signal that came
+    /// (SIGHUP when none did). A live terminal is never touched: nothing is
+    /// read from it.
+    pub fn watch_terminal(&self, stopper: Stopper) {
+        let caught = self.caught.clone();
+        let spawned = std::thread::Builder::new()
+            .name("smg-tty-watch".into())
+            .spawn(move || loop {
+                std::thread::sleep(Duration::from_millis(200));
+                if !stdin_hung_up() {
+                    continue;
+                }
+                stopper.stop();
+                stopper.wait(Duration::from_secs(60));
+                let sig = match caught.load(Ordering::SeqCst) as i32 {
+                    0 => SIGHUP,
+                    s => s,
+                };
+                std::process::exit(128 + sig);
+            });
+        // Without the watchdog the session still stops on a signal while
+        // the terminal lives; nothing to stop for.
+        drop(spawned);
+    }
+
     /// The exit code after stopping on `sig`: 128 + its number.
     pub fn exit_code(sig: i32) -> std::process::ExitCode {
         std::process::ExitCode::from((128 + sig).clamp(0, 255) as u8)
@@ -81,6 +121,19 @@ impl StopSignals {
 
 /// Points descriptors 1 and 2 at `/dev/null` where they are a terminal:
 /// the terminal hung up (a pipe or a file still takes what is written).
+/// Whether standard input is a terminal that has hung up (its other end
+/// closed): `poll` reports it without anything being read.
+fn stdin_hung_up() -> bool {
+    let mut p = libc::pollfd {
+        fd: 0,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd for the call's duration, no timeout.
+    let n = unsafe { libc::poll(&mut p, 1, 0) };
+    n > 0 && p.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0
+}
+
 fn away_from_the_terminal() {
     use std::io::IsTerminal;
     use std::os::fd::{FromRawFd, IntoRawFd, OwnedFd};

@@ -18,6 +18,7 @@
 //! # }
 //! ```
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -72,6 +73,9 @@ impl Investigator for ChannelInvestigator {
 pub struct RunnerHandle {
     tx: Sender<Command>,
     shared: Arc<Mutex<Snapshot>>,
+    /// Set once the runner has ended and been dropped (its store closed,
+    /// its lock released).
+    done: Arc<AtomicBool>,
     thread: Option<JoinHandle<Result<RunOutcome, RunnerError>>>,
 }
 
@@ -90,6 +94,8 @@ impl RunnerHandle {
         let (tx, rx) = channel();
         let shared = Arc::new(Mutex::new(runner.snapshot()));
         let out = shared.clone();
+        let done = Arc::new(AtomicBool::new(false));
+        let ended = done.clone();
         let thread = std::thread::Builder::new()
             .name("smg-runner".into())
             .spawn(move || {
@@ -112,13 +118,26 @@ impl RunnerHandle {
                     Err(e) => Err(crate::session::error_line::one_line(e)),
                 });
                 *out.lock().unwrap_or_else(|e| e.into_inner()) = snap;
+                // The store is closed and the lock released with the runner.
+                drop(runner);
+                ended.store(true, Ordering::SeqCst);
                 result
             })
             .expect("spawn the runner thread");
         RunnerHandle {
             tx,
             shared,
+            done,
             thread: Some(thread),
+        }
+    }
+
+    /// A way to stop the runner from another thread (a watchdog), and to
+    /// wait for it to have ended.
+    pub fn stopper(&self) -> Stopper {
+        Stopper {
+            tx: self.tx.clone(),
+            done: self.done.clone(),
         }
     }
 
@@ -150,6 +169,34 @@ impl RunnerHandle {
     pub fn join(mut self) -> Result<RunOutcome, RunnerError> {
         let t = self.thread.take().expect("joined once");
         t.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
+    }
+}
+
+/// Stops a [`RunnerHandle`]'s runner from another thread.
+#[derive(Clone)]
+pub struct Stopper {
+    tx: Sender<Command>,
+    done: Arc<AtomicBool>,
+}
+
+impl Stopper {
+    /// Asks the runner to stop after the current frame (as
+    /// [`RunnerHandle::stop`]).
+    pub fn stop(&self) {
+        let _ = self.tx.send(Command::Stop);
+    }
+
+    /// Waits up to `timeout` for the runner to have ended and been dropped
+    /// (store closed, lock released); whether it has.
+    pub fn wait(&self, timeout: Duration) -> bool {
+        let until = Instant::now() + timeout;
+        while !self.done.load(Ordering::SeqCst) {
+            if Instant::now() >= until {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        true
     }
 }
 
