@@ -8,15 +8,15 @@
 //! absent), with the re-finding and the frame-to-frame fallback exercised;
 //! and the batch (`pipeline::track_frames`) against frame by frame.
 
-mod frames_support;
+mod support;
 
-use frames_support::{load, real_clip};
 use opencv::core::Mat;
 use smg::tracking::params::LkParams;
 use smg::tracking::pipeline::track_frames;
 use smg::tracking::robust::{AnchoredTracker, ChainedGuess, FrameStats, RobustParams, Solver};
 use smg::tracking::tracker::PointTracker;
 use smg::tracking::{Point, TrackerConfig, TrackingParams};
+use support::frames::{load, real_clip};
 
 fn points(first: &Mat) -> Vec<Point> {
     let mut pts = smg::tracking::select::select_points(first, 512, 512, &Default::default())

@@ -8,9 +8,8 @@
 //! make points fail the check, be re-found and fall back, so those paths
 //! are covered too. A state that does not fit is refused naming the field.
 
-mod frames_support;
+mod support;
 
-use frames_support::load;
 use opencv::core::Mat;
 use smg::tracking::params::LkParams;
 use smg::tracking::robust::{
@@ -18,6 +17,7 @@ use smg::tracking::robust::{
 };
 use smg::tracking::tracker::{CursorFilterState, CursorMaker};
 use smg::tracking::TrackingParams;
+use support::frames::load;
 
 /// One frame's output, exactly.
 #[derive(Debug, PartialEq)]
@@ -170,7 +170,7 @@ fn a_restored_predicting_tracker_continues_exactly() {
 
 #[test]
 fn a_restored_anchored_tracker_continues_exactly_on_a_real_recording() {
-    let Some(frames) = frames_support::real_clip(
+    let Some(frames) = support::frames::real_clip(
         "a_restored_anchored_tracker_continues_exactly_on_a_real_recording",
         120,
     ) else {

@@ -5,8 +5,7 @@
 //! unskilled or tiny-motion one worse, and the recalibration and not-viable
 //! paths leave their rows.
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -22,7 +21,7 @@ use smg::session::store::{
 };
 use smg::sim::participant::{Profile, Weakness};
 use smg::sim::{read_table, run_demo, DemoConfig, DemoReport};
-use store_support::{csv_rows, TempRoot};
+use support::store::{csv_rows, TempRoot};
 
 const CODEBOOK: &str = include_str!("../docs/codebook.md");
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");

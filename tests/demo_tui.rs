@@ -10,21 +10,20 @@
 //!
 //! Skipped, loudly, when tmux or Xvfb is not installed.
 
-mod display_support;
-mod tui_tmux_support;
-use display_support::support;
-use tui_tmux_support::Tmux;
+mod support;
+
+use support::tui_tmux::Tmux;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use display_support::{Shot, Xvfb, SMG};
+use support::display::{Shot, Xvfb, SMG};
 
 /// The display's cursor colour (docs/display.md).
 const YELLOW: [u8; 3] = [0, 230, 255];
 
 fn tmux_available(test: &str) -> bool {
-    let ok = tui_tmux_support::tmux_available();
+    let ok = support::tui_tmux::tmux_available();
     if !ok {
         support::skip(test, "tmux is not installed (apt-get install tmux)");
     }

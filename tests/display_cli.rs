@@ -2,11 +2,11 @@
 //! behind it, a bad option, a port in use. Each is one line on stderr and
 //! a non-zero exit, never a toolkit abort.
 
-mod display_support;
+mod support;
 
 use std::process::{Command, Output};
 
-use display_support::{Xvfb, SMG};
+use support::display::{Xvfb, SMG};
 
 fn run(args: &[&str], display: Option<&str>) -> Output {
     let mut c = Command::new(SMG);

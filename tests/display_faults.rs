@@ -4,12 +4,12 @@
 //! is restarted by it; a runner that goes away leaves "waiting for the
 //! session", and the next runner is served.
 
-mod display_support;
+mod support;
 
 use std::time::{Duration, Instant};
 
-use display_support::{kill_pid, DisplayProc, Shot, Xvfb, SMG};
 use smg::display::{DisplayClient, DisplayState, DisplayStatus, SpawnOptions};
+use support::display::{kill_pid, DisplayProc, Shot, Xvfb, SMG};
 
 const T: Duration = Duration::from_secs(10);
 const YELLOW: [u8; 3] = [0, 230, 255];

@@ -5,12 +5,12 @@
 //! (median under 5 ms, p99 under a frame) is reported, not asserted, so a
 //! loaded CI machine does not fail the build.
 
-mod display_support;
+mod support;
 
 use std::time::{Duration, Instant};
 
-use display_support::{DisplayProc, Xvfb};
 use smg::display::{DisplayClient, DisplayState};
+use support::display::{DisplayProc, Xvfb};
 
 #[test]
 fn frame_to_screen_latency_at_30_states_per_second() {

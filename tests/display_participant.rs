@@ -11,14 +11,14 @@
 //! - the closing screen stays up after the runner is gone (a display that
 //!   was started by the runner lingers with it, then exits; item 19).
 
-mod display_support;
+mod support;
 
 use std::time::{Duration, Instant};
 
-use display_support::{DisplayProc, Shot, Xvfb};
 use smg::display::{
     DisplayClient, DisplayState, SamDimension, SpawnOptions, SurveyItem, SurveyScale,
 };
+use support::display::{DisplayProc, Shot, Xvfb};
 
 const W: f64 = 1280.0;
 const H: f64 = 720.0;

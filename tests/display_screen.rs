@@ -3,12 +3,12 @@
 //! expected pixel positions and colours are computed here from the
 //! documented formulas, not from the library's layout code.
 
-mod display_support;
+mod support;
 
 use std::time::{Duration, Instant};
 
-use display_support::{DisplayProc, Shot, Xvfb};
 use smg::display::{CalibrationPoint, DisplayClient, DisplayState, GrayImage, PointRole};
+use support::display::{DisplayProc, Shot, Xvfb};
 
 const W: f64 = 1280.0;
 const H: f64 = 720.0;

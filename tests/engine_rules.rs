@@ -5,15 +5,15 @@
 //! practice, the guided 2-DOF right pose, skips, aborts, resume, and trial
 //! metrics against a hand computation.
 
-mod engine_support;
+mod support;
 
-use engine_support::*;
 use smg::protocol::{Pose, Protocol};
 use smg::session::engine::{
     Action, ActionKind, Display, Effect, Engine, HoldCue, Input, PointColour, SessionOutcome,
     TrackedPoint, TrialSummary,
 };
 use smg::session::records::{EventKind, TrialRecord, TrialStatus};
+use support::engine::*;
 
 fn quick() -> Protocol {
     protocol("quick.toml")
@@ -381,7 +381,7 @@ fn a_pose_is_captured_from_a_steady_hold_and_refused_when_the_participant_moved(
         7,
         smg::session::engine::EngineOptions {
             hold: smg::tracking::params::PoseHoldParams::steady(),
-            ..engine_support::options()
+            ..support::engine::options()
         },
     ));
     d.advance_to(&p, "one_dof.BIC.prescribed.trial1.calibrate");

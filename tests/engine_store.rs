@@ -3,15 +3,13 @@
 //! protocol, the session folder is read back, and a crash mid-trial is
 //! resumed with the engine and the store agreeing on the redo's run number.
 
-mod engine_support;
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
-use engine_support::*;
 use smg::session::engine::{Action, Effect, Engine, SessionOutcome, TrialId};
 use smg::session::records::{EventKind, EventRow, SurveyRow, TrialStatus};
 use smg::session::{SessionStatus, StepRef, Store, TrialKey, TrialOutcome, TrialWriter};
-use store_support::{at, new_session, TempRoot};
+use support::engine::*;
+use support::store::{at, new_session, TempRoot};
 
 /// What a runner does with effects, minus the screens.
 struct Sink {

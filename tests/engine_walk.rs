@@ -5,14 +5,14 @@
 //! recalibration limit turning a motion not viable, an interrupted trial
 //! redone under a new run number, and the 2-DOF phase.
 
-mod engine_support;
+mod support;
 
 use std::collections::BTreeMap;
 
-use engine_support::*;
 use smg::protocol::{MotionKind, PlanKind, Pose, Protocol};
 use smg::session::engine::{Action, Effect, Input, TrialId};
 use smg::session::records::{EventKind, TrialStatus};
+use support::engine::*;
 
 /// What the scripted investigator does differently from the plain walk.
 #[derive(Default)]

@@ -8,7 +8,7 @@
 //! Loopback only. If the environment cannot be made, the tests fail and say
 //! why: they never skip.
 
-mod pyigtl_support;
+mod support;
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -18,7 +18,7 @@ use smg::frames::igtl::{IgtlConfig, IgtlSource};
 use smg::frames::synthetic::{default_calibration_frames, SyntheticParams};
 use smg::frames::{FrameSource, SourceEvent, SyntheticSource};
 
-use pyigtl_support::Peer;
+use support::pyigtl::Peer;
 
 /// The peer's last line once it has exited cleanly.
 fn last_line(peer: Peer) -> String {

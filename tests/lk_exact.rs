@@ -6,14 +6,14 @@
 //! (skipped, saying so, where `../shared/data/ultrasound` is absent), with
 //! points near and past the image edges where the derivative borders matter.
 
-mod frames_support;
+mod support;
 
-use frames_support::load;
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
 use smg::tracking::lk::{scharr_region, LkTracker};
 use smg::tracking::params::LkParams;
 use smg::tracking::Point;
+use support::frames::load;
 
 /// Tracks `frames` with `LkTracker` and, at every step, asks plain OpenCV
 /// about the same input points; returns how many point-steps were compared.
@@ -212,7 +212,7 @@ fn other_windows_levels_and_stopping_rules_match_plain_opencv() {
 #[test]
 fn lk_tracker_matches_plain_opencv_on_a_real_recording() {
     let Some(frames) =
-        frames_support::real_clip("lk_tracker_matches_plain_opencv_on_a_real_recording", 150)
+        support::frames::real_clip("lk_tracker_matches_plain_opencv_on_a_real_recording", 150)
     else {
         return;
     };

@@ -7,12 +7,12 @@
 //! `../shared/data/ultrasound` is absent), random images of odd and tiny
 //! sizes, and a frame that is itself a ROI of a larger image.
 
-mod frames_support;
+mod support;
 
-use frames_support::load;
 use opencv::core::{Mat, Point, Size, Vector, BORDER_CONSTANT, BORDER_REFLECT_101, CV_8UC1};
 use opencv::prelude::*;
 use smg::tracking::pyramid;
+use support::frames::load;
 
 /// Every byte of `level` and of the `win`-wide border around it.
 fn bordered(level: &Mat, win: Size) -> Vec<u8> {
@@ -138,7 +138,7 @@ fn a_pyramid_built_over_an_older_one_matches_opencv() {
 
 #[test]
 fn real_recording_matches_opencv() {
-    let Some(frames) = frames_support::real_clip("real_recording_matches_opencv", 4) else {
+    let Some(frames) = support::frames::real_clip("real_recording_matches_opencv", 4) else {
         return;
     };
     for (i, f) in frames.iter().enumerate() {

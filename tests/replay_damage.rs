@@ -10,14 +10,13 @@
 //! (exit 1). Each damage is undone after; the restored folder replays
 //! identical.
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use smg::session::recording::{checksum_lines, read_checksums, recording_names};
-use store_support::{csv_rows, TempRoot};
+use support::store::{csv_rows, TempRoot};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 const TRIAL: &str = "place-BIC_motion-prescribed_run-01";

@@ -14,8 +14,7 @@
 //! the timers cleared a trial that began mid-condition differs.
 //! Replay writes nothing.
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -25,7 +24,7 @@ use smg::session::replay::{replay_session, Verdict};
 use smg::session::store::PROTOCOL_COPY_FILE;
 use smg::sim::participant::Profile;
 use smg::sim::{run_demo, DemoConfig};
-use store_support::{csv_rows, TempRoot};
+use support::store::{csv_rows, TempRoot};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 

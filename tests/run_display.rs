@@ -9,18 +9,18 @@
 //!
 //! Skipped, loudly, when Xvfb is not installed.
 
-mod display_support;
+mod support;
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use display_support::{kill_pid, Shot, Xvfb, SMG};
 use smg::display::{DisplayClient, DisplayFeed, SpawnOptions};
 use smg::session::engine::{Display, SessionOutcome};
 use smg::session::runner::{RunOutcome, RunnerHandle};
 use smg::session::store::TRIALS_FILE;
 use smg::sim::investigator::SimInvestigator;
 use smg::sim::{new_demo_runner, read_table, DemoConfig};
+use support::display::{kill_pid, Shot, Xvfb, SMG};
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
 const T: Duration = Duration::from_secs(20);

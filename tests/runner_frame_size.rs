@@ -17,10 +17,7 @@
 //! goes on, and stopping it leaves it in progress, resumable, its lock
 //! released.
 
-#[path = "store_support.rs"]
-mod store_support;
-
-mod pyigtl_support;
+mod support;
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -31,7 +28,6 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use pyigtl_support::{live_frame, Peer};
 use smg::frames::synthetic::{SyntheticParams, SyntheticSource};
 use smg::frames::{self, FrameSource, SourceUri};
 use smg::protocol::Protocol;
@@ -48,7 +44,8 @@ use smg::sim::read_table;
 use smg::tracking::params::TrackingParams;
 use smg::tui::backend::SessionBackend;
 use smg::tui::runner_backend::RunnerBackend;
-use store_support::TempRoot;
+use support::pyigtl::{live_frame, Peer};
+use support::store::TempRoot;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
 const SIZE: usize = 256;

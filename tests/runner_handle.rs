@@ -3,8 +3,7 @@
 //! with the newest frame) out; refusals show in the status; a stop leaves
 //! the session resumable.
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::time::{Duration, Instant};
 
@@ -13,7 +12,7 @@ use smg::session::runner::{RunOutcome, RunnerHandle, SourceState};
 use smg::session::store::Manifest;
 use smg::sim::investigator::SimInvestigator;
 use smg::sim::{new_demo_runner, DemoConfig};
-use store_support::TempRoot;
+use support::store::TempRoot;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
 

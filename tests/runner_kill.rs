@@ -5,8 +5,7 @@
 //! the interrupted trial (marked so in trials.csv), redoes it under the next
 //! run number and completes the session.
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::fs;
 use std::os::unix::process::ExitStatusExt;
@@ -18,7 +17,7 @@ use chrono::Utc;
 use smg::session::records::{parse_wall, FrameRow};
 use smg::session::store::Manifest;
 use smg::sim::read_table;
-use store_support::TempRoot;
+use support::store::TempRoot;
 
 const FIRST: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01_frames.csv";
 const REDO: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-02_frames.csv";

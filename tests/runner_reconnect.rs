@@ -16,8 +16,7 @@
 //! An investigator who tries to start the trial right after the reconnect
 //! is refused by the engine (the mapping belongs to the lost stream).
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -48,7 +47,7 @@ use smg::sim::read_table;
 use smg::tracking::params::TrackingParams;
 use smg::tui::backend::SessionBackend;
 use smg::tui::runner_backend::RunnerBackend;
-use store_support::TempRoot;
+use support::store::TempRoot;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
 const SIZE: usize = 256;

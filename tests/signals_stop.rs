@@ -5,10 +5,7 @@
 //! in its normal screen with the cursor shown, and the process exits with
 //! 128 + the signal's number; a resume then marks the trial interrupted.
 
-#[path = "store_support.rs"]
-mod store_support;
-#[path = "tui_tmux_support.rs"]
-mod tui_tmux_support;
+mod support;
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -17,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use smg::session::recording::VideoReader;
 use smg::sim::read_table;
-use store_support::TempRoot;
-use tui_tmux_support::{tmux_available, Tmux, BIN};
+use support::store::TempRoot;
+use support::tui_tmux::{tmux_available, Tmux, BIN};
 
 const FIRST: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01_frames.csv";
 
@@ -224,7 +221,9 @@ fn a_terminal_that_goes_away_stops_the_session_ui() {
         if Instant::now() > deadline {
             let stat = fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
             let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
-            panic!("smg demo (pid {pid}) still running a minute after its terminal went away: {stat}");
+            panic!(
+                "smg demo (pid {pid}) still running a minute after its terminal went away: {stat}"
+            );
         }
         std::thread::sleep(Duration::from_millis(100));
     }

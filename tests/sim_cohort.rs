@@ -7,8 +7,7 @@
 //! reproducible from its seed byte for byte; `smg demo --participants N`
 //! makes N sessions with their own seeds and cohorts.
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::path::Path;
 use std::process::Command;
@@ -21,7 +20,7 @@ use smg::sim::cohort::{
     SessionTrials, PLACEMENTS,
 };
 use smg::sim::{read_table, run_demo};
-use store_support::TempRoot;
+use support::store::TempRoot;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 const SHORT: &str = concat!(
@@ -245,7 +244,8 @@ fn participants_n_makes_n_sessions_with_their_own_seeds() {
         (p1.participant.as_str(), p1.cohort.as_str()),
         ("P01", "sci")
     );
-    assert_eq!(sessions[0].width_px, 256.0);
+    // The demo renders at the scanner's 512x512 by default (issue 26).
+    assert_eq!(sessions[0].width_px, 512.0);
     assert_eq!(p1.trials_1d, 1);
     let mae: f64 = trials[0]["mae"].parse().unwrap();
     assert_eq!(p1.placements[0], Some(mae));

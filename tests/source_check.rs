@@ -6,12 +6,12 @@
 //! and stalls found, and the verdict (last line and exit code) follow.
 //! Each streams for a few seconds.
 
-mod pyigtl_support;
+mod support;
 
 use std::path::PathBuf;
 use std::process::Command;
 
-use pyigtl_support::Peer;
+use support::pyigtl::Peer;
 
 struct Check {
     stdout: String,

@@ -7,12 +7,11 @@
 //! the CSV headers and a scratch manifest without `session.json`, and the
 //! next session became `ses-02`).
 
-#[path = "store_support.rs"]
-mod store_support;
+mod support;
 
 use std::process::Command;
 
-use store_support::TempRoot;
+use support::store::TempRoot;
 
 #[test]
 fn a_write_failing_while_the_session_folder_is_made_leaves_nothing_half_made() {

@@ -9,13 +9,11 @@
 //! before the disk filled are all there), and the space the runner held back
 //! for this is given back.
 
-#[path = "store_support.rs"]
-mod store_support;
 mod support;
 
 use std::process::Command;
 
-use store_support::TempRoot;
+use support::store::TempRoot;
 
 fn read_csv(path: &std::path::Path) -> Vec<std::collections::BTreeMap<String, String>> {
     let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

@@ -1,7 +1,6 @@
 //! The session folder a store writes: layout, headers, never overwriting,
 //! label checks, atomic manifest updates, and reading everything back.
 
-#[path = "store_support.rs"]
 mod support;
 
 use std::fs;
@@ -15,7 +14,7 @@ use smg::session::{
     CalibrationRow, EventKind, EventRow, Label, Pose, SessionStatus, StepRef, Store, StoreError,
     SurveyRow, TrialKey, TrialOutcome, TrialStatus,
 };
-use support::{at, csv_rows, frame, new_session, t0, TempRoot, SEGMENTS};
+use support::store::{at, csv_rows, frame, new_session, t0, TempRoot, SEGMENTS};
 
 fn bic() -> TrialKey {
     TrialKey::new("BIC", "prescribed").unwrap()

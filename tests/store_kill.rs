@@ -8,7 +8,6 @@
 //! until it is killed, acknowledging each row on stdout once `write_frame`
 //! (or `enter_step`) has returned.
 
-#[path = "store_support.rs"]
 mod support;
 
 use std::fs;
@@ -20,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use smg::session::store::Manifest;
 use smg::session::{FrameRow, StepRef, Store, TrialKey, TrialStatus};
-use support::{at, frame, new_session, TempRoot};
+use support::store::{at, frame, new_session, TempRoot};
 
 const CHILD_ENV: &str = "SMG_STORE_KILL_CHILD";
 
@@ -174,7 +173,7 @@ fn sigkill_mid_trial_loses_no_acknowledged_row_and_resumes() {
     assert_eq!(it.start_t_s, Some(2.0));
     assert_eq!(r.damaged.len(), usize::from(!rest.is_empty()));
     // The interrupted trial is in trials.csv; the redo gets run 2.
-    let trials = support::csv_rows(&dir.join("trials.csv"));
+    let trials = support::store::csv_rows(&dir.join("trials.csv"));
     assert_eq!(trials.len(), 2);
     assert_eq!(trials[1][7], "interrupted");
     let mut store = r.store;

@@ -2,7 +2,6 @@
 //! and kept, unfinished trials are recorded as interrupted, and the session
 //! goes on where it stopped.
 
-#[path = "store_support.rs"]
 mod support;
 
 use std::fs::{self, OpenOptions};
@@ -14,7 +13,7 @@ use smg::session::{
     DamagedRange, EventKind, EventRow, StepRef, Store, StoreError, TrialKey, TrialOutcome,
     TrialStatus,
 };
-use support::{at, csv_rows, frame, new_session, t0, TempRoot};
+use support::store::{at, csv_rows, frame, new_session, t0, TempRoot};
 
 fn append(path: &Path, bytes: &[u8]) {
     OpenOptions::new()

@@ -7,14 +7,13 @@
 //! markers equal to `events.csv`'s rows, timestamps increasing. Without
 //! python3's venv or PyPI the test skips (fails under SMG_REQUIRE_ALL=1).
 
-#[path = "streams_support.rs"]
 mod support;
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use support::*;
+use support::streams::*;
 
 const TEST: &str = "streams_lsl";
 

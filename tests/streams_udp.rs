@@ -2,14 +2,13 @@
 //! tracked frame, numbered without a gap, and those sent during the trials
 //! carry exactly the per-frame CSVs' values.
 
-#[path = "streams_support.rs"]
 mod support;
 
 use std::net::UdpSocket;
 use std::process::Command;
 use std::time::Duration;
 
-use support::*;
+use support::streams::*;
 
 #[test]
 fn every_tracked_frame_is_one_datagram_and_the_trials_match_the_csvs() {

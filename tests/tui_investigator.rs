@@ -7,7 +7,7 @@
 //! the session's results at the end, and a newer result replacing an older
 //! one. Each assertion fails on the UI as it was before these items.
 
-mod tui_support;
+mod support;
 
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
@@ -18,7 +18,7 @@ use smg::tui::backend::EngineBackend;
 use smg::tui::component::EventState;
 use smg::tui::setup::SetupForm;
 use smg::tui::style::Theme;
-use tui_support::*;
+use support::tui::*;
 
 fn at(id: &str) -> App<EngineBackend> {
     let p = protocol("quick.toml");

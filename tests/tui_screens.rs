@@ -4,7 +4,7 @@
 //! Clock times are masked. A snapshot changes only when the screen does;
 //! review it with `cargo insta review` or by reading the `.snap` file.
 
-mod tui_support;
+mod support;
 
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::KeyCode;
@@ -16,7 +16,7 @@ use smg::tui::app::App;
 use smg::tui::backend::EngineBackend;
 use smg::tui::setup::SetupForm;
 use smg::tui::style::Theme;
-use tui_support::*;
+use support::tui::*;
 
 fn snap(name: &str, app: &App<EngineBackend>) {
     insta::assert_snapshot!(format!("{name}_80x24"), render(app, 80, 24));

@@ -13,20 +13,17 @@
 //!
 //! The tmux tests skip, loudly, only when tmux is not installed.
 
-mod pyigtl_support;
 mod support;
-mod tui_support;
-mod tui_tmux_support;
 
 use std::path::{Path, PathBuf};
 
-use pyigtl_support::Peer;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::Terminal;
 use smg::tui::setup::{SetupForm, SetupScreen};
 use smg::tui::style::Theme;
-use tui_tmux_support::*;
+use support::pyigtl::Peer;
+use support::tui_tmux::*;
 
 /// 30 distinct 64x48 frames for the peer to cycle through.
 fn frames_file(dir: &Path) -> PathBuf {
@@ -225,7 +222,7 @@ fn setup_screen_degrades_a_20_hz_sender_for_a_30_hz_protocol_and_may_start() {
     let mut term = Terminal::new(TestBackend::new(100, 30)).unwrap();
     term.draw(|f| screen.draw(f, Theme { color: false }))
         .unwrap();
-    let s = tui_support::buffer_text(term.backend().buffer());
+    let s = support::tui::buffer_text(term.backend().buffer());
     assert!(
         s.contains("source=degraded reason=\"")
             && s.contains(" Hz delivered, below the protocol's 30 Hz"),

@@ -5,14 +5,13 @@
 //! Drawn on a ratatui TestBackend with the real form.
 
 mod support;
-mod tui_support;
 
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::Terminal;
 use smg::tui::setup::SetupForm;
 use smg::tui::style::Theme;
-use tui_support::buffer_text;
+use support::tui::buffer_text;
 
 fn enter(form: &mut SetupForm) {
     let (_, done) = form.event(KeyEvent::from(KeyCode::Enter));

@@ -12,11 +12,9 @@
 
 mod support;
 
-mod tui_tmux_support;
-
 use std::path::PathBuf;
 
-use tui_tmux_support::*;
+use support::tui_tmux::*;
 
 #[test]
 fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {

@@ -16,13 +16,11 @@
 
 mod support;
 
-mod tui_tmux_support;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use tui_tmux_support::*;
+use support::tui_tmux::*;
 
 /// The pose hold this walk runs with (`--pose-hold`): shorter than the
 /// default 3 s to keep the test short; the walk waits for the screen to say

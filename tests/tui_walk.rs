@@ -6,7 +6,7 @@
 //! the keys asked for: the survey codes typed, the note, the aborted and
 //! redone trial, the pause, every trial complete.
 
-mod tui_support;
+mod support;
 
 use ratatui::crossterm::event::KeyCode;
 use smg::session::engine::{Action, Effect, HoldCue, SessionOutcome};
@@ -15,7 +15,7 @@ use smg::tui::app::Modal;
 use smg::tui::component::EventState;
 use smg::tui::forms::ItemKind;
 use smg::tui::screens::Screen;
-use tui_support::*;
+use support::tui::*;
 
 /// The help bar lists this key (so the screen says to press it).
 fn listed(app: &smg::tui::app::App<smg::tui::backend::EngineBackend>, k: KeyCode) -> bool {

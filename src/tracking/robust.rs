@@ -44,19 +44,7 @@ use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, scharr_region
 use super::lkflow;
 use super::mapping::Point;
 use super::params::LkParams;
-
-/// How the per-point terms of eq. (1) are combined.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Aggregate {
-    /// The paper's plain mean.
-    Mean,
-    /// The median.
-    Median,
-    /// The mean of what is left after dropping this fraction of the terms at
-    /// each end (0.25: the interquartile mean).
-    Trimmed(f64),
-}
+pub use super::params::{Aggregate, ChainedGuess, OneEuroParams, RobustParams};
 
 impl Aggregate {
     /// Combines `values` (not empty).
@@ -88,32 +76,6 @@ pub fn quantile(values: &[f64], q: f64) -> f64 {
         v[i] * (1.0 - fr) + v[i + 1] * fr
     } else {
         v[i]
-    }
-}
-
-/// One Euro filter parameters (Casiez, Roussel & Vogel 2012): a low-pass
-/// whose cutoff rises with speed, so that it smooths jitter at rest and lags
-/// little during motion.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct OneEuroParams {
-    /// Cutoff at rest, Hz.
-    pub min_cutoff_hz: f64,
-    /// Cutoff added per unit of speed (cursor fractions per second), Hz.
-    pub beta: f64,
-    /// Cutoff of the speed estimate, Hz.
-    pub d_cutoff_hz: f64,
-}
-
-impl Default for OneEuroParams {
-    fn default() -> Self {
-        // Chosen by `smg bench accuracy --ablation`: against 2 Hz / 8 and
-        // 1 Hz / 4 it keeps most of the jitter reduction at rest with a
-        // quarter of the lag (README).
-        Self {
-            min_cutoff_hz: 3.0,
-            beta: 30.0,
-            d_cutoff_hz: 1.0,
-        }
     }
 }
 
@@ -169,81 +131,6 @@ impl OneEuro {
     /// Puts the filter in a state [`OneEuro::state`] gave.
     pub fn set_state(&mut self, s: Option<[f64; 3]>) {
         self.last = s.map(|[t, x, dx]| (t, x, dx));
-    }
-}
-
-/// Parameters of the anchored tracker. Each part can be switched off, which
-/// is how the accuracy bench measures what it buys.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RobustParams {
-    /// Re-track every point from the reference frame every frame.
-    pub anchor: bool,
-    /// Forward–backward check: a point whose backward track lands further
-    /// than this from its reference position is rejected, px.
-    pub fb_max_px: f64,
-    /// Look for rejected points again where their neighbours say.
-    pub refind: bool,
-    /// Width of the neighbour weighting, px.
-    pub neighbour_sigma_px: f64,
-    /// Fewest points (and fraction of them) that must pass the check for the
-    /// anchored positions to be used; fewer: frame-to-frame positions.
-    pub min_anchored: usize,
-    pub min_anchored_frac: f64,
-    /// How the per-point terms are combined.
-    pub aggregate: Aggregate,
-    /// The smoothing filter, or none.
-    pub filter: Option<OneEuroParams>,
-    /// Every calibration pose a reference (issue #22): the frames of the
-    /// other calibration poses (up, down or right, and the neutral capture)
-    /// are references too, with the points where the calibration found
-    /// them. Each frame is re-tracked from the reference its points are
-    /// nearest first; points that fail the forward–backward check there
-    /// are tried from the others, nearest first. Off by default; absent
-    /// from manifests written before it existed (off). Only `smg track`
-    /// and `smg bench accuracy` (offline tracking, `offline`) give the
-    /// tracker its extra references so far.
-    #[serde(default)]
-    pub multi_reference: bool,
-    /// How the guess the reference solve starts from is made (step 1).
-    /// Absent from manifests written before it existed (`Lk`, what they
-    /// ran).
-    #[serde(default)]
-    pub chained: ChainedGuess,
-}
-
-/// The guess each frame's anchored solve starts from (module docs, step 1).
-/// The guess changes where LK starts, so any choice but `Lk` changes the
-/// numbers; `smg bench accuracy --ablation` measures them (README).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ChainedGuess {
-    /// Frame-to-frame LK from the last accepted positions with the LK
-    /// parameters (every level): the default.
-    #[default]
-    Lk,
-    /// Frame-to-frame LK on the finest `n` pyramid levels only (1: the
-    /// full-size image alone); frame-to-frame motion is small.
-    Levels(u32),
-    /// No frame-to-frame solve: the last accepted positions moved on by
-    /// their last frame's motion. The frame-to-frame solve is made only
-    /// when the frame falls back to it (too few points pass the check).
-    Predict,
-}
-
-impl Default for RobustParams {
-    fn default() -> Self {
-        Self {
-            anchor: true,
-            fb_max_px: 1.0,
-            refind: true,
-            neighbour_sigma_px: 80.0,
-            min_anchored: 4,
-            min_anchored_frac: 0.3,
-            aggregate: Aggregate::Trimmed(0.25),
-            filter: Some(OneEuroParams::default()),
-            multi_reference: false,
-            chained: ChainedGuess::Lk,
-        }
     }
 }
 

@@ -1,6 +1,10 @@
-//! Shared by the integration tests (a module tree under `tests/support/`,
-//! included with `mod support;` or, from another support file,
-//! `#[path = "support/mod.rs"]`; not a test target of its own).
+//! Shared by the integration tests: one module tree under `tests/support/`,
+//! included by every test that needs it with `mod support;` (cargo builds
+//! no test target of its own from a sub-folder). Its parts: `store` (temp
+//! sessions roots, store rows), `engine`, `tui` (TestBackend drivers),
+//! `tui_tmux` (the one tmux driver), `display` (Xvfb), `frames`, `pyigtl`
+//! and `streams` (test peers), `data` (the `smg()` builder and the demo of
+//! the data-manager tests), `patch` (invalid protocol fixtures).
 //!
 //! [`skip`] is the one way a test skips for a missing tool or data folder:
 //! it says so on stderr (`SKIPPED <test>: <why>`) and the test returns, as
@@ -8,6 +12,15 @@
 //! sets after installing every tool, and CI has `../shared/`) it fails the
 //! test instead, so nothing is skipped unseen.
 #![allow(dead_code)]
+
+pub mod display;
+pub mod engine;
+pub mod frames;
+pub mod pyigtl;
+pub mod store;
+pub mod streams;
+pub mod tui;
+pub mod tui_tmux;
 
 use std::path::PathBuf;
 

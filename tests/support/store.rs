@@ -1,5 +1,5 @@
-//! Helpers shared by the `store_*` integration tests (included with
-//! `#[path]`; as a test target of its own it holds no tests).
+//! Store helpers of the integration tests (`support::store`): a temporary
+//! sessions root removed on drop, fixed times, a new session, rows.
 #![allow(dead_code)]
 
 use std::collections::BTreeMap;

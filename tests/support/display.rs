@@ -4,9 +4,6 @@
 //! screenshot tool is needed), and `smg display` started on it.
 #![allow(dead_code)]
 
-#[path = "support/mod.rs"]
-pub mod support;
-
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -47,7 +44,7 @@ impl Xvfb {
         let mut child = match spawned {
             Ok(c) => c,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                support::skip(
+                crate::support::skip(
                     test,
                     "the Xvfb binary is not installed (apt-get install xvfb)",
                 );

@@ -3,9 +3,6 @@
 //! `SMG_ULTRASOUND_DATA`), which a test skips, saying so, where it is
 //! absent.
 
-#[path = "support/mod.rs"]
-pub mod support;
-
 use opencv::core::Mat;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
 
@@ -26,10 +23,10 @@ pub fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {
 /// Up to `limit` frames of the isometric contraction clip in its muscle
 /// ROI, or None (with a SKIPPED line naming `test`) where it is absent.
 pub fn real_clip(test: &str, limit: usize) -> Option<Vec<Mat>> {
-    let dir = support::ultrasound_dir_or_skip(test)?;
+    let dir = crate::support::ultrasound_dir_or_skip(test)?;
     let clip = dir.join("drazan2019_mg_isometric_max_01_push_01.mp4");
     if !clip.exists() {
-        support::skip(test, &format!("{} not found", clip.display()));
+        crate::support::skip(test, &format!("{} not found", clip.display()));
         return None;
     }
     let roi = Roi::parse("210,43,727,578").unwrap();
