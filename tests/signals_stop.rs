@@ -216,7 +216,7 @@ fn a_terminal_that_goes_away_stops_the_session_ui() {
     }
     let pid = pane_child(&t).expect("the demo's pid");
     t.cmd(&["kill-server"]);
-    let deadline = Instant::now() + Duration::from_secs(60);
+    let deadline = Instant::now() + Duration::from_secs(180);
     while !ended(pid) {
         if Instant::now() > deadline {
             let stat = fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
@@ -225,6 +225,11 @@ fn a_terminal_that_goes_away_stops_the_session_ui() {
                 "smg demo (pid {pid}) still running a minute after its terminal went away: {stat}"
             );
         }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // A zombie leader may show before the last thread is gone.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while dir.join(".lock").exists() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(100));
     }
     check_stopped(&dir, "terminal gone");

@@ -172,7 +172,10 @@ fn titles_show_placement_motion_trial_and_run_not_ids() {
     assert!(!s.contains("one_dof."), "no internal ids:\n{s}");
     tick(&mut a, 9.0);
     let s = render(&a, 80, 24);
-    assert!(s.contains("BIC prescribed · run 1 — complete"), "{s}");
+    assert!(
+        s.contains("BIC prescribed · trial 1 of 1 · run 1 — complete"),
+        "{s}"
+    );
     walk_to(&mut a, "two_dof.task.workspace");
     let s = render(&a, 120, 40);
     assert!(s.contains("┌ 2-DOF task · 2-DOF workspace at "), "{s}");
@@ -380,7 +383,7 @@ fn a_newer_result_replaces_an_older_one() {
     tick(&mut a, 3.0 + 11.0);
     assert_eq!(a.modal, Some(Modal::Result(1)));
     let s = render(&a, 80, 24);
-    assert!(s.contains("EXT prescribed · run 1"), "{s}");
+    assert!(s.contains("EXT prescribed · trial 1 of 1 · run 1"), "{s}");
     assert!(braille_in(&s, 0..24) > 20, "a chart with its trace:\n{s}");
 }
 

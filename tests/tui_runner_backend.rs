@@ -198,8 +198,11 @@ fn a_refused_intake_commit_records_nothing_and_the_corrected_one_records_each_it
     app.backend.send(Action::Confirm).unwrap();
     wait_for(&mut app, "intake");
     type_age(&mut app, "12");
-    let (is_err, msg) = app.message.clone().expect("the commit is refused");
-    assert!(is_err && msg.contains("12 is outside"), "{msg}");
+    // Refused: at the field since issue 15 item 6 (the form shows why), or
+    // at the commit; either way the session stays at intake.
+    if let Some((is_err, msg)) = app.message.clone() {
+        assert!(is_err && msg.contains("12 is outside"), "{msg}");
+    }
     assert_eq!(app.snap.view.prompt.step_id, "intake");
     type_age(&mut app, "34");
     wait_for(&mut app, "intake_sam.sam");

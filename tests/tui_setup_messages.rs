@@ -52,10 +52,12 @@ fn a_long_labels_reason_is_wrapped_whole_never_cut() {
             shown.contains(&words(&why)),
             "at {w}x{h} the reason is not shown whole:\n{why}\n{screen}"
         );
-        // The key bar stays on the last row (at 40 columns it is cut
-        // after its first keys, as without a message).
+        // The key bar stays at the bottom, whole: it wraps at 40 columns
+        // (issue 15 item 7), so its last key ends the screen.
         let last = screen.lines().last().unwrap_or_default();
-        assert!(last.contains("Bksp delete"), "{w}x{h}:\n{screen}");
+        assert!(last.contains("Esc leave"), "{w}x{h}:\n{screen}");
+        let bar: Vec<&str> = screen.lines().rev().take(3).collect();
+        assert!(bar.concat().contains("Bksp delete"), "{w}x{h}:\n{screen}");
     }
 }
 

@@ -108,6 +108,10 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
         s.lines()
             .any(|l| l.contains("points tracked: ") && !l.contains("points tracked: 0 "))
     });
+    assert!(s.contains("points tracked: "), "{s}");
+    // The capture key comes once the engine has the calibration's first
+    // tracked points (the tracker's status may show them a frame earlier).
+    let s = t.wait("the capture key", |s| help(s).contains("c capture neutral"));
     assert!(help(&s).contains("c capture neutral"), "{s}");
     t.key("c");
     // The default 3 s hold: its countdown, then how it ended.

@@ -77,7 +77,7 @@ impl StopSignals {
 
     /// Watches standard input for the terminal's hang-up on a thread of its
     /// own; when it comes, stops the session through `stopper`, waits for
-    /// the runner to close it (up to a minute: a recording is finished
+    /// the runner to close it (up to five minutes: a recording is finished
     /// first), and ends the process with 128 + the signal that came
     /// (SIGHUP when none did). A live terminal is never touched: nothing is
     /// read from it.
@@ -91,7 +91,7 @@ impl StopSignals {
                     continue;
                 }
                 stopper.stop();
-                stopper.wait(Duration::from_secs(60));
+                stopper.wait(Duration::from_secs(300));
                 let sig = match caught.load(Ordering::SeqCst) as i32 {
                     0 => SIGHUP,
                     s => s,

@@ -1660,9 +1660,22 @@ impl Engine {
                 .collect();
             (Some(metrics::trial_errors(&run.frames, &segments)), None)
         };
+        let trial_of = step.trial.map(|n| {
+            let total = self
+                .plan
+                .iter()
+                .filter(|s| {
+                    matches!(s.kind, PlanKind::Trial { .. })
+                        && s.placement == step.placement
+                        && s.motion == step.motion
+                })
+                .count();
+            (n, total as u32)
+        });
         self.out.push(Effect::FinishTrial(TrialSummary {
             id: run.id,
             run: run.run,
+            trial_of,
             status,
             start_t_s: run.t0,
             end_t_s,

@@ -165,6 +165,7 @@ fn summary(id: TrialId, r: &TrialRecord) -> TrialSummary {
     TrialSummary {
         id,
         run: r.run.unwrap_or(0),
+        trial_of: None,
         status: r.status,
         start_t_s: r.start_t_s.unwrap_or(0.0),
         end_t_s: r.end_t_s.unwrap_or(0.0),

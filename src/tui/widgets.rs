@@ -256,8 +256,11 @@ pub fn draw_trial_result(f: &mut Frame, area: Rect, trial: &FinishedTrial, theme
     .areas(area);
     let chart = Chart::new(datasets)
         .block(Block::default().borders(Borders::ALL).title(format!(
-            " {} · run {} — {} ",
+            " {}{} · run {} — {} ",
             trial_name(&s.id),
+            s.trial_of
+                .map(|(n, total)| format!(" · trial {n} of {total}"))
+                .unwrap_or_default(),
             s.run,
             status_word(s.status)
         )))

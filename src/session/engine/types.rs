@@ -185,6 +185,10 @@ pub struct TrialId {
 pub struct TrialSummary {
     pub id: TrialId,
     pub run: u32,
+    /// Trial n of N of its placement and motion (1-D trials), for titles;
+    /// `None` for 2-DOF tasks and for trials read back from `trials.csv`,
+    /// which does not number them.
+    pub trial_of: Option<(u32, u32)>,
     pub status: TrialStatus,
     pub start_t_s: f64,
     pub end_t_s: f64,
