@@ -108,6 +108,32 @@ fn a_signal_stops_the_headless_demo_as_a_quit_does() {
     }
 }
 
+/// `smg demo`'s terminal UI in tmux, recording at real speed, once its
+/// first trial has 30 rows on disk: the sessions root (removed on drop),
+/// the session folder and the tmux server.
+fn ui_demo_in_its_first_trial(tag: &str) -> (TempRoot, PathBuf, Tmux) {
+    let root = TempRoot::new(&format!("signal-{tag}"));
+    let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
+    let mut t = Tmux::new(&format!("sig{}", tag.replace('-', "")));
+    t.start(
+        "sig",
+        &format!(
+            "{BIN} demo --no-display --record --protocol protocols/quick.toml --speed 1 --seed 4 --sessions {}",
+            root.path().display()
+        ),
+    );
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while rows(&dir.join(FIRST)) < 30 {
+        assert!(
+            Instant::now() < deadline,
+            "the trial never started:\n{}",
+            t.screen()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    (root, dir, t)
+}
+
 /// The pid of the process the pane's shell runs.
 fn pane_child(t: &Tmux) -> Option<u32> {
     let out = t.cmd(&["display-message", "-p", "-t", &t.session, "#{pane_pid}"]);
@@ -119,33 +145,13 @@ fn pane_child(t: &Tmux) -> Option<u32> {
 #[test]
 fn a_signal_restores_the_terminal_of_the_session_ui() {
     if !tmux_available() {
-        assert!(
-            std::env::var("SMG_REQUIRE_ALL").as_deref() != Ok("1"),
-            "tmux is required (SMG_REQUIRE_ALL=1)"
+        return support::skip(
+            "a_signal_restores_the_terminal_of_the_session_ui",
+            "no tmux",
         );
-        eprintln!("SKIPPED a_signal_restores_the_terminal_of_the_session_ui: no tmux");
-        return;
     }
     for (sig, code) in [("TERM", 143), ("HUP", 129)] {
-        let root = TempRoot::new(&format!("signal-ui-{sig}"));
-        let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
-        let mut t = Tmux::new(&format!("sig{sig}"));
-        t.start(
-            "sig",
-            &format!(
-                "{BIN} demo --no-display --record --protocol protocols/quick.toml --speed 1 --seed 4 --sessions {}",
-                root.path().display()
-            ),
-        );
-        let deadline = Instant::now() + Duration::from_secs(120);
-        while rows(&dir.join(FIRST)) < 30 {
-            assert!(
-                Instant::now() < deadline,
-                "the trial never started:\n{}",
-                t.screen()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        let (_root, dir, t) = ui_demo_in_its_first_trial(&format!("ui-{sig}"));
         let alt = |t: &Tmux| {
             let o = t.cmd(&[
                 "display-message",
@@ -188,32 +194,9 @@ fn ended(pid: u32) -> bool {
 #[test]
 fn a_terminal_that_goes_away_stops_the_session_ui() {
     if !tmux_available() {
-        assert!(
-            std::env::var("SMG_REQUIRE_ALL").as_deref() != Ok("1"),
-            "tmux is required (SMG_REQUIRE_ALL=1)"
-        );
-        eprintln!("SKIPPED a_terminal_that_goes_away_stops_the_session_ui: no tmux");
-        return;
+        return support::skip("a_terminal_that_goes_away_stops_the_session_ui", "no tmux");
     }
-    let root = TempRoot::new("signal-ui-gone");
-    let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
-    let mut t = Tmux::new("siggone");
-    t.start(
-        "sig",
-        &format!(
-            "{BIN} demo --no-display --record --protocol protocols/quick.toml --speed 1 --seed 4 --sessions {}",
-            root.path().display()
-        ),
-    );
-    let deadline = Instant::now() + Duration::from_secs(120);
-    while rows(&dir.join(FIRST)) < 30 {
-        assert!(
-            Instant::now() < deadline,
-            "the trial never started:\n{}",
-            t.screen()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (_root, dir, t) = ui_demo_in_its_first_trial("ui-gone");
     let pid = pane_child(&t).expect("the demo's pid");
     t.cmd(&["kill-server"]);
     let deadline = Instant::now() + Duration::from_secs(180);
