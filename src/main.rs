@@ -56,7 +56,10 @@ fn main() -> ExitCode {
     match smg::cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("smg: {}", smg::cli::one_line(&e));
+            // Not eprintln!: it panics when standard error is a terminal
+            // that has gone away (an SSH connection dropped mid-session).
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "smg: {}", smg::cli::one_line(&e));
             ExitCode::from(1)
         }
     }

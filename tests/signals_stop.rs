@@ -217,3 +217,95 @@ fn a_terminal_that_goes_away_stops_the_session_ui() {
     }
     check_stopped(&dir, "terminal gone");
 }
+
+/// A terminal whose other end closes (as an SSH server's pty does when the
+/// connection drops) with no hang-up signal sent: here the demo's terminal
+/// is a pty the test made, not its controlling terminal, so only the failed
+/// reads and writes tell. The UI's loop then ends on a failed draw, and
+/// leaving a dead terminal must not panic (ratatui's own restore reports a
+/// failure with `eprintln!`, which panics on it, and a panic inside the
+/// panic hook aborts the process with the session's lock still held and
+/// its recording unfinished: seen in CI). The session stops as a quit does.
+#[test]
+fn a_terminal_whose_other_end_closes_stops_the_session_ui() {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let root = TempRoot::new("signal-pty-closed");
+    let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
+    let (mut master, mut slave) = (-1, -1);
+    let size = libc::winsize {
+        ws_row: 40,
+        ws_col: 120,
+        ws_xpixel: 0,
+        ws_ypixel: 0,
+    };
+    // SAFETY: two out-parameters for the descriptors, no name, default
+    // terminal attributes, a valid window size.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            &size,
+        )
+    };
+    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+    for fd in [master, slave] {
+        // Not inherited by the demo: a master it held open would keep its
+        // terminal alive after the test closes its own.
+        // SAFETY: a descriptor just opened, a flag set on it.
+        assert_eq!(
+            unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) },
+            0
+        );
+    }
+    // SAFETY: both descriptors were just opened and are owned here alone.
+    let (master, slave) = unsafe { (OwnedFd::from_raw_fd(master), OwnedFd::from_raw_fd(slave)) };
+    let mut child = Command::new(BIN)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "demo",
+            "--no-display",
+            "--record",
+            "--protocol",
+            "protocols/quick.toml",
+        ])
+        .args(["--speed", "1", "--seed", "4", "--sessions"])
+        .arg(root.path())
+        .env("TERM", "xterm-256color")
+        .stdin(Stdio::from(slave.try_clone().unwrap()))
+        .stdout(Stdio::from(slave.try_clone().unwrap()))
+        .stderr(Stdio::from(slave))
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while rows(&dir.join(FIRST)) < 30 {
+        assert!(Instant::now() < deadline, "the trial never started");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the demo ended before its first trial"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Nobody has read the UI's output: its writes may be blocked on a full
+    // pty, as over a congested connection. Closing the master ends them.
+    drop(master);
+    let deadline = Instant::now() + Duration::from_secs(180);
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("smg demo still running three minutes after its terminal closed");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(
+        status.signal(),
+        None,
+        "the demo was killed by a signal (an abort is SIGABRT): {status:?}"
+    );
+    check_stopped(&dir, "pty closed");
+}

@@ -8,9 +8,16 @@
 //! `source_check` (the live source's check before a session), `widgets`
 //! (preview, charts, overview), `style` (colours, NO_COLOR).
 //!
-//! This module owns the terminal: [`run_session`] enters it with
-//! `ratatui::init()` (which also restores it on panic) and always restores
-//! it on the way out. It does not write session files or track frames.
+//! This module owns the terminal: [`run_session`] enters it (raw mode,
+//! the alternate screen, a panic hook that restores it) and always restores
+//! it on the way out. Nothing it does on the way out may panic on a
+//! terminal that has gone away (an SSH connection dropped): ratatui's own
+//! hook and its `Terminal`'s drop report a failed restore with
+//! `eprintln!`, which panics when standard error is that dead terminal, and
+//! a panic inside the panic hook aborts the process, leaving the session's
+//! lock and its recording unfinished. So the hook here ignores a failed
+//! restore, and a terminal whose cursor cannot be shown again is not
+//! dropped ([`leave`]). It does not write session files or track frames.
 
 pub mod app;
 pub mod backend;
@@ -40,7 +47,7 @@ const UI_FPS: u64 = 30;
 /// investigator leaves (`None`). While a source check runs the screen is
 /// redrawn at the UI's rate.
 pub fn run_setup(screen: SetupScreen) -> anyhow::Result<Option<SetupDone>> {
-    let mut terminal = ratatui::init();
+    let mut terminal = enter()?;
     let theme = Theme::from_env();
     let mut screen = screen;
     let result = (|| -> anyhow::Result<Option<SetupDone>> {
@@ -65,9 +72,7 @@ pub fn run_setup(screen: SetupScreen) -> anyhow::Result<Option<SetupDone>> {
             }
         }
     })();
-    // Not ratatui::restore(): its error goes to eprintln!, which panics on
-    // a terminal that hung up (SIGHUP); a failed restore is not fatal.
-    let _ = ratatui::try_restore();
+    leave(terminal);
     result
 }
 
@@ -95,7 +100,7 @@ pub fn run_session_until<B: SessionBackend>(
     done: &mut dyn FnMut(&mut App<B>) -> bool,
     redraws: Option<&AtomicU64>,
 ) -> anyhow::Result<()> {
-    let mut terminal = ratatui::init();
+    let mut terminal = enter()?;
     let result = (|| -> anyhow::Result<()> {
         while !app.quit && !done(app) {
             terminal.draw(|f| app.draw(f))?;
@@ -120,8 +125,38 @@ pub fn run_session_until<B: SessionBackend>(
         }
         Ok(())
     })();
-    // Not ratatui::restore(): its error goes to eprintln!, which panics on
-    // a terminal that hung up (SIGHUP); a failed restore is not fatal.
-    let _ = ratatui::try_restore();
+    leave(terminal);
     result
+}
+
+/// Enters the terminal: raw mode and the alternate screen, with a panic
+/// hook (installed once) that restores the terminal before the panic is
+/// reported. Not `ratatui::init()`: its hook reports a failed restore with
+/// `eprintln!`, which panics on a terminal that went away, inside the hook,
+/// and so aborts the process before the session is closed.
+fn enter() -> anyhow::Result<ratatui::DefaultTerminal> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let report = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            // A failed restore is not fatal; the report (std's hook writes
+            // and ignores a failed write) follows.
+            let _ = ratatui::try_restore();
+            report(info);
+        }));
+    });
+    Ok(ratatui::try_init()?)
+}
+
+/// Leaves the terminal: the normal screen, cooked mode and the cursor back,
+/// each failure ignored (the terminal may have hung up). A terminal whose
+/// cursor cannot be shown is gone: it is forgotten, not dropped, because
+/// ratatui's `Terminal` drop would report that failure with `eprintln!`,
+/// which panics on it (what is leaked is a screen buffer, once, as the
+/// process ends).
+fn leave(mut terminal: ratatui::DefaultTerminal) {
+    let _ = ratatui::try_restore();
+    if terminal.show_cursor().is_err() {
+        std::mem::forget(terminal);
+    }
 }
