@@ -626,7 +626,13 @@ fn read_acks(mut reader: BufReader<TcpStream>, alive: Arc<AtomicBool>, inner: Ar
                 }
             }
             Ok(Some(Reply::Error { message })) => {
-                eprintln!("smg: the display rejected a state: {message}");
+                // Not eprintln!: it panics when stderr is a terminal that
+                // has gone away.
+                use std::io::Write;
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "smg: the display rejected a state: {message}"
+                );
             }
             Ok(Some(Reply::Hello { .. })) => {}
             Ok(None) | Err(_) => break,
