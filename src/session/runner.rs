@@ -579,10 +579,37 @@ fn reserve_path(session_dir: &std::path::Path) -> Option<PathBuf> {
     Some(root.join(format!(".smg-reserve-{}", std::process::id())))
 }
 
+/// Removes the reserves of smg processes that are gone (a SIGKILL or a
+/// power cut leaves the file behind) from the sessions folder `root`; a
+/// live process's reserve is kept. Failures are ignored: a stale file
+/// costs 2 MiB, not data.
+fn remove_stale_reserves(root: &std::path::Path) {
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(".smg-reserve-"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !std::path::Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Writes the reserve; `None` when that fails (then nothing is held back).
+/// Reserves left by processes that are gone are removed first.
 fn make_reserve(session_dir: &std::path::Path) -> Option<PathBuf> {
     use std::io::Write;
     let path = reserve_path(session_dir)?;
+    if let Some(root) = path.parent() {
+        remove_stale_reserves(root);
+    }
     let written = std::fs::OpenOptions::new()
         .write(true)
         .create(true)
@@ -1697,4 +1724,40 @@ fn frame_stats(since: &Counts, now: &Counts, trial: bool) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_reserve_removes_those_of_processes_that_are_gone() {
+        let root = std::env::temp_dir().join(format!("smg-reserve-test-{}", std::process::id()));
+        let ses = root.join("sub-P01").join("ses-01");
+        std::fs::create_dir_all(&ses).unwrap();
+        // Beyond any pid Linux hands out (pid_max is at most 2^22): gone.
+        let gone = root.join(".smg-reserve-4000000000");
+        // Process 1 always runs: another smg's reserve for all we know.
+        let live = root.join(".smg-reserve-1");
+        let other = root.join(".smg-reserve-notes");
+        for p in [&gone, &live, &other] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        let mine = make_reserve(&ses).expect("the reserve is written");
+        assert_eq!(
+            mine,
+            root.join(format!(".smg-reserve-{}", std::process::id()))
+        );
+        assert_eq!(
+            std::fs::metadata(&mine).unwrap().len(),
+            RESERVE_BYTES as u64
+        );
+        assert!(
+            !gone.exists(),
+            "the reserve of a process that is gone stays"
+        );
+        assert!(live.exists(), "a live process's reserve was removed");
+        assert!(other.exists(), "a file not named for a pid was removed");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }
