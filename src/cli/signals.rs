@@ -99,8 +99,16 @@ impl StopSignals {
                 std::process::exit(128 + sig);
             });
         // Without the watchdog the session still stops on a signal while
-        // the terminal lives; nothing to stop for.
-        drop(spawned);
+        // the terminal lives, but not when the terminal goes away: say so,
+        // before the UI takes the screen.
+        if let Err(e) = spawned {
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "smg: the terminal is not watched for a hang-up ({e}): if the connection drops, \
+                 the session stops only when the runner's process is signalled"
+            );
+        }
     }
 
     /// The exit code after stopping on `sig`: 128 + its number.
