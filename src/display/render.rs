@@ -129,32 +129,59 @@ pub(super) fn text_centred(
     if text.is_empty() {
         return Ok(());
     }
-    // Hershey fonts are about 22 px tall at scale 1.
-    let mut scale = height / 22.0;
-    let mut thickness = ((scale * 2.0).round() as i32).max(1);
-    let mut base = 0;
-    let mut size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
-    let max_w = 0.9 * screen.width as f64;
-    if size.width as f64 > max_w {
-        scale *= max_w / size.width as f64;
-        thickness = ((scale * 2.0).round() as i32).max(1);
-        size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
-    }
+    let fit = Fitted::new(text, height, 0.9 * screen.width as f64)?;
     let org = Point::new(
-        ((screen.width as i32 - size.width) / 2).max(0),
-        (cy + size.height as f64 / 2.0).round() as i32,
+        ((screen.width as i32 - fit.size.width) / 2).max(0),
+        (cy + fit.size.height as f64 / 2.0).round() as i32,
     );
-    imgproc::put_text(
-        canvas,
-        text,
-        org,
-        FONT,
-        scale,
-        colour(c),
-        thickness,
-        imgproc::LINE_AA,
-        false,
-    )
+    fit.put(canvas, text, org, c)
+}
+
+/// A line of text sized for the display: the Hershey font's scale and
+/// stroke for a capital height of about `height` px, shrunk to `max_w` px
+/// wide where it is wider; every text on the participant's screen is
+/// sized so (here and in `survey`), each placed by its caller.
+pub(super) struct Fitted {
+    scale: f64,
+    thickness: i32,
+    /// The text's size at that scale, px.
+    pub size: Size,
+}
+
+impl Fitted {
+    pub fn new(text: &str, height: f64, max_w: f64) -> opencv::Result<Fitted> {
+        // Hershey fonts are about 22 px tall at scale 1.
+        let mut scale = height / 22.0;
+        let mut thickness = ((scale * 2.0).round() as i32).max(1);
+        let mut base = 0;
+        let mut size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
+        if size.width as f64 > max_w {
+            scale *= max_w / size.width as f64;
+            thickness = ((scale * 2.0).round() as i32).max(1);
+            size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
+        }
+        Ok(Fitted {
+            scale,
+            thickness,
+            size,
+        })
+    }
+
+    /// Draws `text` (the one it was sized for) with its baseline's left end
+    /// at `org`, anti-aliased, in `c`.
+    pub fn put(&self, canvas: &mut Mat, text: &str, org: Point, c: Bgr) -> opencv::Result<()> {
+        imgproc::put_text(
+            canvas,
+            text,
+            org,
+            FONT,
+            self.scale,
+            colour(c),
+            self.thickness,
+            imgproc::LINE_AA,
+            false,
+        )
+    }
 }
 
 fn instruction(

@@ -15,7 +15,7 @@ use opencv::imgproc;
 
 use super::layout::{self, Bgr, Screen};
 use super::message::{SamDimension, SurveyItem, SurveyScale};
-use super::render::text_centred;
+use super::render::{text_centred, Fitted};
 
 /// The manikin's body.
 pub const BODY: Bgr = [190, 190, 190];
@@ -25,8 +25,6 @@ pub const BURST: Bgr = [0, 140, 255];
 pub const SELECTED: Bgr = layout::CURSOR;
 /// Titles, numbers and the box outlines of unselected points.
 pub const DIM: Bgr = [150, 150, 150];
-
-const FONT: i32 = imgproc::FONT_HERSHEY_DUPLEX;
 
 fn colour(c: Bgr) -> Scalar {
     Scalar::new(c[0] as f64, c[1] as f64, c[2] as f64, 0.0)
@@ -139,27 +137,9 @@ fn text_at(
     if text.is_empty() {
         return Ok(());
     }
-    let mut scale = height / 22.0;
-    let mut thickness = ((scale * 2.0).round() as i32).max(1);
-    let mut base = 0;
-    let mut size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
-    if size.width as f64 > max_w {
-        scale *= max_w / size.width as f64;
-        thickness = ((scale * 2.0).round() as i32).max(1);
-        size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
-    }
-    let left = if right { x - size.width as f64 } else { x };
-    imgproc::put_text(
-        canvas,
-        text,
-        pt(left, cy + size.height as f64 / 2.0),
-        FONT,
-        scale,
-        colour(c),
-        thickness,
-        imgproc::LINE_AA,
-        false,
-    )
+    let fit = Fitted::new(text, height, max_w)?;
+    let left = if right { x - fit.size.width as f64 } else { x };
+    fit.put(canvas, text, pt(left, cy + fit.size.height as f64 / 2.0), c)
 }
 
 fn text_in_cell(
@@ -174,26 +154,12 @@ fn text_in_cell(
     if text.is_empty() {
         return Ok(());
     }
-    let mut scale = height / 22.0;
-    let mut thickness = ((scale * 2.0).round() as i32).max(1);
-    let mut base = 0;
-    let mut size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
-    if size.width as f64 > max_w {
-        scale *= max_w / size.width as f64;
-        thickness = ((scale * 2.0).round() as i32).max(1);
-        size = imgproc::get_text_size(text, FONT, scale, thickness, &mut base)?;
-    }
-    imgproc::put_text(
-        canvas,
-        text,
-        pt(cx - size.width as f64 / 2.0, cy + size.height as f64 / 2.0),
-        FONT,
-        scale,
-        colour(c),
-        thickness,
-        imgproc::LINE_AA,
-        false,
-    )
+    let fit = Fitted::new(text, height, max_w)?;
+    let org = pt(
+        cx - fit.size.width as f64 / 2.0,
+        cy + fit.size.height as f64 / 2.0,
+    );
+    fit.put(canvas, text, org, c)
 }
 
 /// The two end anchors under the scale (or none).
