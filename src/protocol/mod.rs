@@ -26,7 +26,7 @@ use sha2::{Digest, Sha256};
 
 pub use error::{ErrorKind, Position, ProtocolError};
 pub use model::*;
-pub use plan::{PlanKind, PlanStep, Prompts};
+pub use plan::{PlanKind, PlanStep, Prompts, StepRole};
 pub use trajectory::Trajectory1d;
 pub use validate::DEFAULT_FRAME_RATE_HZ;
 

@@ -133,9 +133,71 @@ impl InstrumentKind {
             InstrumentKind::Sam { scale }
             | InstrumentKind::Likert { scale }
             | InstrumentKind::Rating { scale } => Some(*scale),
-            _ => None,
+            InstrumentKind::FreeText
+            | InstrumentKind::Choice { .. }
+            | InstrumentKind::Ranking { .. } => None,
         }
     }
+
+    /// How the instrument is answered: the one match from its kind to what
+    /// an answer is, that the engine's checks, the terminal UI's form, the
+    /// participant's display and the simulated investigator start from.
+    /// A new kind says here what its answers are; a new way of answering
+    /// makes the compiler name each of those places.
+    pub fn answering(&self) -> Answering<'_> {
+        match self {
+            InstrumentKind::Sam { scale }
+            | InstrumentKind::Likert { scale }
+            | InstrumentKind::Rating { scale } => Answering::Items(ItemAnswer::Scale(*scale)),
+            InstrumentKind::FreeText => Answering::Items(ItemAnswer::Text),
+            InstrumentKind::Choice {
+                choices,
+                allow_other,
+            } => Answering::Items(ItemAnswer::Choice {
+                choices,
+                allow_other: *allow_other,
+            }),
+            InstrumentKind::Ranking {
+                options,
+                allow_never,
+                never_label,
+            } => Answering::Ranking {
+                options,
+                allow_never: *allow_never,
+                never_label,
+            },
+        }
+    }
+}
+
+/// How an instrument is answered ([`InstrumentKind::answering`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Answering<'a> {
+    /// Every option ranked 1..=N (1 most preferred), or "never" when
+    /// allowed: the options are the items.
+    Ranking {
+        options: &'a [Choice],
+        allow_never: bool,
+        never_label: &'a str,
+    },
+    /// Each of the instrument's items (its questions) answered the same
+    /// way.
+    Items(ItemAnswer<'a>),
+}
+
+/// How one question of an instrument is answered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ItemAnswer<'a> {
+    /// Free words.
+    Text,
+    /// One of the listed codes, or the participant's own words when
+    /// `allow_other`.
+    Choice {
+        choices: &'a [Choice],
+        allow_other: bool,
+    },
+    /// A whole number on the scale (SAM, Likert, rating).
+    Scale(Scale),
 }
 
 /// One question of an instrument.

@@ -130,6 +130,127 @@ impl PlanKind {
     }
 }
 
+/// What a step is for, in the families the engine, the terminal UI and the
+/// simulated investigator tell apart ([`PlanKind::role`]): a new kind says
+/// here which family it joins, and a new family makes the compiler name
+/// every match on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepRole {
+    /// Confirmed by the investigator, nothing else (consent).
+    Consent,
+    /// Items answered, then confirmed (intake, a survey).
+    Answer,
+    /// The probe attached at the step's placement.
+    Attach,
+    /// One value chosen from a list (the self-selected motion, the 2-DOF
+    /// placement).
+    Choose,
+    /// Poses captured into a mapping.
+    Calibrate,
+    /// Free practice with the mapping.
+    Practice,
+    /// A timed, recorded trial (1-D trajectory or 2-D task).
+    Trial,
+}
+
+impl PlanKind {
+    /// Which family of steps this kind belongs to.
+    pub fn role(&self) -> StepRole {
+        match self {
+            PlanKind::Consent => StepRole::Consent,
+            PlanKind::Intake | PlanKind::Survey { .. } => StepRole::Answer,
+            PlanKind::Attach => StepRole::Attach,
+            PlanKind::ChooseMotion { .. } | PlanKind::ChoosePlacement2d { .. } => StepRole::Choose,
+            PlanKind::Calibrate { .. } | PlanKind::Calibrate2d { .. } => StepRole::Calibrate,
+            PlanKind::Practice { .. } | PlanKind::Practice2d { .. } => StepRole::Practice,
+            PlanKind::Trial { .. } | PlanKind::Task2d { .. } => StepRole::Trial,
+        }
+    }
+
+    /// Whether the step belongs to the 2-DOF phase (its trials are named
+    /// by [`PlanKind::task_2d`] and the chosen placement).
+    pub fn is_2d(&self) -> bool {
+        match self {
+            PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => true,
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. } => false,
+        }
+    }
+
+    /// A calibration's poses in capture order and its attempt limit (the
+    /// first calibration plus the recalibrations); `None` for a step that
+    /// calibrates nothing.
+    pub fn calibration(&self) -> Option<(&[Pose; 3], Limit)> {
+        match self {
+            PlanKind::Calibrate {
+                poses,
+                max_attempts,
+            }
+            | PlanKind::Calibrate2d {
+                poses,
+                max_attempts,
+                ..
+            } => Some((poses, *max_attempts)),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => None,
+        }
+    }
+
+    /// A practice step's time limit: `Some(None)` for a practice that runs
+    /// until the participant is ready, `None` for a step that is not a
+    /// practice.
+    pub fn practice_limit_s(&self) -> Option<Option<f64>> {
+        match self {
+            PlanKind::Practice { limit_s } | PlanKind::Practice2d { limit_s } => Some(*limit_s),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Task2d { .. } => None,
+        }
+    }
+
+    /// The 2-D task a `task_2d` step runs; `None` for every other kind.
+    pub fn task_2d(&self) -> Option<&str> {
+        match self {
+            PlanKind::Task2d { task, .. } => Some(task),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. } => None,
+        }
+    }
+}
+
 /// Limit on attempts = one first try plus `recalibrations`.
 fn attempts(recalibrations: Limit) -> Limit {
     match recalibrations {

@@ -113,6 +113,39 @@ pub struct View {
 }
 
 impl TrialId {
+    /// The id of the trials of plan step `step`: the one place a trial id
+    /// is derived (the engine's trials and rows, the terminal UI's
+    /// overview). A 1-D step is named by its placement and motion; a 2-DOF
+    /// step by `placement_2d` (the chosen 2-DOF placement, empty before the
+    /// choice), the 2-DOF motion and its task (`None` for the steps before
+    /// the tasks). Labels as in file names: `BIC`, `selfSelected`,
+    /// `letterU`.
+    pub fn of_step(step: &PlanStep, placement_2d: Option<&str>) -> TrialId {
+        if step.kind.is_2d() {
+            TrialId {
+                placement: label(placement_2d.unwrap_or_default()),
+                motion: label(TWO_DOF_MOTION),
+                task: step.kind.task_2d().map(label),
+            }
+        } else {
+            TrialId {
+                placement: label(step.placement.as_deref().unwrap_or_default()),
+                motion: label(step.motion.map_or("", |m| m.id())),
+                task: None,
+            }
+        }
+    }
+
+    /// An id as `trials.csv` holds it (an empty task is the 1-D
+    /// trajectory), read back on resume and by the trial log.
+    pub fn from_columns(placement: &str, motion: &str, task: &str) -> TrialId {
+        TrialId {
+            placement: placement.to_string(),
+            motion: motion.to_string(),
+            task: (!task.is_empty()).then(|| task.to_string()),
+        }
+    }
+
     /// Whether this is a trial of the 2-DOF phase.
     pub fn is_two_dof(&self) -> bool {
         self.motion == label(TWO_DOF_MOTION)
@@ -284,11 +317,7 @@ impl Engine {
         let mut e = Engine::bare(protocol, seed, options, t_s);
         for t in trials {
             if let Some(run) = t.run {
-                let id = TrialId {
-                    placement: t.placement.clone(),
-                    motion: t.motion.clone(),
-                    task: (!t.task.is_empty()).then(|| t.task.clone()),
-                };
+                let id = TrialId::from_columns(&t.placement, &t.motion, &t.task);
                 let r = e.runs.entry(id).or_insert(0);
                 *r = (*r).max(run);
             }
@@ -450,16 +479,6 @@ impl Engine {
             detail: detail.into(),
         });
     }
-}
-
-fn is_2d_kind(kind: &PlanKind) -> bool {
-    matches!(
-        kind,
-        PlanKind::ChoosePlacement2d { .. }
-            | PlanKind::Calibrate2d { .. }
-            | PlanKind::Practice2d { .. }
-            | PlanKind::Task2d { .. }
-    )
 }
 
 #[cfg(test)]

@@ -59,11 +59,7 @@ impl TrialLog {
     pub fn from_records<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> TrialLog {
         let mut log = TrialLog::default();
         for r in records {
-            let id = TrialId {
-                placement: r.placement.clone(),
-                motion: r.motion.clone(),
-                task: (!r.task.is_empty()).then(|| r.task.clone()),
-            };
+            let id = TrialId::from_columns(&r.placement, &r.motion, &r.task);
             log.apply(&match r.status {
                 TrialStatus::Skipped => Effect::TrialSkipped {
                     id,

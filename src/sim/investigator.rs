@@ -17,7 +17,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
-use crate::protocol::{InstrumentKind, IntakeKind, PlanKind, Pose, Protocol};
+use crate::protocol::{Answering, IntakeKind, ItemAnswer, PlanKind, Pose, Protocol};
 use crate::rng::Rng;
 use crate::session::engine::{
     Action, ActionKind, Display, DisplayPoint, HoldCue, PointColour, Refused, View,
@@ -156,8 +156,8 @@ impl SimInvestigator {
             item: item.to_string(),
             value,
         };
-        match &ins.kind {
-            InstrumentKind::Ranking {
+        match ins.kind.answering() {
+            Answering::Ranking {
                 options,
                 allow_never,
                 ..
@@ -169,7 +169,7 @@ impl SimInvestigator {
                     let j = self.pick(0, i as i64) as usize;
                     order.swap(i, j);
                 }
-                let never = *allow_never && self.rng.uniform() < 0.5;
+                let never = allow_never && self.rng.uniform() < 0.5;
                 order
                     .iter()
                     .enumerate()
@@ -183,12 +183,12 @@ impl SimInvestigator {
                     })
                     .collect()
             }
-            kind => ins
+            Answering::Items(each) => ins
                 .items
                 .iter()
                 .map(|it| {
-                    let v = match kind {
-                        InstrumentKind::FreeText => {
+                    let v = match each {
+                        ItemAnswer::Text => {
                             const SAID: [&str; 4] = [
                                 "comfortable; the cursor followed well (simulated)",
                                 "a little tiring after the second trial (simulated)",
@@ -197,12 +197,11 @@ impl SimInvestigator {
                             ];
                             SAID[self.pick(0, 3) as usize].to_string()
                         }
-                        InstrumentKind::Choice { choices, .. } => {
+                        ItemAnswer::Choice { choices, .. } => {
                             let i = self.pick(0, choices.len() as i64 - 1) as usize;
                             choices[i].id.clone()
                         }
-                        k => {
-                            let s = k.scale().expect("scaled kinds");
+                        ItemAnswer::Scale(s) => {
                             // The upper middle of the scale: mildly positive.
                             let mid = (s.min + s.max) / 2;
                             self.pick(mid, (mid + 2).min(s.max)).to_string()
@@ -222,7 +221,16 @@ impl SimInvestigator {
         self.queue = match &step.kind {
             PlanKind::Intake => self.intake_answers().into(),
             PlanKind::Survey { instrument } => self.survey_answers(instrument).into(),
-            _ => VecDeque::new(),
+            PlanKind::Consent
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => VecDeque::new(),
         };
     }
 

@@ -19,7 +19,7 @@ use ratatui::widgets::{Block, Borders, Paragraph, Wrap};
 use ratatui::Frame;
 
 use super::component::{handles, plain, Command, Component, Ctx, EventState, Keys, Msg};
-use crate::protocol::{Choice, Instrument, InstrumentKind, IntakeField, IntakeKind};
+use crate::protocol::{Answering, Choice, Instrument, IntakeField, IntakeKind, ItemAnswer};
 use crate::session::engine::{check_intake, ActionKind};
 
 /// How one item is answered.
@@ -82,8 +82,8 @@ pub struct Form {
 
 impl Form {
     pub fn for_instrument(ins: &Instrument) -> Form {
-        let items = match &ins.kind {
-            InstrumentKind::Ranking {
+        let items = match ins.kind.answering() {
+            Answering::Ranking {
                 options,
                 allow_never,
                 ..
@@ -94,34 +94,31 @@ impl Form {
                     text: o.label.clone(),
                     kind: ItemKind::Rank {
                         n: options.len(),
-                        allow_never: *allow_never,
+                        allow_never,
                     },
                     required: true,
                     only_if: None,
                 })
                 .collect(),
-            kind => ins
+            Answering::Items(each) => ins
                 .items
                 .iter()
                 .map(|it| FormItem {
                     id: it.id.clone(),
                     text: it.text.clone(),
-                    kind: match kind {
-                        InstrumentKind::FreeText => ItemKind::Text {
+                    kind: match each {
+                        ItemAnswer::Text => ItemKind::Text {
                             numeric: false,
                             range: None,
                         },
-                        InstrumentKind::Choice { choices, .. } => ItemKind::Choice {
-                            choices: choices.clone(),
+                        ItemAnswer::Choice { choices, .. } => ItemKind::Choice {
+                            choices: choices.to_vec(),
                         },
-                        k => {
-                            let s = k.scale().expect("scaled kinds");
-                            ItemKind::Scale {
-                                min: s.min,
-                                max: s.max,
-                                anchors: it.anchors.clone(),
-                            }
-                        }
+                        ItemAnswer::Scale(s) => ItemKind::Scale {
+                            min: s.min,
+                            max: s.max,
+                            anchors: it.anchors.clone(),
+                        },
                     },
                     required: it.required,
                     only_if: None,

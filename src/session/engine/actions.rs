@@ -54,7 +54,13 @@ impl Engine {
                         "practice done".to_string()
                     }
                     PlanKind::Task2d { .. } => "task done".to_string(),
-                    _ => "confirmed".to_string(),
+                    PlanKind::Intake
+                    | PlanKind::Survey { .. }
+                    | PlanKind::ChooseMotion { .. }
+                    | PlanKind::Calibrate { .. }
+                    | PlanKind::Trial { .. }
+                    | PlanKind::ChoosePlacement2d { .. }
+                    | PlanKind::Calibrate2d { .. } => "confirmed".to_string(),
                 };
                 self.event(EventKind::Decision, &sid, detail);
                 self.advance();
@@ -97,7 +103,18 @@ impl Engine {
                         );
                         self.placement_2d = Some(value);
                     }
-                    _ => unreachable!("allowed only at choose steps"),
+                    PlanKind::Consent
+                    | PlanKind::Intake
+                    | PlanKind::Survey { .. }
+                    | PlanKind::Attach
+                    | PlanKind::Calibrate { .. }
+                    | PlanKind::Practice { .. }
+                    | PlanKind::Trial { .. }
+                    | PlanKind::Calibrate2d { .. }
+                    | PlanKind::Practice2d { .. }
+                    | PlanKind::Task2d { .. } => {
+                        return Err(format!("a {} step has nothing to choose", step.kind.name()))
+                    }
                 }
                 self.advance();
             }
@@ -148,7 +165,8 @@ impl Engine {
                         self.finish_attempt(false, "probe repositioned".into());
                     }
                 }
-                let cal = if matches!(self.step().kind, PlanKind::Calibrate2d { .. }) {
+                let at_calibration = self.step().kind.calibration().is_some();
+                let cal = if at_calibration {
                     self.index
                 } else {
                     self.calibrate_step_before().ok_or("no calibration step")?
@@ -190,7 +208,21 @@ impl Engine {
                         answers::check_survey(ins, &trial, &item, &value)?,
                     )
                 }
-                _ => unreachable!("answering only in intake and surveys"),
+                PlanKind::Consent
+                | PlanKind::Attach
+                | PlanKind::ChooseMotion { .. }
+                | PlanKind::Calibrate { .. }
+                | PlanKind::Practice { .. }
+                | PlanKind::Trial { .. }
+                | PlanKind::ChoosePlacement2d { .. }
+                | PlanKind::Calibrate2d { .. }
+                | PlanKind::Practice2d { .. }
+                | PlanKind::Task2d { .. } => {
+                    return Err(format!(
+                        "a {} step has no items to answer",
+                        step.kind.name()
+                    ))
+                }
             };
             trial.insert(item.clone(), code.clone());
             checked.push((instrument, item, code));

@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::protocol::{Instrument, InstrumentKind, IntakeField, IntakeKind};
+use crate::protocol::{Answering, Instrument, IntakeField, IntakeKind, ItemAnswer};
 
 /// Answers given so far in one step, by item id (the newest wins).
 pub type Answers = BTreeMap<String, String>;
@@ -22,8 +22,8 @@ pub fn check_survey(
     value: &str,
 ) -> Result<String, String> {
     let value = value.trim();
-    match &ins.kind {
-        InstrumentKind::Ranking {
+    match ins.kind.answering() {
+        Answering::Ranking {
             options,
             allow_never,
             never_label,
@@ -35,14 +35,14 @@ pub fn check_survey(
                     list(options.iter().map(|o| o.id.as_str()))
                 ));
             }
-            if *allow_never && value.eq_ignore_ascii_case("never") {
+            if allow_never && value.eq_ignore_ascii_case("never") {
                 return Ok("never".into());
             }
             let n = options.len() as i64;
             let rank: i64 = value.parse().map_err(|_| {
                 format!(
                     "rank {value:?} is not a whole number 1..={n}{}",
-                    if *allow_never {
+                    if allow_never {
                         format!(" or \"never\" ({never_label})")
                     } else {
                         String::new()
@@ -60,7 +60,7 @@ pub fn check_survey(
             }
             Ok(rank.to_string())
         }
-        kind => {
+        Answering::Items(each) => {
             if !ins.items.iter().any(|i| i.id == item) {
                 return Err(format!(
                     "{item:?} is not an item of {}; expected one of {}",
@@ -68,16 +68,15 @@ pub fn check_survey(
                     list(ins.items.iter().map(|i| i.id.as_str()))
                 ));
             }
-            match kind {
-                InstrumentKind::FreeText => Ok(value.to_string()),
-                InstrumentKind::Choice {
+            match each {
+                ItemAnswer::Text => Ok(value.to_string()),
+                ItemAnswer::Choice {
                     choices,
                     allow_other,
                 } => {
                     // A listed code, or the participant's own words when
                     // the instrument allows them.
-                    if choices.iter().any(|c| c.id == value) || (*allow_other && !value.is_empty())
-                    {
+                    if choices.iter().any(|c| c.id == value) || (allow_other && !value.is_empty()) {
                         Ok(value.to_string())
                     } else {
                         Err(format!(
@@ -87,8 +86,7 @@ pub fn check_survey(
                         ))
                     }
                 }
-                _ => {
-                    let scale = kind.scale().expect("scaled kinds");
+                ItemAnswer::Scale(scale) => {
                     let v: i64 = value.parse().map_err(|_| {
                         format!(
                             "{value:?} is not a whole number {}..={}",
@@ -117,13 +115,13 @@ pub fn missing_survey(ins: &Instrument, answers: &Answers) -> Vec<String> {
 /// Items (ranking: every option) of `ins` not answered; with
 /// `required_only`, only the items that must be answered.
 fn unanswered(ins: &Instrument, answers: &Answers, required_only: bool) -> Vec<String> {
-    match &ins.kind {
-        InstrumentKind::Ranking { options, .. } => options
+    match ins.kind.answering() {
+        Answering::Ranking { options, .. } => options
             .iter()
             .filter(|o| !answers.contains_key(&o.id))
             .map(|o| o.id.clone())
             .collect(),
-        _ => ins
+        Answering::Items(_) => ins
             .items
             .iter()
             .filter(|i| (i.required || !required_only) && !answers.contains_key(&i.id))

@@ -7,13 +7,8 @@ use super::*;
 impl Engine {
     pub(super) fn calibration_names(&self) -> (String, String) {
         let step = self.step();
-        if is_2d_kind(&step.kind) {
-            let id = self.trial_id_2d(None);
-            (id.placement, id.motion)
-        } else {
-            let id = self.trial_id_1d(step);
-            (id.placement, id.motion)
-        }
+        let id = self.trial_id(step);
+        (id.placement, id.motion)
     }
 
     /// The calibrate step that the current practice or trial step goes back
@@ -23,16 +18,24 @@ impl Engine {
         self.plan[..self.index].iter().rposition(|s| match s.kind {
             PlanKind::Calibrate { .. } => s.placement == cur.placement && s.motion == cur.motion,
             PlanKind::Calibrate2d { .. } => s.phase == cur.phase,
-            _ => false,
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => false,
         })
     }
 
     pub(super) fn max_attempts(&self, index: usize) -> Limit {
-        match self.plan[index].kind {
-            PlanKind::Calibrate { max_attempts, .. }
-            | PlanKind::Calibrate2d { max_attempts, .. } => max_attempts,
-            _ => Limit::Unbounded,
-        }
+        self.plan[index]
+            .kind
+            .calibration()
+            .map_or(Limit::Unbounded, |(_, max)| max)
     }
 
     pub(super) fn clear_mapping(&mut self) {
@@ -139,12 +142,10 @@ impl Engine {
             cal.captured.pop();
         }
         cal.captured.push((pose, points));
-        let all = match &step.kind {
-            PlanKind::Calibrate { poses, .. } | PlanKind::Calibrate2d { poses, .. } => {
-                cal.captured.len() == poses.len()
-            }
-            _ => false,
-        };
+        let all = step
+            .kind
+            .calibration()
+            .is_some_and(|(poses, _)| cal.captured.len() == poses.len());
         cal.result = None;
         if all {
             let result = self.compute_mapping(&step);
@@ -177,7 +178,17 @@ impl Engine {
                 min_ortho_fraction: *min_qualifying_fraction,
                 ..self.options.mapping.clone()
             },
-            _ => self.options.mapping.clone(),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => self.options.mapping.clone(),
         }
     }
 
@@ -198,19 +209,16 @@ impl Engine {
         let n = to_points(get(Pose::Neutral));
         let u = to_points(get(Pose::Up));
         let params = self.mapping_params_for(&step.kind);
-        match &step.kind {
-            PlanKind::Calibrate2d { .. } => {
-                let r = to_points(get(Pose::Right));
-                Mapping2::calibrate(&n, &u, &r, &valid, &params)
-                    .map(Calibrated::Two)
-                    .map_err(|e| e.to_string())
-            }
-            _ => {
-                let d = to_points(get(Pose::Down));
-                Mapping1::calibrate(&n, &u, &d, &valid, &params)
-                    .map(Calibrated::One)
-                    .map_err(|e| e.to_string())
-            }
+        if step.kind.is_2d() {
+            let r = to_points(get(Pose::Right));
+            Mapping2::calibrate(&n, &u, &r, &valid, &params)
+                .map(Calibrated::Two)
+                .map_err(|e| e.to_string())
+        } else {
+            let d = to_points(get(Pose::Down));
+            Mapping1::calibrate(&n, &u, &d, &valid, &params)
+                .map(Calibrated::One)
+                .map_err(|e| e.to_string())
         }
     }
 

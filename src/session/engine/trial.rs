@@ -8,32 +8,18 @@ impl Engine {
     /// See [`View::combination`].
     pub(super) fn combination(&self) -> Option<TrialId> {
         let step = self.plan.get(self.index)?;
-        if is_2d_kind(&step.kind) {
-            let task = match &step.kind {
-                PlanKind::Task2d { task, .. } => Some(task.as_str()),
-                _ => None,
-            };
-            self.placement_2d.as_ref()?;
-            Some(self.trial_id_2d(task))
+        let named = if step.kind.is_2d() {
+            self.placement_2d.is_some()
         } else {
-            (step.placement.is_some() && step.motion.is_some()).then(|| self.trial_id_1d(step))
-        }
+            step.placement.is_some() && step.motion.is_some()
+        };
+        named.then(|| self.trial_id(step))
     }
 
-    pub(super) fn trial_id_1d(&self, step: &PlanStep) -> TrialId {
-        TrialId {
-            placement: label(step.placement.as_deref().unwrap_or_default()),
-            motion: label(step.motion.map_or("", |m| m.id())),
-            task: None,
-        }
-    }
-
-    pub(super) fn trial_id_2d(&self, task: Option<&str>) -> TrialId {
-        TrialId {
-            placement: label(self.placement_2d.as_deref().unwrap_or_default()),
-            motion: label(TWO_DOF_MOTION),
-            task: task.map(label),
-        }
+    /// The trial id of `step` in this session ([`TrialId::of_step`] with
+    /// the 2-DOF placement chosen so far).
+    pub(super) fn trial_id(&self, step: &PlanStep) -> TrialId {
+        TrialId::of_step(step, self.placement_2d.as_deref())
     }
 
     pub(super) fn running(&self) -> Option<&Run> {
@@ -57,10 +43,22 @@ impl Engine {
     }
 
     pub(super) fn length_s(&self) -> f64 {
-        match &self.plan.get(self.index).map(|s| &s.kind) {
-            Some(PlanKind::Trial { length_s }) => *length_s,
-            Some(PlanKind::Task2d { task, .. }) => self.task(task).duration_s(),
-            _ => 0.0,
+        let Some(step) = self.plan.get(self.index) else {
+            return 0.0;
+        };
+        match &step.kind {
+            PlanKind::Trial { length_s } => *length_s,
+            PlanKind::Task2d { task, .. } => self.task(task).duration_s(),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. } => 0.0,
         }
     }
 
@@ -97,12 +95,7 @@ impl Engine {
                     self.end_run(TrialStatus::Complete, end, String::new());
                 }
                 StepState::Practising { since } => {
-                    let limit = match self.step().kind {
-                        PlanKind::Practice { limit_s } | PlanKind::Practice2d { limit_s } => {
-                            limit_s
-                        }
-                        _ => None,
-                    };
+                    let limit = self.step().kind.practice_limit_s().flatten();
                     match limit {
                         Some(l) if self.now >= since + l => {
                             let sid = self.step_id();
@@ -123,10 +116,7 @@ impl Engine {
 
     pub(super) fn begin_run(&mut self, t0: f64) {
         let step = self.step().clone();
-        let id = match &step.kind {
-            PlanKind::Task2d { task, .. } => self.trial_id_2d(Some(task)),
-            _ => self.trial_id_1d(&step),
-        };
+        let id = self.trial_id(&step);
         let run = {
             let r = self.runs.entry(id.clone()).or_insert(0);
             *r += 1;
@@ -215,7 +205,17 @@ impl Engine {
         if status == TrialStatus::Complete {
             let done = match step.kind {
                 PlanKind::Task2d { attempts, .. } => !attempts.allows(completed + 1),
-                _ => true,
+                PlanKind::Consent
+                | PlanKind::Intake
+                | PlanKind::Survey { .. }
+                | PlanKind::Attach
+                | PlanKind::ChooseMotion { .. }
+                | PlanKind::Calibrate { .. }
+                | PlanKind::Practice { .. }
+                | PlanKind::Trial { .. }
+                | PlanKind::ChoosePlacement2d { .. }
+                | PlanKind::Calibrate2d { .. }
+                | PlanKind::Practice2d { .. } => true,
             };
             if done {
                 self.advance();
@@ -245,10 +245,7 @@ impl Engine {
             return;
         };
         let is_2d = matches!(step.kind, PlanKind::Task2d { .. });
-        let task = match &step.kind {
-            PlanKind::Task2d { task, .. } => Some(self.task(task).clone()),
-            _ => None,
-        };
+        let task = step.kind.task_2d().map(|t| self.task(t).clone());
         let StepState::Trial {
             phase: TrialPhase::Running(run),
             ..

@@ -4,6 +4,7 @@
 //! changes the engine.
 
 use super::*;
+use crate::protocol::{Answering, InstrumentKind, ItemAnswer};
 
 impl Engine {
     /// The current state, as a UI draws it.
@@ -90,36 +91,48 @@ impl Engine {
                     countdown: Some((until - self.now).ceil().max(0.0) as u32),
                 }
             }
-            (_, StepState::Trial { phase, .. }) => match phase {
-                TrialPhase::Ready => Display::Instruction {
-                    text: "Get ready to follow the target.".into(),
-                    countdown: None,
-                },
-                TrialPhase::Countdown { until } => Display::Instruction {
-                    text: "Get ready to follow the target.".into(),
-                    countdown: Some((until - self.now).ceil().max(0.0) as u32),
-                },
-                TrialPhase::Running(run) => {
-                    let t = (self.now - run.t0).max(0.0);
-                    match &step.kind {
-                        PlanKind::Task2d { task, .. } => {
-                            let task = self.task(task);
-                            Display::Task2d {
-                                target: Some(task.target_2d(t)),
-                                cursor: cx.zip(cy),
-                                path: task.points.clone(),
-                                start: None,
-                                countdown: None,
+            (PlanKind::Trial { .. } | PlanKind::Task2d { .. }, StepState::Trial { phase, .. }) => {
+                match phase {
+                    TrialPhase::Ready => Display::Instruction {
+                        text: "Get ready to follow the target.".into(),
+                        countdown: None,
+                    },
+                    TrialPhase::Countdown { until } => Display::Instruction {
+                        text: "Get ready to follow the target.".into(),
+                        countdown: Some((until - self.now).ceil().max(0.0) as u32),
+                    },
+                    TrialPhase::Running(run) => {
+                        let t = (self.now - run.t0).max(0.0);
+                        match step.kind.task_2d() {
+                            Some(task) => {
+                                let task = self.task(task);
+                                Display::Task2d {
+                                    target: Some(task.target_2d(t)),
+                                    cursor: cx.zip(cy),
+                                    path: task.points.clone(),
+                                    start: None,
+                                    countdown: None,
+                                }
                             }
+                            None => Display::Task1d {
+                                target_y: Some(self.trajectory.target_1d(t)),
+                                cursor_y: cy,
+                            },
                         }
-                        _ => Display::Task1d {
-                            target_y: Some(self.trajectory.target_1d(t)),
-                            cursor_y: cy,
-                        },
                     }
                 }
-            },
-            _ => rest(),
+            }
+            (
+                PlanKind::Intake
+                | PlanKind::Attach
+                | PlanKind::ChooseMotion { .. }
+                | PlanKind::ChoosePlacement2d { .. }
+                | PlanKind::Calibrate { .. }
+                | PlanKind::Calibrate2d { .. }
+                | PlanKind::Trial { .. }
+                | PlanKind::Task2d { .. },
+                _,
+            ) => rest(),
         }
     }
 
@@ -128,11 +141,10 @@ impl Engine {
         let Some(step) = self.plan.get(self.index) else {
             return Vec::new();
         };
-        let (poses, two_dof) = match &step.kind {
-            PlanKind::Calibrate { poses, .. } => (poses, false),
-            PlanKind::Calibrate2d { poses, .. } => (poses, true),
-            _ => return Vec::new(),
+        let Some((poses, _)) = step.kind.calibration() else {
+            return Vec::new();
         };
+        let two_dof = step.kind.is_2d();
         let motion = self.motion_description(step);
         poses
             .iter()
@@ -162,59 +174,54 @@ impl Engine {
                 None => recorded.get(id).cloned(),
             }
         };
-        let scale = ins.kind.scale();
-        let (kind, items): (SurveyKind, Vec<SurveyItemView>) = match &ins.kind {
-            crate::protocol::InstrumentKind::Ranking {
-                options,
+        let kind = match &ins.kind {
+            InstrumentKind::Ranking {
                 allow_never,
                 never_label,
-            } => (
-                SurveyKind::Ranking {
-                    never: allow_never.then(|| never_label.clone()),
-                },
-                options
+                ..
+            } => SurveyKind::Ranking {
+                never: allow_never.then(|| never_label.clone()),
+            },
+            InstrumentKind::Sam { .. } => SurveyKind::Sam,
+            InstrumentKind::FreeText => SurveyKind::Text,
+            InstrumentKind::Choice { .. } => SurveyKind::Choice,
+            InstrumentKind::Likert { .. } | InstrumentKind::Rating { .. } => SurveyKind::Scale,
+        };
+        let items: Vec<SurveyItemView> = match ins.kind.answering() {
+            Answering::Ranking { options, .. } => options
+                .iter()
+                .map(|o| SurveyItemView {
+                    id: o.id.clone(),
+                    text: o.label.clone(),
+                    min: 1,
+                    max: options.len() as i64,
+                    anchors: Vec::new(),
+                    codes: Vec::new(),
+                    selected: selected(&o.id),
+                })
+                .collect(),
+            Answering::Items(each) => {
+                let (scale, choices) = match each {
+                    ItemAnswer::Scale(s) => (Some(s), &[][..]),
+                    ItemAnswer::Choice { choices, .. } => (None, choices),
+                    ItemAnswer::Text => (None, &[][..]),
+                };
+                ins.items
                     .iter()
-                    .map(|o| SurveyItemView {
-                        id: o.id.clone(),
-                        text: o.label.clone(),
-                        min: 1,
-                        max: options.len() as i64,
-                        anchors: Vec::new(),
-                        codes: Vec::new(),
-                        selected: selected(&o.id),
+                    .map(|it| SurveyItemView {
+                        id: it.id.clone(),
+                        text: it.text.clone(),
+                        min: scale.map_or(1, |s| s.min),
+                        max: scale.map_or(choices.len() as i64, |s| s.max),
+                        anchors: if choices.is_empty() {
+                            it.anchors.clone()
+                        } else {
+                            choices.iter().map(|c| c.label.clone()).collect()
+                        },
+                        codes: choices.iter().map(|c| c.id.clone()).collect(),
+                        selected: selected(&it.id),
                     })
-                    .collect(),
-            ),
-            k => {
-                let kind = match k {
-                    crate::protocol::InstrumentKind::Sam { .. } => SurveyKind::Sam,
-                    crate::protocol::InstrumentKind::FreeText => SurveyKind::Text,
-                    crate::protocol::InstrumentKind::Choice { .. } => SurveyKind::Choice,
-                    _ => SurveyKind::Scale,
-                };
-                let choices = match k {
-                    crate::protocol::InstrumentKind::Choice { choices, .. } => choices.clone(),
-                    _ => Vec::new(),
-                };
-                (
-                    kind,
-                    ins.items
-                        .iter()
-                        .map(|it| SurveyItemView {
-                            id: it.id.clone(),
-                            text: it.text.clone(),
-                            min: scale.map_or(1, |s| s.min),
-                            max: scale.map_or(choices.len() as i64, |s| s.max),
-                            anchors: if choices.is_empty() {
-                                it.anchors.clone()
-                            } else {
-                                choices.iter().map(|c| c.label.clone()).collect()
-                            },
-                            codes: choices.iter().map(|c| c.id.clone()).collect(),
-                            selected: selected(&it.id),
-                        })
-                        .collect(),
-                )
+                    .collect()
             }
         };
         let focus = match focus {
@@ -281,7 +288,7 @@ impl Engine {
     /// qualify as the right pose now (§III-D, the magenta points).
     pub(super) fn live_qualification(&self, cal: &Cal, live: &[TrackedPoint]) -> Option<Vec<bool>> {
         let kind = &self.step().kind;
-        if !matches!(kind, PlanKind::Calibrate2d { .. }) {
+        if !kind.is_2d() {
             return None;
         }
         let get = |p: Pose| cal.captured.iter().find(|(q, _)| *q == p).map(|c| &c.1);
@@ -337,14 +344,7 @@ impl Engine {
     pub(super) fn step_status(&self, step: &PlanStep) -> String {
         match &self.state {
             StepState::Answering(a) => {
-                let missing = match &step.kind {
-                    PlanKind::Intake => answers::missing_intake(self.protocol.intake(), a),
-                    PlanKind::Survey { instrument } => answers::missing_survey(
-                        self.protocol.instrument(instrument).expect("validated"),
-                        a,
-                    ),
-                    _ => Vec::new(),
-                };
+                let missing = self.missing_answers(&step.kind, a);
                 if missing.is_empty() {
                     format!("{} answered; confirm to go on", a.len())
                 } else {
@@ -402,13 +402,8 @@ impl Engine {
             }
             StepState::Practising { since } => {
                 let done = (self.now - since).max(0.0);
-                match step.kind {
-                    PlanKind::Practice {
-                        limit_s: Some(limit),
-                    }
-                    | PlanKind::Practice2d {
-                        limit_s: Some(limit),
-                    } => {
+                match step.kind.practice_limit_s().flatten() {
+                    Some(limit) => {
                         // Said before the limit ends it (the last 5 s, or
                         // the last third of a short practice).
                         let left = (limit - done).max(0.0);
@@ -422,7 +417,7 @@ impl Engine {
                         }
                         s
                     }
-                    _ => format!("practising for {done:.0} s"),
+                    None => format!("practising for {done:.0} s"),
                 }
             }
             StepState::Trial { phase, completed } => match phase {
@@ -437,11 +432,22 @@ impl Engine {
                     self.length_s()
                 ),
             },
-            StepState::Waiting => match (&step.kind, step.placement.as_ref()) {
-                (PlanKind::ChooseMotion { .. }, Some(p)) => {
-                    format!("placement {p}")
-                }
-                _ => String::new(),
+            StepState::Waiting => match &step.kind {
+                PlanKind::ChooseMotion { .. } => step
+                    .placement
+                    .as_ref()
+                    .map_or_else(String::new, |p| format!("placement {p}")),
+                PlanKind::Consent
+                | PlanKind::Intake
+                | PlanKind::Survey { .. }
+                | PlanKind::Attach
+                | PlanKind::Calibrate { .. }
+                | PlanKind::Practice { .. }
+                | PlanKind::Trial { .. }
+                | PlanKind::ChoosePlacement2d { .. }
+                | PlanKind::Calibrate2d { .. }
+                | PlanKind::Practice2d { .. }
+                | PlanKind::Task2d { .. } => String::new(),
             },
             StepState::Over => String::new(),
         }

@@ -25,7 +25,13 @@ impl Engine {
             | PlanKind::Task2d { .. } => {
                 back_to(&|s: &PlanStep| matches!(s.kind, PlanKind::ChoosePlacement2d { .. }))
             }
-            _ => index,
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::ChoosePlacement2d { .. } => index,
         }
     }
 
@@ -38,17 +44,9 @@ impl Engine {
         };
         match (&step.kind, &self.state) {
             (PlanKind::Consent, _) => v.push(ActionKind::Confirm),
-            (PlanKind::Intake, StepState::Answering(a)) => {
+            (PlanKind::Intake | PlanKind::Survey { .. }, StepState::Answering(a)) => {
                 v.push(ActionKind::SurveyAnswer);
-                if answers::missing_intake(self.protocol.intake(), a).is_empty() {
-                    v.push(ActionKind::Confirm);
-                }
-                v.push(ActionKind::Skip);
-            }
-            (PlanKind::Survey { instrument }, StepState::Answering(a)) => {
-                v.push(ActionKind::SurveyAnswer);
-                let ins = self.protocol.instrument(instrument).expect("validated");
-                if answers::missing_survey(ins, a).is_empty() {
+                if self.missing_answers(&step.kind, a).is_empty() {
                     v.push(ActionKind::Confirm);
                 }
                 v.push(ActionKind::Skip);
@@ -119,7 +117,17 @@ impl Engine {
                 }
                 TrialPhase::Countdown { .. } | TrialPhase::Running(_) => {}
             },
-            _ => {}
+            // A state that is not the kind's (never entered so): nothing
+            // but abort and notes.
+            (
+                PlanKind::Intake
+                | PlanKind::Survey { .. }
+                | PlanKind::Calibrate { .. }
+                | PlanKind::Calibrate2d { .. }
+                | PlanKind::Trial { .. }
+                | PlanKind::Task2d { .. },
+                _,
+            ) => {}
         }
         v.push(ActionKind::Abort);
         v.push(ActionKind::Note);
@@ -137,23 +145,52 @@ impl Engine {
     }
 
     pub(super) fn can_reposition(&self, step: &PlanStep) -> bool {
-        let max = match self.calibrate_2d_step() {
-            Some(PlanKind::Calibrate2d {
-                max_repositionings, ..
-            }) => *max_repositionings,
-            _ => return false,
+        let Some(max) = self.max_repositionings() else {
+            return false;
         };
-        matches!(
-            step.kind,
-            PlanKind::Calibrate2d { .. } | PlanKind::Practice2d { .. } | PlanKind::Task2d { .. }
-        ) && max.allows(self.repositionings + 1)
+        repositionable(&step.kind) && max.allows(self.repositionings + 1)
     }
 
-    pub(super) fn calibrate_2d_step(&self) -> Option<&PlanKind> {
-        self.plan
-            .iter()
-            .map(|s| &s.kind)
-            .find(|k| matches!(k, PlanKind::Calibrate2d { .. }))
+    /// The 2-DOF calibration's repositioning limit; `None` in a plan
+    /// without a 2-DOF phase.
+    pub(super) fn max_repositionings(&self) -> Option<Limit> {
+        self.plan.iter().find_map(|s| match s.kind {
+            PlanKind::Calibrate2d {
+                max_repositionings, ..
+            } => Some(max_repositionings),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => None,
+        })
+    }
+
+    /// The required items of an intake or survey step not answered yet in
+    /// `a` (none at any other step).
+    pub(super) fn missing_answers(&self, kind: &PlanKind, a: &Answers) -> Vec<String> {
+        match kind {
+            PlanKind::Intake => answers::missing_intake(self.protocol.intake(), a),
+            PlanKind::Survey { instrument } => {
+                answers::missing_survey(self.protocol.instrument(instrument).expect("validated"), a)
+            }
+            PlanKind::Consent
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => Vec::new(),
+        }
     }
 
     pub(super) fn why_not(&self, kind: ActionKind) -> String {
@@ -180,12 +217,7 @@ impl Engine {
                 if self.newest_points.is_none() {
                     "no point positions from the tracker yet".into()
                 } else {
-                    let poses = match &step.kind {
-                        PlanKind::Calibrate { poses, .. } | PlanKind::Calibrate2d { poses, .. } => {
-                            poses.to_vec()
-                        }
-                        _ => Vec::new(),
-                    };
+                    let poses = step.kind.calibration().map_or(&[][..], |(p, _)| &p[..]);
                     match poses.get(cal.captured.len()) {
                         Some(next) => format!(
                             "poses are captured in order; capture {} next, not {}",
@@ -208,14 +240,7 @@ impl Engine {
                 "nothing is captured yet".into()
             }
             (ActionKind::Confirm, StepState::Answering(a)) => {
-                let missing = match &step.kind {
-                    PlanKind::Intake => answers::missing_intake(self.protocol.intake(), a),
-                    PlanKind::Survey { instrument } => answers::missing_survey(
-                        self.protocol.instrument(instrument).expect("validated"),
-                        a,
-                    ),
-                    _ => Vec::new(),
-                };
+                let missing = self.missing_answers(&step.kind, a);
                 format!(
                     "required items are not answered yet: {} (or skip with a reason)",
                     missing.join(", ")
@@ -228,12 +253,7 @@ impl Engine {
                 "consent comes before anything else; it cannot be skipped".into()
             }
             (ActionKind::Reposition, _) => {
-                if matches!(
-                    step.kind,
-                    PlanKind::Calibrate2d { .. }
-                        | PlanKind::Practice2d { .. }
-                        | PlanKind::Task2d { .. }
-                ) {
+                if repositionable(&step.kind) {
                     "the repositioning limit is reached".into()
                 } else {
                     "repositioning is part of the 2-DOF phase only".into()
@@ -303,15 +323,18 @@ impl Engine {
                 phase: TrialPhase::Ready,
                 completed: 0,
             },
-            PlanKind::Task2d { ref task, .. } => StepState::Trial {
+            PlanKind::Task2d { .. } => StepState::Trial {
                 phase: TrialPhase::Ready,
                 completed: self
                     .completions
-                    .get(&self.trial_id_2d(Some(task)))
+                    .get(&self.trial_id(step))
                     .copied()
                     .unwrap_or(0),
             },
-            _ => StepState::Waiting,
+            PlanKind::Consent
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::ChoosePlacement2d { .. } => StepState::Waiting,
         };
     }
 
@@ -356,7 +379,7 @@ impl Engine {
             .map(|it| (instrument.clone(), it))
             .collect(),
             PlanKind::Trial { .. } => {
-                let id = self.trial_id_1d(&step);
+                let id = self.trial_id(&step);
                 let motion_description = self.motion_description(&step);
                 self.out.push(Effect::TrialSkipped {
                     t_s: self.now,
@@ -366,8 +389,8 @@ impl Engine {
                 });
                 Vec::new()
             }
-            PlanKind::Task2d { task, .. } => {
-                let mut id = self.trial_id_2d(Some(task));
+            PlanKind::Task2d { .. } => {
+                let mut id = self.trial_id(&step);
                 if id.placement.is_empty() {
                     // Skipped before the 2-DOF placement was chosen.
                     id.placement = SKIPPED_UNCHOSEN_PLACEMENT.to_string();
@@ -380,7 +403,14 @@ impl Engine {
                 });
                 Vec::new()
             }
-            _ => Vec::new(),
+            PlanKind::Consent
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. } => Vec::new(),
         };
         for (instrument, item) in items {
             self.out.push(Effect::SurveySkipped {
@@ -415,7 +445,10 @@ impl Engine {
                 PlanKind::ChoosePlacement2d { .. }
                 | PlanKind::Calibrate2d { .. }
                 | PlanKind::Practice2d { .. } => !matches!(s.kind, PlanKind::Survey { .. }),
-                _ => false,
+                PlanKind::Consent
+                | PlanKind::Intake
+                | PlanKind::Survey { .. }
+                | PlanKind::Task2d { .. } => false,
             }
         };
         let n = self.plan[self.index + 1..]
@@ -429,7 +462,7 @@ impl Engine {
     /// step is not viable: record it and go past its remaining steps.
     pub(super) fn not_viable(&mut self, reason: String) {
         let cur = self.step().clone();
-        let (id, end) = if is_2d_kind(&cur.kind) {
+        let (id, end) = if cur.kind.is_2d() {
             let end = self.index
                 + self.plan[self.index..]
                     .iter()
@@ -437,7 +470,12 @@ impl Engine {
                         s.phase == cur.phase && !matches!(s.kind, PlanKind::Survey { .. })
                     })
                     .count();
-            (self.trial_id_2d(None), end)
+            // The 2-DOF phase as a whole, whichever task it stopped at.
+            let phase = TrialId {
+                task: None,
+                ..self.trial_id(&cur)
+            };
+            (phase, end)
         } else {
             let end = self.index
                 + self.plan[self.index..]
@@ -448,7 +486,7 @@ impl Engine {
                             && s.motion == cur.motion
                     })
                     .count();
-            (self.trial_id_1d(&cur), end)
+            (self.trial_id(&cur), end)
         };
         self.out.push(Effect::NotViable {
             t_s: self.now,
@@ -493,5 +531,24 @@ impl Engine {
                 self.chosen_motion.insert(pl.to_string(), value.to_string());
             }
         }
+    }
+}
+
+/// Whether the probe may be repositioned at a step of `kind`: the 2-DOF
+/// steps from its calibration on (the 1-D phase recalibrates instead).
+fn repositionable(kind: &PlanKind) -> bool {
+    match kind {
+        PlanKind::Calibrate2d { .. } | PlanKind::Practice2d { .. } | PlanKind::Task2d { .. } => {
+            true
+        }
+        PlanKind::Consent
+        | PlanKind::Intake
+        | PlanKind::Survey { .. }
+        | PlanKind::Attach
+        | PlanKind::ChooseMotion { .. }
+        | PlanKind::Calibrate { .. }
+        | PlanKind::Practice { .. }
+        | PlanKind::Trial { .. }
+        | PlanKind::ChoosePlacement2d { .. } => false,
     }
 }
