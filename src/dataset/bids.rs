@@ -791,7 +791,10 @@ fn phenotype(inputs: &[&Input], files: &mut Files) {
                             m.insert(it.id.clone(), json!({"Description": it.text, "Levels": l}));
                         }
                     }
-                    _ => {
+                    InstrumentKind::Sam { .. }
+                    | InstrumentKind::Likert { .. }
+                    | InstrumentKind::Rating { .. }
+                    | InstrumentKind::FreeText => {
                         for it in &ins.items {
                             let mut d = Map::new();
                             d.insert("Description".into(), it.text.clone().into());

@@ -38,14 +38,7 @@ fn allowance(name: &str) -> f64 {
 
 /// Seconds the trials (1-D trials and 2-D tasks, one attempt each) take.
 pub fn trial_seconds(p: &Protocol) -> f64 {
-    p.plan()
-        .iter()
-        .map(|s| match &s.kind {
-            PlanKind::Trial { length_s } => *length_s,
-            PlanKind::Task2d { task, .. } => task_seconds(p, task),
-            _ => 0.0,
-        })
-        .sum()
+    p.plan().iter().map(|s| p.trial_length_s(&s.kind)).sum()
 }
 
 fn task_seconds(p: &Protocol, task: &str) -> f64 {
@@ -226,10 +219,8 @@ mod tests {
         assert_eq!(text.lines().count(), plan.len() + 2, "{text}");
         let trials: f64 = plan
             .iter()
-            .filter_map(|s| match s.kind {
-                PlanKind::Trial { length_s } => Some(length_s),
-                _ => None,
-            })
+            .filter(|s| matches!(s.kind, PlanKind::Trial { .. }))
+            .map(|s| p.trial_length_s(&s.kind))
             .sum();
         let tasks: f64 = p
             .two_dof()

@@ -12,9 +12,11 @@
 //! module checks their placeholders and renders them. It does not decide
 //! what happens inside a step (repeats, not-viable outcomes): the engine does.
 
+use serde::Deserialize;
+
 use super::error::SpanError;
 use super::model::*;
-use super::raw::RawPrompts;
+use super::raw::S;
 use super::Protocol;
 
 /// One step of the flattened plan.
@@ -232,6 +234,30 @@ impl PlanKind {
         }
     }
 
+    /// A 2-DOF calibration's orthogonality test (§III-D): the tolerance in
+    /// degrees and the fraction of points that must qualify; `None` for
+    /// every other kind.
+    pub fn orthogonality(&self) -> Option<(f64, f64)> {
+        match self {
+            PlanKind::Calibrate2d {
+                orthogonality_tolerance_deg,
+                min_qualifying_fraction,
+                ..
+            } => Some((*orthogonality_tolerance_deg, *min_qualifying_fraction)),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => None,
+        }
+    }
+
     /// The 2-D task a `task_2d` step runs; `None` for every other kind.
     pub fn task_2d(&self) -> Option<&str> {
         match self {
@@ -259,22 +285,57 @@ fn attempts(recalibrations: Limit) -> Limit {
     }
 }
 
-/// The prompt templates, one per plan kind.
-#[derive(Debug, Clone, PartialEq)]
-#[non_exhaustive]
-pub struct Prompts {
-    pub consent: String,
-    pub intake: String,
-    pub survey: String,
-    pub attach: String,
-    pub choose_motion: String,
-    pub calibrate: String,
-    pub practice: String,
-    pub trial: String,
-    pub choose_placement_2d: String,
-    pub calibrate_2d: String,
-    pub practice_2d: String,
-    pub task_2d: String,
+/// The one table of prompt keys: each key's default template and the
+/// placeholders it may use, in `[prompts]` order. It makes the TOML form
+/// ([`RawPrompts`], re-exported by `raw.rs` with the script's other raw
+/// tables), the checked [`Prompts`] and the defaults checked against their
+/// placeholders ([`PROMPT_SPECS`]), so a new step kind's prompt is one row
+/// here.
+macro_rules! prompt_table {
+    ($($key:ident: $default:expr, $vars:expr;)*) => {
+        /// The prompt templates, one per plan kind.
+        #[derive(Debug, Clone, PartialEq)]
+        #[non_exhaustive]
+        pub struct Prompts {
+            $(pub $key: String,)*
+        }
+
+        /// `[prompts]` as written: a template per key, any left out takes
+        /// its default.
+        #[derive(Debug, Default, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub(crate) struct RawPrompts {
+            $(pub $key: Option<S<String>>,)*
+        }
+
+        const PROMPT_SPECS: &[PromptSpec] = &[$((stringify!($key), $default, $vars),)*];
+
+        impl Prompts {
+            pub(crate) fn from_raw(raw: &RawPrompts) -> Result<Prompts, SpanError> {
+                let overrides = [$(&raw.$key,)*];
+                let mut out: Vec<String> = Vec::with_capacity(PROMPT_SPECS.len());
+                for ((key, default, vars), o) in PROMPT_SPECS.iter().zip(overrides) {
+                    match o {
+                        None => out.push(default.to_string()),
+                        Some(s) => {
+                            if let Err(msg) = check_template(s.get_ref(), vars) {
+                                return Err(SpanError::new(
+                                    s.span(),
+                                    format!("prompts.{key}: {msg}"),
+                                ));
+                            }
+                            out.push(s.get_ref().clone());
+                        }
+                    }
+                }
+                let mut it = out.into_iter();
+                let mut next = || it.next().expect("one per spec");
+                Ok(Prompts {
+                    $($key: next(),)*
+                })
+            }
+        }
+    };
 }
 
 /// Key, default template, and the placeholders it may use.
@@ -282,114 +343,43 @@ type PromptSpec = (&'static str, &'static str, &'static [&'static str]);
 
 const PLACEMENT_VARS: [&str; 3] = ["placement", "location", "note"];
 
-const PROMPT_SPECS: [PromptSpec; 12] = [
-    (
-        "consent",
+prompt_table! {
+    consent:
         "Go through the consent text with the participant; continue once written informed consent is signed.",
-        &[],
-    ),
-    (
-        "intake",
+        &[];
+    intake:
         "Record the participant's intake details (no names).",
-        &[],
-    ),
-    (
-        "survey",
+        &[];
+    survey:
         "Administer {instrument}{at_placement}.",
-        &["instrument", "at_placement", "placement", "location"],
-    ),
-    (
-        "attach",
+        &["instrument", "at_placement", "placement", "location"];
+    attach:
         "Attach the probe transverse to the {location} ({placement}); adjust until the image shows trackable tissue and the probe does not shift. {note}",
-        &PLACEMENT_VARS,
-    ),
-    (
-        "choose_motion",
+        &PLACEMENT_VARS;
+    choose_motion:
         "Ask the participant to choose their own motion at {placement} (e.g. {choices}).",
-        &["placement", "location", "note", "choices"],
-    ),
-    (
-        "calibrate",
+        &["placement", "location", "note", "choices"];
+    calibrate:
         "Calibrate {placement}, {motion}: capture neutral, then up, then down. Attempts allowed: {attempts}.",
-        &["placement", "location", "note", "motion", "trial", "trials", "attempts"],
-    ),
-    (
-        "practice",
+        &["placement", "location", "note", "motion", "trial", "trials", "attempts"];
+    practice:
         "Practice at {placement}, {motion}: the participant moves the cursor up and down; continue when they feel control is adequate, or recalibrate.",
-        &["placement", "location", "note", "motion", "trial", "trials", "limit"],
-    ),
-    (
-        "trial",
+        &["placement", "location", "note", "motion", "trial", "trials", "limit"];
+    trial:
         "Trial {trial} of {trials} at {placement}, {motion}: follow the target for {length_s} s. {note}",
-        &["placement", "location", "note", "motion", "trial", "trials", "length_s"],
-    ),
-    (
-        "choose_placement_2d",
+        &["placement", "location", "note", "motion", "trial", "trials", "length_s"];
+    choose_placement_2d:
         "Ask the participant to elect one placement for 2-DOF control ({choices}) and the motions for up and for right; re-attach the probe there.",
-        &["choices"],
-    ),
-    (
-        "calibrate_2d",
+        &["choices"];
+    calibrate_2d:
         "Calibrate 2-DOF: capture neutral and up, then guide the right pose until at least {min_percent} % of points turn magenta (within {tolerance_deg} degrees of orthogonal). Calibration attempts allowed: {attempts}; probe repositionings allowed: {repositionings}.",
-        &["min_percent", "tolerance_deg", "attempts", "repositionings"],
-    ),
-    (
-        "practice_2d",
+        &["min_percent", "tolerance_deg", "attempts", "repositionings"];
+    practice_2d:
         "Practice 2-DOF: the participant moves the cursor around the whole screen; continue when they are ready.",
-        &["limit"],
-    ),
-    (
-        "task_2d",
+        &["limit"];
+    task_2d:
         "Task {task}: the participant follows the target ({duration_s} s per attempt; attempts allowed: {attempts}).",
-        &["task", "duration_s", "attempts"],
-    ),
-];
-
-impl Prompts {
-    pub(crate) fn from_raw(raw: &RawPrompts) -> Result<Prompts, SpanError> {
-        let overrides = [
-            &raw.consent,
-            &raw.intake,
-            &raw.survey,
-            &raw.attach,
-            &raw.choose_motion,
-            &raw.calibrate,
-            &raw.practice,
-            &raw.trial,
-            &raw.choose_placement_2d,
-            &raw.calibrate_2d,
-            &raw.practice_2d,
-            &raw.task_2d,
-        ];
-        let mut out: Vec<String> = Vec::with_capacity(PROMPT_SPECS.len());
-        for ((key, default, vars), o) in PROMPT_SPECS.iter().zip(overrides) {
-            match o {
-                None => out.push(default.to_string()),
-                Some(s) => {
-                    if let Err(msg) = check_template(s.get_ref(), vars) {
-                        return Err(SpanError::new(s.span(), format!("prompts.{key}: {msg}")));
-                    }
-                    out.push(s.get_ref().clone());
-                }
-            }
-        }
-        let mut it = out.into_iter();
-        let mut next = || it.next().expect("one per spec");
-        Ok(Prompts {
-            consent: next(),
-            intake: next(),
-            survey: next(),
-            attach: next(),
-            choose_motion: next(),
-            calibrate: next(),
-            practice: next(),
-            trial: next(),
-            choose_placement_2d: next(),
-            calibrate_2d: next(),
-            practice_2d: next(),
-            task_2d: next(),
-        })
-    }
+        &["task", "duration_s", "attempts"];
 }
 
 /// Placeholder names in a template, or why it is malformed.
@@ -444,6 +434,28 @@ fn fmt_num(x: f64) -> String {
 }
 
 impl Protocol {
+    /// The seconds one run of a step of `kind` takes: a 1-D trial's length,
+    /// a 2-D task's duration; 0 for a step that runs no trial.
+    pub fn trial_length_s(&self, kind: &PlanKind) -> f64 {
+        match kind {
+            PlanKind::Trial { length_s } => *length_s,
+            PlanKind::Task2d { task, .. } => self
+                .two_dof()
+                .and_then(|t| t.tasks.iter().find(|k| &k.id == task))
+                .map_or(0.0, |k| k.duration_s()),
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::ChooseMotion { .. }
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::ChoosePlacement2d { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. } => 0.0,
+        }
+    }
+
     /// The protocol unrolled into the ordered steps an engine walks.
     pub fn plan(&self) -> Vec<PlanStep> {
         let mut b = Builder {

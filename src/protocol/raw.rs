@@ -282,22 +282,9 @@ impl TaskKindName {
     }
 }
 
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct RawPrompts {
-    pub consent: Option<S<String>>,
-    pub intake: Option<S<String>>,
-    pub survey: Option<S<String>>,
-    pub attach: Option<S<String>>,
-    pub choose_motion: Option<S<String>>,
-    pub calibrate: Option<S<String>>,
-    pub practice: Option<S<String>>,
-    pub trial: Option<S<String>>,
-    pub choose_placement_2d: Option<S<String>>,
-    pub calibrate_2d: Option<S<String>>,
-    pub practice_2d: Option<S<String>>,
-    pub task_2d: Option<S<String>>,
-}
+/// `[prompts]`: made, with the checked `Prompts`, from the one table of
+/// prompt keys in `plan.rs`.
+pub(crate) use super::plan::RawPrompts;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

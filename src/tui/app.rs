@@ -408,7 +408,7 @@ impl<B: SessionBackend> App<B> {
                     None => "trial".into(),
                 },
                 K::Task2d { task, .. } => format!("the {task} task"),
-                k => k.name().replace('_', " "),
+                K::Consent | K::Intake | K::Survey { .. } => k.name().replace('_', " "),
             }
         };
         let Some(cur) = plan.get(i) else {

@@ -287,9 +287,16 @@ impl EngineBackend {
     /// The last pose captured in the current calibration (the participant
     /// stays there once every pose is in).
     fn last_pose(&self, view: &View) -> Pose {
-        match &view.step.as_ref().map(|s| &s.kind) {
-            Some(PlanKind::Calibrate2d { .. }) => Pose::Right,
-            _ => Pose::Down,
+        // The 2-DOF calibration (the one with an orthogonality test) ends
+        // at the right pose, the 1-D one at down.
+        if view
+            .step
+            .as_ref()
+            .is_some_and(|s| s.kind.orthogonality().is_some())
+        {
+            Pose::Right
+        } else {
+            Pose::Down
         }
     }
 

@@ -88,7 +88,19 @@ fn choices(ctx: &Ctx) -> (Vec<(String, String)>, bool) {
                 .collect(),
             false,
         ),
-        _ => (Vec::new(), false),
+        Some(
+            PlanKind::Consent
+            | PlanKind::Intake
+            | PlanKind::Survey { .. }
+            | PlanKind::Attach
+            | PlanKind::Calibrate { .. }
+            | PlanKind::Practice { .. }
+            | PlanKind::Trial { .. }
+            | PlanKind::Calibrate2d { .. }
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. },
+        )
+        | None => (Vec::new(), false),
     }
 }
 
@@ -596,15 +608,13 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
     else {
         return;
     };
-    let (two_dof, fraction, poses) = match view.step.as_ref().map(|s| &s.kind) {
-        Some(PlanKind::Calibrate2d {
-            min_qualifying_fraction,
-            poses,
-            ..
-        }) => (true, *min_qualifying_fraction, poses.to_vec()),
-        Some(PlanKind::Calibrate { poses, .. }) => (false, 0.0, poses.to_vec()),
-        _ => (false, 0.0, Vec::new()),
-    };
+    let kind = view.step.as_ref().map(|s| &s.kind);
+    let (two_dof, fraction) = kind
+        .and_then(|k| k.orthogonality())
+        .map_or((false, 0.0), |(_, fraction)| (true, fraction));
+    let poses = kind
+        .and_then(|k| k.calibration())
+        .map_or_else(Vec::new, |(poses, _)| poses.to_vec());
     let img_w = match extra {
         Some(_) => (area.height * 2).min(area.width),
         None => (area.height * 2).min(area.width / 2),
@@ -805,15 +815,11 @@ fn draw_task(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
 
 /// Seconds of the current trial step.
 fn trial_length(ctx: &Ctx) -> f64 {
-    match ctx.snap.view.step.as_ref().map(|s| &s.kind) {
-        Some(PlanKind::Trial { length_s }) => *length_s,
-        Some(PlanKind::Task2d { task, .. }) => ctx
-            .protocol
-            .two_dof()
-            .and_then(|d| d.tasks.iter().find(|k| &k.id == task))
-            .map_or(0.0, |k| k.duration_s()),
-        _ => 0.0,
-    }
+    ctx.snap
+        .view
+        .step
+        .as_ref()
+        .map_or(0.0, |s| ctx.protocol.trial_length_s(&s.kind))
 }
 
 pub fn is_trial_running(ctx: &Ctx) -> bool {

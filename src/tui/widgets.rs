@@ -16,7 +16,6 @@ use super::backend::{FinishedTrial, Preview, Snapshot};
 use super::style::{point_char, point_colour, Theme};
 use crate::protocol::{PlanKind, Protocol};
 use crate::session::engine::{DisplayPoint, PointColour, TrialId};
-use crate::session::label::Label;
 use crate::session::records::TrialStatus;
 
 /// Gray levels as characters, for NO_COLOR.
@@ -335,10 +334,6 @@ fn status_word(s: TrialStatus) -> &'static str {
     }
 }
 
-fn label(id: &str) -> String {
-    Label::from_id(id).map_or_else(|_| id.to_string(), |l| l.to_string())
-}
-
 /// One row of the placement overview.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OverviewRow {
@@ -352,44 +347,57 @@ pub struct OverviewRow {
 pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
     let plan = protocol.plan();
     let here = snap.view.prompt.step_index;
-    // (placement, motion, task) in plan order, with their steps. The 2-DOF
-    // choice, calibration and practice count with the first task.
-    let first_task = protocol
-        .two_dof()
-        .and_then(|t| t.tasks.first())
-        .map(|t| t.id.clone());
-    type Key = (String, String, Option<String>);
-    let mut keys: Vec<(Key, Vec<usize>)> = Vec::new();
+    // Each row's trial id (the engine's own, `TrialId::of_step`) and what
+    // the table shows (placement and motion ids, or "2-DOF" and the task),
+    // in plan order, with their steps. The 2-DOF choice, calibration and
+    // practice count with the first task.
+    let first_task = plan.iter().find(|s| s.kind.task_2d().is_some());
+    type Keyed = (TrialId, (String, String), Vec<usize>);
+    let mut keys: Vec<Keyed> = Vec::new();
     for s in &plan {
-        let key: Key = match &s.kind {
+        let (key, shown) = match &s.kind {
             PlanKind::Attach
             | PlanKind::ChooseMotion { .. }
             | PlanKind::Calibrate { .. }
             | PlanKind::Practice { .. }
             | PlanKind::Trial { .. } => match (&s.placement, s.motion) {
-                (Some(p), Some(m)) => (p.clone(), m.id().to_string(), None),
-                _ => continue,
+                (Some(p), Some(m)) => (TrialId::of_step(s, None), (p.clone(), m.id().to_string())),
+                (None, _) | (_, None) => continue,
             },
             PlanKind::ChoosePlacement2d { .. }
             | PlanKind::Calibrate2d { .. }
-            | PlanKind::Practice2d { .. } => ("2-DOF".into(), "two_dof".into(), first_task.clone()),
-            PlanKind::Task2d { task, .. } => ("2-DOF".into(), "two_dof".into(), Some(task.clone())),
-            _ => continue,
+            | PlanKind::Practice2d { .. }
+            | PlanKind::Task2d { .. } => {
+                let task_step = if s.kind.task_2d().is_some() {
+                    s
+                } else {
+                    match first_task {
+                        Some(t) => t,
+                        None => continue,
+                    }
+                };
+                let task = task_step.kind.task_2d().unwrap_or_default().to_string();
+                (
+                    TrialId::of_step(task_step, None),
+                    ("2-DOF".to_string(), task),
+                )
+            }
+            PlanKind::Consent | PlanKind::Intake | PlanKind::Survey { .. } => continue,
         };
         match keys.iter_mut().find(|k| k.0 == key) {
-            Some(k) => k.1.push(s.index),
-            None => keys.push((key, vec![s.index])),
+            Some(k) => k.2.push(s.index),
+            None => keys.push((key, shown, vec![s.index])),
         }
     }
     let log = &snap.trials;
     keys.into_iter()
-        .map(|((placement, motion, task), steps)| {
-            let is_2d = placement == "2-DOF";
+        .map(|(key, (placement, motion), steps)| {
+            let is_2d = key.is_two_dof();
             let matches = |id: &TrialId| {
                 if is_2d {
-                    id.task.as_deref() == task.as_deref().map(label).as_deref()
+                    id.task == key.task
                 } else {
-                    id.placement == label(&placement) && id.motion == label(&motion)
+                    id.placement == key.placement && id.motion == key.motion
                 }
             };
             let trials_total = steps
@@ -450,10 +458,7 @@ pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
             };
             OverviewRow {
                 placement,
-                motion: match task {
-                    Some(t) => t,
-                    None => motion,
-                },
+                motion,
                 status,
                 here: is_here,
             }

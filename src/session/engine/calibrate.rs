@@ -168,27 +168,13 @@ impl Engine {
     /// qualifying fraction (§III-D). The runner records a calibration's
     /// reference with these, so they are said here once.
     pub fn mapping_params_for(&self, kind: &PlanKind) -> MappingParams {
-        match kind {
-            PlanKind::Calibrate2d {
-                orthogonality_tolerance_deg,
-                min_qualifying_fraction,
-                ..
-            } => MappingParams {
-                ortho_tolerance_deg: *orthogonality_tolerance_deg,
-                min_ortho_fraction: *min_qualifying_fraction,
+        match kind.orthogonality() {
+            Some((tolerance_deg, fraction)) => MappingParams {
+                ortho_tolerance_deg: tolerance_deg,
+                min_ortho_fraction: fraction,
                 ..self.options.mapping.clone()
             },
-            PlanKind::Consent
-            | PlanKind::Intake
-            | PlanKind::Survey { .. }
-            | PlanKind::Attach
-            | PlanKind::ChooseMotion { .. }
-            | PlanKind::Calibrate { .. }
-            | PlanKind::Practice { .. }
-            | PlanKind::Trial { .. }
-            | PlanKind::ChoosePlacement2d { .. }
-            | PlanKind::Practice2d { .. }
-            | PlanKind::Task2d { .. } => self.options.mapping.clone(),
+            None => self.options.mapping.clone(),
         }
     }
 

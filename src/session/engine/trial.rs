@@ -43,23 +43,9 @@ impl Engine {
     }
 
     pub(super) fn length_s(&self) -> f64 {
-        let Some(step) = self.plan.get(self.index) else {
-            return 0.0;
-        };
-        match &step.kind {
-            PlanKind::Trial { length_s } => *length_s,
-            PlanKind::Task2d { task, .. } => self.task(task).duration_s(),
-            PlanKind::Consent
-            | PlanKind::Intake
-            | PlanKind::Survey { .. }
-            | PlanKind::Attach
-            | PlanKind::ChooseMotion { .. }
-            | PlanKind::Calibrate { .. }
-            | PlanKind::Practice { .. }
-            | PlanKind::ChoosePlacement2d { .. }
-            | PlanKind::Calibrate2d { .. }
-            | PlanKind::Practice2d { .. } => 0.0,
-        }
+        self.plan
+            .get(self.index)
+            .map_or(0.0, |s| self.protocol.trial_length_s(&s.kind))
     }
 
     pub(super) fn task(&self, id: &str) -> &Task2d {
