@@ -12,6 +12,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use super::engine::TrialId;
 use super::folder::SessionFolder;
 use super::label::Label;
 use super::records::{EventKind, Pose, TrialRecord};
@@ -115,7 +116,7 @@ fn placement_times(s: &SessionFolder, placement: &str, motion: &str) -> (Option<
     let Some(cal) = accepted else {
         return (None, None);
     };
-    let two_dof = motion == "twoDof";
+    let two_dof = motion == TrialId::two_dof_motion();
     let attach = s
         .events
         .values()
@@ -219,7 +220,7 @@ fn trials(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> Table {
                     pl.to_string(),
                     Label::from_id(mo).map_or_else(|_| mo.to_string(), |l| l.to_string()),
                 ),
-                ["two_dof", ..] => (String::new(), "twoDof".to_string()),
+                ["two_dof", ..] => (String::new(), TrialId::two_dof_motion()),
                 _ => continue,
             };
             if skipped_rows.contains(&(placement.clone(), motion.clone()))

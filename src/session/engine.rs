@@ -146,9 +146,15 @@ impl TrialId {
         }
     }
 
+    /// The motion label of every 2-DOF trial id (`twoDof`), as file names
+    /// and `trials.csv` hold it.
+    pub fn two_dof_motion() -> String {
+        label(TWO_DOF_MOTION)
+    }
+
     /// Whether this is a trial of the 2-DOF phase.
     pub fn is_two_dof(&self) -> bool {
-        self.motion == label(TWO_DOF_MOTION)
+        self.motion == TrialId::two_dof_motion()
     }
 
     /// How people read it: `BIC prescribed`, `2-DOF workspace at SCM`.
