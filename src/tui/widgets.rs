@@ -14,7 +14,7 @@ use ratatui::Frame;
 
 use super::backend::{FinishedTrial, Preview, Snapshot};
 use super::style::{point_char, point_colour, Theme};
-use crate::protocol::{PlanKind, Protocol};
+use crate::protocol::{PlanKind, Protocol, StepRole};
 use crate::session::engine::{DisplayPoint, PointColour, TrialId};
 use crate::session::records::TrialStatus;
 
@@ -402,12 +402,7 @@ pub fn overview_rows(protocol: &Protocol, snap: &Snapshot) -> Vec<OverviewRow> {
             };
             let trials_total = steps
                 .iter()
-                .filter(|&&i| {
-                    matches!(
-                        plan[i].kind,
-                        PlanKind::Trial { .. } | PlanKind::Task2d { .. }
-                    )
-                })
+                .filter(|&&i| plan[i].kind.role() == StepRole::Trial)
                 .count();
             let done: Vec<&FinishedTrial> = log
                 .finished

@@ -165,8 +165,7 @@ impl Engine {
                         self.finish_attempt(false, "probe repositioned".into());
                     }
                 }
-                let at_calibration = self.step().kind.calibration().is_some();
-                let cal = if at_calibration {
+                let cal = if matches!(self.step().kind, PlanKind::Calibrate2d { .. }) {
                     self.index
                 } else {
                     self.calibrate_step_before().ok_or("no calibration step")?
