@@ -72,6 +72,20 @@ fn the_fitted_cohort_reproduces_the_papers_section_v_figures() {
             pct(low)
         );
     }
+    // V-A-2: each participant has a best placement, the one their tissue
+    // serves best (lowest noise factor), not one their motion range makes.
+    for m in &cohort {
+        let argmin = |v: &[f64]| (0..v.len()).min_by(|a, b| v[*a].total_cmp(&v[*b])).unwrap();
+        let noise = member(m.number, 1).profile.placement_noise;
+        let factors: Vec<f64> = PLACEMENTS.iter().map(|p| noise[*p]).collect();
+        assert_eq!(
+            PLACEMENTS[argmin(&m.placements)],
+            PLACEMENTS[argmin(&factors)],
+            "P{} {:?}",
+            m.number,
+            m.placements
+        );
+    }
     // V-A-2: every placement somebody's lowest, and under 4 % for someone.
     for (i, pl) in PLACEMENTS.iter().enumerate() {
         assert!(
@@ -103,12 +117,17 @@ fn the_fitted_cohort_reproduces_the_papers_section_v_figures() {
         "SCI {sci:.4}, uninjured {uninjured:.4}"
     );
     // Fig. 5: error falls with the up–down distance, but weakly (the
-    // paper: R² 0.047, p 0.002; the tracker adds its share on the real
-    // pipeline, so the model's own is at most 0.15), and some trials on
-    // 5 px or less score below the median.
+    // paper: R² 0.047, p 0.002; the model's 0.048 at seed 1), and some
+    // trials on 5 px or less score below the median. The tracker adds
+    // next to nothing to it at the demo's 512 px (README, "Simulated
+    // cohort"), so the model's own relation is the whole of it: between
+    // 0.01 and 0.1.
     let (x, y): (Vec<f64>, Vec<f64>) = cohort.iter().flat_map(|m| m.trials.clone()).unzip();
     let (slope, _, r2, p) = linear_fit(&x, &y);
-    assert!(slope < 0.0 && r2 < 0.15 && p < 0.05, "{slope} {r2} {p}");
+    assert!(
+        slope < 0.0 && (0.01..0.1).contains(&r2) && p < 0.05,
+        "{slope} {r2} {p}"
+    );
     let mut sorted = y.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];

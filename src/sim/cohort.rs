@@ -105,12 +105,21 @@ pub const BEST: Best = Best {
 /// Motion ranges (figure 5): chosen nearly independent of how well each
 /// placement goes (P7's painful shoulders still move the tissue; the best
 /// participant and the uninjured have somewhat larger motions), so the
-/// model-only error falls only weakly with the up–down distance and the
-/// tracker adds the rest of the paper's weak anticorrelation (R² 0.047); the
-/// three SCI survivors each have one placement of tiny motion (P1 EXT,
-/// P2 SCM, P9 SCM: 0.12-0.13 of the full pose, under 5 px between up and
-/// down in a 512 px image), P2's her best, so some do well on 5 px or less.
-/// The 2-DOF placements' ranges were left as first fitted (figure 6).
+/// error falls only weakly with the up–down distance (model-only R² 0.048,
+/// the paper's 0.047). The three SCI survivors each have one placement of
+/// tiny motion (P1 TRA, P2 SCM, P9 SCM: 0.12-0.13 of the full pose, 3-4 px
+/// between up and down in a 512 px image); for P1 and P2 it is their best
+/// placement, so some do well on 5 px or less. At the demo's 512 px the
+/// tracker adds almost nothing at such motions (an ideal participant's
+/// trial: 0.82 % at 2.5 px, 0.78 % at 12.5 px; `examples/cohort_probe`
+/// `--ideal`), so a small motion is not by itself a poor trial.
+///
+/// 2-DOF (figures 6 and 7): P3-P5's horizontal signal picks up 0.8-1.0 of
+/// the vertical one, so the up-and-left part of the workspace is out of
+/// reach and their traversals cover less of it than the SCI survivors';
+/// P6-P8 stop short horizontally (0.35-0.85 of the right pose), P8 least,
+/// so the letter U (0.2-0.8 across) is within her reach at SCM, her best
+/// placement, as the paper's best letter U was at SCM.
 const ROWS: [Row; 9] = [
     // P1: SCI, C5-7 complete, more arm control than most.
     Row {
