@@ -149,7 +149,58 @@ fn calibrate_2d_right_pose_guidance() {
         capture(&mut a);
     }
     tick(&mut a, 0.25);
+    // The live figures with the current frame as the right pose.
+    let text = render(&a, 120, 40);
+    assert!(
+        text.contains("paper mapping · up and right motions"),
+        "{text}"
+    );
+    assert!(text.contains("x, y if captured now"), "{text}");
     snap("calibrate_2d", &a);
+}
+
+/// The joint mapping's live figures once every pose is in: the
+/// conditioning, the cursor at each pose and, for the current frame, the
+/// cursor and the fit's residual; the paper's "N of M orthogonal" is gone.
+#[test]
+fn calibrate_2d_joint_figures_once_calibrated() {
+    let p = protocol("quick.toml");
+    let options = smg::session::engine::EngineOptions {
+        countdown_s: 3.0,
+        mapping: smg::tracking::MappingParams {
+            two_dof: smg::tracking::mapping::TwoDofMapping::Joint,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut a = App::new(
+        EngineBackend::new(&p, 7, options),
+        "P01",
+        Some("uninjured".into()),
+        Theme { color: true },
+    );
+    walk_to(&mut a, "two_dof.calibrate");
+    for _ in 0..2 {
+        tick(&mut a, 0.25);
+        capture(&mut a);
+    }
+    tick(&mut a, 0.25);
+    let live = render(&a, 120, 40);
+    assert!(
+        live.contains("joint mapping · up and right motions")
+            && live.contains("x, y if captured now"),
+        "{live}"
+    );
+    assert!(!live.contains("points orthogonal"), "{live}");
+    capture(&mut a);
+    tick(&mut a, 0.25);
+    let text = render(&a, 120, 40);
+    assert!(
+        text.contains("x, y calibrated: neutral 0.00 1.00"),
+        "{text}"
+    );
+    assert!(text.contains("fit residual"), "{text}");
+    snap("calibrate_2d_joint", &a);
 }
 
 #[test]

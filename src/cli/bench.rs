@@ -246,7 +246,7 @@ fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
 /// The coupled 2-DOF sequences (`tracking::accuracy2d`): each tracker once,
 /// each 2-DOF mapping on its points.
 fn coupled(vars: &[(String, TrackingParams)], want: &dyn Fn(&str) -> bool) -> anyhow::Result<()> {
-    use crate::tracking::accuracy2d::{coupled_scenarios, score_mapping, track, with_mapping};
+    use crate::tracking::accuracy2d::{coupled_scenarios, score_mapping_with, track, with_mapping};
     use crate::tracking::mapping::TwoDofMapping;
     for s in coupled_scenarios().iter().filter(|s| want(&s.name)) {
         println!(
@@ -256,7 +256,7 @@ fn coupled(vars: &[(String, TrackingParams)], want: &dyn Fn(&str) -> bool) -> an
             s.params.to_query()
         );
         println!(
-            "{:<20} {:<7} {:>7} {:>7} {:>9} {:>9} {:>6} {:>7} {:>7} {:>7}",
+            "{:<20} {:<8} {:>7} {:>7} {:>9} {:>9} {:>6} {:>7} {:>7} {:>7}",
             "tracker",
             "mapping",
             "MAE x",
@@ -276,12 +276,18 @@ fn coupled(vars: &[(String, TrackingParams)], want: &dyn Fn(&str) -> bool) -> an
                     continue;
                 }
             };
-            for kind in [TwoDofMapping::Paper, TwoDofMapping::Joint] {
-                match score_mapping(&tracked, &with_mapping(p, kind), s.params.fps) {
+            // "joint+w": the joint fit with each point weighted by how
+            // consistently it held still over the calibration holds.
+            for (label, kind, weighted) in [
+                ("paper", TwoDofMapping::Paper, false),
+                ("joint", TwoDofMapping::Joint, false),
+                ("joint+w", TwoDofMapping::Joint, true),
+            ] {
+                match score_mapping_with(&tracked, &with_mapping(p, kind), s.params.fps, weighted) {
                     Ok(f) => println!(
-                        "{:<20} {:<7} {:>7.4} {:>7.4} {:>9.3} {:>9.3} {:>5.0}% {:>7.4} {:>7} {:>7}",
+                        "{:<20} {:<8} {:>7.4} {:>7.4} {:>9.3} {:>9.3} {:>5.0}% {:>7.4} {:>7} {:>7}",
                         name,
-                        kind.to_string(),
+                        label,
                         f.mae_x,
                         f.mae_y,
                         f.xtalk_y_per_x,
@@ -291,7 +297,7 @@ fn coupled(vars: &[(String, TrackingParams)], want: &dyn Fn(&str) -> bool) -> an
                         f.angle_deg.map_or("-".to_string(), |a| format!("{a:.0}°")),
                         format!("{}/{}", f.points.0, f.points.1),
                     ),
-                    Err(e) => println!("{name:<20} {:<7} refused: {e}", kind.to_string()),
+                    Err(e) => println!("{name:<20} {label:<8} refused: {e}"),
                 }
             }
         }

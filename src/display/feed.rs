@@ -318,6 +318,7 @@ mod tests {
                 },
             ],
             qualifying: None,
+            calib2d: None,
             hold: Some(HoldCue::Holding {
                 pose: Pose::Up,
                 left: 2,

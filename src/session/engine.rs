@@ -34,6 +34,7 @@ use crate::session::records::{
     CalibrationRow, EventKind, EventRow, FrameRow, TrialRecord, TrialStatus, PAUSE_END,
     PAUSE_START, SIMULATED_MARK,
 };
+use crate::tracking::calib2d::Calib2dPreview;
 use crate::tracking::mapping::{orthogonal_mask, Mapping1, Mapping2, MappingParams, Point};
 use crate::tracking::params::PoseHoldParams;
 /// One intake answer checked alone, as the engine checks it at commit: a
@@ -1994,6 +1995,11 @@ impl Engine {
         }
         let awaiting = poses.get(cal.captured.len()).copied();
         let mut qualifying = None;
+        let calib2d = self
+            .newest_points
+            .as_ref()
+            .and_then(|live| self.live_calib2d(cal, live))
+            .map(Box::new);
         if let Some(live) = &self.newest_points {
             let mask = self.live_qualification(cal, live);
             if let Some(m) = &mask {
@@ -2022,8 +2028,38 @@ impl Engine {
             awaiting,
             points,
             qualifying,
+            calib2d,
             hold,
         }
+    }
+
+    /// 2-DOF, once neutral and up are captured: the calibration's figures
+    /// if it were finished now (`tracking::calib2d`).
+    fn live_calib2d(&self, cal: &Cal, live: &[TrackedPoint]) -> Option<Calib2dPreview> {
+        let kind = &self.step().kind;
+        if !matches!(kind, PlanKind::Calibrate2d { .. }) {
+            return None;
+        }
+        let get = |p: Pose| cal.captured.iter().find(|(q, _)| *q == p).map(|c| &c.1);
+        let (n, u) = (get(Pose::Neutral)?, get(Pose::Up)?);
+        let r = get(Pose::Right);
+        if n.len() != live.len() || u.len() != n.len() || r.is_some_and(|r| r.len() != n.len()) {
+            return None;
+        }
+        let valid: Vec<bool> = (0..n.len())
+            .map(|i| n[i].tracked && u[i].tracked && r.is_none_or(|r| r[i].tracked))
+            .collect();
+        let live_ok: Vec<bool> = live.iter().map(|p| p.tracked).collect();
+        let r = r.map(|r| to_points(r));
+        Some(Calib2dPreview::compute(
+            &to_points(n),
+            &to_points(u),
+            r.as_deref(),
+            &valid,
+            &to_points(live),
+            &live_ok,
+            &self.mapping_params_for(kind),
+        ))
     }
 
     /// 2-DOF, once neutral and up are captured: which live points would

@@ -232,6 +232,7 @@ impl SimInvestigator {
             points,
             qualifying,
             hold,
+            ..
         } = &view.display
         else {
             return Decision::Wait;

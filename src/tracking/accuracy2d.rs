@@ -197,14 +197,60 @@ pub fn track(s: &CoupledScenario, params: &TrackingParams) -> anyhow::Result<Tra
 
 use opencv::prelude::MatTraitConst;
 
+/// Half the window, s, around each calibration frame over which a point's
+/// scatter is measured for the consistency weights (the holds last 2 s).
+pub const HOLD_HALF_WINDOW_S: f64 = 0.5;
+
+/// Per point: the RMS scatter of its position about its mean over the
+/// frames within `HOLD_HALF_WINDOW_S` of the neutral, up and right
+/// calibration frames (the poses are held there), px; `NaN` for a point
+/// tracked in fewer than two frames of a window.
+pub fn hold_spread_px(tr: &Tracked, fps: f64) -> Vec<f64> {
+    let [n, u, _, r] = default_calibration_frames(fps).map(|f| f as usize);
+    let half = (HOLD_HALF_WINDOW_S * fps).round() as usize;
+    let points = tr.positions.first().map_or(0, Vec::len);
+    (0..points)
+        .map(|i| {
+            let mut sum2 = 0.0;
+            for c in [n, u, r] {
+                let ks: Vec<usize> = (c.saturating_sub(half)..=c + half)
+                    .filter(|k| *k < tr.positions.len() && tr.ok[*k][i])
+                    .collect();
+                if ks.len() < 2 {
+                    return f64::NAN;
+                }
+                let mean = ks.iter().map(|k| tr.positions[*k][i]).sum::<Point>() / ks.len() as f64;
+                sum2 += ks
+                    .iter()
+                    .map(|k| (tr.positions[*k][i] - mean).norm_squared())
+                    .sum::<f64>()
+                    / ks.len() as f64;
+            }
+            (sum2 / 3.0).sqrt()
+        })
+        .collect()
+}
+
 /// Maps tracked points with `params` (its `mapping.two_dof` chooses the
 /// mapping) and scores them. `Err` is the calibration's refusal.
 pub fn score_mapping(tr: &Tracked, params: &TrackingParams, fps: f64) -> Result<Figures2, String> {
+    score_mapping_with(tr, params, fps, false)
+}
+
+/// As [`score_mapping`]; `consistency` weights the joint fit's points by
+/// their scatter over the calibration holds ([`hold_spread_px`],
+/// `Mapping2::weight_by_consistency`; no effect on the paper's mapping).
+pub fn score_mapping_with(
+    tr: &Tracked,
+    params: &TrackingParams,
+    fps: f64,
+    consistency: bool,
+) -> Result<Figures2, String> {
     let [n, u, _, r] = default_calibration_frames(fps).map(|f| f as usize);
     let valid: Vec<bool> = (0..tr.positions[0].len())
         .map(|i| tr.ok[n][i] && tr.ok[u][i] && tr.ok[r][i])
         .collect();
-    let m = Mapping2::calibrate(
+    let mut m = Mapping2::calibrate(
         &tr.positions[n],
         &tr.positions[u],
         &tr.positions[r],
@@ -212,6 +258,9 @@ pub fn score_mapping(tr: &Tracked, params: &TrackingParams, fps: f64) -> Result<
         &params.mapping,
     )
     .map_err(|e| e.to_string())?;
+    if consistency {
+        m.weight_by_consistency(&hold_spread_px(tr, fps));
+    }
     let mut maker = CursorMaker::new(params);
     let got: Vec<(f64, f64)> = (0..tr.t_s.len())
         .map(|k| {

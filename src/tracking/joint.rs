@@ -27,6 +27,9 @@ struct PointModel {
     neutral: Point,
     up: Vector2<f64>,
     right: Vector2<f64>,
+    /// The point's prior weight in every fit (1 unless
+    /// [`JointModel::weight_by_consistency`] set it).
+    weight: f64,
 }
 
 /// How well the two calibrated motions can be told apart.
@@ -69,6 +72,9 @@ pub struct JointModel {
 const IRLS_ROUNDS: usize = 6;
 /// Tukey's biweight tuning constant (95 % efficiency under Gaussian noise).
 const TUKEY_C: f64 = 4.685;
+/// Scatter below this (px) counts as this in the consistency weights, so
+/// a point that happened to sit still is not trusted without bound.
+pub const CONSISTENCY_FLOOR_PX: f64 = 0.05;
 
 impl JointModel {
     /// Calibrates from the point positions at the neutral, up and right
@@ -101,6 +107,7 @@ impl JointModel {
                 neutral: neutral[i],
                 up: a,
                 right: b,
+                weight: 1.0,
             }));
         }
         let mean_up = if n_valid > 0 {
@@ -128,8 +135,7 @@ impl JointModel {
                 min_px: params.min_mean_span_px,
             });
         }
-        let cos = (ab / (aa * bb).sqrt()).abs().min(1.0);
-        let angle_deg = cos.acos().to_degrees();
+        let angle_deg = angle_between(aa, bb, ab);
         let conditioning = Conditioning {
             angle_deg,
             up_rms_px: (aa / used as f64).sqrt(),
@@ -152,6 +158,37 @@ impl JointModel {
         self.conditioning
     }
 
+    /// Weights each point in the model by how consistently it moved:
+    /// `spread_px[i]` is the RMS scatter of point `i`'s position over the
+    /// calibration holds (px; the pose is held, so scatter is tracking
+    /// noise). Inverse-variance weights `1 / (spread² + floor²)`, the floor
+    /// [`CONSISTENCY_FLOOR_PX`], normalised to a mean of 1 over the model;
+    /// each fit multiplies its Tukey weights by them. A point without a
+    /// finite spread keeps weight 1. Without this call every weight is 1 and
+    /// the fit is the plain joint fit, bit for bit.
+    pub fn weight_by_consistency(&mut self, spread_px: &[f64]) {
+        let raw: Vec<Option<f64>> = self
+            .points
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                m.and_then(|_| spread_px.get(i).copied())
+                    .filter(|s| s.is_finite())
+                    .map(|s| 1.0 / (s * s + CONSISTENCY_FLOOR_PX * CONSISTENCY_FLOOR_PX))
+            })
+            .collect();
+        let got: Vec<f64> = raw.iter().flatten().copied().collect();
+        if got.is_empty() {
+            return;
+        }
+        let mean = got.iter().sum::<f64>() / got.len() as f64;
+        for (m, w) in self.points.iter_mut().zip(&raw) {
+            if let (Some(m), Some(w)) = (m.as_mut(), w) {
+                m.weight = w / mean;
+            }
+        }
+    }
+
     /// Points in the model (calibrated), per point.
     pub fn calibrated_mask(&self) -> Vec<bool> {
         self.points.iter().map(Option::is_some).collect()
@@ -170,7 +207,8 @@ impl JointModel {
         if obs.len() < 2 {
             return None;
         }
-        let mut w = vec![1.0; obs.len()];
+        let prior: Vec<f64> = obs.iter().map(|(pm, _)| pm.weight).collect();
+        let mut w = prior.clone();
         let mut sol = Vector2::zeros();
         // Residuals below this (px) are tracking noise, never down-weighted.
         let floor_px = 0.25;
@@ -195,9 +233,9 @@ impl JointModel {
                 .collect();
             let scale = (1.4826 * median(&res)).max(floor_px);
             let c = TUKEY_C * scale;
-            for (wi, r) in w.iter_mut().zip(&res) {
+            for ((wi, r), p) in w.iter_mut().zip(&res).zip(&prior) {
                 *wi = if *r < c {
-                    (1.0 - (r / c).powi(2)).powi(2)
+                    p * (1.0 - (r / c).powi(2)).powi(2)
                 } else {
                     0.0
                 };
@@ -241,6 +279,43 @@ impl JointModel {
         }
         (ys, xs)
     }
+}
+
+/// The angle, degrees in [0, 90], between two stacked vectors given their
+/// squared norms `aa`, `bb` and their dot product `ab`.
+fn angle_between(aa: f64, bb: f64, ab: f64) -> f64 {
+    let cos = (ab / (aa * bb).sqrt()).abs().min(1.0);
+    cos.acos().to_degrees()
+}
+
+/// The angle between the pooled up and right motions (the stacked
+/// displacements of the points valid in all three poses that move at least
+/// `params.min_point_span_px`), as [`JointModel::calibrate`] computes it,
+/// whether or not a calibration would be accepted; `None` with no such
+/// point or no motion at all.
+pub fn pooled_angle_deg(
+    neutral: &[Point],
+    up: &[Point],
+    right: &[Point],
+    valid: &[bool],
+    params: &MappingParams,
+) -> Option<f64> {
+    let (mut aa, mut bb, mut ab) = (0.0, 0.0, 0.0);
+    for i in 0..neutral
+        .len()
+        .min(up.len())
+        .min(right.len())
+        .min(valid.len())
+    {
+        let (a, b) = (up[i] - neutral[i], right[i] - neutral[i]);
+        if !valid[i] || a.norm().max(b.norm()) < params.min_point_span_px {
+            continue;
+        }
+        aa += a.norm_squared();
+        bb += b.norm_squared();
+        ab += a.dot(&b);
+    }
+    (aa > 0.0 && bb > 0.0).then(|| angle_between(aa, bb, ab))
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -330,6 +405,33 @@ mod tests {
         // A plain mean of the paper's per-axis terms would be pulled away.
         let (ys, xs) = m.terms(&cur, &ok, &f);
         assert_eq!((ys.len(), xs.len()), (5, 5));
+    }
+
+    #[test]
+    fn consistency_weights_trust_the_points_that_held_still() {
+        let (n, u, r, _) = coupled(0.25);
+        let plain = JointModel::calibrate(&n, &u, &r, &[true; 6], &params()).unwrap();
+        let (s, q) = (0.3, 0.6);
+        let mut cur: Vec<Point> = (0..6)
+            .map(|i| n[i] + (u[i] - n[i]) * s + (r[i] - n[i]) * q)
+            .collect();
+        // Point 1 is off by 0.6 px: too little for Tukey to drop it.
+        cur[1] += Vector2::new(0.0, 0.6);
+        let err = |f: JointFit| (f.s - s).abs().max((f.x - q).abs());
+        let e_plain = err(plain.fit(&cur, &[true; 6]).unwrap());
+        // It scattered 2 px over the holds, the others 0.1 px.
+        let mut w = plain.clone();
+        w.weight_by_consistency(&[0.1, 2.0, 0.1, 0.1, 0.1, 0.1]);
+        let e_w = err(w.fit(&cur, &[true; 6]).unwrap());
+        assert!(e_plain > 1e-3 && e_w < e_plain / 5.0, "{e_plain} {e_w}");
+        // Equal scatter everywhere: the plain fit.
+        let mut same = plain.clone();
+        same.weight_by_consistency(&[0.3; 6]);
+        let (a, b) = (
+            plain.fit(&cur, &[true; 6]).unwrap(),
+            same.fit(&cur, &[true; 6]).unwrap(),
+        );
+        assert!((a.s - b.s).abs() < 1e-12 && (a.x - b.x).abs() < 1e-12);
     }
 
     #[test]

@@ -436,6 +436,19 @@ impl Mapping2 {
         self.joint.as_ref()
     }
 
+    /// The joint mapping: weights its points by how consistently each moved
+    /// over the calibration holds ([`JointModel::weight_by_consistency`]).
+    /// The paper's mapping has no weights: `false`, nothing changed.
+    pub fn weight_by_consistency(&mut self, spread_px: &[f64]) -> bool {
+        match &mut self.joint {
+            Some(j) => {
+                j.weight_by_consistency(spread_px);
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Which mapping this is.
     pub fn kind(&self) -> TwoDofMapping {
         if self.joint.is_some() {

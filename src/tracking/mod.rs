@@ -11,12 +11,15 @@
 //!
 //! Frames come from `crate::frames`; what a session does with the cursor is
 //! `crate::session`'s business. `joint` is a second 2-DOF mapping beside
-//! the paper's (both axes fitted together, robustly). `pyramid` builds the image pyramids LK
+//! the paper's (both axes fitted together, robustly); `calib2d` is what a
+//! 2-DOF calibration would give if finished now (the calibration screen's
+//! live figures). `pyramid` builds the image pyramids LK
 //! tracks on (OpenCV's, bit for bit), and `pipeline` overlaps the work of
 //! a batch of frames on the machine's cores.
 
 pub mod accuracy;
 pub mod accuracy2d;
+pub mod calib2d;
 pub mod exact;
 pub mod joint;
 pub mod lk;

@@ -18,6 +18,8 @@ use super::forms::Form;
 use super::widgets::{draw_column, draw_plane, draw_preview, point_legend};
 use crate::protocol::{PlanKind, PlanStep, Pose};
 use crate::session::engine::{Action, ActionKind, Display, DisplayPoint, HoldCue, PointColour};
+use crate::tracking::calib2d::Calib2dPreview;
+use crate::tracking::mapping::TwoDofMapping;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Screen {
@@ -591,6 +593,7 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
         awaiting,
         points,
         qualifying,
+        calib2d,
         hold,
     } = &view.display
     else {
@@ -659,7 +662,11 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
             None => "up–down displacement: once up and down are captured".into(),
         }));
     }
-    if let Some((q, a)) = qualifying {
+    let joint = calib2d
+        .as_ref()
+        .is_some_and(|c| c.mapping == TwoDofMapping::Joint);
+    // The paper's criterion; the joint mapping keeps no point out for its angle.
+    if let (Some((q, a)), false) = (qualifying, joint) {
         let need = (fraction * *a as f64).ceil() as usize;
         let style = if *q >= need { t.ok() } else { t.error() };
         lines.push(Line::from(vec![
@@ -673,10 +680,95 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
             ),
         ]));
     }
+    if let Some(c) = calib2d {
+        lines.extend(calib2d_lines(c, &t));
+    }
     if let Some((used, max)) = recalibrations(&view.prompt.status) {
         lines.push(Line::raw(format!("recalibrations: {used} of {max}")));
     }
     f.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), info);
+}
+
+/// The 2-DOF calibration's live figures: the conditioning, the cursor at
+/// each pose if the calibration were finished now (ideal corners: neutral
+/// bottom left, up top left, right bottom right), then the current frame's
+/// cursor and fit residual, or why it would be refused.
+fn calib2d_lines(c: &Calib2dPreview, t: &super::style::Theme) -> Vec<Line<'static>> {
+    let mut lines = Vec::new();
+    let name = match c.mapping {
+        TwoDofMapping::Joint => "joint",
+        TwoDofMapping::Paper => "paper",
+    };
+    lines.push(Line::from(match c.angle_deg {
+        Some(a) => vec![
+            Span::raw(format!("{name} mapping · ")),
+            Span::styled(
+                format!(
+                    "up and right motions {a:.0}° apart ({:.0}° needed)",
+                    c.min_angle_deg
+                ),
+                if a >= c.min_angle_deg {
+                    t.ok()
+                } else {
+                    t.error()
+                },
+            ),
+        ],
+        None => vec![Span::styled(
+            format!("{name} mapping · the right motion has not moved the points yet"),
+            t.error(),
+        )],
+    }));
+    let when = if c.right_is_live {
+        "if captured now"
+    } else {
+        "calibrated"
+    };
+    if let Some(why) = &c.refusal {
+        lines.push(Line::styled(format!("{when}: refused: {why}"), t.error()));
+        return lines;
+    }
+    // Ideal corners: neutral bottom left, up top left, right bottom right.
+    let ideal = [(0.0, 1.0), (0.0, 0.0), (1.0, 1.0)];
+    let mut spans = vec![Span::raw(format!("x, y {when}: "))];
+    for (k, (pose, at)) in ["neutral", "up", "right"]
+        .iter()
+        .zip(&c.at_poses)
+        .enumerate()
+    {
+        let (text, style) = match at {
+            Some((x, y)) => {
+                let off = (x - ideal[k].0).abs().max((y - ideal[k].1).abs());
+                (
+                    format!("{pose} {} {}", fig2(*x), fig2(*y)),
+                    if off <= 0.05 { t.ok() } else { t.error() },
+                )
+            }
+            None => (format!("{pose} —"), t.error()),
+        };
+        if k > 0 {
+            spans.push(Span::raw(" · "));
+        }
+        spans.push(Span::styled(text, style));
+    }
+    lines.push(Line::from(spans));
+    if let Some((x, y)) = c.now {
+        let residual = c.residual.map_or_else(String::new, |r| {
+            format!(" · fit residual {:.1} % of the up motion", r * 100.0)
+        });
+        lines.push(Line::raw(format!(
+            "now: x, y {} {}{residual}",
+            fig2(x),
+            fig2(y)
+        )));
+    }
+    lines
+}
+
+/// A cursor coordinate to two places, without a "-0.00".
+fn fig2(v: f64) -> String {
+    let v = if v.abs() < 0.005 { 0.0 } else { v };
+    format!("{v:.2}")
 }
 
 /// Practice and trials: the investigator's own view of the participant's

@@ -313,6 +313,10 @@ pub enum Display {
         points: Vec<DisplayPoint>,
         /// 2-DOF right pose: (qualifying, available) points now.
         qualifying: Option<(usize, usize)>,
+        /// 2-DOF, once neutral and up are captured: the conditioning and
+        /// the cursor at each pose if the calibration were finished now
+        /// (the current frame as the right pose until it is captured).
+        calib2d: Option<Box<crate::tracking::calib2d::Calib2dPreview>>,
         /// The pose-hold cue: counting down, captured, or not (moved).
         hold: Option<HoldCue>,
     },
