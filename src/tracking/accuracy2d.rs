@@ -28,7 +28,7 @@ use crate::frames::synthetic::{
     default_calibration_frames, default_script, HoldScript, PoseFn, SyntheticParams,
     FREE_MOTION_START_S,
 };
-use crate::frames::{FrameSource, SourceEvent, SyntheticFrames, SyntheticSource};
+use crate::frames::{FaultKind, FrameSource, SourceEvent, SyntheticFrames, SyntheticSource};
 
 /// Seconds of each part of the script, from `FREE_MOTION_START_S`.
 const XTALK_X: (f64, f64) = (10.5, 16.5);
@@ -152,6 +152,15 @@ pub fn track(s: &CoupledScenario, params: &TrackingParams) -> anyhow::Result<Tra
     let script = coupled_script(s.params.seed);
     let src = SyntheticSource::with_script(s.params.clone(), script.clone());
     let mut frames = SyntheticFrames(src);
+    let mut out = track_all(&mut frames, params)?;
+    out.poses = out.t_s.iter().map(|t| script(*t)).collect();
+    Ok(out)
+}
+
+/// Tracks every frame of `frames` with `params`' tracker (selection on the
+/// first frame); frames the source cannot deliver are skipped. `poses` is
+/// left empty.
+fn track_all(frames: &mut dyn FrameSource, params: &TrackingParams) -> anyhow::Result<Tracked> {
     let mut out = Tracked {
         t_s: vec![],
         positions: vec![],
@@ -169,7 +178,8 @@ pub fn track(s: &CoupledScenario, params: &TrackingParams) -> anyhow::Result<Tra
                     ended = true;
                     break;
                 }
-                SourceEvent::Fault(f) => anyhow::bail!("phantom: {}", f.message),
+                SourceEvent::Fault(f) if f.kind == FaultKind::BadFrame => continue,
+                SourceEvent::Fault(f) => anyhow::bail!("source: {}", f.message),
             }
         }
         let mut rest = &chunk[..];
@@ -191,11 +201,130 @@ pub fn track(s: &CoupledScenario, params: &TrackingParams) -> anyhow::Result<Tra
             out.t_s.push(f.t_s);
         }
     }
-    out.poses = out.t_s.iter().map(|t| script(*t)).collect();
     Ok(out)
 }
 
 use opencv::prelude::MatTraitConst;
+
+/// A real recording searched for a second motion: the displacements from
+/// the first frame of the points tracked throughout, as a frames x
+/// 2·points matrix, decomposed (SVD) into modes; the joint and the paper's
+/// 2-DOF mappings are then calibrated with the first frame as neutral, the
+/// frame furthest along the first mode as up and the frame furthest along
+/// the second as right.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealSecondMotion {
+    pub frames: usize,
+    /// Points tracked in the first frame and in at least 80 % of the
+    /// others (the others are left out), of those selected.
+    pub points: usize,
+    pub selected: usize,
+    /// Share of the frames those points were tracked in (elsewhere their
+    /// last tracked position stands in).
+    pub tracked_share: f64,
+    /// The three largest singular values, px.
+    pub singular: Vec<f64>,
+    /// Share of the displacement energy (sum of squared singular values)
+    /// in the second mode.
+    pub second_share: f64,
+    pub up_frame: usize,
+    pub right_frame: usize,
+    /// RMS displacement of the points at the up and right frames, px.
+    pub up_rms_px: f64,
+    pub right_rms_px: f64,
+    /// The paper's mapping: `Ok((qualifying, available))` or its refusal.
+    pub paper: Result<(usize, usize), String>,
+    /// The joint mapping: `Ok(pooled angle, degrees)` or its refusal.
+    pub joint: Result<f64, String>,
+}
+
+/// [`RealSecondMotion`] for the clip `uri` cropped to `roi` (working image
+/// 512 x 512, as `smg track` makes it), tracked with `params`.
+pub fn real_second_motion(
+    uri: &crate::frames::SourceUri,
+    roi: Option<crate::frames::Roi>,
+    params: &TrackingParams,
+) -> anyhow::Result<RealSecondMotion> {
+    use nalgebra::DMatrix;
+    let mut src = crate::frames::open_working(uri, roi, 512, 512)?;
+    let tr = track_all(&mut src, params)?;
+    let nf = tr.positions.len();
+    anyhow::ensure!(nf >= 3, "fewer than three frames");
+    // Points tracked in the first frame and in at least 80 % of the others;
+    // where one is lost its last tracked position stands in.
+    let keep: Vec<usize> = (0..tr.positions[0].len())
+        .filter(|i| {
+            tr.ok[0][*i] && tr.ok.iter().filter(|ok| ok[*i]).count() as f64 >= 0.8 * nf as f64
+        })
+        .collect();
+    anyhow::ensure!(
+        keep.len() >= 3,
+        "fewer than three points tracked in 80 % of the frames"
+    );
+    let mut pos = tr.positions.clone();
+    for k in 1..nf {
+        for &i in &keep {
+            if !tr.ok[k][i] {
+                pos[k][i] = pos[k - 1][i];
+            }
+        }
+    }
+    let tracked_share = keep
+        .iter()
+        .map(|i| tr.ok.iter().filter(|ok| ok[*i]).count())
+        .sum::<usize>() as f64
+        / (keep.len() * nf) as f64;
+    let d = DMatrix::from_fn(nf, 2 * keep.len(), |k, j| {
+        let i = keep[j / 2];
+        let v = pos[k][i] - pos[0][i];
+        if j % 2 == 0 {
+            v.x
+        } else {
+            v.y
+        }
+    });
+    let svd = d.clone().svd(true, false);
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|a, b| svd.singular_values[*b].total_cmp(&svd.singular_values[*a]));
+    let sv: Vec<f64> = order.iter().map(|k| svd.singular_values[*k]).collect();
+    let energy: f64 = sv.iter().map(|v| v * v).sum();
+    let u = svd.u.as_ref().expect("asked for");
+    let furthest = |mode: usize| {
+        (0..nf)
+            .max_by(|a, b| {
+                u[(*a, order[mode])]
+                    .abs()
+                    .total_cmp(&u[(*b, order[mode])].abs())
+            })
+            .expect("frames")
+    };
+    let (up_frame, right_frame) = (furthest(0), furthest(1.min(order.len() - 1)));
+    let rms = |k: usize| (d.row(k).norm_squared() / keep.len() as f64).sqrt();
+    let valid: Vec<bool> = (0..tr.positions[0].len())
+        .map(|i| keep.contains(&i) && tr.ok[up_frame][i] && tr.ok[right_frame][i])
+        .collect();
+    let calibrate = |kind: TwoDofMapping| {
+        let mut mp = params.mapping.clone();
+        mp.two_dof = kind;
+        Mapping2::calibrate(&pos[0], &pos[up_frame], &pos[right_frame], &valid, &mp)
+            .map_err(|e| e.to_string())
+    };
+    Ok(RealSecondMotion {
+        frames: nf,
+        points: keep.len(),
+        selected: tr.positions[0].len(),
+        tracked_share,
+        singular: sv.iter().take(3).copied().collect(),
+        second_share: sv.get(1).map_or(0.0, |v| v * v / energy.max(1e-12)),
+        up_frame,
+        right_frame,
+        up_rms_px: rms(up_frame),
+        right_rms_px: rms(right_frame),
+        paper: calibrate(TwoDofMapping::Paper).map(|m| m.qualifying()),
+        joint: calibrate(TwoDofMapping::Joint)
+            .map(|m| m.joint().expect("joint").conditioning().angle_deg),
+    })
+}
 
 /// Half the window, s, around each calibration frame over which a point's
 /// scatter is measured for the consistency weights (the holds last 2 s).
