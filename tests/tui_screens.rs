@@ -151,17 +151,14 @@ fn calibrate_2d_right_pose_guidance() {
     tick(&mut a, 0.25);
     // The live figures with the current frame as the right pose.
     let text = render(&a, 120, 40);
-    assert!(
-        text.contains("paper mapping · up and right motions"),
-        "{text}"
-    );
+    assert!(text.contains("paper mapping: up, right motions"), "{text}");
     assert!(text.contains("x, y if captured now"), "{text}");
     snap("calibrate_2d", &a);
 }
 
 /// The joint mapping's live figures once every pose is in: the
 /// conditioning, the cursor at each pose and, for the current frame, the
-/// cursor and the fit's residual; the paper's "N of M orthogonal" is gone.
+/// cursor and the fit's residual, beside the paper's "N of M orthogonal".
 #[test]
 fn calibrate_2d_joint_figures_once_calibrated() {
     let p = protocol("quick.toml");
@@ -187,11 +184,11 @@ fn calibrate_2d_joint_figures_once_calibrated() {
     tick(&mut a, 0.25);
     let live = render(&a, 120, 40);
     assert!(
-        live.contains("joint mapping · up and right motions")
-            && live.contains("x, y if captured now"),
+        live.contains("joint mapping: up, right motions") && live.contains("x, y if captured now"),
         "{live}"
     );
-    assert!(!live.contains("points orthogonal"), "{live}");
+    // The protocol's guidance (the paper's criterion) stays beside them.
+    assert!(live.contains("points orthogonal"), "{live}");
     capture(&mut a);
     tick(&mut a, 0.25);
     let text = render(&a, 120, 40);

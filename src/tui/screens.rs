@@ -662,11 +662,10 @@ fn draw_calibration(f: &mut Frame, area: Rect, ctx: &Ctx, extra: Option<Rect>) {
             None => "up–down displacement: once up and down are captured".into(),
         }));
     }
-    let joint = calib2d
-        .as_ref()
-        .is_some_and(|c| c.mapping == TwoDofMapping::Joint);
-    // The paper's criterion; the joint mapping keeps no point out for its angle.
-    if let (Some((q, a)), false) = (qualifying, joint) {
+    // The paper's criterion, which the protocol's guidance names (the
+    // joint mapping keeps no point out for its angle: the figures under it
+    // say how it would do).
+    if let Some((q, a)) = qualifying {
         let need = (fraction * *a as f64).ceil() as usize;
         let style = if *q >= need { t.ok() } else { t.error() };
         lines.push(Line::from(vec![
@@ -701,10 +700,10 @@ fn calib2d_lines(c: &Calib2dPreview, t: &super::style::Theme) -> Vec<Line<'stati
     };
     lines.push(Line::from(match c.angle_deg {
         Some(a) => vec![
-            Span::raw(format!("{name} mapping · ")),
+            Span::raw(format!("{name} mapping: ")),
             Span::styled(
                 format!(
-                    "up and right motions {a:.0}° apart ({:.0}° needed)",
+                    "up, right motions {a:.0}° apart ({:.0}° needed)",
                     c.min_angle_deg
                 ),
                 if a >= c.min_angle_deg {
@@ -715,7 +714,7 @@ fn calib2d_lines(c: &Calib2dPreview, t: &super::style::Theme) -> Vec<Line<'stati
             ),
         ],
         None => vec![Span::styled(
-            format!("{name} mapping · the right motion has not moved the points yet"),
+            format!("{name} mapping: the right motion has not moved the points yet"),
             t.error(),
         )],
     }));
