@@ -151,7 +151,7 @@ fn calibrate_2d_right_pose_guidance() {
     tick(&mut a, 0.25);
     // The live figures with the current frame as the right pose.
     let text = render(&a, 120, 40);
-    assert!(text.contains("paper mapping: up, right motions"), "{text}");
+    assert!(text.contains("paper mapping: up, right"), "{text}");
     assert!(text.contains("x, y if captured now"), "{text}");
     snap("calibrate_2d", &a);
 }
@@ -184,7 +184,7 @@ fn calibrate_2d_joint_figures_once_calibrated() {
     tick(&mut a, 0.25);
     let live = render(&a, 120, 40);
     assert!(
-        live.contains("joint mapping: up, right motions") && live.contains("x, y if captured now"),
+        live.contains("joint mapping: up, right") && live.contains("x, y if captured now"),
         "{live}"
     );
     // The protocol's guidance (the paper's criterion) stays beside them.

@@ -702,10 +702,7 @@ fn calib2d_lines(c: &Calib2dPreview, t: &super::style::Theme) -> Vec<Line<'stati
         Some(a) => vec![
             Span::raw(format!("{name} mapping: ")),
             Span::styled(
-                format!(
-                    "up, right motions {a:.0}° apart ({:.0}° needed)",
-                    c.min_angle_deg
-                ),
+                format!("up, right {a:.0}° apart ({:.0}° needed)", c.min_angle_deg),
                 if a >= c.min_angle_deg {
                     t.ok()
                 } else {
