@@ -240,6 +240,7 @@ impl SimInvestigator {
             points,
             qualifying,
             hold,
+            ..
         } = &view.display
         else {
             return Decision::Wait;
