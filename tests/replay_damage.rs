@@ -16,19 +16,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use smg::session::recording::{checksum_lines, read_checksums, recording_names};
+use support::data::smg;
 use support::store::{csv_rows, TempRoot};
 
-const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 const TRIAL: &str = "place-BIC_motion-prescribed_run-01";
 const STEM: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01";
-
-fn smg(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smg"))
-        .args(args)
-        .current_dir(ROOT)
-        .output()
-        .expect("run smg")
-}
 
 fn text(o: &Output) -> String {
     format!(

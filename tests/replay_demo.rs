@@ -24,17 +24,10 @@ use smg::session::replay::{replay_session, Verdict};
 use smg::session::store::PROTOCOL_COPY_FILE;
 use smg::sim::participant::Profile;
 use smg::sim::{run_demo, DemoConfig};
+use support::data::smg;
 use support::store::{csv_rows, TempRoot};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-fn smg(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smg"))
-        .args(args)
-        .current_dir(ROOT)
-        .output()
-        .expect("run smg")
-}
 
 fn text(o: &Output) -> String {
     format!(

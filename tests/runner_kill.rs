@@ -10,23 +10,18 @@ mod support;
 use std::fs;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use chrono::Utc;
 use smg::session::records::{parse_wall, FrameRow};
 use smg::session::store::Manifest;
 use smg::sim::read_table;
+use support::data::smg_command;
 use support::store::TempRoot;
 
 const FIRST: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01_frames.csv";
 const REDO: &str = "sub-SIM01_ses-01_place-BIC_motion-prescribed_run-02_frames.csv";
-
-fn smg() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_smg"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c
-}
 
 /// Complete data lines of a per-frame file (a cut last line left out).
 fn frame_lines(path: &Path) -> (Vec<String>, bool) {
@@ -50,7 +45,7 @@ fn parse(line: &str) -> FrameRow {
 fn sigkill_mid_trial_keeps_every_row_and_resume_redoes_the_trial() {
     let root = TempRoot::new("runner-kill");
     let dir: PathBuf = root.path().join("sub-SIM01").join("ses-01");
-    let mut child = smg()
+    let mut child = smg_command(&[])
         .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
         .args(["--skill", "skilled"])
         .args(["--speed", "1", "--seed", "4", "--sessions"])
@@ -73,7 +68,7 @@ fn sigkill_mid_trial_keeps_every_row_and_resume_redoes_the_trial() {
     // While it runs, a second process cannot open the session: refused
     // with the owner named, and nothing is written.
     let events_before = fs::read(dir.join("events.csv")).unwrap();
-    let second = smg()
+    let second = smg_command(&[])
         .args(["demo", "--headless", "--resume"])
         .arg(&dir)
         .output()
@@ -123,7 +118,7 @@ fn sigkill_mid_trial_keeps_every_row_and_resume_redoes_the_trial() {
     );
 
     // Resume to the end.
-    let out = smg()
+    let out = smg_command(&[])
         .args(["demo", "--headless", "--resume"])
         .arg(&dir)
         .output()

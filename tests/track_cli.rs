@@ -2,22 +2,12 @@
 //! wrong, a non-zero exit, never a panic, and no file left behind. Also the
 //! rule that `--out` never overwrites.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn smg(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_smg"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod support;
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("smg-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use support::data::{smg, smg_command};
+use support::store::TempRoot;
 
 /// Asserts a one-line error containing `want` and a failing exit.
 fn fails_with(out: &Output, want: &str) {
@@ -135,7 +125,8 @@ fn unreadable_files() {
         ]),
         "/nonexistent/clip.mp4: cannot read",
     );
-    let d = tmpdir("garbage");
+    let d_root = TempRoot::new("cli-garbage");
+    let d = d_root.path();
     let f = d.join("notes.mp4");
     std::fs::write(&f, b"this is not a video").unwrap();
     let uri = format!("video:{}", f.display());
@@ -143,7 +134,8 @@ fn unreadable_files() {
         &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
         "not a video",
     );
-    let empty = tmpdir("empty");
+    let empty_root = TempRoot::new("cli-empty");
+    let empty = empty_root.path();
     let uri = format!("video:{}", empty.display());
     fails_with(
         &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
@@ -154,7 +146,8 @@ fn unreadable_files() {
 #[test]
 fn too_few_trackable_points() {
     // Uniform grey frames: no corners at all.
-    let d = tmpdir("blank");
+    let d_root = TempRoot::new("cli-blank");
+    let d = d_root.path();
     for i in 0..5 {
         let m = opencv::core::Mat::new_rows_cols_with_default(
             100,
@@ -181,7 +174,8 @@ fn too_few_trackable_points() {
 /// A truncated PNG: the error names the file (issue 21).
 #[test]
 fn a_truncated_png_is_named() {
-    let d = tmpdir("cut-png");
+    let d_root = TempRoot::new("cli-cut-png");
+    let d = d_root.path();
     let mut m = opencv::core::Mat::new_rows_cols_with_default(
         64,
         64,
@@ -212,7 +206,7 @@ fn a_missing_capture_device_is_one_line_without_opencvs_warnings() {
         eprintln!("SKIPPED a_missing_capture_device: /dev/video99 exists here");
         return;
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_smg"))
+    let out = smg_command(&[])
         .args([
             "track",
             "capture:99",
@@ -286,7 +280,8 @@ fn two_dof_right_pose_not_orthogonal() {
 
 #[test]
 fn out_never_overwrites_and_failures_leave_no_file() {
-    let d = tmpdir("out");
+    let d_root = TempRoot::new("cli-out");
+    let d = d_root.path();
     let f = d.join("rows.csv");
     std::fs::write(&f, "precious\n").unwrap();
     let out = smg(&[

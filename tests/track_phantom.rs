@@ -3,7 +3,9 @@
 //! for 1-DOF, the library's `track_source` (the same code) for 2-DOF, where
 //! the ideal cursor needs the selected points.
 
-use std::process::Command;
+mod support;
+
+use support::data::smg_command;
 
 use smg::frames::phantom::Pose;
 use smg::frames::synthetic::{
@@ -13,10 +15,6 @@ use smg::frames::{SyntheticFrames, SyntheticSource};
 use smg::tracking::mapping::{Mapping2, Point};
 use smg::tracking::offline::{track_source, CalibrationFrames, SecondPose};
 use smg::tracking::TrackingParams;
-
-fn smg() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_smg"))
-}
 
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("smg-test-{}-{name}", std::process::id()));
@@ -38,7 +36,7 @@ fn one_dof_phantom_tracks_within_two_percent_of_the_ideal_cursor() {
     let frames = 3600u64; // 2 minutes at 30 Hz
     let [n, u, d, _] = default_calibration_frames(params.fps);
     let uri = format!("synthetic:seed={},frames={frames}", params.seed);
-    let res = smg()
+    let res = smg_command(&[])
         .args([
             "track",
             &uri,
