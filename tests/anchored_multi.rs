@@ -3,8 +3,11 @@
 //! plateau at frame 60): with the up pose's frame a reference too, the
 //! anchored tracker falls back on frame-to-frame positions on far fewer of
 //! the contraction frames than with the neutral frame alone, and keeps the
-//! rest, plateau and after-relaxation figures. Skips (printing SKIPPED)
-//! where the folder is absent; SMG_ULTRASOUND_DATA points elsewhere.
+//! rest, plateau and after-relaxation figures; with the forward–backward
+//! tolerance widened with the displacement from the reference
+//! (`RobustParams::fb_per_px`), fewer than 10 % of them fall back (issue
+//! #22's goal). Skips (printing SKIPPED) where the folder is absent;
+//! SMG_ULTRASOUND_DATA points elsewhere.
 
 mod support;
 
@@ -43,4 +46,22 @@ fn every_pose_a_reference_cuts_the_fallback_on_the_contraction() {
     assert!(multi.plateau < 0.15, "{multi:?}");
     assert!((multi.after - multi.rest).abs() < 0.1, "{multi:?}");
     assert!(multi.fb_px < 3.0, "{multi:?}");
+
+    // The tolerance widened by 0.05 px per px of displacement: the frames
+    // between the poses, which match neither within 1 px, mostly pass.
+    p.robust.fb_per_px = 0.05;
+    let wide = run_isometric(&dir, &p).unwrap();
+    eprintln!("and fb_per_px 0.05: {wide:?}");
+    assert!(
+        wide.contraction_fallback * 10 < wide.contraction_frames,
+        "{wide:?}"
+    );
+    assert!(
+        wide.contraction_fallback < multi.contraction_fallback,
+        "{wide:?}"
+    );
+    assert!(wide.rest > 0.95, "{wide:?}");
+    assert!(wide.plateau < 0.15, "{wide:?}");
+    assert!((wide.after - wide.rest).abs() < 0.1, "{wide:?}");
+    assert!(wide.fb_px < 3.0, "{wide:?}");
 }

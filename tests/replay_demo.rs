@@ -580,3 +580,63 @@ fn replay_restores_the_quality_monitor_and_warns_on_the_same_frames() {
         assert_eq!(r.verdict, Verdict::Identical, "{}", r.summary());
     }
 }
+
+#[test]
+fn replay_of_a_demo_with_every_pose_a_reference_reproduces_every_logged_cursor_value() {
+    // `tracking.robust.multi_reference` (issue #22): the live tracker takes
+    // the accepted calibration's pose frames as further references, and
+    // each trial's recording carries them (their frames beside the
+    // reference frame, their points in the saved state).
+    let root = TempRoot::new("replay-multi-ref");
+    let mut cfg = DemoConfig::new(format!("{ROOT}/protocols/quick.toml"), root.path(), 5);
+    cfg.profile = Profile::skilled(5);
+    cfg.record = true;
+    cfg.tracker = smg::tracking::TrackerConfig::Anchored;
+    cfg.multi_reference = true;
+    let dir = run_demo(&cfg).unwrap().dir;
+    let files = frames_files(&dir);
+    assert_eq!(files.len(), 4, "{files:?}");
+    for f in &files {
+        let n = recording_names(f).unwrap();
+        let start: TrackerStart =
+            serde_json::from_slice(&std::fs::read(dir.join(&n.tracker)).unwrap()).unwrap();
+        assert!(start.tracking.robust.multi_reference, "{f}");
+        let a = start.anchored.as_ref().expect("the anchored state");
+        // Neutral, up and down: one further reference each.
+        assert_eq!(a.extra_reference_files.len(), 3, "{f}");
+        assert_eq!(a.tracker.extra_references.len(), 3, "{f}");
+        for (file, pts) in a
+            .extra_reference_files
+            .iter()
+            .zip(&a.tracker.extra_references)
+        {
+            assert!(dir.join(file).is_file(), "{file}");
+            assert_eq!(pts.len(), start.points.len(), "{file}");
+            assert!(pts.iter().any(Option::is_some), "{file}");
+        }
+    }
+    assert_every_trial_matches_bit_for_bit(&dir);
+
+    // The further references are what the replay solves from: a trial's
+    // recording without them (as a recording made before checksums were
+    // kept, else each edit is damage) replays other cursor values.
+    let n = recording_names(&files[0]).unwrap();
+    let path = dir.join(&n.tracker);
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let a = v["anchored"].as_object_mut().unwrap();
+    let extra = a.remove("extra_reference_files").unwrap();
+    a["tracker"]
+        .as_object_mut()
+        .unwrap()
+        .remove("extra_references")
+        .unwrap();
+    for f in extra.as_array().unwrap() {
+        std::fs::remove_file(dir.join(f.as_str().unwrap())).unwrap();
+    }
+    std::fs::write(&path, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+    std::fs::remove_file(dir.join(&n.checksums)).unwrap();
+    let id = files[0].strip_suffix("_frames.csv").unwrap();
+    let replays = replay_session(&dir, None).unwrap();
+    let r = replays.iter().find(|r| r.id == id).unwrap();
+    assert_ne!(r.verdict, Verdict::Identical, "{}", r.summary());
+}

@@ -109,6 +109,18 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
         add("anchored predict", &|p| {
             p.robust.chained = crate::tracking::robust::ChainedGuess::Predict
         });
+        // Issue #22: the forward–backward tolerance widened with the
+        // displacement from the reference, with every calibration pose a
+        // reference and with the neutral one alone.
+        add("multi-ref fb/px .05", &|p| {
+            p.robust.multi_reference = true;
+            p.robust.fb_per_px = 0.05;
+        });
+        add("multi-ref fb/px .1", &|p| {
+            p.robust.multi_reference = true;
+            p.robust.fb_per_px = 0.1;
+        });
+        add("anchored fb/px .1", &|p| p.robust.fb_per_px = 0.1);
         add("anchored 2Hz b8", &|p| {
             p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
                 min_cutoff_hz: 2.0,

@@ -45,6 +45,9 @@ pub struct AnchoredResume<'a> {
     pub reference: &'a Mat,
     pub tracker: &'a AnchoredState,
     pub filter: &'a CursorFilterState,
+    /// The further references' frames (`tracking.robust.multi_reference`),
+    /// as many as `tracker.extra_references`.
+    pub extra: &'a [Mat],
 }
 
 /// Tracking state between frames.
@@ -69,6 +72,21 @@ pub struct LiveTracker {
     /// Select again by itself when fewer than half of the points are
     /// still tracked (the attach step: the probe is being moved).
     follow_probe: bool,
+    /// `tracking.robust.multi_reference`: the last frame tracked while
+    /// points were wanted (a pose may be captured on it), and the poses
+    /// captured since the points were selected, each with its frame and
+    /// the tracker's positions and status there: further references of
+    /// the tracker once the calibration is accepted (issue #22).
+    last_image: Option<Mat>,
+    pose_frames: Vec<PoseFrame>,
+}
+
+/// A captured pose's frame, with the points where the tracker had them.
+struct PoseFrame {
+    pose: String,
+    image: Mat,
+    positions: Vec<crate::tracking::mapping::Point>,
+    ok: Vec<bool>,
 }
 
 /// What one frame gave.
@@ -95,6 +113,8 @@ impl LiveTracker {
             suitability: None,
             suitability_dof: 1,
             follow_probe: false,
+            last_image: None,
+            pose_frames: Vec::new(),
         }
     }
 
@@ -136,9 +156,10 @@ impl LiveTracker {
                         });
                     }
                     t.tracker = Some(PointTracker::Anchored(
-                        AnchoredTracker::from_snapshot(
+                        AnchoredTracker::from_snapshot_with(
                             a.tracker,
                             a.reference,
+                            a.extra,
                             Some(first),
                             &t.params.lk,
                             &t.params.robust,
@@ -200,6 +221,41 @@ impl LiveTracker {
         self.reselect = true;
         self.mapping = None;
         self.lost_at_start.clear();
+        self.pose_frames.clear();
+    }
+
+    /// Pose `pose` was captured on the frame tracked last: with
+    /// `tracking.robust.multi_reference` its frame and the points there
+    /// are kept (a pose captured again replaces its frame), to become
+    /// further references when the calibration is accepted.
+    pub fn pose_captured(&mut self, pose: &str) -> opencv::Result<()> {
+        let (Some(image), Some(t)) = (&self.last_image, &self.tracker) else {
+            return Ok(());
+        };
+        let frame = PoseFrame {
+            pose: pose.to_string(),
+            image: image.try_clone()?,
+            positions: t.positions().to_vec(),
+            ok: self.ok_now(t).into_owned(),
+        };
+        self.pose_frames.retain(|p| p.pose != pose);
+        self.pose_frames.push(frame);
+        Ok(())
+    }
+
+    /// The calibration is accepted: the captured poses' frames become the
+    /// tracker's further references (`tracking.robust.multi_reference`;
+    /// nothing otherwise), and are not kept here any more.
+    pub fn use_pose_references(&mut self) -> opencv::Result<()> {
+        let frames = std::mem::take(&mut self.pose_frames);
+        self.last_image = None;
+        let Some(t) = &mut self.tracker else {
+            return Ok(());
+        };
+        for p in &frames {
+            t.add_reference(&p.image, &p.positions, &p.ok)?;
+        }
+        Ok(())
     }
 
     /// The next selection's readout is for `dof` motions (the current
@@ -237,6 +293,8 @@ impl LiveTracker {
         self.lost_at_start.clear();
         self.quality = None;
         self.suitability = None;
+        self.last_image = None;
+        self.pose_frames.clear();
     }
 
     /// The last frame's tracking quality (`None` before points are tracked).
@@ -342,6 +400,18 @@ impl LiveTracker {
                     )
                 };
                 s.push(t.positions(), &ok);
+            }
+        }
+        if want_points
+            && self.params.robust.multi_reference
+            && matches!(self.tracker, Some(PointTracker::Anchored(_)))
+        {
+            // Into the last one's buffer where it fits.
+            match &mut self.last_image {
+                Some(m) if m.size()? == image.size()? && m.typ() == image.typ() => {
+                    image.copy_to(m)?
+                }
+                _ => self.last_image = Some(image.try_clone()?),
             }
         }
         let (mut cursor_y, mut cursor_x, mut points_ok) = (None, None, 0u32);

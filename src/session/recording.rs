@@ -25,7 +25,9 @@
 //!   before the first frame.
 //! - `<stem>_reference.png` (`anchored` only): the anchored tracker's
 //!   reference frame (the one its points were selected on), lossless 8-bit
-//!   gray at the working size.
+//!   gray at the working size; with `tracking.robust.multi_reference` also
+//!   `<stem>_reference_1.png`, … : the further references (the accepted
+//!   calibration's pose frames), named in `anchored.extra_reference_files`.
 //! - `<stem>_checksums.sha256`: written when the trial closes (the video
 //!   finished), in `sha256sum` format: the sha256 of each file above and of
 //!   the per-frame file, so a replay tells a damaged file (a sum differs)
@@ -177,6 +179,11 @@ pub struct TrackerStart {
 pub struct AnchoredStart {
     /// The reference frame's file (`<stem>_reference.png`), beside this one.
     pub reference_file: String,
+    /// `tracking.robust.multi_reference`: the further references' frames
+    /// (`<stem>_reference_1.png`, …, [`extra_reference_name`]), in the
+    /// order of `tracker.extra_references`. Absent when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_reference_files: Vec<String>,
     /// The point tracker's state (the previous frame is the start frame,
     /// video frame 0, unless `previous_is_reference`).
     pub tracker: AnchoredState,
@@ -248,7 +255,7 @@ impl TrialRecorder {
     pub fn create(
         dir: &Path,
         start: &TrackerStart,
-        reference: Option<&GrayFrame>,
+        reference: Option<(&GrayFrame, &[GrayFrame])>,
         fps: f64,
     ) -> Result<Self, RecordError> {
         let video_path = dir.join(&start.video_file);
@@ -272,22 +279,37 @@ impl TrialRecorder {
             .map_err(io_error("create", &tracker_path))?;
         if let Some(a) = &start.anchored {
             let path = dir.join(&a.reference_file);
-            let Some(frame) = reference else {
+            let Some((frame, extra)) = reference else {
                 return Err(RecordError::Video {
                     path,
                     what: "the anchored tracker's reference frame was not given".into(),
                 });
             };
-            let png = encode_png(frame).map_err(|what| RecordError::Video {
-                path: path.clone(),
-                what,
-            })?;
-            OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&path)
-                .map_err(io_error("create", &path))?;
-            write_atomic(&path, &png)?;
+            if extra.len() != a.extra_reference_files.len() {
+                return Err(RecordError::Video {
+                    path,
+                    what: format!(
+                        "{} further reference frames for {} file names",
+                        extra.len(),
+                        a.extra_reference_files.len()
+                    ),
+                });
+            }
+            let files = std::iter::once((&a.reference_file, frame))
+                .chain(a.extra_reference_files.iter().zip(extra));
+            for (name, frame) in files {
+                let path = dir.join(name);
+                let png = encode_png(frame).map_err(|what| RecordError::Video {
+                    path: path.clone(),
+                    what,
+                })?;
+                OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(&path)
+                    .map_err(io_error("create", &path))?;
+                write_atomic(&path, &png)?;
+            }
         }
         let mut json = serde_json::to_vec_pretty(start).map_err(|e| RecordError::Video {
             path: tracker_path.clone(),
@@ -329,7 +351,10 @@ impl TrialRecorder {
             start.video_index_file.clone(),
         ];
         summed.extend(names.as_ref().map(|n| n.tracker.clone()));
-        summed.extend(start.anchored.as_ref().map(|a| a.reference_file.clone()));
+        if let Some(a) = &start.anchored {
+            summed.push(a.reference_file.clone());
+            summed.extend(a.extra_reference_files.iter().cloned());
+        }
         Ok(TrialRecorder {
             video_path,
             writer,
@@ -484,6 +509,16 @@ fn encode_png(frame: &GrayFrame) -> Result<Vec<u8>, String> {
         return Err("OpenCV cannot encode PNG".into());
     }
     Ok(buf.to_vec())
+}
+
+/// The file name of further reference `k` (from 1) beside the reference
+/// frame's file `reference_file` (`<stem>_reference.png`):
+/// `<stem>_reference_<k>.png`.
+pub fn extra_reference_name(reference_file: &str, k: usize) -> String {
+    let stem = reference_file
+        .strip_suffix(".png")
+        .unwrap_or(reference_file);
+    format!("{stem}_{k}.png")
 }
 
 /// Reads a reference frame written by [`TrialRecorder::create`]: 8-bit gray,

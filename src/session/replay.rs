@@ -477,30 +477,36 @@ fn replay_trial(
     };
     let reference = match &start.anchored {
         Some(a) if !start.points.is_empty() => {
-            let name = Path::new(&a.reference_file);
-            if a.reference_file.is_empty()
-                || name.file_name() != Some(name.as_os_str())
-                || name.parent() != Some(Path::new(""))
-            {
-                bail!(
-                    "{}: field `anchored.reference_file`: {:?} is not a file name in the session folder",
-                    tracker_path.display(),
-                    a.reference_file
-                );
-            }
-            Some(read_reference(
-                &dir.join(&a.reference_file),
-                start.width,
-                start.height,
-            )?)
+            let read = |field: &str, file: &str| -> anyhow::Result<Mat> {
+                let name = Path::new(file);
+                if file.is_empty()
+                    || name.file_name() != Some(name.as_os_str())
+                    || name.parent() != Some(Path::new(""))
+                {
+                    bail!(
+                        "{}: field `anchored.{field}`: {:?} is not a file name in the session folder",
+                        tracker_path.display(),
+                        file
+                    );
+                }
+                Ok(read_reference(&dir.join(file), start.width, start.height)?)
+            };
+            let r = read("reference_file", &a.reference_file)?;
+            let extra = a
+                .extra_reference_files
+                .iter()
+                .map(|f| read("extra_reference_files", f))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            Some((r, extra))
         }
         _ => None,
     };
     let resume = match (&start.anchored, &reference) {
-        (Some(a), Some(r)) => Some(AnchoredResume {
+        (Some(a), Some((r, extra))) => Some(AnchoredResume {
             reference: r,
             tracker: &a.tracker,
             filter: &a.cursor_filter,
+            extra,
         }),
         _ => None,
     };

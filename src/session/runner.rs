@@ -49,8 +49,8 @@ use crate::session::engine::{
 };
 use crate::session::folder::SessionFolder;
 use crate::session::recording::{
-    recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
-    TrialRecorder, RECORDING_STOPPED, TRACKER_FORMAT,
+    extra_reference_name, recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint,
+    TrackerStart, TrialRecorder, RECORDING_STOPPED, TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, EventRow, Stamp};
 use crate::session::store::Store;
@@ -935,6 +935,19 @@ impl Runner {
         Ok(self.sink.store().sync().map_err(ApplyError::from)?)
     }
 
+    /// A tracking error outside a frame's tracking, at the last frame.
+    fn tracking_error(&self, source: opencv::Error) -> RunnerError {
+        let frame = match (&self.current, &self.last) {
+            (Some(f), _) | (None, Some((f, _))) => f.index,
+            (None, None) => 0,
+        };
+        RunnerError::Tracking {
+            frame,
+            t_s: self.view.t_s,
+            source,
+        }
+    }
+
     fn stamp(&self, t_s: f64) -> Stamp {
         Stamp {
             t_s,
@@ -1044,7 +1057,29 @@ impl Runner {
                         self.calibration = Some(self.calibration_ref(c));
                     }
                 }
-                Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
+                Effect::UseMapping(m) => {
+                    self.live.set_mapping(m.clone());
+                    self.live
+                        .use_pose_references()
+                        .map_err(|source| self.tracking_error(source))?;
+                }
+                Effect::Event {
+                    kind: EventKind::Decision,
+                    detail,
+                    ..
+                } => {
+                    // A pose was captured on the frame just tracked
+                    // (`tracking.robust.multi_reference`: it becomes a
+                    // further reference once the calibration is accepted).
+                    if let Some(pose) = detail
+                        .strip_prefix("captured ")
+                        .and_then(|d| d.split(' ').next())
+                    {
+                        self.live
+                            .pose_captured(pose)
+                            .map_err(|source| self.tracking_error(source))?;
+                    }
+                }
                 Effect::BeginTrial { .. } => {
                     for s in &mut self.sinks {
                         s.trial_began();
@@ -1315,17 +1350,24 @@ impl Runner {
         let reference = match (state, &self.last) {
             (Some(s), Some(_)) => {
                 start.anchored = Some(AnchoredStart {
+                    extra_reference_files: (1..=s.tracker.extra.len())
+                        .map(|k| extra_reference_name(&names.reference, k))
+                        .collect(),
                     reference_file: names.reference,
                     tracker: s.tracker.state,
                     cursor_filter: s.filter,
                 });
-                Some(s.tracker.reference)
+                Some((s.tracker.reference, s.tracker.extra))
             }
             _ => None,
         };
         let fps = self.source_fps.unwrap_or(30.0);
-        let mut rec =
-            TrialRecorder::create(&self.status.session_dir, &start, reference.as_ref(), fps)?;
+        let mut rec = TrialRecorder::create(
+            &self.status.session_dir,
+            &start,
+            reference.as_ref().map(|(r, e)| (r, e.as_slice())),
+            fps,
+        )?;
         if let Some((f, _)) = &self.last {
             rec.write(&f.image, None, f.t_s - t0, f.index, f.source_t_s, f.t_s)?;
         }

@@ -84,6 +84,10 @@ pub struct DemoConfig {
     /// motion also moves the tissue by this fraction of the up motion's.
     #[serde(default)]
     pub coupling: f64,
+    /// `tracking.robust.multi_reference` (issue #22): every calibration
+    /// pose a reference of the `anchored` tracker.
+    #[serde(default)]
+    pub multi_reference: bool,
     /// The 2-DOF mapping, where not the tracker configuration's own.
     #[serde(default)]
     pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
@@ -130,6 +134,7 @@ impl DemoConfig {
             tracker: Default::default(),
             cohort: default_cohort(),
             pose_hold_s: default_pose_hold_s(),
+            multi_reference: false,
             coupling: 0.0,
             mapping2: None,
         }
@@ -206,6 +211,7 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
     if let Some(m) = cfg.mapping2 {
         tracking.mapping.two_dof = m;
     }
+    tracking.robust.multi_reference |= cfg.multi_reference;
     let params = cfg.source_params();
     let Started { store, engine } = start(Start {
         sessions: &cfg.sessions,

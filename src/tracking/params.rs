@@ -280,6 +280,15 @@ pub struct RobustParams {
     /// tracker its extra references so far.
     #[serde(default)]
     pub multi_reference: bool,
+    /// The forward–backward tolerance grows by this much per px of the
+    /// point's displacement from the reference it is solved from (issue
+    /// #22: real speckle decorrelates as the tissue moves, so a match far
+    /// from its reference comes back less exactly): a point passes when
+    /// its backward track lands within `fb_max_px + fb_per_px × d`. 0 (the
+    /// default): `fb_max_px` alone. Absent from manifests written before
+    /// it existed, and when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub fb_per_px: f64,
     /// How the guess the reference solve starts from is made (step 1).
     /// Absent from manifests written before it existed (`Lk`, what they
     /// ran).
@@ -318,7 +327,12 @@ impl Default for RobustParams {
             aggregate: Aggregate::Trimmed(0.25),
             filter: Some(OneEuroParams::default()),
             multi_reference: false,
+            fb_per_px: 0.0,
             chained: ChainedGuess::Lk,
         }
     }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }

@@ -46,6 +46,8 @@ use super::mapping::Point;
 use super::params::LkParams;
 pub use super::params::{Aggregate, ChainedGuess, OneEuroParams, RobustParams};
 
+mod references;
+
 impl Aggregate {
     /// Combines `values` (not empty).
     pub fn combine(&self, values: &[f64]) -> Option<f64> {
@@ -333,6 +335,8 @@ pub struct AnchoredTracker {
 struct Reference {
     frame: Frame,
     pts: Vec<Option<Point2f>>,
+    /// The frame itself, kept for [`AnchoredTracker::snapshot`].
+    gray: GrayFrame,
 }
 
 /// One solve's output: positions and status per point.
@@ -402,28 +406,12 @@ impl AnchoredTracker {
         points: &[Point],
         ok: &[bool],
     ) -> opencv::Result<()> {
-        use opencv::prelude::MatTraitConst;
-        if frame.size()? != self.size || points.len() != self.ref_pts.len() {
-            return Err(opencv::Error::new(
-                opencv::core::StsUnmatchedSizes,
-                "a further reference must match the reference frame's size and points",
-            ));
-        }
-        let mut f = Frame::new(
-            build_pyramid_for(frame, &self.lk)?,
-            None,
-            self.win,
-            self.solver,
-            &self.lk,
-        )?;
-        f.derive_all(&mut self.work.scharr)?;
         let pts = points
             .iter()
             .zip(ok)
             .map(|(p, ok)| ok.then(|| pf(*p)))
             .collect();
-        self.extra.push(Reference { frame: f, pts });
-        Ok(())
+        self.push_reference(frame, pts)
     }
 
     /// Whether this tracker uses further references.
@@ -477,8 +465,11 @@ impl AnchoredTracker {
             .map(|k| {
                 let (ak, bk, rk) = (a[k], b[k], pts[k]);
                 let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
-                let pass =
-                    st_a[k] && st_b[k] && inside(ak) && fb.is_finite() && fb <= self.rp.fb_max_px;
+                let pass = st_a[k]
+                    && st_b[k]
+                    && inside(ak)
+                    && fb.is_finite()
+                    && fb <= self.rp.fb_tolerance(rk, ak);
                 pass.then(|| Point::new(ak.x as f64, ak.y as f64))
             })
             .collect())
@@ -698,8 +689,11 @@ impl AnchoredTracker {
         for i in 0..a.len() {
             let (ai, bi, r) = (a[i], b[i], self.ref_pts[i]);
             let fb = ((bi.x - r.x).powi(2) + (bi.y - r.y).powi(2)).sqrt() as f64;
-            let pass =
-                st_a[i] && st_b[i] && self.inside(ai) && fb.is_finite() && fb <= self.rp.fb_max_px;
+            let pass = st_a[i]
+                && st_b[i]
+                && self.inside(ai)
+                && fb.is_finite()
+                && fb <= self.rp.fb_tolerance(r, ai);
             out.push(pass.then(|| Point::new(ai.x as f64, ai.y as f64)));
         }
         Ok(out)
@@ -980,6 +974,12 @@ pub struct AnchoredState {
     /// it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<Vec<[F64; 2]>>,
+    /// `RobustParams::multi_reference` only: per further reference (the
+    /// other calibration poses' frames, saved beside the reference frame),
+    /// per point, its position `[x, y]` on that frame, or `null` where it
+    /// is not solved from it. Absent when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra_references: Vec<Vec<Option<[F32; 2]>>>,
 }
 
 /// An anchored tracker's state with its reference frame.
@@ -987,6 +987,9 @@ pub struct AnchoredState {
 pub struct AnchoredSnapshot {
     pub reference: GrayFrame,
     pub state: AnchoredState,
+    /// The further references' frames (`RobustParams::multi_reference`),
+    /// in the order of `state.extra_references`.
+    pub extra: Vec<GrayFrame>,
 }
 
 /// Why a saved state cannot be put back.
@@ -1031,7 +1034,9 @@ impl AnchoredTracker {
                 refound_total: self.refound_total,
                 motion: (self.rp.chained == ChainedGuess::Predict)
                     .then(|| self.motion.iter().map(|p| [F64(p.x), F64(p.y)]).collect()),
+                extra_references: self.saved_references(),
             },
+            extra: self.extra.iter().map(|r| r.gray.clone()).collect(),
         }
     }
 
@@ -1042,6 +1047,19 @@ impl AnchoredTracker {
     pub fn from_snapshot(
         state: &AnchoredState,
         reference: &Mat,
+        previous: Option<&Mat>,
+        lk: &LkParams,
+        rp: &RobustParams,
+    ) -> Result<Self, StateError> {
+        Self::from_snapshot_with(state, reference, &[], previous, lk, rp)
+    }
+
+    /// As `from_snapshot`, with `extra` the further references' frames
+    /// (`AnchoredSnapshot::extra`; as many as `state.extra_references`).
+    pub fn from_snapshot_with(
+        state: &AnchoredState,
+        reference: &Mat,
+        extra: &[Mat],
         previous: Option<&Mat>,
         lk: &LkParams,
         rp: &RobustParams,
@@ -1134,6 +1152,7 @@ impl AnchoredTracker {
         };
         t.stats = state.stats;
         t.refound_total = state.refound_total;
+        t.restore_references(state, extra)?;
         if let Some(pyr) = previous {
             t.prev = Some(Frame::new(pyr, None, t.win, t.solver, lk)?);
         }
