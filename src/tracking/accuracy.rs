@@ -630,6 +630,39 @@ pub fn run_isometric(dir: &Path, params: &TrackingParams) -> anyhow::Result<Real
     })
 }
 
+/// `RobustParams::multi_reference`: gives `t` the further references a
+/// calibration's up and down poses would: the frames of `images` where a
+/// first pass has the points furthest up and furthest down (mean vertical
+/// displacement from `points`), with the positions and status it tracked
+/// there.
+fn add_extreme_references(
+    t: &mut super::tracker::PointTracker,
+    first: &opencv::core::Mat,
+    images: &[opencv::core::Mat],
+    points: &[Point],
+    params: &TrackingParams,
+) -> anyhow::Result<()> {
+    let mut pass = super::tracker::PointTracker::new(first, points, params)?;
+    let mut seen: Vec<(f64, Vec<Point>, Vec<bool>)> = Vec::with_capacity(images.len());
+    for img in images {
+        pass.track(img)?;
+        let dy: Vec<f64> = (0..points.len())
+            .filter(|&i| pass.ok()[i])
+            .map(|i| pass.positions()[i].y - points[i].y)
+            .collect();
+        let mean = dy.iter().sum::<f64>() / dy.len().max(1) as f64;
+        seen.push((mean, pass.positions().to_vec(), pass.ok().to_vec()));
+    }
+    let by = |f: fn(f64, f64) -> bool| {
+        (0..seen.len()).reduce(|a, b| if f(seen[b].0, seen[a].0) { b } else { a })
+    };
+    let picks = [by(|a, b| a > b), by(|a, b| a < b)];
+    for k in picks.into_iter().flatten() {
+        t.add_reference(&images[k], &seen[k].1, &seen[k].2)?;
+    }
+    Ok(())
+}
+
 /// Per-frame cost of tracking one frame as a live session does (pyramid
 /// build and tracking, one thread, no pipelining) at `params`' working size:
 /// (median, 95th percentile) ms over `frames` phantom frames of `s`.
@@ -652,6 +685,9 @@ pub fn per_frame_cost_ms(
     let first = images.first().ok_or_else(|| anyhow::anyhow!("no frames"))?;
     let sel = select_points(first, first.cols(), first.rows(), &params.select)?;
     let mut t = PointTracker::new(first, &sel.points, params)?;
+    if params.robust.multi_reference {
+        add_extreme_references(&mut t, first, &images[1..], &sel.points, params)?;
+    }
     let mut ms: Vec<f64> = Vec::with_capacity(frames);
     for img in &images[1..] {
         let t0 = std::time::Instant::now();
