@@ -14,6 +14,12 @@
 //! started when points are selected (with their corner quality on that
 //! frame), fed each frame's positions and status. It reads the tracker's
 //! points and changes nothing the cursor depends on.
+//!
+//! With `tracking.robust.multi_reference` (issue #22) it keeps the frame
+//! each calibration pose was captured on (the runner says when:
+//! [`LiveTracker::pose_captured`]) with the points there, and gives them to
+//! the `anchored` tracker as further references when the calibration is
+//! accepted ([`LiveTracker::use_pose_references`]).
 
 use opencv::core::Mat;
 use opencv::prelude::*;

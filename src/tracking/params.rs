@@ -275,9 +275,10 @@ pub struct RobustParams {
     /// them. Each frame is re-tracked from the reference its points are
     /// nearest first; points that fail the forward–backward check there
     /// are tried from the others, nearest first. Off by default; absent
-    /// from manifests written before it existed (off). Only `smg track`
-    /// and `smg bench accuracy` (offline tracking, `offline`) give the
-    /// tracker its extra references so far.
+    /// from manifests written before it existed (off). Offline tracking
+    /// (`offline`) gives the tracker the calibration frames' references; a
+    /// live session the accepted calibration's captured poses' frames
+    /// (`session::live`), which each recorded trial carries for replay.
     #[serde(default)]
     pub multi_reference: bool,
     /// The forward–backward tolerance grows by this much per px of the
