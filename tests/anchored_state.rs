@@ -7,6 +7,9 @@
 //! status and figures bit for bit on every later frame. Strict parameters
 //! make points fail the check, be re-found and fall back, so those paths
 //! are covered too. A state that does not fit is refused naming the field.
+//! With further references (`RobustParams::multi_reference`, issue #22)
+//! the state lists their points and the rebuilt tracker, given their
+//! frames, continues exactly too; without their frames it is refused.
 
 mod support;
 
@@ -166,6 +169,113 @@ fn a_restored_predicting_tracker_continues_exactly() {
     .err()
     .expect("a short motion list is refused");
     assert!(err.to_string().contains("field `motion`"), "{err}");
+}
+
+/// Further references (the phantom's frames furthest up and down, as a
+/// calibration's poses, with the points where the tracker had them): the
+/// saved state lists their points, and with their frames the rebuilt
+/// tracker continues exactly; without them, or with one too few, the
+/// state is refused naming `extra_references`.
+#[test]
+fn a_restored_multi_reference_tracker_continues_exactly() {
+    let frames = load("synthetic:frames=120,amp=30", None, 120);
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let lk = LkParams::default();
+    let rp = RobustParams {
+        multi_reference: true,
+        fb_per_px: 0.05,
+        ..RobustParams::default()
+    };
+    // A first pass finds the frames furthest up and down.
+    let mut pass = AnchoredTracker::new(&frames[0], &sel.points, &lk, &rp).unwrap();
+    let mut seen = Vec::new();
+    for f in &frames[1..] {
+        pass.track(f).unwrap();
+        let dy: f64 = pass
+            .positions()
+            .iter()
+            .zip(&sel.points)
+            .map(|(p, q)| p.y - q.y)
+            .sum::<f64>()
+            / sel.points.len() as f64;
+        seen.push((dy, pass.positions().to_vec(), pass.ok().to_vec()));
+    }
+    let hi = (0..seen.len())
+        .max_by(|&a, &b| seen[a].0.total_cmp(&seen[b].0))
+        .unwrap();
+    let lo = (0..seen.len())
+        .min_by(|&a, &b| seen[a].0.total_cmp(&seen[b].0))
+        .unwrap();
+    eprintln!(
+        "up {} px at {hi}, down {} px at {lo}",
+        seen[hi].0, seen[lo].0
+    );
+    assert!(seen[hi].0 - seen[lo].0 > 10.0, "the phantom hardly moved");
+    let mut t = AnchoredTracker::new(&frames[0], &sel.points, &lk, &rp).unwrap();
+    let extra: Vec<Mat> = [hi, lo].iter().map(|&k| frames[k + 1].clone()).collect();
+    for (&k, f) in [hi, lo].iter().zip(&extra) {
+        t.add_reference(f, &seen[k].1, &seen[k].2).unwrap();
+    }
+    let mut outs = vec![out(&t)];
+    let mut saved = Vec::new();
+    for (k, f) in frames.iter().enumerate().skip(1) {
+        t.track(f).unwrap();
+        outs.push(out(&t));
+        if [1, 50, 90].contains(&k) {
+            let s = t.snapshot();
+            assert_eq!(s.extra.len(), 2);
+            assert_eq!(s.state.extra_references.len(), 2);
+            let back: AnchoredState =
+                serde_json::from_str(&serde_json::to_string(&s.state).unwrap()).unwrap();
+            assert_eq!(back, s.state, "frame {k}: the state through JSON");
+            let frames_back: Vec<Mat> = s.extra.iter().map(|g| g.to_mat().unwrap()).collect();
+            saved.push((k, back, frames_back));
+        }
+    }
+    for (k, state, extra_back) in &saved {
+        let mut r = AnchoredTracker::from_snapshot_with(
+            state,
+            &frames[0],
+            extra_back,
+            Some(&frames[*k]),
+            &lk,
+            &rp,
+        )
+        .unwrap();
+        assert_eq!(out(&r), outs[*k], "restored at frame {k}");
+        for j in k + 1..frames.len() {
+            r.track(&frames[j]).unwrap();
+            assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
+        }
+    }
+    // The references matter: restored without them, the tracker differs.
+    let (k, state, extra_back) = &saved[1];
+    let mut bare = state.clone();
+    bare.extra_references.clear();
+    let mut r =
+        AnchoredTracker::from_snapshot(&bare, &frames[0], Some(&frames[*k]), &lk, &rp).unwrap();
+    let differs = (k + 1..frames.len()).any(|j| {
+        r.track(&frames[j]).unwrap();
+        out(&r) != outs[j]
+    });
+    assert!(differs, "the further references were never used");
+    for given in [&extra_back[..0], &extra_back[..1]] {
+        let err = AnchoredTracker::from_snapshot_with(
+            state,
+            &frames[0],
+            given,
+            Some(&frames[*k]),
+            &lk,
+            &rp,
+        )
+        .err()
+        .expect("references without their frames are refused");
+        assert!(
+            err.to_string().contains("field `extra_references`"),
+            "{err}"
+        );
+    }
 }
 
 #[test]
