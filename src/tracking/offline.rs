@@ -96,6 +96,12 @@ impl PyramidTracker for Recorder<'_> {
     fn plain_lk(&mut self) -> Option<&mut crate::tracking::lk::LkTracker> {
         self.t.plain_lk()
     }
+    fn anchored(&mut self) -> Option<&mut crate::tracking::robust::AnchoredTracker> {
+        self.t.anchored()
+    }
+    fn after_batch_frame(&mut self, stats: FrameStats, refound_total: u64) {
+        self.stats.push((Some(stats), refound_total));
+    }
 }
 
 impl TrackOutput {

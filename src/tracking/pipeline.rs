@@ -3,7 +3,9 @@
 //! tracker splits its points into groups, one per core, each tracked
 //! through the whole batch on its own thread while another thread builds
 //! each frame's pyramid once for all of them (`LkTracker::track_batch`);
-//! other trackers take a pyramid thread and a tracking thread. For offline
+//! the anchored tracker splits them into groups too, which meet between a
+//! frame's solves (`AnchoredTracker::track_batch`); other trackers take a
+//! pyramid thread and a tracking thread. For offline
 //! tracking and replays; a live session tracks each frame as it arrives.
 
 use std::sync::mpsc::sync_channel;
@@ -15,6 +17,7 @@ use opencv::core::Vector;
 use super::lk::{build_pyramid_for, BatchFrame, LkTracker};
 use super::mapping::Point;
 use super::params::LkParams;
+use super::robust::{AnchoredTracker, FrameStats};
 use super::tracker::PointTracker;
 
 /// A tracker that takes each frame as a pyramid from `build_pyramid_for`.
@@ -29,6 +32,19 @@ pub trait PyramidTracker {
     /// own (`LkTracker::track_batch`). None by default.
     fn plain_lk(&mut self) -> Option<&mut LkTracker> {
         None
+    }
+    /// The anchored tracker inside, if that is what it is: `track_frames`
+    /// then tracks its points in groups on threads of their own where it
+    /// can (`AnchoredTracker::track_batch`). None by default.
+    fn anchored(&mut self) -> Option<&mut AnchoredTracker> {
+        None
+    }
+    /// After each frame of a batch the anchored tracker tracked in groups,
+    /// with that frame's figures and the points re-found so far (the
+    /// tracker's own `stats` are the last frame's by then); `after_frame`
+    /// by default.
+    fn after_batch_frame(&mut self, _stats: FrameStats, _refound_total: u64) {
+        self.after_frame();
     }
 }
 
@@ -57,6 +73,12 @@ impl PyramidTracker for PointTracker {
             PointTracker::Anchored(_) => None,
         }
     }
+    fn anchored(&mut self) -> Option<&mut AnchoredTracker> {
+        match self {
+            PointTracker::Paper(_) => None,
+            PointTracker::Anchored(t) => Some(t),
+        }
+    }
 }
 
 /// Tracks `tracker`'s points through `frames` in order; returns, per frame,
@@ -79,6 +101,16 @@ pub fn track_frames<T: PyramidTracker>(
             for _ in out {
                 tracker.after_frame();
             }
+        })
+    } else if let Some(a) = tracker.anchored().filter(|a| a.has_groups_mode()) {
+        let groups = std::thread::available_parallelism().map_or(1, |n| n.get());
+        a.track_batch(frames, groups).map(|out| {
+            out.into_iter()
+                .map(|(frame, stats, refound_total)| {
+                    tracker.after_batch_frame(stats, refound_total);
+                    frame
+                })
+                .collect()
         })
     } else {
         track_frames_staged(tracker, frames, params)

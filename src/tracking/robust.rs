@@ -46,6 +46,8 @@ use super::mapping::Point;
 use super::params::LkParams;
 pub use super::params::{Aggregate, ChainedGuess, OneEuroParams, RobustParams};
 
+mod groups;
+
 impl Aggregate {
     /// Combines `values` (not empty).
     pub fn combine(&self, values: &[f64]) -> Option<f64> {
@@ -637,34 +639,9 @@ impl AnchoredTracker {
             lk.max_level = lk.max_level.min(top);
             return opencv_lk(a, b, pts, guess, &lk, criteria, win);
         }
-        let levels = from
-            .imgs
-            .len()
-            .min(to.imgs.len())
-            .min(lk.max_level.max(0) as usize + 1)
-            .min(max_levels.max(1));
+        let levels = solve_levels_of(from, to, lk, max_levels);
         from.derive_around(pts, win, levels, &mut work.regions, &mut work.scharr)?;
-        let w = (win.width, win.height);
-        let lv = (0..levels)
-            .map(|l| lkflow::Level::new(&from.imgs[l], &from.derivs[l], &to.imgs[l], w))
-            .collect::<opencv::Result<Vec<_>>>()?;
-        let s = lkflow::Settings::new(
-            w,
-            criteria.max_count,
-            criteria.epsilon,
-            lk.min_eig_threshold,
-        );
-        let (mut next, mut status) = (Vec::new(), Vec::new());
-        lkflow::calc_from(
-            &lv,
-            pts,
-            guess,
-            &mut next,
-            &mut status,
-            &s,
-            &mut work.solver,
-        )?;
-        Ok((next, status))
+        solve_derived(&mut work.solver, solver_cfg, from, to, pts, guess, levels)
     }
 
     fn inside(&self, q: Point2f) -> bool {
@@ -856,6 +833,42 @@ impl AnchoredTracker {
     pub fn refound_total(&self) -> u64 {
         self.refound_total
     }
+}
+
+/// The levels a solve from `from` to `to` uses (`max_levels` at most).
+fn solve_levels_of(from: &Frame, to: &Frame, lk: &LkParams, max_levels: usize) -> usize {
+    from.imgs
+        .len()
+        .min(to.imgs.len())
+        .min(lk.max_level.max(0) as usize + 1)
+        .min(max_levels.max(1))
+}
+
+/// `lkflow` from `from` to `to` on the finest `levels` levels, `from`'s
+/// derivatives being there already around `pts` (`Frame::derive_around`).
+fn solve_derived(
+    scratch: &mut lkflow::Scratch,
+    solver_cfg: (&LkParams, TermCriteria, Size),
+    from: &Frame,
+    to: &Frame,
+    pts: &[Point2f],
+    guess: Option<&[Point2f]>,
+    levels: usize,
+) -> opencv::Result<Solved> {
+    let (lk, criteria, win) = solver_cfg;
+    let w = (win.width, win.height);
+    let lv = (0..levels)
+        .map(|l| lkflow::Level::new(&from.imgs[l], &from.derivs[l], &to.imgs[l], w))
+        .collect::<opencv::Result<Vec<_>>>()?;
+    let s = lkflow::Settings::new(
+        w,
+        criteria.max_count,
+        criteria.epsilon,
+        lk.min_eig_threshold,
+    );
+    let (mut next, mut status) = (Vec::new(), Vec::new());
+    lkflow::calc_from(&lv, pts, guess, &mut next, &mut status, &s, scratch)?;
+    Ok((next, status))
 }
 
 /// OpenCV's `calcOpticalFlowPyrLK` on pyramids with derivatives, with
