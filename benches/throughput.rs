@@ -75,8 +75,10 @@ fn corners(first: &Mat) -> Vec<Point> {
 }
 
 /// The default `anchored` tracker on the same corners, as `smg track`
-/// runs it in a batch (`pipeline::track_frames`: a pyramid thread and a
-/// tracking thread), or frame by frame with `SMG_BENCH_SEQUENTIAL`.
+/// runs it in a batch (`pipeline::track_frames`: the points in one group
+/// per core, `AnchoredTracker::track_batch`, and a pyramid thread), frame
+/// by frame with `SMG_BENCH_SEQUENTIAL`, or on one pyramid thread and one
+/// tracking thread (as before the groups) with `SMG_BENCH_STAGED`.
 fn one_pass_anchored(frames: &[Mat]) -> f64 {
     anchored_pass(frames, smg::tracking::TrackingParams::default())
 }
@@ -93,12 +95,14 @@ fn anchored_pass(frames: &[Mat], params: smg::tracking::TrackingParams) -> f64 {
     let t0 = Instant::now();
     let pts = corners(&frames[0]);
     let mut t = smg::tracking::tracker::PointTracker::new(&frames[0], &pts, &params).unwrap();
+    let rest: Vec<&Mat> = frames[1..].iter().collect();
     if std::env::var_os("SMG_BENCH_SEQUENTIAL").is_some() {
         for f in &frames[1..] {
             t.track(f).unwrap();
         }
+    } else if std::env::var_os("SMG_BENCH_STAGED").is_some() {
+        smg::tracking::pipeline::track_frames_staged(&mut t, &rest, &params.lk).unwrap();
     } else {
-        let rest: Vec<&Mat> = frames[1..].iter().collect();
         smg::tracking::pipeline::track_frames(&mut t, &rest, &params.lk).unwrap();
     }
     t0.elapsed().as_secs_f64()

@@ -15,7 +15,10 @@
 //! the groups with points to re-find solve those; the calling thread
 //! decides the fallback (asking the groups for their chained solves if
 //! the `"predict"` guess skipped them) and the positions. One more thread
-//! builds each frame's pyramid for all of them. Each group keeps its own
+//! builds each frame's pyramid for all of them. A group's work that its
+//! thread has not taken up by the time the calling thread is done with
+//! its own, the calling thread does (`Slot`): on a loaded machine a phase
+//! never waits for a thread to be scheduled. Each group keeps its own
 //! derivatives of the frames it solves from, around its own points (the
 //! same values wherever they are computed); the reference frame's, whole,
 //! are shared.
@@ -26,7 +29,8 @@
 //! on a pyramid thread and a tracking thread, as before.
 
 use std::ops::Range;
-use std::sync::mpsc::{channel, sync_channel, Receiver, Sender};
+use std::sync::mpsc::{channel, sync_channel};
+use std::sync::Mutex;
 
 use opencv::core::{Mat, Point2f, Size, TermCriteria, Vector};
 
@@ -218,16 +222,24 @@ impl Group {
     }
 }
 
-/// A group on a thread of its own, as the calling thread sees it.
-struct Remote {
-    tx: Sender<Cmd>,
-    rx: Receiver<Reply>,
+/// A group on a thread of its own: the calling thread posts a command in
+/// the slot and wakes the thread, which runs it with the slot locked and
+/// leaves the reply there. A command the thread has not taken up by the
+/// time the calling thread is done with its own group, the calling thread
+/// runs itself: on a machine whose other core is busy nobody waits for a
+/// thread to be scheduled (the work is the same whoever does it).
+struct Slot {
+    state: Mutex<SlotState>,
 }
 
-const ENDED: &str = "a tracking thread ended early";
+struct SlotState {
+    group: Group,
+    cmd: Option<Cmd>,
+    reply: Option<Reply>,
+}
 
-fn ended() -> opencv::Error {
-    opencv::Error::new(opencv::core::StsError, ENDED)
+fn panicked() -> opencv::Error {
+    opencv::Error::new(opencv::core::StsError, "a tracking thread panicked")
 }
 
 impl AnchoredTracker {
@@ -288,9 +300,17 @@ impl AnchoredTracker {
             })
         };
         let mut local = new_group(0)?;
-        let remotes_groups = (1..groups)
-            .map(new_group)
-            .collect::<opencv::Result<Vec<Group>>>()?;
+        let slots = (1..groups)
+            .map(|g| {
+                Ok(Slot {
+                    state: Mutex::new(SlotState {
+                        group: new_group(g)?,
+                        cmd: None,
+                        reply: None,
+                    }),
+                })
+            })
+            .collect::<opencv::Result<Vec<Slot>>>()?;
         let sh = Shared {
             lk: &self.lk,
             rp: &self.rp,
@@ -322,34 +342,36 @@ impl AnchoredTracker {
                     }
                 }
             });
-            let mut remotes = Vec::with_capacity(groups - 1);
-            for mut g in remotes_groups {
-                let (tx, cmd_rx) = channel::<Cmd>();
-                let (reply_tx, rx) = channel::<Reply>();
+            let mut wakes = Vec::with_capacity(groups - 1);
+            for slot in &slots {
+                let (wake, woken) = channel::<()>();
                 s.spawn(move || {
-                    for cmd in cmd_rx {
-                        let r = g.run(sh, cmd);
-                        let failed = r.is_err();
-                        if reply_tx.send(r).is_err() || failed {
-                            break;
+                    // Each token: look at the slot.
+                    for () in woken {
+                        let Ok(mut st) = slot.state.lock() else { break };
+                        let st = &mut *st;
+                        if let Some(c) = st.cmd.take() {
+                            st.reply = Some(st.group.run(sh, c));
                         }
                     }
                 });
-                remotes.push(Remote { tx, rx });
+                wakes.push(wake);
             }
             let ranges: Vec<Range<usize>> = (0..groups).map(range).collect();
-            // Sends `cmd(g)` to the groups `g` it gives one for (the first
+            // Posts `cmd(g)` to the groups `g` it gives one for (the first
             // is this thread's own), and returns their replies in order.
             let ask = |local: &mut Group,
                        mut cmd: Box<dyn FnMut(usize) -> Option<Cmd> + '_>|
              -> opencv::Result<
                 Vec<Option<(Option<Vec<Option<Point>>>, Vec<Option<Point>>)>>,
             > {
-                let mut asked = vec![false; groups];
-                for (g, r) in remotes.iter().enumerate() {
+                let mut posted = vec![false; groups];
+                for (g, (slot, wake)) in slots.iter().zip(&wakes).enumerate() {
                     if let Some(c) = cmd(g + 1) {
-                        r.tx.send(c).map_err(|_| ended())?;
-                        asked[g + 1] = true;
+                        slot.state.lock().map_err(|_| panicked())?.cmd = Some(c);
+                        // A thread that is gone leaves its commands to us.
+                        let _ = wake.send(());
+                        posted[g + 1] = true;
                     }
                 }
                 let mut replies = Vec::with_capacity(groups);
@@ -357,17 +379,25 @@ impl AnchoredTracker {
                     Some(c) => Some(local.run(sh, c)?),
                     None => None,
                 });
-                for (g, r) in remotes.iter().enumerate() {
-                    replies.push(if asked[g + 1] {
-                        Some(r.rx.recv().map_err(|_| ended())??)
-                    } else {
-                        None
-                    });
+                for (g, slot) in slots.iter().enumerate() {
+                    if !posted[g + 1] {
+                        replies.push(None);
+                        continue;
+                    }
+                    let mut st = slot.state.lock().map_err(|_| panicked())?;
+                    let st = &mut *st;
+                    let r = match st.cmd.take() {
+                        Some(c) => st.group.run(sh, c),
+                        None => st.reply.take().ok_or_else(panicked)?,
+                    };
+                    replies.push(Some(r?));
                 }
                 Ok(replies)
             };
             for _ in frames {
-                let pyr = pyr_rx.recv().map_err(|_| ended())??;
+                let pyr = pyr_rx.recv().map_err(|_| {
+                    opencv::Error::new(opencv::core::StsError, "pyramid thread ended early")
+                })??;
                 let before = positions.clone();
                 let predicted: Option<Vec<Point2f>> = predict.then(|| {
                     positions
@@ -482,12 +512,13 @@ impl AnchoredTracker {
                 last_pyr = Some(pyr);
             }
             // Ends the group threads.
-            drop(remotes);
+            drop(wakes);
             Ok(())
         })?;
         // Nobody else holds the frames' pixels now (the buffers of the
         // previous frame are reused for a later one's).
         drop(local);
+        drop(slots);
         // The last frame is the previous one from now on (its derivatives
         // are computed again where the next frames need them).
         if let Some(pyr) = last_pyr {
