@@ -68,7 +68,8 @@ enum Cmd {
 
 /// A group's answer: the chained solve's per-point positions where made,
 /// and the anchored ones (those passing the check).
-type Reply = opencv::Result<(Option<Vec<Option<Point>>>, Vec<Option<Point>>)>;
+type Reply = opencv::Result<Answer>;
+type Answer = (Option<Vec<Option<Point>>>, Vec<Option<Point>>);
 
 /// What every group reads and nobody changes during a batch.
 struct Shared<'a> {
@@ -249,7 +250,7 @@ impl AnchoredTracker {
         self.solver == Solver::Own
             && lkflow::available()
             && self.rp.anchor
-            && !(self.rp.multi_reference && !self.extra.is_empty())
+            && (!self.rp.multi_reference || self.extra.is_empty())
             && self.positions.len() >= 2
     }
 
@@ -362,9 +363,7 @@ impl AnchoredTracker {
             // is this thread's own), and returns their replies in order.
             let ask = |local: &mut Group,
                        mut cmd: Box<dyn FnMut(usize) -> Option<Cmd> + '_>|
-             -> opencv::Result<
-                Vec<Option<(Option<Vec<Option<Point>>>, Vec<Option<Point>>)>>,
-            > {
+             -> opencv::Result<Vec<Option<Answer>>> {
                 let mut posted = vec![false; groups];
                 for (g, (slot, wake)) in slots.iter().zip(&wakes).enumerate() {
                     if let Some(c) = cmd(g + 1) {
