@@ -61,6 +61,9 @@ fn parse_uri(s: &str) -> Result<SourceUri, String> {
 }
 
 pub fn run(a: TrackArgs) -> anyhow::Result<ExitCode> {
+    // The batch's own threads take the cores (set while this is the only
+    // thread).
+    crate::tracking::pipeline::batch_owns_the_cores()?;
     let second = match (a.down, a.right) {
         (Some(d), None) => SecondPose::Down(d),
         (None, Some(r)) => SecondPose::Right(r),

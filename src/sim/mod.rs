@@ -250,8 +250,13 @@ fn build_runner(
     // phantom renders between calls on threads of its own, so the cores are
     // not contended (measured: the anchored tracker's quick demo 4.9 s with
     // one thread, 3.3 s with two; the same numbers either way).
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    opencv::core::set_num_threads(cores as i32)?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as i32;
+    // Only when it differs: a change is process-wide and crashes another
+    // thread that is inside one of OpenCV's parallel loops (tests run
+    // several demos at once).
+    if opencv::core::get_num_threads()? != cores {
+        opencv::core::set_num_threads(cores)?;
+    }
     let t0 = engine.view().t_s;
     let who = SimParticipant::new(cfg.profile.clone(), t0);
     let source = SyntheticSource::with_script(cfg.source_params(), who.pose_fn());

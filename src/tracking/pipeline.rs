@@ -91,10 +91,12 @@ pub fn track_frames<T: PyramidTracker>(
     if frames.is_empty() {
         return Ok(Vec::new());
     }
-    // These threads keep the cores busy; OpenCV's own worker threads would
-    // only compete.
-    let threads = opencv::core::get_num_threads()?;
-    opencv::core::set_num_threads(1)?;
+    // OpenCV's own worker pool is left as it is here: changing it is
+    // process-wide, and a change while another thread is inside one of
+    // OpenCV's parallel loops crashes that thread (TBB's arena is torn
+    // down under it: seen in tests/anchored_exact.rs). A batch command
+    // that wants the cores for these threads calls `batch_owns_the_cores`
+    // once at its start.
     let result = if let Some(lk) = tracker.plain_lk() {
         let groups = std::thread::available_parallelism().map_or(1, |n| n.get());
         lk.track_batch(frames, groups).inspect(|out| {
@@ -115,8 +117,15 @@ pub fn track_frames<T: PyramidTracker>(
     } else {
         track_frames_staged(tracker, frames, params)
     };
-    opencv::core::set_num_threads(threads)?;
     result
+}
+
+/// For a process that only tracks in batches (`smg track`): OpenCV's own
+/// worker threads set to one, so that they do not compete with the
+/// batch's threads for the cores. Process-wide: call it at the start, while
+/// no other thread uses OpenCV.
+pub fn batch_owns_the_cores() -> opencv::Result<()> {
+    opencv::core::set_num_threads(1)
 }
 
 /// One thread builds pyramids, the other tracks (OpenCV's own threads as
