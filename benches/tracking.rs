@@ -198,59 +198,80 @@ fn bench(c: &mut Criterion) {
 /// adds its median to every frame and its slowest (an assessment) to one
 /// frame in 15.
 fn bench_suitability(c: &mut Criterion) {
-    use smg::tracking::suitability::{corner_quality, LiveReadout, SuitabilityParams};
+    use smg::tracking::suitability::{
+        corner_quality, AssessWorker, LiveReadout, SuitabilityParams,
+    };
     let fr = frames(64);
     let sel = select_points(&fr[0], 512, 512, &SelectParams::default()).unwrap();
     let params = TrackingParams::default();
-    let mut tracker = PointTracker::new(&fr[0], &sel.points, &params).unwrap();
-    let mut live = LiveReadout::new(
-        sel.points.clone(),
-        corner_quality(&fr[0], &sel.points).unwrap(),
-        1,
-        SuitabilityParams::default(),
-    );
+    let worker = AssessWorker::spawn().unwrap();
     let idx = |k: usize| {
         let i = k % 126;
         (if i < 64 { i } else { 126 - i }).min(63)
     };
-    let (mut track_ms, mut push_ms, mut assess_ms) = (vec![], vec![], vec![]);
-    for k in 1..=2000 {
-        let t0 = std::time::Instant::now();
-        tracker.track(&fr[idx(k)]).unwrap();
-        track_ms.push(t0.elapsed().as_secs_f64() * 1e3);
-        let t0 = std::time::Instant::now();
-        let assessed = live.push(tracker.positions(), tracker.ok());
-        let ms = t0.elapsed().as_secs_f64() * 1e3;
-        if assessed {
-            assess_ms.push(ms);
-        } else {
-            push_ms.push(ms);
-        }
-    }
-    assert!(live.readout().is_some());
-    for (name, mut v) in [
-        ("anchored track", track_ms),
-        ("suitability push", push_ms),
-        ("suitability push+assess", assess_ms),
-    ] {
-        v.sort_by(f64::total_cmp);
-        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
-        println!(
-            "{name} {}pts: median {:.4} ms, p95 {:.4} ms, p99 {:.4} ms, max {:.4} ms ({} frames)",
-            sel.points.len(),
-            q(0.5),
-            q(0.95),
-            q(0.99),
-            q(1.0),
-            v.len()
+    // The tracking thread's cost per frame, the assessment on it
+    // (synchronous, as before issue 20 item 1) and on the worker (the
+    // session's live tracker now).
+    let mut last = None;
+    for mode in ["sync", "worker"] {
+        let mut tracker = PointTracker::new(&fr[0], &sel.points, &params).unwrap();
+        let live = LiveReadout::new(
+            sel.points.clone(),
+            corner_quality(&fr[0], &sel.points).unwrap(),
+            1,
+            SuitabilityParams::default(),
         );
+        let mut live = if mode == "worker" {
+            live.with_worker(&worker)
+        } else {
+            live
+        };
+        let (mut track_ms, mut push_ms, mut due_ms) = (vec![], vec![], vec![]);
+        for k in 1..=2000 {
+            let t0 = std::time::Instant::now();
+            tracker.track(&fr[idx(k)]).unwrap();
+            track_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+            let t0 = std::time::Instant::now();
+            live.push(tracker.positions(), tracker.ok());
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            // Every EVERY-th frame once MIN_FRAMES are in the window is
+            // handed over (worker) or assessed (sync).
+            if k >= LiveReadout::MIN_FRAMES
+                && (k - LiveReadout::MIN_FRAMES) % LiveReadout::EVERY == 0
+            {
+                due_ms.push(ms);
+            } else {
+                push_ms.push(ms);
+            }
+        }
+        assert!(live.wait_worker(std::time::Duration::from_secs(30)));
+        assert!(live.readout().is_some());
+        for (name, mut v) in [
+            ("anchored track", track_ms),
+            ("suitability push", push_ms),
+            ("suitability push+assess (or hand-over)", due_ms),
+        ] {
+            v.sort_by(f64::total_cmp);
+            let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+            println!(
+                "[{mode}] {name} {}pts: median {:.4} ms, p95 {:.4} ms, p99 {:.4} ms, max {:.4} ms ({} frames)",
+                sel.points.len(),
+                q(0.5),
+                q(0.95),
+                q(0.99),
+                q(1.0),
+                v.len()
+            );
+        }
+        let positions = tracker.positions().to_vec();
+        let ok = tracker.ok().to_vec();
+        c.bench_function(
+            &format!("live_suitability_frame_{}pts_{mode}", positions.len()),
+            |b| b.iter(|| live.push(&positions, &ok)),
+        );
+        last = Some(live);
     }
-    let positions = tracker.positions().to_vec();
-    let ok = tracker.ok().to_vec();
-    c.bench_function(
-        &format!("live_suitability_frame_{}pts", positions.len()),
-        |b| b.iter(|| live.push(&positions, &ok)),
-    );
+    drop(last);
 }
 
 criterion_group! {

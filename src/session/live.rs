@@ -12,8 +12,11 @@
 //! Beside the cursor it keeps the placement's suitability readout
 //! (`tracking::suitability::LiveReadout`, issue 20) over the same points:
 //! started when points are selected (with their corner quality on that
-//! frame), fed each frame's positions and status. It reads the tracker's
-//! points and changes nothing the cursor depends on.
+//! frame), fed each frame's positions and status, and assessed on a
+//! worker thread of its own so that the tracking thread only stores the
+//! frame (what a calibration attempt logs is assessed here, once, when
+//! asked). It reads the tracker's points and changes nothing the cursor
+//! depends on.
 
 use opencv::core::Mat;
 use opencv::prelude::*;
@@ -23,7 +26,9 @@ use crate::tracking::params::TrackingParams;
 use crate::tracking::quality::{FrameFigures, QualityMonitor, QualityMonitorState, TrackQuality};
 use crate::tracking::robust::{AnchoredSnapshot, AnchoredState, AnchoredTracker, StateError};
 use crate::tracking::select::select_points;
-use crate::tracking::suitability::{corner_quality, LiveReadout, Readout, SuitabilityParams};
+use crate::tracking::suitability::{
+    corner_quality, AssessWorker, LiveReadout, Readout, SuitabilityParams,
+};
 use crate::tracking::tracker::{CursorFilterState, CursorMaker, PointTracker};
 
 /// Everything a live `anchored` tracker's next samples depend on besides
@@ -66,6 +71,9 @@ pub struct LiveTracker {
     /// the motions the participant makes now (1 or 2).
     suitability: Option<LiveReadout>,
     suitability_dof: u8,
+    /// The thread the readout is assessed on (off this, the tracking,
+    /// thread), started with the first readout.
+    suitability_worker: Option<AssessWorker>,
     /// Select again by itself when fewer than half of the points are
     /// still tracked (the attach step: the probe is being moved).
     follow_probe: bool,
@@ -94,6 +102,7 @@ impl LiveTracker {
             lost_at_start: Vec::new(),
             suitability: None,
             suitability_dof: 1,
+            suitability_worker: None,
             follow_probe: false,
         }
     }
@@ -306,12 +315,20 @@ impl LiveTracker {
             match select_points(image, w, h, &self.params.select) {
                 Ok(sel) => {
                     self.tracker = Some(PointTracker::new(image, &sel.points, &self.params)?);
-                    self.suitability = Some(LiveReadout::new(
+                    let readout = LiveReadout::new(
                         sel.points.clone(),
                         corner_quality(image, &sel.points)?,
                         self.suitability_dof,
                         SuitabilityParams::default(),
-                    ));
+                    );
+                    if self.suitability_worker.is_none() {
+                        // Without a thread (none to be had), on this one.
+                        self.suitability_worker = AssessWorker::spawn().ok();
+                    }
+                    self.suitability = Some(match &self.suitability_worker {
+                        Some(w) => readout.with_worker(w),
+                        None => readout,
+                    });
                     self.monitor = QualityMonitor::new();
                     self.reselect = false;
                     self.select_error = None;

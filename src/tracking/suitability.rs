@@ -21,7 +21,10 @@
 //! It is not the session's tracker and changes nothing the cursor depends
 //! on.
 
+use std::borrow::Borrow;
 use std::collections::VecDeque;
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
 
 use nalgebra::{DMatrix, SymmetricEigen};
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
@@ -271,16 +274,29 @@ fn jitter_of(series: &[f64]) -> Option<f64> {
 
 /// The readout of `obs` (pure).
 pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
-    let n = obs.reference.len();
-    let t = obs.frames.len();
-    let corner_quality = median(&obs.corner_quality);
-    let disp = |f: &FramePoints, i: usize| f.positions[i] - obs.reference[i];
+    assess_frames(obs.dof, &obs.reference, &obs.corner_quality, &obs.frames, p)
+}
+
+/// [`assess`] on an observation's parts, the frames owned or shared (the
+/// live readout's window holds them behind `Arc`s so that a snapshot of it
+/// costs a few microseconds, not a copy).
+fn assess_frames<F: Borrow<FramePoints>>(
+    dof: u8,
+    reference: &[Point],
+    corner_quality: &[f64],
+    frames: &[F],
+    p: &SuitabilityParams,
+) -> Readout {
+    let n = reference.len();
+    let t = frames.len();
+    let corner_quality = median(corner_quality);
+    let disp = |f: &FramePoints, i: usize| f.positions[i] - reference[i];
     // How far the tissue is from rest on each frame: the median over the
     // points of their displacement from the reference.
-    let moved: Vec<f64> = obs
-        .frames
+    let moved: Vec<f64> = frames
         .iter()
-        .map(|f| median(&(0..n).map(|i| disp(f, i).norm()).collect::<Vec<_>>()))
+        .map(Borrow::borrow)
+        .map(|f: &FramePoints| median(&(0..n).map(|i| disp(f, i).norm()).collect::<Vec<_>>()))
         .collect();
     let far = if moved.is_empty() {
         0.0
@@ -291,7 +307,12 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
         if t == 0 {
             return 1.0;
         }
-        obs.frames.iter().filter(|f| f.consistent[i]).count() as f64 / t as f64
+        frames
+            .iter()
+            .map(Borrow::borrow)
+            .filter(|f| f.consistent[i])
+            .count() as f64
+            / t as f64
     };
     let trackable: Vec<usize> = (0..n)
         .filter(|&i| pass_rate(i) >= p.trackable_pass)
@@ -311,7 +332,7 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
         let residual: Vec<Vec<f64>> = back
             .iter()
             .map(|&k| {
-                let f = &obs.frames[k];
+                let f = frames[k].borrow();
                 let ds: Vec<Point> = trackable.iter().map(|&i| disp(f, i)).collect();
                 let mx = median(&ds.iter().map(|d| d.x).collect::<Vec<_>>());
                 let my = median(&ds.iter().map(|d| d.y).collect::<Vec<_>>());
@@ -334,7 +355,7 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
         (0.0, f64::INFINITY, 0.0, None);
     if k >= 1 && t >= 5 {
         let mut x = DMatrix::<f64>::zeros(t, 2 * k);
-        for (r, f) in obs.frames.iter().enumerate() {
+        for (r, f) in frames.iter().map(Borrow::borrow).enumerate() {
             for (c, &i) in trackable.iter().enumerate() {
                 let d = disp(f, i);
                 x[(r, 2 * c)] = d.x;
@@ -351,13 +372,13 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
         order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
         let lam = |j: usize| order.get(j).map_or(0.0, |&o| eig.eigenvalues[o].max(0.0));
         let total: f64 = (0..2 * k).map(lam).sum();
-        let comps = if obs.dof == 2 { 2 } else { 1 };
+        let comps = if dof == 2 { 2 } else { 1 };
         coherence = if total > 0.0 {
             (0..comps).map(lam).sum::<f64>() / total
         } else {
             0.0
         };
-        if obs.dof == 2 && lam(0) > 0.0 {
+        if dof == 2 && lam(0) > 0.0 {
             separability = Some(((lam(1) - lam(2)).max(0.0) / lam(0)).sqrt());
         }
         let v = eig.eigenvectors.column(order[0]).clone_owned();
@@ -376,10 +397,9 @@ pub fn assess(obs: &Observation, p: &SuitabilityParams) -> Readout {
             } else {
                 Point::new(1.0, 0.0)
             };
-            let along: Vec<f64> = obs
-                .frames
+            let along: Vec<f64> = frames
                 .iter()
-                .map(|f| f.positions[i].dot(&dir))
+                .map(|f| f.borrow().positions[i].dot(&dir))
                 .collect();
             if let Some(j) = jitter_of(&along) {
                 jits.push(j);
@@ -471,17 +491,120 @@ pub fn no_features(frames: usize) -> Readout {
 /// frame's point positions and status by the live tracker (the session's
 /// own points, so no tracking of its own), it keeps the newest `window`
 /// frames and assesses them every `every` frames once `min_frames` are in.
-/// Pure: the reference points and their corner quality come from whoever
+/// The reference points and their corner quality come from whoever
 /// selected them.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Where the assessment runs: on the caller's thread (synchronous, the
+/// default: the readout after each frame is a pure function of the frames,
+/// what the simulated UI backend and the tests use), or, [`with_worker`]
+/// (the live tracker), on an [`AssessWorker`] thread, so that the tracking
+/// thread only stores the frame (an `Arc`) and, every `every` frames,
+/// hands the worker a snapshot of the window (a vector of `Arc`s, a few
+/// microseconds); the newest finished readout is taken in at the next
+/// push. Then which frame a displayed readout is over depends on timing;
+/// what is logged ([`readout_now`]) never does.
+///
+/// [`with_worker`]: LiveReadout::with_worker
+/// [`readout_now`]: LiveReadout::readout_now
+#[derive(Debug)]
 pub struct LiveReadout {
-    obs: Observation,
+    head: Arc<Head>,
+    frames: VecDeque<Arc<FramePoints>>,
     window: usize,
     every: usize,
     min_frames: usize,
     since: usize,
+    /// Frames pushed since the start.
+    pushed: u64,
     params: SuitabilityParams,
     readout: Option<Readout>,
+    worker: Option<(mpsc::Sender<Job>, Arc<Slot>)>,
+    /// `pushed` at the newest snapshot handed to the worker, and at the
+    /// window of the readout held.
+    submitted: u64,
+    held_at: u64,
+}
+
+/// What does not change between a live readout's frames.
+#[derive(Debug, Clone, PartialEq)]
+struct Head {
+    dof: u8,
+    reference: Vec<Point>,
+    corner_quality: Vec<f64>,
+}
+
+/// Where a worker puts a live readout's newest assessment: (the pushed
+/// count its window ended at, the readout).
+type Slot = Mutex<Option<(u64, Readout)>>;
+
+/// One window to assess.
+struct Job {
+    head: Arc<Head>,
+    frames: Vec<Arc<FramePoints>>,
+    params: SuitabilityParams,
+    at: u64,
+    slot: Arc<Slot>,
+}
+
+/// A thread that assesses live readouts' windows off the tracking thread
+/// (see [`LiveReadout`]). When it falls behind it skips to the newest
+/// window. It ends when the last handle (and every readout using it) is
+/// dropped.
+#[derive(Debug, Clone)]
+pub struct AssessWorker {
+    tx: mpsc::Sender<Job>,
+}
+
+impl AssessWorker {
+    pub fn spawn() -> std::io::Result<AssessWorker> {
+        let (tx, rx) = mpsc::channel::<Job>();
+        std::thread::Builder::new()
+            .name("smg-suitability".into())
+            .spawn(move || {
+                while let Ok(mut job) = rx.recv() {
+                    while let Ok(newer) = rx.try_recv() {
+                        job = newer;
+                    }
+                    let r = assess_frames(
+                        job.head.dof,
+                        &job.head.reference,
+                        &job.head.corner_quality,
+                        &job.frames,
+                        &job.params,
+                    );
+                    if let Ok(mut slot) = job.slot.lock() {
+                        if slot.as_ref().is_none_or(|(at, _)| *at < job.at) {
+                            *slot = Some((job.at, r));
+                        }
+                    }
+                }
+            })?;
+        Ok(AssessWorker { tx })
+    }
+}
+
+/// A copy with the same frames and readout; with a worker, its own slot
+/// (it takes in only what is assessed for it from its next hand-over).
+impl Clone for LiveReadout {
+    fn clone(&self) -> Self {
+        LiveReadout {
+            head: self.head.clone(),
+            frames: self.frames.clone(),
+            window: self.window,
+            every: self.every,
+            min_frames: self.min_frames,
+            since: self.since,
+            pushed: self.pushed,
+            params: self.params.clone(),
+            readout: self.readout.clone(),
+            worker: self
+                .worker
+                .as_ref()
+                .map(|(tx, _)| (tx.clone(), Arc::new(Mutex::new(None)))),
+            submitted: 0,
+            held_at: 0,
+        }
+    }
 }
 
 impl LiveReadout {
@@ -499,18 +622,22 @@ impl LiveReadout {
         params: SuitabilityParams,
     ) -> LiveReadout {
         LiveReadout {
-            obs: Observation {
+            head: Arc::new(Head {
                 dof,
                 reference,
                 corner_quality,
-                frames: Vec::new(),
-            },
+            }),
+            frames: VecDeque::new(),
             window: Self::WINDOW,
             every: Self::EVERY,
             min_frames: Self::MIN_FRAMES,
             since: 0,
+            pushed: 0,
             params,
             readout: None,
+            worker: None,
+            submitted: 0,
+            held_at: 0,
         }
     }
 
@@ -522,27 +649,109 @@ impl LiveReadout {
         self
     }
 
+    /// Assessed on `worker`'s thread instead of the caller's.
+    pub fn with_worker(mut self, worker: &AssessWorker) -> Self {
+        self.worker = Some((worker.tx.clone(), Arc::new(Mutex::new(None))));
+        self
+    }
+
     /// One frame's positions and status (per reference point, in order);
-    /// true when the readout was assessed again on it.
+    /// true when the readout changed on it (assessed again, or, with a
+    /// worker, a newer assessment taken in).
     pub fn push(&mut self, positions: &[Point], ok: &[bool]) -> bool {
-        let n = self.obs.reference.len();
+        let n = self.head.reference.len();
         if positions.len() != n || ok.len() != n {
             return false;
         }
-        if self.obs.frames.len() == self.window {
-            self.obs.frames.remove(0);
+        if self.frames.len() == self.window {
+            self.frames.pop_front();
         }
-        self.obs.frames.push(FramePoints {
+        self.frames.push_back(Arc::new(FramePoints {
             positions: positions.to_vec(),
             consistent: ok.to_vec(),
-        });
+        }));
+        self.pushed += 1;
         self.since += 1;
-        if self.obs.frames.len() >= self.min_frames && self.since >= self.every {
+        let due = self.frames.len() >= self.min_frames && self.since >= self.every;
+        if due {
             self.since = 0;
-            self.readout = Some(assess(&self.obs, &self.params));
-            return true;
         }
-        false
+        match &self.worker {
+            None => {
+                if due {
+                    self.readout = Some(assess_frames(
+                        self.head.dof,
+                        &self.head.reference,
+                        &self.head.corner_quality,
+                        self.frames.make_contiguous(),
+                        &self.params,
+                    ));
+                }
+                due
+            }
+            Some((tx, slot)) => {
+                if due {
+                    let job = Job {
+                        head: self.head.clone(),
+                        frames: self.frames.iter().cloned().collect(),
+                        params: self.params.clone(),
+                        at: self.pushed,
+                        slot: slot.clone(),
+                    };
+                    if tx.send(job).is_ok() {
+                        self.submitted = self.pushed;
+                    }
+                }
+                self.take_finished()
+            }
+        }
+    }
+
+    /// Takes in the worker's newest assessment, if newer than the one held.
+    fn take_finished(&mut self) -> bool {
+        let Some((_, slot)) = &self.worker else {
+            return false;
+        };
+        // Never wait for the worker: when it holds the lock, next frame.
+        let Ok(mut s) = slot.try_lock() else {
+            return false;
+        };
+        match s.take() {
+            Some((at, r)) => {
+                self.readout = Some(r);
+                self.held_at = at;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Waits (up to `timeout`) until the worker has assessed the newest
+    /// window handed to it and takes that readout in; true when it did (or
+    /// there is no worker). For tests and tools that want the worker's
+    /// result for a given frame.
+    pub fn wait_worker(&mut self, timeout: std::time::Duration) -> bool {
+        let Some((_, slot)) = &self.worker else {
+            return true;
+        };
+        let slot = slot.clone();
+        let until = std::time::Instant::now() + timeout;
+        loop {
+            if self.held_at >= self.submitted {
+                return true;
+            }
+            if let Ok(mut s) = slot.lock() {
+                if let Some((at, r)) = s.take() {
+                    self.readout = Some(r);
+                    self.held_at = at;
+                    continue;
+                }
+            }
+            if std::time::Instant::now() >= until {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
     }
 
     /// The newest readout (`None` until `min_frames` frames are in).
@@ -550,19 +759,28 @@ impl LiveReadout {
         self.readout.as_ref()
     }
 
-    /// The readout of the window assessed now (what a calibration attempt
-    /// logs): with at least 5 frames, so a short attempt still gets its
-    /// figures; `None` with fewer.
+    /// The readout of the window assessed now, on the caller's thread
+    /// (what a calibration attempt logs): with at least 5 frames, so a
+    /// short attempt still gets its figures; `None` with fewer.
     pub fn readout_now(&self) -> Option<Readout> {
-        (self.obs.frames.len() >= 5).then(|| assess(&self.obs, &self.params))
+        (self.frames.len() >= 5).then(|| {
+            let frames: Vec<&FramePoints> = self.frames.iter().map(|f| &**f).collect();
+            assess_frames(
+                self.head.dof,
+                &self.head.reference,
+                &self.head.corner_quality,
+                &frames,
+                &self.params,
+            )
+        })
     }
 
     pub fn frames(&self) -> usize {
-        self.obs.frames.len()
+        self.frames.len()
     }
 
     pub fn dof(&self) -> u8 {
-        self.obs.dof
+        self.head.dof
     }
 }
 
@@ -1006,5 +1224,65 @@ mod tests {
         let r = live.readout_now().unwrap();
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Motion), "{r:?}");
+    }
+
+    /// With a worker the tracking thread only hands over the window: the
+    /// readout it takes in is the same assessment the synchronous readout
+    /// makes on the same frames, a readout over a dropped placement is
+    /// never taken in by a new one, and what is logged is assessed on the
+    /// caller's thread whatever the worker is doing.
+    #[test]
+    fn the_worker_assesses_the_same_windows_off_the_thread() {
+        let moving = observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
+            |_, _| false,
+        );
+        let params = SuitabilityParams::default();
+        let worker = AssessWorker::spawn().unwrap();
+        let start = || {
+            LiveReadout::new(
+                moving.reference.clone(),
+                moving.corner_quality.clone(),
+                1,
+                params.clone(),
+            )
+            .with_cadence(120, 10, 60)
+        };
+        let mut sync = start();
+        let mut live = start().with_worker(&worker);
+        assert!(live.wait_worker(std::time::Duration::from_secs(1)));
+        let mut compared = 0;
+        for (k, f) in moving.frames.iter().enumerate() {
+            let due = sync.push(&f.positions, &f.consistent);
+            live.push(&f.positions, &f.consistent);
+            assert_eq!(live.readout_now(), sync.readout_now(), "frame {}", k + 1);
+            if due && (k + 1) % 30 == 0 {
+                assert!(live.wait_worker(std::time::Duration::from_secs(20)));
+                assert_eq!(live.readout(), sync.readout(), "frame {}", k + 1);
+                compared += 1;
+            }
+        }
+        assert!(compared >= 5, "{compared}");
+        assert_eq!(live.readout().unwrap().verdict, Verdict::Good);
+        // A new placement's readout starts empty: nothing of the old one's
+        // worker results reaches it.
+        let mut next = start().with_worker(&worker);
+        for f in &moving.frames[..58] {
+            next.push(&f.positions, &f.consistent);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        next.push(&moving.reference, &[true; 24]);
+        assert_eq!(next.readout(), None);
+        // The worker outlives readouts dropped while it works.
+        drop(live);
+        for f in &moving.frames[60..] {
+            next.push(&f.positions, &f.consistent);
+        }
+        assert!(next.wait_worker(std::time::Duration::from_secs(20)));
+        assert!(next.readout().is_some());
     }
 }
