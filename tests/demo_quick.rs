@@ -497,3 +497,85 @@ fn each_attach_step_shows_its_own_points_and_their_readout() {
         assert!(!d.contains("no points tracked"), "{d}");
     }
 }
+
+/// Issue 20: placements whose first probe spots see no moving tissue
+/// (`Weakness::Misplaced`: BIC's first spot, EXT's first two). Without the
+/// readout the investigator finds out by spending calibrations (quick.toml
+/// allows two attempts: BIC costs one, EXT both and is recorded not
+/// viable); reading the placement's suitability at the attach step while
+/// the participant makes the motion, it moves the probe on "poor" and no
+/// calibration is wasted. A placement poor at every spot is left after
+/// two moves (the cap) and costs its calibrations as before.
+#[test]
+fn a_poor_placement_is_repositioned_before_a_calibration_is_spent() {
+    let root = TempRoot::new("demo-reposition");
+    let mut p = Profile::skilled(7);
+    p.weak.insert("BIC".into(), Weakness::Misplaced(1));
+    p.weak.insert("EXT".into(), Weakness::Misplaced(2));
+    let rejected = |r: &DemoReport| -> BTreeMap<String, usize> {
+        let cal = read_table(&r.dir.join(CALIBRATIONS_FILE)).unwrap();
+        let mut out = BTreeMap::new();
+        let attempts: BTreeSet<(String, String, String)> = cal
+            .iter()
+            .filter(|c| c["accepted"] == "false")
+            .map(|c| {
+                (
+                    c["placement"].clone(),
+                    c["motion"].clone(),
+                    c["attempt"].clone(),
+                )
+            })
+            .collect();
+        for (pl, _, _) in attempts {
+            *out.entry(pl).or_insert(0) += 1;
+        }
+        out
+    };
+    let repositions = |r: &DemoReport| -> Vec<String> {
+        read_table(&r.dir.join(EVENTS_FILE))
+            .unwrap()
+            .iter()
+            .filter(|e| e["kind"] == "suitability" && e["detail"].starts_with("reposition "))
+            .map(|e| format!("{} {}", e["step"], e["detail"]))
+            .collect()
+    };
+    let without = demo(&config(root.path(), p.clone()));
+    let mut cfg = config(root.path(), p.clone());
+    cfg.investigator.use_suitability = true;
+    let with = demo(&cfg);
+    let (rw, rs) = (rejected(&without), rejected(&with));
+    let moved = repositions(&with);
+    eprintln!(
+        "wasted calibration attempts without the readout {rw:?}, with it {rs:?}; \
+         session {:.0} s vs {:.0} s; probe moves: {moved:#?}",
+        without.session_s, with.session_s
+    );
+    assert_eq!(rw.get("BIC"), Some(&1), "{rw:?}");
+    assert_eq!(rw.get("EXT"), Some(&2), "{rw:?}");
+    assert!(without
+        .trials
+        .iter()
+        .any(|t| t["placement"] == "EXT" && t["status"] == "not_viable"));
+    assert!(rs.is_empty(), "{rs:?}");
+    assert!(repositions(&without).is_empty());
+    // One move at BIC, two at EXT, each on a poor readout.
+    assert_eq!(moved.len(), 3, "{moved:#?}");
+    assert!(
+        moved.iter().all(|m| m.contains("verdict=poor")),
+        "{moved:#?}"
+    );
+    assert!(with
+        .trials
+        .iter()
+        .filter(|t| t["task"].is_empty())
+        .all(|t| t["status"] == "complete"));
+    // Poor at every spot: two moves, then on; the calibrations go as before.
+    let mut q = Profile::skilled(7);
+    q.weak.insert("EXT".into(), Weakness::NotViable);
+    let mut cfg = config(root.path(), q);
+    cfg.investigator.use_suitability = true;
+    let capped = demo(&cfg);
+    let moved = repositions(&capped);
+    assert_eq!(moved.len(), 2, "{moved:#?}");
+    assert_eq!(rejected(&capped).get("EXT"), Some(&2));
+}

@@ -196,6 +196,13 @@ pub enum Decision {
     Wait,
     /// Stop the runner (the session stays resumable).
     Stop,
+    /// At an attach step: the probe was moved to a new spot (issue 20:
+    /// the placement read poor). Points are selected again on the next
+    /// frame, so the suitability readout starts over on the new image;
+    /// the readout that led to it is logged as a `suitability` event
+    /// (`reposition N: …`) and the probe hook, if any, is told. Ignored at
+    /// any other step.
+    Reposition,
 }
 
 /// The investigator's side of the loop: asked before every frame.
@@ -495,6 +502,10 @@ impl Drop for Feed {
 /// action): how the simulated participant sees the display.
 pub type ViewHook = Box<dyn FnMut(&View) + Send>;
 
+/// Told each time the investigator moves the probe ([`Decision::Reposition`]):
+/// a simulated participant's tissue is then at the new spot.
+pub type ProbeHook = Box<dyn FnMut() + Send>;
+
 /// The counters at the start of a stretch the `frame_stats` event reports
 /// on (a trial, or this process's run).
 #[derive(Debug, Clone)]
@@ -520,6 +531,9 @@ pub struct Runner {
     view: View,
     status: Status,
     hook: Option<ViewHook>,
+    probe_hook: Option<ProbeHook>,
+    /// Probe moves at the attach step on show.
+    repositions: u32,
     /// Session time when the runner started, s.
     t_start: f64,
     wall_start: Instant,
@@ -738,6 +752,8 @@ impl Runner {
             view,
             status,
             hook: None,
+            probe_hook: None,
+            repositions: 0,
             t_start,
             wall_start: Instant::now(),
             calibrating: false,
@@ -783,6 +799,31 @@ impl Runner {
     pub fn set_view_hook(&mut self, mut hook: ViewHook) {
         hook(&self.view);
         self.hook = Some(hook);
+    }
+
+    /// Calls `hook` each time the probe is moved ([`Decision::Reposition`]).
+    pub fn set_probe_hook(&mut self, hook: ProbeHook) {
+        self.probe_hook = Some(hook);
+    }
+
+    /// The investigator moved the probe at the attach step: log the
+    /// readout that led to it, select points again on the next frame.
+    fn reposition(&mut self) -> Result<(), RunnerError> {
+        let Some(step) = self.attach_step.clone() else {
+            return Ok(());
+        };
+        self.repositions += 1;
+        let r = self.live.suitability_now();
+        let what = format!("reposition {}", self.repositions);
+        let t_s = self.view.t_s;
+        self.log_suitability(t_s, &step, &what, r.as_ref())?;
+        self.forward_events();
+        self.live.reselect();
+        self.status.suitability = None;
+        if let Some(h) = &mut self.probe_hook {
+            h();
+        }
+        Ok(())
     }
 
     /// Tells `sink` everything from now on: the current view now, the
@@ -1029,6 +1070,7 @@ impl Runner {
                     }
                     if attach {
                         self.attach_step = self.engine.plan().get(*index).map(|s| s.id.clone());
+                        self.repositions = 0;
                     }
                 }
                 Effect::Calibration(c) => {
@@ -1654,6 +1696,10 @@ impl Runner {
                     }
                 },
                 Decision::Wait => self.advance()?,
+                Decision::Reposition => {
+                    self.reposition()?;
+                    self.advance()?;
+                }
                 Decision::Stop => return Ok(RunOutcome::Stopped),
             }
             each(self);

@@ -8,6 +8,10 @@
 //! engine says the participant moved), accepts calibrations or rejects them with a reason (the engine
 //! found them unusable, or the up–down distance is too small to control a
 //! cursor), lets the participant practise a while, and starts the trials.
+//! With `use_suitability` (issue 20) it reads the placement's suitability
+//! at each attach step while the participant makes the motion, and moves
+//! the probe on "poor" (at most `max_repositions` times) before a
+//! calibration is spent.
 //!
 //! Everything it does is marked simulated by the runner (`simulated` in
 //! `surveys.csv`, a mark on its decisions in `events.csv`); it never reads
@@ -23,6 +27,7 @@ use crate::session::engine::{
     Action, ActionKind, Display, DisplayPoint, HoldCue, PointColour, Refused, View,
 };
 use crate::session::runner::{Decision, Investigator, SourceState, Status};
+use crate::tracking::suitability::Verdict;
 
 /// The simulated investigator's habits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,6 +54,34 @@ pub struct InvestigatorParams {
     /// it (`None`, or not offered: the first one offered).
     #[serde(default)]
     pub placement_2d: Option<String>,
+    /// Issue 20: at each attach step, ask the participant for the motion a
+    /// few times and read the placement's suitability; on "poor", move the
+    /// probe (a new attach, [`Decision::Reposition`]) instead of spending
+    /// a calibration, at most `max_repositions` times per attach step,
+    /// then go on. Off: the probe is declared attached at once.
+    #[serde(default)]
+    pub use_suitability: bool,
+    #[serde(default = "default_max_repositions")]
+    pub max_repositions: u32,
+    /// Seconds of the participant's motion watched at each probe spot
+    /// before its readout is acted on; with no readout after
+    /// `attach_max_wait_s` the probe is declared attached anyway.
+    #[serde(default = "default_attach_observe_s")]
+    pub attach_observe_s: f64,
+    #[serde(default = "default_attach_max_wait_s")]
+    pub attach_max_wait_s: f64,
+}
+
+fn default_max_repositions() -> u32 {
+    2
+}
+
+fn default_attach_observe_s() -> f64 {
+    6.0
+}
+
+fn default_attach_max_wait_s() -> f64 {
+    20.0
 }
 
 impl Default for InvestigatorParams {
@@ -61,6 +94,10 @@ impl Default for InvestigatorParams {
             seed: 1,
             cohort: None,
             placement_2d: None,
+            use_suitability: false,
+            max_repositions: default_max_repositions(),
+            attach_observe_s: default_attach_observe_s(),
+            attach_max_wait_s: default_attach_max_wait_s(),
         }
     }
 }
@@ -83,6 +120,10 @@ pub struct SimInvestigator {
     last_refused: Option<String>,
     /// The newest session time seen.
     now: f64,
+    /// At the attach step: probe moves so far, and when the probe was put
+    /// at its current spot.
+    repositions: u32,
+    placed_at: f64,
 }
 
 impl SimInvestigator {
@@ -98,6 +139,8 @@ impl SimInvestigator {
             retry_at: f64::NEG_INFINITY,
             last_refused: None,
             now: 0.0,
+            repositions: 0,
+            placed_at: 0.0,
         }
     }
 
@@ -219,11 +262,38 @@ impl SimInvestigator {
         self.step = Some((step.index, step.id.clone()));
         self.since = view.t_s;
         self.awaiting = None;
+        self.repositions = 0;
+        self.placed_at = view.t_s;
         self.queue = match &step.kind {
             PlanKind::Intake => self.intake_answers().into(),
             PlanKind::Survey { instrument } => self.survey_answers(instrument).into(),
             _ => VecDeque::new(),
         };
+    }
+
+    /// The attach step with the suitability readout (issue 20): watch the
+    /// motion for `attach_observe_s` at each spot, move the probe on
+    /// "poor" (up to `max_repositions` times), else declare it attached.
+    fn attach(&mut self, t: f64, status: &Status) -> Decision {
+        let watched = t - self.placed_at;
+        match &status.suitability {
+            Some(r) if watched >= self.params.attach_observe_s => {
+                if r.verdict == Verdict::Poor && self.repositions < self.params.max_repositions {
+                    self.repositions += 1;
+                    self.placed_at = t;
+                    Decision::Reposition
+                } else {
+                    Decision::Act(Action::Confirm)
+                }
+            }
+            _ if watched >= self.params.attach_max_wait_s => Decision::Act(Action::Confirm),
+            _ => Decision::Wait,
+        }
+    }
+
+    /// Probe moves at the current attach step.
+    pub fn repositions(&self) -> u32 {
+        self.repositions
     }
 
     fn calibrate(&mut self, view: &View, allowed: &[ActionKind], two_dof: Option<f64>) -> Decision {
@@ -349,6 +419,7 @@ impl Investigator for SimInvestigator {
         let allowed = view.prompt.allowed.clone();
         let t = view.t_s;
         match &step.kind {
+            PlanKind::Attach if self.params.use_suitability => self.attach(t, status),
             PlanKind::Consent | PlanKind::Attach => Decision::Act(Action::Confirm),
             PlanKind::Intake | PlanKind::Survey { .. } => match self.queue.pop_front() {
                 Some(a) => Decision::Act(a),

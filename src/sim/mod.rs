@@ -258,6 +258,11 @@ fn build_runner(
         ..RunnerOptions::default()
     };
     let mut runner = Runner::new(engine, store, Box::new(SyntheticFrames(source)), options)?;
+    // The investigator's habit of reading the placement's suitability
+    // (issue 20) includes asking for the motion at the attach step.
+    who.set_attach_motion(cfg.investigator.use_suitability);
+    let moved = who.clone();
+    runner.set_probe_hook(Box::new(move || moved.reposition()));
     runner.set_view_hook(Box::new(move |v| who.observe(v)));
     Ok(runner)
 }

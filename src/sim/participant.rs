@@ -40,6 +40,15 @@ pub enum Weakness {
     NotViable,
     /// Barely moves at the first `n` calibration attempts, then well.
     Recalibrate(u32),
+    /// The probe's first `n` spots at this placement see no moving
+    /// tissue (issue 20: a poor placement): the participant's motion
+    /// barely shows until the probe is moved. The probe moves when the
+    /// investigator repositions it at the attach step
+    /// ([`SimParticipant::reposition`]) and before each calibration
+    /// attempt after the first (a rejected attempt is followed by
+    /// adjusting the probe), so without repositioning this costs `n`
+    /// calibration attempts, like `Recalibrate(n)`.
+    Misplaced(u32),
 }
 
 /// Pose scale of a weak attempt: a few tenths of a pixel of tissue motion.
@@ -236,6 +245,13 @@ struct Inner {
     /// Pose scale now (1, or small at a weak attempt).
     scale: f64,
     attempts: BTreeMap<String, u32>,
+    /// Probe spots tried per placement (for [`Weakness::Misplaced`]).
+    spots: BTreeMap<String, u32>,
+    /// Make the placement's motion a few times at the attach step (the
+    /// investigator asks for it to read the placement's suitability).
+    attach_motion: bool,
+    /// The attach step being watched (its index).
+    attach: Option<usize>,
     /// The calibration being watched: (step index, any pose captured yet).
     calibration: Option<(usize, bool)>,
     last_hold: PhantomPose,
@@ -275,6 +291,9 @@ impl SimParticipant {
                 cues: VecDeque::new(),
                 scale: 1.0,
                 attempts: BTreeMap::new(),
+                spots: BTreeMap::new(),
+                attach_motion: false,
+                attach: None,
                 calibration: None,
                 last_hold: PhantomPose::default(),
                 last_t: None,
@@ -315,6 +334,27 @@ impl SimParticipant {
         self.lock().attempts.clone()
     }
 
+    /// Whether the participant makes the placement's motion a few times
+    /// at the attach step (off: rests there, as before issue 20).
+    pub fn set_attach_motion(&self, on: bool) {
+        self.lock().attach_motion = on;
+    }
+
+    /// The investigator moved the probe at the current placement: a new
+    /// spot (see [`Weakness::Misplaced`]).
+    pub fn reposition(&self) {
+        let mut me = self.lock();
+        if let Some(p) = me.placement.clone() {
+            *me.spots.entry(p.clone()).or_insert(0) += 1;
+            me.scale = me.attach_scale(&p);
+        }
+    }
+
+    /// Probe spots tried per placement.
+    pub fn spots(&self) -> BTreeMap<String, u32> {
+        self.lock().spots.clone()
+    }
+
     /// The pose at source time `t_src`, advancing the movement to it.
     pub fn pose_at(&self, t_src: f64) -> PhantomPose {
         self.lock().pose_at(t_src)
@@ -335,8 +375,22 @@ impl SimParticipant {
 impl Inner {
     fn observe(&mut self, view: &View) {
         let t = view.t_s;
+        let mut attach_now = false;
         if let Some(step) = &view.step {
             self.placement = step.placement.clone();
+            if matches!(step.kind, PlanKind::Attach) {
+                attach_now = true;
+                if self.attach != Some(step.index) {
+                    self.attach = Some(step.index);
+                    let placement = step.placement.clone().unwrap_or_else(|| step.phase.clone());
+                    *self.spots.entry(placement.clone()).or_insert(0) += 1;
+                    if self.attach_motion {
+                        self.scale = self.attach_scale(&placement);
+                    }
+                }
+            } else {
+                self.attach = None;
+            }
             if matches!(
                 step.kind,
                 PlanKind::Calibrate { .. } | PlanKind::Calibrate2d { .. }
@@ -362,9 +416,16 @@ impl Inner {
                     let key = format!("{placement}.{motion}");
                     let n = self.attempts.entry(key).or_insert(0);
                     *n += 1;
+                    let n = *n;
+                    if n > 1 {
+                        // After a rejected attempt the probe is adjusted.
+                        *self.spots.entry(placement.clone()).or_insert(0) += 1;
+                    }
+                    let spot = self.spots.get(&placement).copied().unwrap_or(1);
                     self.scale = match self.profile.weakness(&placement, &motion) {
                         Some(Weakness::NotViable) => WEAK_SCALE,
-                        Some(Weakness::Recalibrate(k)) if *n <= k => WEAK_SCALE,
+                        Some(Weakness::Recalibrate(k)) if n <= k => WEAK_SCALE,
+                        Some(Weakness::Misplaced(k)) if spot <= k => WEAK_SCALE,
                         _ => 1.0,
                     };
                 }
@@ -374,6 +435,10 @@ impl Inner {
             }
         }
         let goal = match &view.display {
+            // Asked for the motion a few times while the probe is placed.
+            Display::Instruction { .. } if attach_now && self.attach_motion => {
+                Goal::Practice { two_dof: false }
+            }
             Display::Instruction { .. } => Goal::Rest,
             Display::Calibration { awaiting, .. } => {
                 if let Some(p) = awaiting {
@@ -403,6 +468,18 @@ impl Inner {
             }
         );
         self.cue(t, goal);
+    }
+
+    /// The pose scale at the attach step at `placement`: what the probe's
+    /// current spot there shows of the motion (a placement's own weakness;
+    /// a motion's weakness shows only at its calibration).
+    fn attach_scale(&self, placement: &str) -> f64 {
+        let spot = self.spots.get(placement).copied().unwrap_or(1);
+        match self.profile.weak.get(placement) {
+            Some(Weakness::NotViable) => WEAK_SCALE,
+            Some(Weakness::Misplaced(k)) if spot <= *k => WEAK_SCALE,
+            _ => 1.0,
+        }
     }
 
     /// Notes what the display asks from session time `t` on.

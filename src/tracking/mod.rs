@@ -30,6 +30,7 @@ pub mod quality;
 pub mod robust;
 pub mod select;
 pub mod suitability;
+pub mod suitability_study;
 pub mod tracker;
 
 pub use mapping::{Mapping1, Mapping2, MappingParams, Point};

@@ -546,6 +546,10 @@ struct Job {
     slot: Arc<Slot>,
 }
 
+/// The worker thread's nice value (lower priority than the tracking
+/// thread's 0).
+const WORKER_NICE: i32 = 10;
+
 /// A thread that assesses live readouts' windows off the tracking thread
 /// (see [`LiveReadout`]). When it falls behind it skips to the newest
 /// window. It ends when the last handle (and every readout using it) is
@@ -561,6 +565,17 @@ impl AssessWorker {
         std::thread::Builder::new()
             .name("smg-suitability".into())
             .spawn(move || {
+                // Below the tracking thread: on a busy machine a woken
+                // worker at the same priority preempts the thread that
+                // woke it (measured: the hand-over frame's median 3.9 ms
+                // on the loaded 2-core machine, the assessment's own time).
+                // Linux applies this to the calling thread only.
+                #[cfg(target_os = "linux")]
+                // SAFETY: setpriority has no memory effects; a failure
+                // leaves the priority as it was.
+                unsafe {
+                    libc::setpriority(libc::PRIO_PROCESS, 0, WORKER_NICE);
+                }
                 while let Ok(mut job) = rx.recv() {
                     while let Ok(newer) = rx.try_recv() {
                         job = newer;
