@@ -237,7 +237,7 @@ fn bench_suitability(c: &mut Criterion) {
             // Every EVERY-th frame once MIN_FRAMES are in the window is
             // handed over (worker) or assessed (sync).
             if k >= LiveReadout::MIN_FRAMES
-                && (k - LiveReadout::MIN_FRAMES) % LiveReadout::EVERY == 0
+                && (k - LiveReadout::MIN_FRAMES).is_multiple_of(LiveReadout::EVERY)
             {
                 due_ms.push(ms);
             } else {

@@ -139,6 +139,13 @@ pub struct DemoArgs {
     /// `joint` for anchored, `paper` for paper).
     #[arg(long, value_enum, conflicts_with = "resume")]
     pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
+    /// The simulated investigator reads the placement's suitability at
+    /// each attach step while the participant makes the motion, and moves
+    /// the probe on "poor" (at most twice) before a calibration is spent
+    /// (issue 20). Off by default: the demo's numbers for a seed stay as
+    /// they were.
+    #[arg(long, conflicts_with = "resume")]
+    pub read_suitability: bool,
 }
 
 fn fraction(s: &str) -> Result<f64, String> {
@@ -254,6 +261,7 @@ fn participant_config(a: &DemoArgs, label: &str, seed: u64, number: usize) -> De
     };
     cfg.participant = label.to_string();
     cfg.speed = a.speed;
+    cfg.investigator.use_suitability = a.read_suitability;
     if let Some(amp) = a.amp {
         cfg.amp_px = amp;
     }

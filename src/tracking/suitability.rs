@@ -1275,7 +1275,7 @@ mod tests {
             let due = sync.push(&f.positions, &f.consistent);
             live.push(&f.positions, &f.consistent);
             assert_eq!(live.readout_now(), sync.readout_now(), "frame {}", k + 1);
-            if due && (k + 1) % 30 == 0 {
+            if due && (k + 1).is_multiple_of(30) {
                 assert!(live.wait_worker(std::time::Duration::from_secs(20)));
                 assert_eq!(live.readout(), sync.readout(), "frame {}", k + 1);
                 compared += 1;

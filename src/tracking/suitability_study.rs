@@ -113,10 +113,14 @@ pub fn readout_of(s: &Scenario, tracking: &TrackingParams, p: &SuitabilityParams
 /// `s`'s readout and trial error.
 pub fn run(s: &Scenario, tracking: &TrackingParams, p: &SuitabilityParams) -> StudyRow {
     let readout = readout_of(s, tracking, p);
-    let mae = run_scenario(s, tracking)
-        .ok()
-        .map(|f| f.mae)
-        .filter(|m| m.is_finite());
+    // The benchmark's ideal tracker cannot calibrate a motion under its
+    // minimum span either (it panics): then no trial can be run at all.
+    let trial =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_scenario(s, tracking)));
+    let mae = match trial {
+        Ok(Ok(f)) => Some(f.mae).filter(|m| m.is_finite()),
+        _ => None,
+    };
     StudyRow {
         name: s.name.clone(),
         readout,
