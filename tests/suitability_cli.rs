@@ -58,13 +58,16 @@ fn phantom_poor_texture_is_poor_rich_texture_with_motion_is_good() {
         "{f}"
     );
 
-    let (f, v) = suitability(&["synthetic:frames=300,amp=1"]);
+    // Under about a pixel the mapping cannot be calibrated (the study in
+    // tracking::suitability_study: no trial could be run on any placement
+    // whose amplitude read under 1.2 px on a rich texture).
+    let (f, v) = suitability(&["synthetic:frames=300,amp=0.5"]);
     assert_eq!(
         v,
         "verdict=poor reason=\"motion too small: ask for a larger motion or move along the muscle\"",
         "{f}"
     );
-    assert!(figure(&f, "amplitude_px") < 2.0, "{f}");
+    assert!(figure(&f, "amplitude_px") < 1.2, "{f}");
 
     let (f, v) = suitability(&["synthetic:frames=300,dof=2"]);
     assert!(figure(&f, "separability") > 0.35, "{f}");

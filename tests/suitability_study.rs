@@ -7,7 +7,9 @@
 
 use smg::tracking::params::TrackingParams;
 use smg::tracking::suitability::{SuitabilityParams, Verdict};
-use smg::tracking::suitability_study::{placement, placements, run, summarize, BAD_MAE};
+use smg::tracking::suitability_study::{
+    placement, placements, placements_from, rejudge, run, summarize, StudyRow, BAD_MAE,
+};
 
 #[test]
 fn poor_readouts_come_before_bad_trials_and_a_good_one_before_a_good_trial() {
@@ -34,12 +36,36 @@ fn poor_readouts_come_before_bad_trials_and_a_good_one_before_a_good_trial() {
     }
 }
 
+/// The thresholds as first set by hand (before the study).
+fn hand_set() -> SuitabilityParams {
+    SuitabilityParams {
+        points_good: 15,
+        amplitude_poor_px: 2.0,
+        amplitude_good_px: 5.0,
+        coherence_poor: 0.6,
+        ..SuitabilityParams::default()
+    }
+}
+
 #[test]
-#[ignore = "about 10 minutes: the README's calibration figures"]
+#[ignore = "about 5 minutes: the README's calibration figures"]
 fn the_readout_over_many_placements() {
+    study(&placements(256));
+}
+
+#[test]
+#[ignore = "about 5 minutes: the README's held-out figures"]
+fn the_readout_over_held_out_placements() {
+    study(&placements_from(256, 101));
+}
+
+/// Each placement's figures and trial error, then the summary with the
+/// calibrated thresholds and with the hand-set ones (the same readouts
+/// judged again: the verdict is a function of the figures).
+fn study(placements: &[smg::tracking::accuracy::Scenario]) {
     let t = TrackingParams::default();
     let p = SuitabilityParams::default();
-    let rows: Vec<_> = placements(256)
+    let rows: Vec<_> = placements
         .iter()
         .map(|s| {
             let r = run(s, &t, &p);
@@ -53,5 +79,13 @@ fn the_readout_over_many_placements() {
             r
         })
         .collect();
-    println!("{:#?}", summarize(&rows));
+    println!("calibrated {:#?}", summarize(&rows));
+    let old: Vec<_> = rows
+        .iter()
+        .map(|r| StudyRow {
+            readout: rejudge(&r.readout, &hand_set()),
+            ..r.clone()
+        })
+        .collect();
+    println!("hand-set {:#?}", summarize(&old));
 }

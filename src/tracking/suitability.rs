@@ -41,8 +41,12 @@ use super::select::{select_points, SelectError};
 
 /// The verdict's thresholds. Each figure is poor below (above, for the
 /// sliding share) its `poor` threshold, good at or past its `good` one,
-/// marginal between. Calibrated on the phantom against the trial error
-/// that follows (README, "Placement suitability"; `examples/suitability_calibrate.rs`).
+/// marginal between. Calibrated on 75 phantom placements against the
+/// trial error that follows (`tracking::suitability_study`, README
+/// "`smg suitability`"): from the first hand-set values, `points_good`
+/// 15 → 12, `amplitude_poor_px` 2 → 1.2, `amplitude_good_px` 5 → 3,
+/// `coherence_poor` 0.6 → 0.5; the sliding and separability thresholds
+/// are not calibrated (the phantom has no sliding; the study is 1-DOF).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SuitabilityParams {
     /// A point is trackable when it passes the frame-to-frame
@@ -90,7 +94,7 @@ impl Default for SuitabilityParams {
         Self {
             trackable_pass: 0.8,
             points_poor: 8,
-            points_good: 15,
+            points_good: 12,
             corner_poor: 2.0,
             corner_good: 4.0,
             far_px: 2.0,
@@ -98,11 +102,11 @@ impl Default for SuitabilityParams {
             slide_frac: 0.25,
             sliding_poor: 0.5,
             sliding_good: 0.25,
-            amplitude_poor_px: 2.0,
-            amplitude_good_px: 5.0,
+            amplitude_poor_px: 1.2,
+            amplitude_good_px: 3.0,
             snr_poor: 10.0,
             snr_good: 30.0,
-            coherence_poor: 0.6,
+            coherence_poor: 0.5,
             coherence_good: 0.85,
             separability_poor: 0.15,
             separability_good: 0.35,
@@ -416,6 +420,50 @@ fn assess_frames<F: Borrow<FramePoints>>(
     } else {
         0.0
     };
+    let (verdict, reason) = judge(
+        k,
+        corner_quality,
+        sliding_share,
+        amplitude_px,
+        snr,
+        coherence,
+        separability,
+        p,
+    );
+    Readout {
+        frames: t,
+        points_selected: n,
+        points_trackable: k,
+        corner_quality,
+        amplitude_px,
+        jitter_px: if jitter_px.is_finite() {
+            jitter_px
+        } else {
+            0.0
+        },
+        snr,
+        coherence,
+        sliding_share,
+        separability,
+        verdict,
+        reason,
+    }
+}
+
+/// The verdict and its reason from the figures (the first at the
+/// verdict's level, in the order features, sliding, motion, coherence,
+/// separability).
+#[allow(clippy::too_many_arguments)]
+fn judge(
+    k: usize,
+    corner_quality: f64,
+    sliding_share: f64,
+    amplitude_px: f64,
+    snr: f64,
+    coherence: f64,
+    separability: Option<f64>,
+    p: &SuitabilityParams,
+) -> (Verdict, Option<Reason>) {
     let levels = [
         (
             Reason::Features,
@@ -449,23 +497,25 @@ fn assess_frames<F: Borrow<FramePoints>>(
     let reason = (verdict != Verdict::Good)
         .then(|| levels.iter().find(|l| l.1 == verdict).map(|l| l.0))
         .flatten();
+    (verdict, reason)
+}
+
+/// `r` judged again with other thresholds (its figures are kept).
+pub fn rejudge(r: &Readout, p: &SuitabilityParams) -> Readout {
+    let (verdict, reason) = judge(
+        r.points_trackable,
+        r.corner_quality,
+        r.sliding_share,
+        r.amplitude_px,
+        r.snr,
+        r.coherence,
+        r.separability,
+        p,
+    );
     Readout {
-        frames: t,
-        points_selected: n,
-        points_trackable: k,
-        corner_quality,
-        amplitude_px,
-        jitter_px: if jitter_px.is_finite() {
-            jitter_px
-        } else {
-            0.0
-        },
-        snr,
-        coherence,
-        sliding_share,
-        separability,
         verdict,
         reason,
+        ..r.clone()
     }
 }
 
@@ -940,6 +990,19 @@ impl Probe {
 mod tests {
     use super::*;
 
+    /// The thresholds these tests were written for (before the study
+    /// calibrated the defaults): they test the verdict's logic, not the
+    /// calibrated values.
+    fn hand_set() -> SuitabilityParams {
+        SuitabilityParams {
+            points_good: 15,
+            amplitude_poor_px: 2.0,
+            amplitude_good_px: 5.0,
+            coherence_poor: 0.6,
+            ..SuitabilityParams::default()
+        }
+    }
+
     /// A deterministic noise source for the tests' jitter.
     struct Lcg(u64);
     impl Lcg {
@@ -1008,7 +1071,7 @@ mod tests {
             |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
             |_, _| false,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert_eq!(r.verdict, Verdict::Good, "{r:?}");
         assert_eq!(r.reason, None);
         assert_eq!(r.points_trackable, 24);
@@ -1031,7 +1094,7 @@ mod tests {
             |_, k| Point::new(0.0, 1.0 * wave(k)),
             |_, _| false,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Motion), "{r:?}");
         assert!(r.snr < 10.0, "{r:?}");
@@ -1049,7 +1112,7 @@ mod tests {
             |_, k| Point::new(0.0, 1.0 * wave(k)),
             |i, k| i >= 4 && k % 3 != 0,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert_eq!(r.points_trackable, 4);
         assert_eq!(
             (r.verdict, r.reason),
@@ -1079,7 +1142,7 @@ mod tests {
             |i, k| Point::new(0.0, 10.0 * wave(k)) + slid(i, k),
             |_, _| false,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert_eq!(r.points_trackable, 24, "{r:?}");
         assert!((r.sliding_share - 1.0 / 3.0).abs() < 1e-9, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Sliding), "{r:?}");
@@ -1093,10 +1156,7 @@ mod tests {
             |_, k| Point::new(0.0, 10.0 * wave(k)),
             |_, _| false,
         );
-        assert_eq!(
-            assess(&obs, &SuitabilityParams::default()).sliding_share,
-            0.0
-        );
+        assert_eq!(assess(&obs, &hand_set()).sliding_share, 0.0);
     }
 
     #[test]
@@ -1113,7 +1173,7 @@ mod tests {
             },
             |_, _| false,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert!(r.coherence < 0.6, "{r:?}");
         // Their common motion is small too, and motion comes first.
         assert!(r.amplitude_px < 2.0, "{r:?}");
@@ -1133,7 +1193,7 @@ mod tests {
             },
             |_, _| false,
         );
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert!(r.amplitude_px >= 5.0, "{r:?}");
         assert!(r.coherence < 0.85, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Coherence), "{r:?}");
@@ -1152,7 +1212,7 @@ mod tests {
             |_, k| Point::new(8.0 * right(k), 8.0 * up(k)),
             |_, _| false,
         );
-        let r = assess(&distinct, &SuitabilityParams::default());
+        let r = assess(&distinct, &hand_set());
         assert_eq!(r.verdict, Verdict::Good, "{r:?}");
         let sep = r.separability.unwrap();
         assert!(sep > 0.35, "{r:?}");
@@ -1165,7 +1225,7 @@ mod tests {
             |_, k| Point::new(0.0, 8.0 * up(k) + 8.0 * right(k)),
             |_, _| false,
         );
-        let r = assess(&alike, &SuitabilityParams::default());
+        let r = assess(&alike, &hand_set());
         assert!(r.separability.unwrap() < 0.1, "{r:?}");
         assert_eq!(
             (r.verdict, r.reason),
@@ -1175,13 +1235,13 @@ mod tests {
 
     #[test]
     fn no_frames_or_no_points_is_poor_not_a_panic() {
-        let r = assess(&Observation::default(), &SuitabilityParams::default());
+        let r = assess(&Observation::default(), &hand_set());
         assert_eq!(
             (r.verdict, r.reason),
             (Verdict::Poor, Some(Reason::Features))
         );
         let obs = observe(24, 2, 1, 0.05, |_, _| Point::zeros(), |_, _| false);
-        let r = assess(&obs, &SuitabilityParams::default());
+        let r = assess(&obs, &hand_set());
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
     }
 
@@ -1199,7 +1259,7 @@ mod tests {
             |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
             |_, _| false,
         );
-        let params = SuitabilityParams::default();
+        let params = hand_set();
         let mut live = LiveReadout::new(
             moving.reference.clone(),
             moving.corner_quality.clone(),
@@ -1256,7 +1316,7 @@ mod tests {
             |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
             |_, _| false,
         );
-        let params = SuitabilityParams::default();
+        let params = hand_set();
         let worker = AssessWorker::spawn().unwrap();
         let start = || {
             LiveReadout::new(

@@ -18,6 +18,7 @@
 
 use super::accuracy::{run_scenario, Motion, Scenario};
 use super::params::TrackingParams;
+pub use super::suitability::rejudge;
 use super::suitability::{no_features, Probe, Readout, SuitabilityParams, Verdict};
 use crate::frames::phantom::Conditions;
 use crate::frames::synthetic::{SyntheticParams, SyntheticSource, FREE_MOTION_START_S};
@@ -72,8 +73,14 @@ pub fn placement(
 /// and three conditions (none, out-of-plane loss 0.8, clutter 12), 30 s
 /// each, seeds 1, 2, … in order.
 pub fn placements(size: usize) -> Vec<Scenario> {
+    placements_from(size, 1)
+}
+
+/// As [`placements`], seeds from `first_seed` on (another draw of the
+/// phantom's texture and motion script: a held-out set).
+pub fn placements_from(size: usize, first_seed: u64) -> Vec<Scenario> {
     let mut out = Vec::new();
-    let mut seed = 0;
+    let mut seed = first_seed - 1;
     for flat in [0.0, 0.6, 0.85, 0.93, 0.97] {
         for amp in [0.6, 1.5, 3.0, 8.0, 16.0] {
             for (oop, clutter) in [(0.0, 0.0), (0.8, 0.0), (0.0, 12.0)] {
