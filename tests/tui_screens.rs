@@ -103,8 +103,9 @@ fn calibrate_1d_after_three_poses() {
 /// Issue 20: the calibration screen's suitability readout. While the
 /// participant has not yet moved it says what to ask for; once neutral, up
 /// and down are in, the simulated points (24 px up–down over a faint
-/// tremor, all tracked, but only 12 of them: fewer than the 15 a good
-/// placement has) read as marginal for too few features, with the figures.
+/// tremor, all tracked, 12 of them: as many as a good placement needs
+/// since the thresholds were calibrated; 15 before) read as good, with
+/// the figures.
 #[test]
 fn calibrate_suitability_readout() {
     let mut a = at("one_dof.BIC.prescribed.trial1.calibrate");
@@ -116,7 +117,7 @@ fn calibrate_suitability_readout() {
     }
     tick(&mut a, 0.5);
     let s = render(&a, 120, 40);
-    assert!(s.contains("suitability: MARGINAL · too few"), "{s}");
+    assert!(s.contains("suitability: GOOD"), "{s}");
     assert!(s.contains("motion 24.0"), "{s}");
     assert!(s.contains("12 of 12 points trackable"), "{s}");
     assert!(!s.contains("measuring"), "{s}");

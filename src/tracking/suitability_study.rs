@@ -96,25 +96,23 @@ pub fn placements_from(size: usize, first_seed: u64) -> Vec<Scenario> {
 pub fn readout_of(s: &Scenario, tracking: &TrackingParams, p: &SuitabilityParams) -> Readout {
     let mut src = SyntheticFrames(SyntheticSource::with_script(s.params.clone(), s.script()));
     let n = (FREE_MOTION_START_S * s.params.fps) as usize;
-    let mut probe: Option<Probe> = None;
-    for k in 0..n {
+    // Points selected on the first frame (none: no features), then
+    // tracked to the end of the holds (or the first frame that fails).
+    let SourceEvent::Frame(first) = src.next_event() else {
+        return no_features(0);
+    };
+    let Ok(mut probe) = Probe::start(&first.image, tracking, s.params.dof, usize::MAX) else {
+        return no_features(n.saturating_sub(1));
+    };
+    for _ in 1..n {
         let SourceEvent::Frame(f) = src.next_event() else {
             break;
         };
-        match &mut probe {
-            None if k == 0 => match Probe::start(&f.image, tracking, s.params.dof, usize::MAX) {
-                Ok(pr) => probe = Some(pr),
-                Err(_) => return no_features(n.saturating_sub(1)),
-            },
-            None => {}
-            Some(pr) => {
-                if pr.frame(&f.image).is_err() {
-                    break;
-                }
-            }
+        if probe.frame(&f.image).is_err() {
+            break;
         }
     }
-    probe.map_or_else(|| no_features(0), |pr| pr.readout(p))
+    probe.readout(p)
 }
 
 /// `s`'s readout and trial error.
