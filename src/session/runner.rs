@@ -49,8 +49,8 @@ use crate::session::engine::{
 };
 use crate::session::folder::SessionFolder;
 use crate::session::recording::{
-    recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint, TrackerStart,
-    TrialRecorder, RECORDING_STOPPED, TRACKER_FORMAT,
+    extra_reference_name, recording_names, AnchoredStart, CalibrationRef, RecordError, StartPoint,
+    TrackerStart, TrialRecorder, RECORDING_STOPPED, TRACKER_FORMAT,
 };
 use crate::session::records::{EventKind, EventRow, Stamp};
 use crate::session::store::Store;
@@ -593,10 +593,37 @@ fn reserve_path(session_dir: &std::path::Path) -> Option<PathBuf> {
     Some(root.join(format!(".smg-reserve-{}", std::process::id())))
 }
 
+/// Removes the reserves of smg processes that are gone (a SIGKILL or a
+/// power cut leaves the file behind) from the sessions folder `root`; a
+/// live process's reserve is kept. Failures are ignored: a stale file
+/// costs 2 MiB, not data.
+fn remove_stale_reserves(root: &std::path::Path) {
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(".smg-reserve-"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !std::path::Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Writes the reserve; `None` when that fails (then nothing is held back).
+/// Reserves left by processes that are gone are removed first.
 fn make_reserve(session_dir: &std::path::Path) -> Option<PathBuf> {
     use std::io::Write;
     let path = reserve_path(session_dir)?;
+    if let Some(root) = path.parent() {
+        remove_stale_reserves(root);
+    }
     let written = std::fs::OpenOptions::new()
         .write(true)
         .create(true)
@@ -976,6 +1003,19 @@ impl Runner {
         Ok(self.sink.store().sync().map_err(ApplyError::from)?)
     }
 
+    /// A tracking error outside a frame's tracking, at the last frame.
+    fn tracking_error(&self, source: opencv::Error) -> RunnerError {
+        let frame = match (&self.current, &self.last) {
+            (Some(f), _) | (None, Some((f, _))) => f.index,
+            (None, None) => 0,
+        };
+        RunnerError::Tracking {
+            frame,
+            t_s: self.view.t_s,
+            source,
+        }
+    }
+
     fn stamp(&self, t_s: f64) -> Stamp {
         Stamp {
             t_s,
@@ -1086,7 +1126,29 @@ impl Runner {
                         self.calibration = Some(self.calibration_ref(c));
                     }
                 }
-                Effect::UseMapping(m) => self.live.set_mapping(m.clone()),
+                Effect::UseMapping(m) => {
+                    self.live.set_mapping(m.clone());
+                    self.live
+                        .use_pose_references()
+                        .map_err(|source| self.tracking_error(source))?;
+                }
+                Effect::Event {
+                    kind: EventKind::Decision,
+                    detail,
+                    ..
+                } => {
+                    // A pose was captured on the frame just tracked
+                    // (`tracking.robust.multi_reference`: it becomes a
+                    // further reference once the calibration is accepted).
+                    if let Some(pose) = detail
+                        .strip_prefix("captured ")
+                        .and_then(|d| d.split(' ').next())
+                    {
+                        self.live
+                            .pose_captured(pose)
+                            .map_err(|source| self.tracking_error(source))?;
+                    }
+                }
                 Effect::BeginTrial { .. } => {
                     for s in &mut self.sinks {
                         s.trial_began();
@@ -1357,17 +1419,24 @@ impl Runner {
         let reference = match (state, &self.last) {
             (Some(s), Some(_)) => {
                 start.anchored = Some(AnchoredStart {
+                    extra_reference_files: (1..=s.tracker.extra.len())
+                        .map(|k| extra_reference_name(&names.reference, k))
+                        .collect(),
                     reference_file: names.reference,
                     tracker: s.tracker.state,
                     cursor_filter: s.filter,
                 });
-                Some(s.tracker.reference)
+                Some((s.tracker.reference, s.tracker.extra))
             }
             _ => None,
         };
         let fps = self.source_fps.unwrap_or(30.0);
-        let mut rec =
-            TrialRecorder::create(&self.status.session_dir, &start, reference.as_ref(), fps)?;
+        let mut rec = TrialRecorder::create(
+            &self.status.session_dir,
+            &start,
+            reference.as_ref().map(|(r, e)| (r, e.as_slice())),
+            fps,
+        )?;
         if let Some((f, _)) = &self.last {
             rec.write(&f.image, None, f.t_s - t0, f.index, f.source_t_s, f.t_s)?;
         }
@@ -1743,4 +1812,40 @@ fn frame_stats(since: &Counts, now: &Counts, trial: bool) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_reserve_removes_those_of_processes_that_are_gone() {
+        let root = std::env::temp_dir().join(format!("smg-reserve-test-{}", std::process::id()));
+        let ses = root.join("sub-P01").join("ses-01");
+        std::fs::create_dir_all(&ses).unwrap();
+        // Beyond any pid Linux hands out (pid_max is at most 2^22): gone.
+        let gone = root.join(".smg-reserve-4000000000");
+        // Process 1 always runs: another smg's reserve for all we know.
+        let live = root.join(".smg-reserve-1");
+        let other = root.join(".smg-reserve-notes");
+        for p in [&gone, &live, &other] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        let mine = make_reserve(&ses).expect("the reserve is written");
+        assert_eq!(
+            mine,
+            root.join(format!(".smg-reserve-{}", std::process::id()))
+        );
+        assert_eq!(
+            std::fs::metadata(&mine).unwrap().len(),
+            RESERVE_BYTES as u64
+        );
+        assert!(
+            !gone.exists(),
+            "the reserve of a process that is gone stays"
+        );
+        assert!(live.exists(), "a live process's reserve was removed");
+        assert!(other.exists(), "a file not named for a pid was removed");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }
