@@ -12,6 +12,8 @@
 
 mod support;
 
+use support::store::TempRoot;
+
 use support::tui_tmux::Tmux;
 
 use std::path::{Path, PathBuf};
@@ -42,10 +44,8 @@ fn cursor_on_screen(s: &Shot) -> Result<(), String> {
     Err("no cursor-yellow pixel on screen".into())
 }
 
-fn temp_root(tag: &str) -> PathBuf {
-    let root = std::env::temp_dir().join(format!("smg-demo-tui-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    root
+fn temp_root(tag: &str) -> TempRoot {
+    TempRoot::unmade(&format!("demo-tui-{tag}"))
 }
 
 /// The only session folder under `root`.

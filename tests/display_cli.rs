@@ -6,6 +6,7 @@ mod support;
 
 use std::process::{Command, Output};
 
+use support::data::one_line_error;
 use support::display::{Xvfb, SMG};
 
 fn run(args: &[&str], display: Option<&str>) -> Output {
@@ -15,14 +16,6 @@ fn run(args: &[&str], display: Option<&str>) -> Output {
         c.env("DISPLAY", d);
     }
     c.output().unwrap()
-}
-
-fn one_line_error(out: &Output, want: &str) {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "exit {:?}, stderr {err}", out.status);
-    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
-    assert!(err.starts_with("smg: "), "{err}");
-    assert!(err.contains(want), "want {want:?} in {err:?}");
 }
 
 #[test]

@@ -1,7 +1,10 @@
 //! `smg run --roi`: checked before the terminal is taken over, with one
 //! line that names the ROI and the frame size; nothing is created.
 
+mod support;
+
 use std::process::Command;
+use support::store::TempRoot;
 
 const BIN: &str = env!("CARGO_BIN_EXE_smg");
 
@@ -22,8 +25,7 @@ fn run(args: &[&str], sessions: &std::path::Path) -> (i32, String) {
 
 #[test]
 fn an_roi_outside_the_frame_or_malformed_is_one_line_and_nothing_is_created() {
-    let root = std::env::temp_dir().join(format!("smg-run-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("run-cli");
     let base = ["--protocol", "protocols/quick.toml", "--participant", "R1"];
 
     let mut args = base.to_vec();
@@ -65,8 +67,7 @@ fn an_roi_outside_the_frame_or_malformed_is_one_line_and_nothing_is_created() {
 /// SSH; no panic, no escape sequence, nothing created.
 #[test]
 fn without_a_terminal_everything_is_checked_then_one_line() {
-    let root = std::env::temp_dir().join(format!("smg-run-noterm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("run-noterm");
     // (Here stdin and stdout are not terminals: `output()` pipes them.)
     let (code, err) = run(
         &[

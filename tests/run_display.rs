@@ -11,6 +11,8 @@
 
 mod support;
 
+use support::store::TempRoot;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -74,8 +76,7 @@ fn trials_log_latency_and_a_display_killed_mid_trial_loses_nothing_and_comes_bac
     let Some(x) = Xvfb::start("runner_with_display", 1280, 720) else {
         return;
     };
-    let root = std::env::temp_dir().join(format!("smg-run-display-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("run-display");
     let mut cfg = DemoConfig::new(QUICK, &root, 5);
     // 1.5 times real time: 45 display states a second, a 10 s trial in
     // under 7 s, time enough for a new display process to come up in it.
@@ -164,8 +165,7 @@ fn trials_log_latency_and_a_display_killed_mid_trial_loses_nothing_and_comes_bac
 
 #[test]
 fn without_a_display_the_latency_cells_are_empty() {
-    let root = std::env::temp_dir().join(format!("smg-run-nodisplay-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("run-nodisplay");
     let cfg = DemoConfig::new(QUICK, &root, 5);
     let r = smg::sim::run_demo(&cfg).unwrap();
     assert!(!r.trials.is_empty());

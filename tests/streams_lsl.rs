@@ -9,6 +9,8 @@
 
 mod support;
 
+use support::store::TempRoot;
+
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -86,8 +88,7 @@ fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
         Ok(v) => v,
         Err(why) => return skip_or_fail(TEST, &why),
     };
-    let root = std::env::temp_dir().join(format!("smg-streams-lsl-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("streams-lsl");
     let mut inlet = Command::new(&py)
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/lsl_inlet.py"))
         .stdin(Stdio::piped())
@@ -215,8 +216,7 @@ fn a_pylsl_inlet_receives_every_sample_and_marker_of_a_demo() {
 
 #[test]
 fn without_liblsl_lsl_is_one_line_before_anything_is_made() {
-    let root = std::env::temp_dir().join(format!("smg-streams-nolsl-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("streams-nolsl");
     let out = Command::new(env!("CARGO_BIN_EXE_smg"))
         .env("SMG_LIBLSL", "/nonexistent/liblsl.so")
         .args(["demo", "--headless", "--protocol", "protocols/quick.toml"])
@@ -287,8 +287,7 @@ fn a_resumed_demo_keeps_its_source_ids_and_logs_a_second_clock_sync() {
         Ok(v) => v,
         Err(why) => return skip_or_fail("streams_lsl_resume", &why),
     };
-    let root = std::env::temp_dir().join(format!("smg-streams-lsl-res-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("streams-lsl-res");
     let dir = root.join("sub-SIM01").join("ses-01");
     let first = dir.join("sub-SIM01_ses-01_place-BIC_motion-prescribed_run-01_frames.csv");
     let rows = |p: &Path| std::fs::read_to_string(p).map_or(0, |t| t.lines().count());
@@ -417,8 +416,7 @@ fn lsl_timestamps_are_the_frames_arrival_times_within_1_ms() {
         Ok(v) => v,
         Err(why) => return skip_or_fail("streams_lsl_arrival", &why),
     };
-    let root = std::env::temp_dir().join(format!("smg-streams-lsl-arr-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("streams-lsl-arr");
     std::fs::create_dir_all(&root).unwrap();
     let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("protocols/quick.toml");
     let protocol = Protocol::from_file(&quick).unwrap();

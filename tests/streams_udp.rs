@@ -4,6 +4,8 @@
 
 mod support;
 
+use support::store::TempRoot;
+
 use std::net::UdpSocket;
 use std::process::Command;
 use std::time::Duration;
@@ -12,8 +14,7 @@ use support::streams::*;
 
 #[test]
 fn every_tracked_frame_is_one_datagram_and_the_trials_match_the_csvs() {
-    let root = std::env::temp_dir().join(format!("smg-streams-udp-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("streams-udp");
     let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = rx.local_addr().unwrap().port();
     let handle = std::thread::spawn(move || {

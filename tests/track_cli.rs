@@ -2,22 +2,10 @@
 //! wrong, a non-zero exit, never a panic, and no file left behind. Also the
 //! rule that `--out` never overwrites.
 
-use std::process::Output;
-
 mod support;
 
-use support::data::{smg, smg_command};
+use support::data::{one_line_error, smg, smg_command};
 use support::store::TempRoot;
-
-/// Asserts a one-line error containing `want` and a failing exit.
-fn fails_with(out: &Output, want: &str) {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "succeeded; stderr: {err}");
-    assert_ne!(out.status.code(), Some(101), "panicked: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
-    assert!(err.contains(want), "expected {want:?} in: {err}");
-}
 
 const SHORT: &str = "synthetic:frames=200,size=256x256";
 
@@ -33,7 +21,7 @@ fn frame_index_past_the_end() {
         "--down",
         "500",
     ]);
-    fails_with(
+    one_line_error(
         &out,
         "--down 500 is past the end of the source (200 frames, 0 to 199)",
     );
@@ -53,7 +41,7 @@ fn roi_outside_the_frame() {
         "--down",
         "150",
     ]);
-    fails_with(
+    one_line_error(
         &out,
         "ROI 200,0,100,100 reaches outside the 256x256 source frame",
     );
@@ -61,7 +49,7 @@ fn roi_outside_the_frame() {
 
 #[test]
 fn malformed_roi_and_uri() {
-    fails_with(
+    one_line_error(
         &smg(&[
             "track",
             SHORT,
@@ -76,7 +64,7 @@ fn malformed_roi_and_uri() {
         ]),
         "x,y,w,h",
     );
-    fails_with(
+    one_line_error(
         &smg(&[
             "track",
             "webcam",
@@ -89,11 +77,11 @@ fn malformed_roi_and_uri() {
         ]),
         "unknown kind of source",
     );
-    fails_with(
+    one_line_error(
         &smg(&["track", SHORT, "--neutral", "0", "--up", "1"]),
         "--down",
     );
-    fails_with(
+    one_line_error(
         &smg(&[
             "track",
             SHORT,
@@ -112,7 +100,7 @@ fn malformed_roi_and_uri() {
 
 #[test]
 fn unreadable_files() {
-    fails_with(
+    one_line_error(
         &smg(&[
             "track",
             "video:/nonexistent/clip.mp4",
@@ -130,14 +118,14 @@ fn unreadable_files() {
     let f = d.join("notes.mp4");
     std::fs::write(&f, b"this is not a video").unwrap();
     let uri = format!("video:{}", f.display());
-    fails_with(
+    one_line_error(
         &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
         "not a video",
     );
     let empty_root = TempRoot::new("cli-empty");
     let empty = empty_root.path();
     let uri = format!("video:{}", empty.display());
-    fails_with(
+    one_line_error(
         &smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]),
         "holds no images",
     );
@@ -165,7 +153,7 @@ fn too_few_trackable_points() {
     }
     let uri = format!("video:{}", d.display());
     let out = smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]);
-    fails_with(&out, "too few trackable points");
+    one_line_error(&out, "too few trackable points");
     // The cause once, not repeated after itself (issue 21).
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.matches("too few trackable points").count(), 1, "{err}");
@@ -193,7 +181,7 @@ fn a_truncated_png_is_named() {
     std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
     let uri = format!("video:{}", f.display());
     let out = smg(&["track", &uri, "--neutral", "0", "--up", "1", "--down", "2"]);
-    fails_with(&out, &f.display().to_string());
+    one_line_error(&out, &f.display().to_string());
 }
 
 /// A frame grabber that is not there: smg's own line, and nothing of
@@ -224,7 +212,7 @@ fn a_missing_capture_device_is_one_line_without_opencvs_warnings() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("WARN"), "{err}");
-    fails_with(&out, "smg: capture:99: no such device");
+    one_line_error(&out, "smg: capture:99: no such device");
 }
 
 #[test]
@@ -239,7 +227,7 @@ fn degenerate_calibration_up_equals_neutral() {
         "--down",
         "150",
     ]);
-    fails_with(&out, "degenerate calibration");
+    one_line_error(&out, "degenerate calibration");
 }
 
 #[test]
@@ -259,7 +247,7 @@ fn two_dof_right_pose_not_orthogonal() {
     // The default (anchored, joint mapping) refuses because the two
     // motions cannot be told apart; the paper's mapping because too few
     // points moved within 30° of orthogonal.
-    fails_with(
+    one_line_error(
         &out,
         "right pose: the up and right motions cannot be told apart",
     );
@@ -275,7 +263,7 @@ fn two_dof_right_pose_not_orthogonal() {
         "--right",
         "150",
     ]);
-    fails_with(&out, "right pose: only");
+    one_line_error(&out, "right pose: only");
 }
 
 #[test]
@@ -296,7 +284,7 @@ fn out_never_overwrites_and_failures_leave_no_file() {
         "--out",
         f.to_str().unwrap(),
     ]);
-    fails_with(&out, "exists; smg never overwrites data");
+    one_line_error(&out, "exists; smg never overwrites data");
     assert_eq!(std::fs::read_to_string(&f).unwrap(), "precious\n");
     let g = d.join("new.csv");
     let out = smg(&[
@@ -311,7 +299,7 @@ fn out_never_overwrites_and_failures_leave_no_file() {
         "--out",
         g.to_str().unwrap(),
     ]);
-    fails_with(&out, "past the end");
+    one_line_error(&out, "past the end");
     assert!(!g.exists(), "a failed run left {g:?}");
 }
 

@@ -6,8 +6,11 @@
 //! trials.csv holds, and running trials are followed with their segment and
 //! running error; the preview and point counts come through.
 
+mod support;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use support::store::TempRoot;
 
 use smg::session::engine::{Action, SessionOutcome};
 use smg::session::records::TrialStatus;
@@ -21,10 +24,8 @@ use smg::tui::runner_backend::RunnerBackend;
 
 const QUICK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/quick.toml");
 
-fn root(name: &str) -> PathBuf {
-    let r = std::env::temp_dir().join(format!("smg-rb-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&r);
-    r
+fn root(name: &str) -> TempRoot {
+    TempRoot::unmade(&format!("rb-{name}"))
 }
 
 #[test]

@@ -12,7 +12,7 @@
 
 mod support;
 
-use std::path::PathBuf;
+use support::store::TempRoot;
 
 use support::tui_tmux::*;
 
@@ -25,8 +25,7 @@ fn smg_run_records_a_session_in_tmux_quits_half_way_and_resumes_at_the_step() {
         );
         return;
     }
-    let root: PathBuf = std::env::temp_dir().join(format!("smg-tui-tmux-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
+    let root = TempRoot::unmade("tui-tmux");
     let mut t = Tmux {
         socket: format!("smgtest{}", std::process::id()),
         session: String::new(),

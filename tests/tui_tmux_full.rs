@@ -16,8 +16,10 @@
 
 mod support;
 
+use support::store::TempRoot;
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use support::tui_tmux::*;
@@ -368,10 +370,8 @@ fn pairs(detail: &str) -> BTreeMap<String, String> {
         .collect()
 }
 
-fn temp_root(name: &str) -> PathBuf {
-    let root = std::env::temp_dir().join(format!("smg-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    root
+fn temp_root(name: &str) -> TempRoot {
+    TempRoot::unmade(name)
 }
 
 #[test]

@@ -1,7 +1,8 @@
-//! The data tests' way to run smg (tests/data_check.rs, data_report.rs,
-//! export_bids.rs, export_redcap.rs, export_unfinished.rs): one command
-//! builder for this build's binary, and one headless demo on the quick
-//! protocol that makes the session folders they read.
+//! How the tests run smg: one command builder for this build's binary, the
+//! one check of a command-line failure (one line naming what was wrong),
+//! and one headless demo on the quick protocol that makes the session
+//! folders the data tests (tests/data_check.rs, data_report.rs,
+//! export_*.rs) read.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -40,4 +41,17 @@ pub fn demo(root: &Path, extra: &[&str]) {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// Asserts that `out` is a failure reported as smg reports one: a non-zero
+/// exit that is not a panic, and one line on stderr, `smg: …`, containing
+/// `want`.
+pub fn one_line_error(out: &Output, want: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "exit {:?}, stderr {err}", out.status);
+    assert_ne!(out.status.code(), Some(101), "panicked: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err:?}");
+    assert!(err.starts_with("smg: "), "{err}");
+    assert!(err.contains(want), "want {want:?} in {err:?}");
 }

@@ -30,8 +30,36 @@ impl TempRoot {
         TempRoot(dir)
     }
 
+    /// A fresh path like [`TempRoot::new`]'s, not made yet: for a test
+    /// whose command must make it (or must be seen not to). Removed on drop
+    /// as the other.
+    pub fn unmade(name: &str) -> TempRoot {
+        let r = TempRoot::new(name);
+        std::fs::remove_dir(&r.0).unwrap();
+        r
+    }
+
     pub fn path(&self) -> &Path {
         &self.0
+    }
+}
+
+impl std::ops::Deref for TempRoot {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TempRoot {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TempRoot {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
     }
 }
 
