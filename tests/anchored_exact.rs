@@ -15,22 +15,8 @@ use smg::tracking::params::LkParams;
 use smg::tracking::pipeline::track_frames;
 use smg::tracking::robust::{AnchoredTracker, ChainedGuess, FrameStats, RobustParams, Solver};
 use smg::tracking::tracker::PointTracker;
-use smg::tracking::{Point, TrackerConfig, TrackingParams};
-use support::frames::{load, real_clip};
-
-fn points(first: &Mat) -> Vec<Point> {
-    let mut pts = smg::tracking::select::select_points(first, 512, 512, &Default::default())
-        .expect("points")
-        .points;
-    // Near the edges, where the windows read borders.
-    pts.extend([
-        Point::new(1.0, 1.0),
-        Point::new(510.5, 3.25),
-        Point::new(4.0, 509.0),
-        Point::new(11.5, 200.0),
-    ]);
-    pts
-}
+use smg::tracking::{TrackerConfig, TrackingParams};
+use support::frames::{load, points, real_clip, strict};
 
 /// Tracks `frames` both ways; returns the figures summed over the frames.
 fn compare(frames: &[Mat], rp: &RobustParams, what: &str) -> (usize, usize, usize) {
@@ -59,16 +45,6 @@ fn compare(frames: &[Mat], rp: &RobustParams, what: &str) -> (usize, usize, usiz
         fallback += s.fallback as usize;
     }
     (anchored, refound, fallback)
-}
-
-/// A check strict enough that points fail it and are looked for again, and
-/// on some frames too few pass.
-fn strict() -> RobustParams {
-    RobustParams {
-        fb_max_px: 0.02,
-        min_anchored_frac: 0.6,
-        ..RobustParams::default()
-    }
 }
 
 #[test]

@@ -16,21 +16,7 @@ use smg::tracking::pipeline::{track_frames, PyramidTracker};
 use smg::tracking::robust::{AnchoredTracker, ChainedGuess, FrameStats, RobustParams};
 use smg::tracking::tracker::PointTracker;
 use smg::tracking::{Point, TrackerConfig, TrackingParams};
-use support::frames::{load, real_clip};
-
-fn points(first: &Mat) -> Vec<Point> {
-    let mut pts = smg::tracking::select::select_points(first, 512, 512, &Default::default())
-        .expect("points")
-        .points;
-    // Near the edges, where the windows read borders.
-    pts.extend([
-        Point::new(1.0, 1.0),
-        Point::new(510.5, 3.25),
-        Point::new(4.0, 509.0),
-        Point::new(11.5, 200.0),
-    ]);
-    pts
-}
+use support::frames::{load, points, real_clip, strict};
 
 type Step = (Vec<u64>, Vec<bool>, FrameStats, u64);
 
@@ -104,16 +90,6 @@ fn compare(frames: &[Mat], rp: &RobustParams, what: &str) -> (usize, usize, usiz
     one.iter().fold((0, 0, 0), |(a, r, f), s| {
         (a + s.2.anchored, r + s.2.refound, f + s.2.fallback as usize)
     })
-}
-
-/// A check strict enough that points fail it and are looked for again, and
-/// on some frames too few pass.
-fn strict() -> RobustParams {
-    RobustParams {
-        fb_max_px: 0.02,
-        min_anchored_frac: 0.6,
-        ..RobustParams::default()
-    }
 }
 
 #[test]

@@ -152,7 +152,7 @@ impl Sink {
                     };
                     self.store.finish_session(status, at(*t_s)).unwrap();
                 }
-                Effect::UseMapping(_) => {}
+                Effect::UseMapping(_) | Effect::PoseCaptured(_) => {}
             }
         }
     }

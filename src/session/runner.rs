@@ -1132,22 +1132,13 @@ impl Runner {
                         .use_pose_references()
                         .map_err(|source| self.tracking_error(source))?;
                 }
-                Effect::Event {
-                    kind: EventKind::Decision,
-                    detail,
-                    ..
-                } => {
-                    // A pose was captured on the frame just tracked
-                    // (`tracking.robust.multi_reference`: it becomes a
-                    // further reference once the calibration is accepted).
-                    if let Some(pose) = detail
-                        .strip_prefix("captured ")
-                        .and_then(|d| d.split(' ').next())
-                    {
-                        self.live
-                            .pose_captured(pose)
-                            .map_err(|source| self.tracking_error(source))?;
-                    }
+                // A pose was captured on the frame just tracked
+                // (`tracking.robust.multi_reference`: it becomes a further
+                // reference once the calibration is accepted).
+                Effect::PoseCaptured(pose) => {
+                    self.live
+                        .pose_captured(pose.id())
+                        .map_err(|source| self.tracking_error(source))?;
                 }
                 Effect::BeginTrial { .. } => {
                     for s in &mut self.sinks {

@@ -1,10 +1,39 @@
 //! Frames for the exactness tests: a source read into memory at the working
 //! size, and the real recording in `../shared/data/ultrasound` (or
 //! `SMG_ULTRASOUND_DATA`), which a test skips, saying so, where it is
-//! absent.
+//! absent; the points the anchored exactness tests track on them, and the
+//! strict check that makes their points be re-found and fall back.
 
 use opencv::core::Mat;
 use smg::frames::{open_working, FrameSource, Roi, SourceEvent, SourceUri};
+use smg::tracking::robust::RobustParams;
+use smg::tracking::Point;
+
+/// The points selected on `first` (512x512), plus four near the edges,
+/// where the windows read borders.
+pub fn points(first: &Mat) -> Vec<Point> {
+    let mut pts = smg::tracking::select::select_points(first, 512, 512, &Default::default())
+        .expect("points")
+        .points;
+    // Near the edges, where the windows read borders.
+    pts.extend([
+        Point::new(1.0, 1.0),
+        Point::new(510.5, 3.25),
+        Point::new(4.0, 509.0),
+        Point::new(11.5, 200.0),
+    ]);
+    pts
+}
+
+/// A check strict enough that points fail it and are looked for again, and
+/// on some frames too few pass.
+pub fn strict() -> RobustParams {
+    RobustParams {
+        fb_max_px: 0.02,
+        min_anchored_frac: 0.6,
+        ..RobustParams::default()
+    }
+}
 
 /// Up to `limit` frames of `uri` (cropped to `roi`) at 512x512.
 pub fn load(uri: &str, roi: Option<Roi>, limit: usize) -> Vec<Mat> {

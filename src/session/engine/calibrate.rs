@@ -159,6 +159,7 @@ impl Engine {
             &sid,
             format!("captured {} pose{how}", pose.id()),
         );
+        self.out.push(Effect::PoseCaptured(pose));
         Ok(())
     }
 

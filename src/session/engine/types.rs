@@ -444,6 +444,10 @@ pub enum Effect {
     Calibration(CalibrationAttempt),
     /// Give the tracker this mapping.
     UseMapping(Calibrated),
+    /// A calibration pose was captured on the frame just tracked (the
+    /// tracker may keep that frame as a further reference,
+    /// `tracking.robust.multi_reference`); nothing is written for it.
+    PoseCaptured(Pose),
     /// Open a trial's per-frame file (the store numbers the run; the engine
     /// numbers it the same way, counting every run begun for the id).
     BeginTrial {

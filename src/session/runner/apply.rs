@@ -270,7 +270,7 @@ impl StoreSink {
                 };
                 self.store.finish_session(status, at(*t_s))?;
             }
-            Effect::UseMapping(_) => {}
+            Effect::UseMapping(_) | Effect::PoseCaptured(_) => {}
         }
         Ok(())
     }
