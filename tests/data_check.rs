@@ -237,3 +237,64 @@ fn check_and_collect_real_and_damaged_sessions() {
     let o = smg(&["check", tmp.0.join("nothing").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// A protocol author's own step ids: collect finds where the probe was
+/// attached (and which combination a step belongs to) by the steps' kinds
+/// in the session's protocol copy, not by the ids `one_dof`/`two_dof` the
+/// shipped scripts happen to use. The same demo under renamed phases
+/// collects to the same attach-to-calibration times, none empty.
+#[test]
+fn collect_finds_the_attach_steps_whatever_the_script_calls_its_phases() {
+    let tmp = support::TempDir::new("data-phase-ids");
+    let quick = fs::read_to_string(support::data::QUICK).unwrap();
+    let renamed = quick
+        .replace("id = \"one_dof\"\n", "id = \"arm_phase\"\n")
+        .replace("id = \"two_dof\"\n", "id = \"joint_phase\"\n");
+    assert_ne!(renamed, quick, "the quick protocol's phase ids moved");
+    let script = tmp.0.join("renamed.toml");
+    fs::write(&script, &renamed).unwrap();
+    let times = |protocol: &Path, name: &str| -> Vec<(String, String, String)> {
+        let root = tmp.0.join(name);
+        let o = support::data::smg_command(&["demo", "--headless", "--seed", "4", "--protocol"])
+            .arg(protocol)
+            .arg("--sessions")
+            .arg(&root)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = tmp.0.join(format!("{name}-ds"));
+        let o = smg(&[
+            "collect",
+            root.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+        let mut r = csv::Reader::from_path(out.join("trials.csv")).unwrap();
+        let h = r.headers().unwrap().clone();
+        let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+        let (pl, mo, at) = (
+            col("placement"),
+            col("motion"),
+            col("attach_to_calibration_s"),
+        );
+        r.records()
+            .map(|row| {
+                let row = row.unwrap();
+                (
+                    row[pl].to_string(),
+                    row[mo].to_string(),
+                    row[at].to_string(),
+                )
+            })
+            .collect()
+    };
+    let shipped = times(Path::new(support::data::QUICK), "shipped");
+    let own = times(&script, "own");
+    assert!(shipped.iter().any(|(_, m, _)| m == "twoDof"), "{shipped:?}");
+    for (pl, mo, at) in &own {
+        let t: f64 = at.parse().unwrap_or_else(|_| panic!("{pl} {mo}: {at:?}"));
+        assert!(t > 0.0, "{pl} {mo}: {t}");
+    }
+    assert_eq!(own, shipped);
+}

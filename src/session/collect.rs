@@ -14,10 +14,9 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::engine::TrialId;
 use super::folder::SessionFolder;
-use super::label::Label;
 use super::records::{EventKind, Pose, TrialRecord};
 use super::store::PROTOCOL_COPY_FILE;
-use crate::protocol::Protocol;
+use crate::protocol::{PlanKind, Protocol};
 
 /// One table: its header and rows.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -103,10 +102,55 @@ fn participants(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> T
     Table { header, rows }
 }
 
+/// What `collect` reads off a plan step named in `events.csv`, from the
+/// session's protocol copy by the step's kind (a script's step ids are the
+/// script's choice): its placement and motion as `trials.csv` names them
+/// (`twoDof` for the 2-DOF phase, whose placement is chosen in it; no
+/// motion for a step of no one combination, e.g. an attach step or a
+/// per-placement survey), and whether the probe is attached there (a 1-D
+/// placement's attach step, or the 2-DOF placement's choice, where it is
+/// re-attached).
+struct StepInfo {
+    placement: String,
+    motion: Option<String>,
+    two_dof: bool,
+    attach: bool,
+}
+
+/// The plan of `p` by step id (empty without a readable protocol copy,
+/// which `smg check` reports: the columns that need it are then empty).
+fn steps_of(p: &Option<Protocol>) -> BTreeMap<String, StepInfo> {
+    let Some(p) = p else {
+        return BTreeMap::new();
+    };
+    p.plan()
+        .into_iter()
+        .map(|step| {
+            let two_dof = step.kind.is_2d();
+            let id = TrialId::of_step(&step, None);
+            let info = StepInfo {
+                motion: (two_dof || step.motion.is_some()).then_some(id.motion),
+                placement: if two_dof { String::new() } else { id.placement },
+                two_dof,
+                attach: matches!(
+                    step.kind,
+                    PlanKind::Attach | PlanKind::ChoosePlacement2d { .. }
+                ),
+            };
+            (step.id, info)
+        })
+        .collect()
+}
+
 /// Times of a placement–motion combination: when the probe was attached,
 /// when a calibration was first accepted after it, the first trial start
 /// after that.
-fn placement_times(s: &SessionFolder, placement: &str, motion: &str) -> (Option<f64>, Option<f64>) {
+fn placement_times(
+    s: &SessionFolder,
+    steps: &BTreeMap<String, StepInfo>,
+    placement: &str,
+    motion: &str,
+) -> (Option<f64>, Option<f64>) {
     let accepted = s
         .calibrations
         .values()
@@ -122,12 +166,9 @@ fn placement_times(s: &SessionFolder, placement: &str, motion: &str) -> (Option<
         .values()
         .filter(|e| e.kind == EventKind::Decision && e.t_s <= cal)
         .filter(|e| {
-            if two_dof {
-                e.step == "two_dof.choose"
-                    || e.step.starts_with("two_dof.") && e.step.ends_with("attach")
-            } else {
-                e.step == format!("one_dof.{placement}.attach")
-            }
+            steps.get(&e.step).is_some_and(|info| {
+                info.attach && info.two_dof == two_dof && (two_dof || info.placement == placement)
+            })
         })
         .map(|e| e.t_s)
         .last();
@@ -187,6 +228,7 @@ fn trials(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> Table {
     let mut rows = Vec::new();
     for (s, p) in sessions.iter().zip(protocols) {
         let m = &s.manifest;
+        let steps = steps_of(p);
         let base = |placement: &str, motion: &str| {
             vec![
                 m.participant.to_string(),
@@ -202,7 +244,13 @@ fn trials(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> Table {
             if t.status.as_str() == "skipped" {
                 skipped_rows.insert((t.placement.clone(), t.motion.clone()));
             }
-            rows.push(trial_row(s, t, &segments, base(&t.placement, &t.motion)));
+            rows.push(trial_row(
+                s,
+                &steps,
+                t,
+                &segments,
+                base(&t.placement, &t.motion),
+            ));
         }
         // Skips that only events.csv records: one row per combination.
         let mut seen = BTreeSet::new();
@@ -214,15 +262,15 @@ fn trials(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> Table {
             {
                 continue;
             }
-            let parts: Vec<&str> = e.step.split('.').collect();
-            let (placement, motion) = match parts.as_slice() {
-                ["one_dof", pl, mo, _, ..] => (
-                    pl.to_string(),
-                    Label::from_id(mo).map_or_else(|_| mo.to_string(), |l| l.to_string()),
-                ),
-                ["two_dof", ..] => (String::new(), TrialId::two_dof_motion()),
-                _ => continue,
+            let Some(StepInfo {
+                placement,
+                motion: Some(motion),
+                ..
+            }) = steps.get(&e.step)
+            else {
+                continue;
             };
+            let (placement, motion) = (placement.clone(), motion.clone());
             if skipped_rows.contains(&(placement.clone(), motion.clone()))
                 || !seen.insert((placement.clone(), motion.clone()))
             {
@@ -245,6 +293,7 @@ fn trials(sessions: &[SessionFolder], protocols: &[Option<Protocol>]) -> Table {
 
 fn trial_row(
     s: &SessionFolder,
+    steps: &BTreeMap<String, StepInfo>,
     t: &TrialRecord,
     segments: &[String],
     mut row: Vec<String>,
@@ -256,7 +305,7 @@ fn trial_row(
         .filter(|c| t.start_t_s.is_none_or(|st| c.t_s <= st))
         .map(|c| c.attempt)
         .max();
-    let (to_cal, to_trial) = placement_times(s, &t.placement, &t.motion);
+    let (to_cal, to_trial) = placement_times(s, steps, &t.placement, &t.motion);
     row.extend([
         t.motion_description.clone(),
         t.task.clone(),
