@@ -154,6 +154,7 @@ fn calibrate_2d_right_pose_guidance() {
     let text = render(&a, 120, 40);
     assert!(text.contains("paper mapping: up, right"), "{text}");
     assert!(text.contains("x, y if captured now"), "{text}");
+    assert!(text.contains("points qualify now"), "{text}");
     snap("calibrate_2d", &a);
 }
 
@@ -188,8 +189,12 @@ fn calibrate_2d_joint_figures_once_calibrated() {
         live.contains("joint mapping: up, right") && live.contains("x, y if captured now"),
         "{live}"
     );
-    // The protocol's guidance (the paper's criterion) stays beside them.
+    // The protocol's guidance (the paper's criterion) stays beside them,
+    // but the status line says what this mapping needs: the motions apart,
+    // not the paper's count of qualifying points.
     assert!(live.contains("points orthogonal"), "{live}");
+    assert!(live.contains("apart now (10° needed)"), "{live}");
+    assert!(!live.contains("qualify now"), "{live}");
     capture(&mut a);
     tick(&mut a, 0.25);
     let text = render(&a, 120, 40);

@@ -6,6 +6,7 @@
 use super::*;
 use crate::protocol::{Answering, InstrumentKind, ItemAnswer};
 use crate::tracking::calib2d::Calib2dPreview;
+use crate::tracking::mapping::TwoDofMapping;
 
 impl Engine {
     /// The current state, as a UI draws it.
@@ -429,10 +430,24 @@ impl Engine {
                 }
                 if let Display::Calibration {
                     qualifying: Some((q, a)),
+                    calib2d,
                     ..
                 } = self.display()
                 {
-                    s.push_str(&format!("; {q} of {a} points qualify now"));
+                    // What the session's mapping needs of the right pose:
+                    // the paper's, enough orthogonal points; the joint
+                    // mapping, the two motions far enough apart.
+                    match calib2d.as_deref() {
+                        Some(c) if c.mapping == TwoDofMapping::Joint => {
+                            if let Some(angle) = c.angle_deg {
+                                s.push_str(&format!(
+                                    "; up, right {angle:.0}° apart now ({:.0}° needed)",
+                                    c.min_angle_deg
+                                ));
+                            }
+                        }
+                        _ => s.push_str(&format!("; {q} of {a} points qualify now")),
+                    }
                 }
                 s
             }
