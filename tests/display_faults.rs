@@ -273,3 +273,56 @@ fn a_display_program_that_cannot_start_is_a_failure_with_its_reason() {
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+/// A display that refuses what it is sent (here a peer speaking the wire
+/// format, docs/display.md, as a display of another version would): the
+/// client counts each refusal and keeps the newest reason for the
+/// investigator's display line (`tui::runner_backend`; it used to write
+/// a line to stderr, under the terminal UI), and stays connected.
+#[test]
+fn states_the_display_refuses_are_counted_with_the_reason() {
+    use smg::display::message::{encode_reply, Reply, PROTOCOL_VERSION};
+    use std::io::{BufRead, BufReader, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    let peer = std::thread::spawn(move || {
+        let (mut s, _) = listener.accept().unwrap();
+        s.write_all(&encode_reply(&Reply::Hello {
+            v: PROTOCOL_VERSION,
+            screen: [640, 480],
+        }))
+        .unwrap();
+        // Each message's header line: refuse it (its payload, if any, is
+        // not read; the client sends none for these states).
+        let mut r = BufReader::new(s.try_clone().unwrap());
+        for k in 0..2 {
+            let mut line = String::new();
+            r.read_line(&mut line).unwrap();
+            s.write_all(&encode_reply(&Reply::Error {
+                message: format!("refusal {k}"),
+            }))
+            .unwrap();
+        }
+        // Hold the connection open until the test is done.
+        let mut rest = String::new();
+        let _ = r.read_line(&mut rest);
+    });
+    let client = DisplayClient::connect(addr.to_string());
+    client.wait_connected(T).unwrap();
+    assert_eq!(client.last_rejection(), None);
+    client.show(state(0.2));
+    let end = Instant::now() + T;
+    while client.counters().rejected < 1 {
+        assert!(Instant::now() < end, "{:?}", client.counters());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    client.show(state(0.4));
+    while client.counters().rejected < 2 {
+        assert!(Instant::now() < end, "{:?}", client.counters());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(client.last_rejection().as_deref(), Some("refusal 1"));
+    assert!(client.status().is_connected(), "{}", client.status());
+    drop(client);
+    peer.join().unwrap();
+}

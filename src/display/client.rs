@@ -126,6 +126,9 @@ pub struct ClientCounters {
     pub connects: u64,
     /// Display processes started (spawn mode).
     pub starts: u64,
+    /// States the display refused (a message it could not read); the
+    /// newest refusal's reason is [`DisplayClient::last_rejection`].
+    pub rejected: u64,
 }
 
 struct Outgoing {
@@ -138,6 +141,8 @@ struct Inner {
     status: Mutex<DisplayStatus>,
     counters: Mutex<ClientCounters>,
     latency_ms: Mutex<Vec<f64>>,
+    /// Why the display refused the newest state it refused.
+    last_rejection: Mutex<Option<String>>,
     epoch: Instant,
     stop: AtomicBool,
     restart: AtomicBool,
@@ -172,6 +177,7 @@ impl DisplayClient {
             status: Mutex::new(DisplayStatus::Starting),
             counters: Mutex::new(ClientCounters::default()),
             latency_ms: Mutex::new(Vec::new()),
+            last_rejection: Mutex::new(None),
             epoch: Instant::now(),
             stop: AtomicBool::new(false),
             restart: AtomicBool::new(false),
@@ -235,6 +241,16 @@ impl DisplayClient {
             .counters
             .lock()
             .unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Why the display refused the newest state it refused (`None`: it
+    /// has refused none); how many, [`ClientCounters::rejected`].
+    pub fn last_rejection(&self) -> Option<String> {
+        self.inner
+            .last_rejection
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// Latency of the states drawn since the last call, then starts a new
@@ -626,13 +642,13 @@ fn read_acks(mut reader: BufReader<TcpStream>, alive: Arc<AtomicBool>, inner: Ar
                 }
             }
             Ok(Some(Reply::Error { message })) => {
-                // Not eprintln!: it panics when stderr is a terminal that
-                // has gone away.
-                use std::io::Write;
-                let _ = writeln!(
-                    std::io::stderr(),
-                    "smg: the display rejected a state: {message}"
-                );
+                // Counted and kept for the investigator's display line
+                // (not written to stderr, under the terminal UI).
+                inner.count(|c| c.rejected += 1);
+                *inner
+                    .last_rejection
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner()) = Some(message);
             }
             Ok(Some(Reply::Hello { .. })) => {}
             Ok(None) | Err(_) => break,

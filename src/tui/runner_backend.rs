@@ -195,7 +195,12 @@ impl SessionBackend for RunnerBackend {
             },
             display_fault: match &self.display {
                 Ok(c) => match c.status() {
-                    DisplayStatus::Connected { .. } => None,
+                    DisplayStatus::Connected { .. } => c.last_rejection().map(|why| {
+                        format!(
+                            "connected, but {} state(s) refused: {why}",
+                            c.counters().rejected
+                        )
+                    }),
                     s => Some(s.to_string().trim_start_matches("display: ").to_string()),
                 },
                 Err(why) => Some(why.clone()),
