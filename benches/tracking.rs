@@ -274,9 +274,93 @@ fn bench_suitability(c: &mut Criterion) {
     drop(last);
 }
 
+/// Issue #22's trackers' live per-frame cost beside the default's: every
+/// calibration pose a reference (two further references, the frames the
+/// points are furthest up and down, with 0.05 px/px), and that with the
+/// online keyframes (`RobustParams::keyframes`, a keyframe made, its
+/// pyramid and derivatives computed whole, on the frames that qualify).
+/// Each of 2000 frames timed on its own: median, p95, p99.
+fn bench_multi_reference(c: &mut Criterion) {
+    use smg::tracking::robust::KeyframeParams;
+    let fr = frames(64);
+    let sel = select_points(&fr[0], 512, 512, &SelectParams::default()).unwrap();
+    let idx = |k: usize| {
+        let i = k % 126;
+        (if i < 64 { i } else { 126 - i }).min(63)
+    };
+    let mut multi = TrackingParams::default();
+    multi.robust.multi_reference = true;
+    multi.robust.fb_per_px = 0.05;
+    let mut keys = multi.clone();
+    keys.robust.keyframes = Some(KeyframeParams::default());
+    // A first pass: where the points are furthest up and down.
+    let mut pass = PointTracker::new(&fr[0], &sel.points, &multi).unwrap();
+    let mut seen = vec![];
+    for (k, f) in fr.iter().enumerate().skip(1) {
+        pass.track(f).unwrap();
+        let dy = pass
+            .positions()
+            .iter()
+            .zip(&sel.points)
+            .map(|(p, q)| p.y - q.y)
+            .sum::<f64>();
+        seen.push((dy, k, pass.positions().to_vec(), pass.ok().to_vec()));
+    }
+    seen.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let ends = [seen[0].clone(), seen[seen.len() - 1].clone()];
+    let make = |p: &TrackingParams| {
+        let mut t = PointTracker::new(&fr[0], &sel.points, p).unwrap();
+        for (_, k, pos, ok) in &ends {
+            t.add_reference(&fr[*k], pos, ok).unwrap();
+        }
+        t
+    };
+    let mut trackers = [
+        (
+            "anchored",
+            PointTracker::new(&fr[0], &sel.points, &TrackingParams::default()).unwrap(),
+        ),
+        ("anchored-multi-ref", make(&multi)),
+        ("anchored-multi-ref-keyframes", make(&keys)),
+    ];
+    let mut per: [Vec<f64>; 3] = Default::default();
+    for k in 1..=2000 {
+        for (j, (_, t)) in trackers.iter_mut().enumerate() {
+            let t0 = std::time::Instant::now();
+            t.track(&fr[idx(k)]).unwrap();
+            per[j].push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    for ((name, _), mut v) in trackers.iter().zip(per) {
+        v.sort_by(f64::total_cmp);
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        println!(
+            "{name}_track_frame_512_{}pts per frame: median {:.3} ms, p95 {:.3} ms, p99 {:.3} ms (2000 frames, alternating)",
+            sel.points.len(),
+            q(0.5),
+            q(0.95),
+            q(0.99)
+        );
+    }
+    let mut k = 0usize;
+    let t = &mut trackers[2].1;
+    c.bench_function(
+        &format!(
+            "anchored_multi_ref_keyframes_track_frame_512_{}pts",
+            sel.points.len()
+        ),
+        |b| {
+            b.iter(|| {
+                k += 1;
+                t.track(&fr[idx(k)]).unwrap().len()
+            })
+        },
+    );
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(4));
-    targets = bench_suitability, bench
+    targets = bench_suitability, bench, bench_multi_reference
 }
 criterion_main!(benches);

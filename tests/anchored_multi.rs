@@ -65,3 +65,77 @@ fn every_pose_a_reference_cuts_the_fallback_on_the_contraction() {
     assert!((wide.after - wide.rest).abs() < 0.1, "{wide:?}");
     assert!(wide.fb_px < 3.0, "{wide:?}");
 }
+
+/// Issue #22's points in use: the ablation of the online keyframes
+/// (`RobustParams::keyframes`) on the real isometric recording, printed
+/// per configuration (fallback frames, fewest points in use, rest /
+/// plateau / after).
+#[test]
+fn keyframes_on_the_real_recording() {
+    use smg::tracking::robust::KeyframeParams;
+    let Some(dir) = support::ultrasound_dir_or_skip("keyframes_on_the_real_recording") else {
+        return;
+    };
+    let base = || {
+        let mut p = TrackingParams::default();
+        p.robust.multi_reference = true;
+        p.robust.fb_per_px = 0.05;
+        p
+    };
+    let keys = |f: &dyn Fn(&mut KeyframeParams)| {
+        let mut p = base();
+        let mut k = KeyframeParams::default();
+        f(&mut k);
+        p.robust.keyframes = Some(k);
+        p
+    };
+    let mut rows = vec![("multi-ref fb/px .05".to_string(), base())];
+    rows.push(("+ keys".into(), keys(&|_| {})));
+    rows.push(("+ keys refind_any".into(), keys(&|k| k.refind_any = true)));
+    rows.push(("+ keys 2 px".into(), keys(&|k| k.min_px = 2.0)));
+    rows.push(("+ keys 5 px".into(), keys(&|k| k.min_px = 5.0)));
+    rows.push(("+ keys frac .5".into(), keys(&|k| k.min_frac = 0.5)));
+    rows.push(("+ keys ring 8".into(), keys(&|k| k.ring = 8)));
+    rows.push(("+ keys poses first".into(), keys(&|k| k.poses_first = true)));
+    rows.push((
+        "+ keys poses first ring 8".into(),
+        keys(&|k| {
+            k.poses_first = true;
+            k.ring = 8
+        }),
+    ));
+    rows.push((
+        "+ keys poses first 2 px".into(),
+        keys(&|k| {
+            k.poses_first = true;
+            k.min_px = 2.0
+        }),
+    ));
+    rows.push((
+        "+ keys poses first any".into(),
+        keys(&|k| {
+            k.poses_first = true;
+            k.refind_any = true
+        }),
+    ));
+    let mut one = keys(&|_| {});
+    one.robust.multi_reference = false;
+    rows.push(("one ref fb/px .05 + keys".into(), one));
+    let mut nofb = keys(&|_| {});
+    nofb.robust.fb_per_px = 0.0;
+    rows.push(("multi-ref + keys (fb/px 0)".into(), nofb));
+    for (name, p) in &rows {
+        let f = run_isometric(&dir, p).unwrap();
+        eprintln!(
+            "{name:28} fallback {:3} of {} fewest {:2} (frame {:3}) rest {:.3} plateau {:.3} after {:.3} fb {:.1} px",
+            f.contraction_fallback,
+            f.contraction_frames,
+            f.min_points,
+            f.min_points_frame,
+            f.rest,
+            f.plateau,
+            f.after,
+            f.fb_px
+        );
+    }
+}

@@ -385,3 +385,89 @@ fn a_state_that_does_not_fit_is_refused_naming_the_field() {
     v["positions"][0][0] = serde_json::json!(1.5);
     assert!(serde_json::from_value::<AnchoredState>(v).is_err());
 }
+
+/// Online keyframes (`RobustParams::keyframes`, issue #22): the keyframes
+/// held when the state is taken are in it as further references (their
+/// frames in the snapshot, `keyframes` counting them), so the rebuilt
+/// tracker holds the same ones, makes the same later ones from the same
+/// frames, and continues exactly; restored without them it differs.
+#[test]
+fn a_restored_keyframe_tracker_continues_exactly() {
+    use smg::tracking::robust::KeyframeParams;
+    let frames = load("synthetic:frames=120,amp=30", None, 120);
+    let sel = smg::tracking::select::select_points(&frames[0], 512, 512, &Default::default())
+        .expect("points");
+    let lk = LkParams::default();
+    let rp = RobustParams {
+        fb_per_px: 0.05,
+        keyframes: Some(KeyframeParams {
+            ring: 2,
+            ..KeyframeParams::default()
+        }),
+        ..RobustParams::default()
+    };
+    let mut t = AnchoredTracker::new(&frames[0], &sel.points, &lk, &rp).unwrap();
+    let mut outs = vec![out(&t)];
+    let mut saved = Vec::new();
+    let mut most = 0;
+    for (k, f) in frames.iter().enumerate().skip(1) {
+        t.track(f).unwrap();
+        most = most.max(t.keyframes());
+        outs.push(out(&t));
+        if [1, 40, 70, 100].contains(&k) {
+            let s = t.snapshot();
+            assert_eq!(s.extra.len(), t.keyframes(), "frame {k}");
+            assert_eq!(s.state.keyframes, t.keyframes(), "frame {k}");
+            let back: AnchoredState =
+                serde_json::from_str(&serde_json::to_string(&s.state).unwrap()).unwrap();
+            assert_eq!(back, s.state, "frame {k}: the state through JSON");
+            let frames_back: Vec<Mat> = s.extra.iter().map(|g| g.to_mat().unwrap()).collect();
+            saved.push((k, back, frames_back));
+        }
+    }
+    // The ring is bounded, and was used.
+    assert_eq!(most, 2, "keyframes held at most");
+    assert!(saved.iter().any(|s| s.1.keyframes > 0));
+    for (k, state, extra_back) in &saved {
+        let mut r = AnchoredTracker::from_snapshot_with(
+            state,
+            &frames[0],
+            extra_back,
+            Some(&frames[*k]),
+            &lk,
+            &rp,
+        )
+        .unwrap();
+        assert_eq!(out(&r), outs[*k], "restored at frame {k}");
+        for j in k + 1..frames.len() {
+            r.track(&frames[j]).unwrap();
+            assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
+        }
+    }
+    // Restored without its keyframes, the tracker differs.
+    let (k, state, extra_back) = saved.iter().find(|s| s.1.keyframes > 0).unwrap();
+    let mut bare = state.clone();
+    bare.extra_references.clear();
+    bare.keyframes = 0;
+    let mut r =
+        AnchoredTracker::from_snapshot(&bare, &frames[0], Some(&frames[*k]), &lk, &rp).unwrap();
+    let differs = (k + 1..frames.len()).any(|j| {
+        r.track(&frames[j]).unwrap();
+        out(&r) != outs[j]
+    });
+    assert!(differs, "the keyframes changed nothing");
+    // A count of keyframes past the references held is refused by name.
+    let mut wrong = state.clone();
+    wrong.keyframes = wrong.extra_references.len() + 1;
+    let err = AnchoredTracker::from_snapshot_with(
+        &wrong,
+        &frames[0],
+        extra_back,
+        Some(&frames[*k]),
+        &lk,
+        &rp,
+    )
+    .err()
+    .expect("refused");
+    assert!(err.to_string().contains("keyframes"), "{err}");
+}

@@ -633,3 +633,40 @@ fn replay_of_a_demo_with_every_pose_a_reference_reproduces_every_logged_cursor_v
     let r = replays.iter().find(|r| r.id == id).unwrap();
     assert_ne!(r.verdict, Verdict::Identical, "{}", r.summary());
 }
+
+#[test]
+fn replay_of_a_demo_with_keyframes_reproduces_every_logged_cursor_value() {
+    // `tracking.robust.keyframes` (issue #22): the live tracker makes
+    // keyframes from the frames it tracks; those it holds at a trial's
+    // start are in the recording beside the poses' (further references,
+    // `keyframes` counting them), the later ones the replay makes again
+    // from the same frames.
+    let root = TempRoot::new("replay-keyframes");
+    let mut cfg = DemoConfig::new(format!("{ROOT}/protocols/quick.toml"), root.path(), 5);
+    cfg.profile = Profile::skilled(5);
+    cfg.record = true;
+    cfg.tracker = smg::tracking::TrackerConfig::Anchored;
+    cfg.multi_reference = true;
+    cfg.keyframes = true;
+    let dir = run_demo(&cfg).unwrap().dir;
+    let files = frames_files(&dir);
+    assert_eq!(files.len(), 4, "{files:?}");
+    let mut keyframes = 0;
+    for f in &files {
+        let n = recording_names(f).unwrap();
+        let start: TrackerStart =
+            serde_json::from_slice(&std::fs::read(dir.join(&n.tracker)).unwrap()).unwrap();
+        assert!(start.tracking.robust.keyframes.is_some(), "{f}");
+        let a = start.anchored.as_ref().expect("the anchored state");
+        let k = a.tracker.keyframes;
+        // The three poses' references, then the keyframes.
+        assert_eq!(a.extra_reference_files.len(), 3 + k, "{f}");
+        assert_eq!(a.tracker.extra_references.len(), 3 + k, "{f}");
+        for file in &a.extra_reference_files {
+            assert!(dir.join(file).is_file(), "{file}");
+        }
+        keyframes += k;
+    }
+    assert!(keyframes > 0, "no trial started with a keyframe held");
+    assert_every_trial_matches_bit_for_bit(&dir);
+}

@@ -47,6 +47,10 @@ pub struct AccuracyArgs {
     /// Only sequences whose name contains this.
     #[arg(long, value_name = "TEXT")]
     pub only: Option<String>,
+    /// Only configurations whose printed name contains one of these
+    /// (e.g. `--variant keys --variant anchored`; default: all).
+    #[arg(long, value_name = "TEXT")]
+    pub variant: Vec<String>,
 }
 
 pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -121,6 +125,13 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
             p.robust.fb_per_px = 0.1;
         });
         add("anchored fb/px .1", &|p| p.robust.fb_per_px = 0.1);
+        // Issue #22's online keyframes (`robust::keyframes`) on top of
+        // every pose a reference and 0.05 px/px.
+        add("multi-ref .05 keys", &|p| {
+            p.robust.multi_reference = true;
+            p.robust.fb_per_px = 0.05;
+            p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams::default());
+        });
         add("anchored 2Hz b8", &|p| {
             p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
                 min_cutoff_hz: 2.0,
@@ -138,7 +149,10 @@ fn data_dir(arg: Option<PathBuf>) -> PathBuf {
 }
 
 fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
-    let vars = variants(&a.tracker, a.ablation);
+    let mut vars = variants(&a.tracker, a.ablation);
+    if !a.variant.is_empty() {
+        vars.retain(|(name, _)| a.variant.iter().any(|v| name.contains(v.as_str())));
+    }
     let want = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
     let list = match &a.phantom {
         Some(q) => vec![Scenario {

@@ -88,6 +88,10 @@ pub struct DemoConfig {
     /// pose a reference of the `anchored` tracker.
     #[serde(default)]
     pub multi_reference: bool,
+    /// `tracking.robust.keyframes` (issue #22): the `anchored` tracker's
+    /// online keyframes, with their default parameters.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub keyframes: bool,
     /// The 2-DOF mapping, where not the tracker configuration's own.
     #[serde(default)]
     pub mapping2: Option<crate::tracking::mapping::TwoDofMapping>,
@@ -135,6 +139,7 @@ impl DemoConfig {
             cohort: default_cohort(),
             pose_hold_s: default_pose_hold_s(),
             multi_reference: false,
+            keyframes: false,
             coupling: 0.0,
             mapping2: None,
         }
@@ -212,6 +217,9 @@ pub fn new_demo_runner(cfg: &DemoConfig) -> anyhow::Result<(Runner, Protocol)> {
         tracking.mapping.two_dof = m;
     }
     tracking.robust.multi_reference |= cfg.multi_reference;
+    if cfg.keyframes && tracking.robust.keyframes.is_none() {
+        tracking.robust.keyframes = Some(Default::default());
+    }
     let params = cfg.source_params();
     let Started { store, engine } = start(Start {
         sessions: &cfg.sessions,

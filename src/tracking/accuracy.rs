@@ -539,8 +539,10 @@ pub struct RealFigures {
     /// How far from rest the cursor ends, as a fraction of the range used
     /// (|rest − after| / |rest − plateau|).
     pub residual: f64,
-    /// Points in use, fewest over the clip.
+    /// Points in use, fewest over the clip, and the first frame with that
+    /// few.
     pub min_points: usize,
+    pub min_points_frame: u64,
     /// Frames from the end of rest to relaxation (3–164: the contraction,
     /// its plateau and its release), and of those the ones on which the
     /// anchored tracker fell back on frame-to-frame positions.
@@ -622,6 +624,11 @@ pub fn run_isometric(dir: &Path, params: &TrackingParams) -> anyhow::Result<Real
         after,
         residual: (rest - after).abs() / (rest - plateau).abs().max(1e-9),
         min_points: out.rows.iter().map(|r| r.points_ok).min().unwrap_or(0),
+        min_points_frame: out
+            .rows
+            .iter()
+            .min_by_key(|r| r.points_ok)
+            .map_or(0, |r| r.frame),
         contraction_frames: contraction.clone().count(),
         contraction_fallback: contraction
             .filter(|&k| out.stats[k].is_some_and(|s| s.fallback))

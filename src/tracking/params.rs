@@ -295,6 +295,48 @@ pub struct RobustParams {
     /// ran).
     #[serde(default)]
     pub chained: ChainedGuess,
+    /// Online keyframes (issue #22, `robust::keyframes`): frames anchored
+    /// well whose points have moved away from every held reference become
+    /// further references themselves (a bounded ring of the newest), so
+    /// that the views between the calibration poses are matched against a
+    /// view of themselves. `None` (the default): none. Absent from
+    /// manifests written before it existed, and when off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keyframes: Option<KeyframeParams>,
+}
+
+/// When a frame becomes a keyframe (`RobustParams::keyframes`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyframeParams {
+    /// Keyframes held at most (the newest; the oldest goes first).
+    pub ring: usize,
+    /// A frame is kept when the median distance of its anchored points
+    /// from their positions on every held reference exceeds this, px.
+    pub min_px: f64,
+    /// ...and at least this fraction of the points passed the
+    /// forward–backward check on it (only those are kept on it).
+    pub min_frac: f64,
+    /// A point that failed from every reference is looked for again from
+    /// the nearest reference that has it (not only from the nearest).
+    pub refind_any: bool,
+    /// Each frame is solved from the calibration poses' references first
+    /// (nearest first), and only the points that fail from all of them
+    /// from the keyframes (nearest first): wherever a pose matches, the
+    /// keyframes' chain adds no drift.
+    pub poses_first: bool,
+}
+
+impl Default for KeyframeParams {
+    fn default() -> Self {
+        Self {
+            ring: 4,
+            min_px: 3.0,
+            min_frac: 0.6,
+            refind_any: false,
+            poses_first: false,
+        }
+    }
 }
 
 /// The guess each frame's anchored solve starts from (module docs, step 1).
@@ -330,6 +372,7 @@ impl Default for RobustParams {
             multi_reference: false,
             fb_per_px: 0.0,
             chained: ChainedGuess::Lk,
+            keyframes: None,
         }
     }
 }

@@ -44,9 +44,10 @@ use super::lk::{build_pyramid_for, build_pyramid_with_derivatives, scharr_region
 use super::lkflow;
 use super::mapping::Point;
 use super::params::LkParams;
-pub use super::params::{Aggregate, ChainedGuess, OneEuroParams, RobustParams};
+pub use super::params::{Aggregate, ChainedGuess, KeyframeParams, OneEuroParams, RobustParams};
 
 mod groups;
+mod keyframes;
 mod references;
 
 impl Aggregate {
@@ -338,6 +339,9 @@ struct Reference {
     pts: Vec<Option<Point2f>>,
     /// The frame itself, kept for [`AnchoredTracker::snapshot`].
     gray: GrayFrame,
+    /// A keyframe (`RobustParams::keyframes`), not a calibration pose's:
+    /// keyframes come after the poses in `AnchoredTracker::extra`.
+    keyframe: bool,
 }
 
 /// One solve's output: positions and status per point.
@@ -412,7 +416,7 @@ impl AnchoredTracker {
             .zip(ok)
             .map(|(p, ok)| ok.then(|| pf(*p)))
             .collect();
-        self.push_reference(frame, pts)
+        self.push_reference(frame, pts, false)
     }
 
     /// Whether this tracker uses further references.
@@ -494,6 +498,14 @@ impl AnchoredTracker {
         for (k, e) in self.extra.iter().enumerate() {
             ds.push((d(&mut e.pts.iter().copied()), k + 1));
         }
+        if self.rp.keyframes.is_some_and(|k| k.poses_first) {
+            // Keyframes after every pose (`KeyframeParams::poses_first`).
+            for (d, r) in &mut ds {
+                if *r > 0 && self.extra[*r - 1].keyframe {
+                    *d += 1e9;
+                }
+            }
+        }
         ds.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         ds.into_iter().map(|(_, r)| r).collect()
     }
@@ -560,21 +572,34 @@ impl AnchoredTracker {
         let passed = acc.iter().flatten().count();
         if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
             let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
-            let near = order[0];
-            let idx: Vec<usize> = (0..n)
-                .filter(|&i| acc[i].is_none() && has(self, near, i))
-                .collect();
             let guess2: Vec<Point2f> = (0..n)
                 .map(|i| match acc[i] {
                     Some(p) => pf(p),
                     None => pf(neighbour_guess(&refs, &acc, i, self.rp.neighbour_sigma_px)),
                 })
                 .collect();
-            let again = self.anchored_from(near, cur, &idx, &guess2)?;
-            for (&i, g) in idx.iter().zip(again) {
-                if g.is_some() {
-                    acc[i] = g;
-                    refound[i] = true;
+            // From the nearest reference; with `KeyframeParams::refind_any`
+            // each point from the nearest that has it.
+            let any = self.rp.keyframes.is_some_and(|k| k.refind_any);
+            let failed: Vec<usize> = (0..n).filter(|&i| acc[i].is_none()).collect();
+            for (k, &r) in order.iter().enumerate() {
+                let idx: Vec<usize> = failed
+                    .iter()
+                    .copied()
+                    .filter(|&i| has(self, r, i))
+                    .filter(|&i| k == 0 || !order[..k].iter().any(|&q| has(self, q, i)))
+                    .collect();
+                if !idx.is_empty() {
+                    let again = self.anchored_from(r, cur, &idx, &guess2)?;
+                    for (&i, g) in idx.iter().zip(again) {
+                        if g.is_some() {
+                            acc[i] = g;
+                            refound[i] = true;
+                        }
+                    }
+                }
+                if !any {
+                    break;
                 }
             }
         }
@@ -738,7 +763,9 @@ impl AnchoredTracker {
                     .collect(),
             };
             let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
-            let (acc, refound) = if self.rp.multi_reference && !self.extra.is_empty() {
+            let (acc, refound) = if (self.rp.multi_reference || self.rp.keyframes.is_some())
+                && !self.extra.is_empty()
+            {
                 self.anchored_multi(cur, &guess)?
             } else {
                 self.anchored_single(cur, &guess, &refs)?
@@ -749,6 +776,9 @@ impl AnchoredTracker {
             stats.anchored = passed;
             stats.refound = refound.iter().filter(|r| **r).count();
             if enough {
+                if self.rp.keyframes.is_some() {
+                    self.keep_keyframe(cur, &acc)?;
+                }
                 for i in 0..n {
                     match acc[i] {
                         Some(p) => {
@@ -992,6 +1022,15 @@ pub struct AnchoredState {
     /// is not solved from it. Absent when there are none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub extra_references: Vec<Vec<Option<[F32; 2]>>>,
+    /// `RobustParams::keyframes` only: how many of `extra_references`, the
+    /// last ones, are keyframes made while tracking (the rest are
+    /// calibration poses'). Absent when none.
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub keyframes: usize,
+}
+
+fn is_zero_count(n: &usize) -> bool {
+    *n == 0
 }
 
 /// An anchored tracker's state with its reference frame.
@@ -1047,6 +1086,7 @@ impl AnchoredTracker {
                 motion: (self.rp.chained == ChainedGuess::Predict)
                     .then(|| self.motion.iter().map(|p| [F64(p.x), F64(p.y)]).collect()),
                 extra_references: self.saved_references(),
+                keyframes: self.extra.iter().filter(|r| r.keyframe).count(),
             },
             extra: self.extra.iter().map(|r| r.gray.clone()).collect(),
         }

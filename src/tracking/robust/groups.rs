@@ -24,9 +24,10 @@
 //! are shared.
 //!
 //! Only the single-reference tracker on `lkflow` (the default) has this
-//! mode; with further references (`multi_reference`), frame-to-frame only
-//! (`anchor` off) or OpenCV's solver, `track_frames` tracks frame by frame
-//! on a pyramid thread and a tracking thread, as before.
+//! mode; with further references (`multi_reference`), keyframes
+//! (`keyframes`), frame-to-frame only (`anchor` off) or OpenCV's solver,
+//! `track_frames` tracks frame by frame on a pyramid thread and a tracking
+//! thread, as before.
 
 use std::ops::Range;
 use std::sync::mpsc::{channel, sync_channel};
@@ -254,6 +255,7 @@ impl AnchoredTracker {
             && lkflow::available()
             && self.rp.anchor
             && (!self.rp.multi_reference || self.extra.is_empty())
+            && self.rp.keyframes.is_none()
             && self.positions.len() >= 2
     }
 

@@ -33,11 +33,13 @@ impl RobustParams {
 
 impl AnchoredTracker {
     /// Adds `frame` as a further reference with per point its position on
-    /// it (`None`: never solved from it).
+    /// it (`None`: never solved from it): a keyframe after the others, a
+    /// calibration pose's after the other poses' (before the keyframes).
     pub(super) fn push_reference(
         &mut self,
         frame: &Mat,
         pts: Vec<Option<Point2f>>,
+        keyframe: bool,
     ) -> opencv::Result<()> {
         use opencv::prelude::MatTraitConst;
         if frame.size()? != self.size
@@ -66,11 +68,20 @@ impl AnchoredTracker {
             &self.lk,
         )?;
         f.derive_all(&mut self.work.scharr)?;
-        self.extra.push(Reference {
-            frame: f,
-            pts,
-            gray: GrayFrame::of(frame)?,
-        });
+        let at = if keyframe {
+            self.extra.len()
+        } else {
+            self.extra.iter().filter(|r| !r.keyframe).count()
+        };
+        self.extra.insert(
+            at,
+            Reference {
+                frame: f,
+                pts,
+                gray: GrayFrame::of(frame)?,
+                keyframe,
+            },
+        );
         Ok(())
     }
 
@@ -105,11 +116,24 @@ impl AnchoredTracker {
                 frames.len()
             )));
         }
-        if !saved.is_empty() && !self.rp.multi_reference {
+        let keys = state.keyframes;
+        if keys > saved.len() {
+            return Err(StateError::Invalid {
+                field: "keyframes".into(),
+                what: format!("{keys}, but {} further references", saved.len()),
+            });
+        }
+        if saved.len() > keys && !self.rp.multi_reference {
             return Err(bad(format!(
                 "{} further references, but `tracking.robust.multi_reference` is off",
-                saved.len()
+                saved.len() - keys
             )));
+        }
+        if keys > 0 && self.rp.keyframes.is_none() {
+            return Err(StateError::Invalid {
+                field: "keyframes".into(),
+                what: format!("{keys}, but `tracking.robust.keyframes` is off"),
+            });
         }
         let n = self.ref_pts.len();
         for (k, (pts, frame)) in saved.iter().zip(frames).enumerate() {
@@ -127,7 +151,7 @@ impl AnchoredTracker {
                 .iter()
                 .map(|p| p.map(|[x, y]| Point2f::new(x.0, y.0)))
                 .collect();
-            self.push_reference(frame, pts)
+            self.push_reference(frame, pts, k >= saved.len() - keys)
                 .map_err(|e| bad(format!("reference {}: {}", k + 1, e.message)))?;
         }
         Ok(())
