@@ -66,14 +66,19 @@ fn every_pose_a_reference_cuts_the_fallback_on_the_contraction() {
     assert!(wide.fb_px < 3.0, "{wide:?}");
 }
 
-/// Issue #22's points in use: the ablation of the online keyframes
-/// (`RobustParams::keyframes`) on the real isometric recording, printed
-/// per configuration (fallback frames, fewest points in use, rest /
-/// plateau / after).
+/// Issue #22's points in use: with the online keyframes
+/// (`RobustParams::keyframes`, their defaults: the poses tried first, a
+/// ring of 8, a keyframe every 3 px) at least 12 of the 18 points are in
+/// use on every frame, no contraction frame falls back, and the rest,
+/// plateau and after-relaxation figures and the end points are kept. The
+/// ablation around it is printed (fallback frames, fewest points in use,
+/// rest / plateau / after, end points against the direct track).
 #[test]
-fn keyframes_on_the_real_recording() {
+fn keyframes_keep_twelve_points_in_use_on_the_real_recording() {
     use smg::tracking::robust::KeyframeParams;
-    let Some(dir) = support::ultrasound_dir_or_skip("keyframes_on_the_real_recording") else {
+    let Some(dir) = support::ultrasound_dir_or_skip(
+        "keyframes_keep_twelve_points_in_use_on_the_real_recording",
+    ) else {
         return;
     };
     let base = || {
@@ -90,40 +95,21 @@ fn keyframes_on_the_real_recording() {
         p
     };
     let mut rows = vec![("multi-ref fb/px .05".to_string(), base())];
-    rows.push(("+ keys".into(), keys(&|_| {})));
-    rows.push(("+ keys refind_any".into(), keys(&|k| k.refind_any = true)));
+    rows.push(("+ keys (defaults)".into(), keys(&|_| {})));
+    rows.push((
+        "+ keys nearest first".into(),
+        keys(&|k| k.poses_first = false),
+    ));
+    rows.push(("+ keys ring 4".into(), keys(&|k| k.ring = 4)));
     rows.push(("+ keys 2 px".into(), keys(&|k| k.min_px = 2.0)));
     rows.push(("+ keys 5 px".into(), keys(&|k| k.min_px = 5.0)));
-    rows.push(("+ keys frac .5".into(), keys(&|k| k.min_frac = 0.5)));
-    rows.push(("+ keys ring 8".into(), keys(&|k| k.ring = 8)));
-    rows.push(("+ keys poses first".into(), keys(&|k| k.poses_first = true)));
-    rows.push((
-        "+ keys poses first ring 8".into(),
-        keys(&|k| {
-            k.poses_first = true;
-            k.ring = 8
-        }),
-    ));
-    rows.push((
-        "+ keys poses first 2 px".into(),
-        keys(&|k| {
-            k.poses_first = true;
-            k.min_px = 2.0
-        }),
-    ));
-    rows.push((
-        "+ keys poses first any".into(),
-        keys(&|k| {
-            k.poses_first = true;
-            k.refind_any = true
-        }),
-    ));
     let mut one = keys(&|_| {});
     one.robust.multi_reference = false;
     rows.push(("one ref fb/px .05 + keys".into(), one));
     let mut nofb = keys(&|_| {});
     nofb.robust.fb_per_px = 0.0;
     rows.push(("multi-ref + keys (fb/px 0)".into(), nofb));
+    let mut got = Vec::new();
     for (name, p) in &rows {
         let f = run_isometric(&dir, p).unwrap();
         eprintln!(
@@ -137,5 +123,17 @@ fn keyframes_on_the_real_recording() {
             f.after,
             f.fb_px
         );
+        got.push(f);
     }
+    let (before, f) = (got[0], got[1]);
+    assert!(before.min_points < 12, "{before:?}");
+    assert!(f.min_points >= 12, "{f:?}");
+    assert!(f.contraction_fallback * 10 < f.contraction_frames, "{f:?}");
+    assert!(f.rest > 0.95, "{f:?}");
+    assert!(f.plateau < 0.15, "{f:?}");
+    assert!((f.after - f.rest).abs() < 0.1, "{f:?}");
+    assert!(f.fb_px < 3.0, "{f:?}");
+    // Nearest first, the keyframes' chain carries the end points away
+    // from the direct track.
+    assert!(got[2].fb_px > f.fb_px + 3.0, "{:?}", got[2]);
 }

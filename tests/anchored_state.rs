@@ -400,8 +400,11 @@ fn a_restored_keyframe_tracker_continues_exactly() {
     let lk = LkParams::default();
     let rp = RobustParams {
         fb_per_px: 0.05,
+        // Nearest first: on this clean phantom every point passes from the
+        // neutral frame, which poses-first would always try first.
         keyframes: Some(KeyframeParams {
             ring: 2,
+            poses_first: false,
             ..KeyframeParams::default()
         }),
         ..RobustParams::default()

@@ -47,8 +47,8 @@ pub struct AccuracyArgs {
     /// Only sequences whose name contains this.
     #[arg(long, value_name = "TEXT")]
     pub only: Option<String>,
-    /// Only configurations whose printed name contains one of these
-    /// (e.g. `--variant keys --variant anchored`; default: all).
+    /// Only the configurations named so, as printed (e.g. `--variant
+    /// anchored --variant "multi-ref .05 keys"`; default: all).
     #[arg(long, value_name = "TEXT")]
     pub variant: Vec<String>,
 }
@@ -132,6 +132,10 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
             p.robust.fb_per_px = 0.05;
             p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams::default());
         });
+        add("anchored fb/px .05 keys", &|p| {
+            p.robust.fb_per_px = 0.05;
+            p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams::default());
+        });
         add("anchored 2Hz b8", &|p| {
             p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
                 min_cutoff_hz: 2.0,
@@ -151,7 +155,7 @@ fn data_dir(arg: Option<PathBuf>) -> PathBuf {
 fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
     let mut vars = variants(&a.tracker, a.ablation);
     if !a.variant.is_empty() {
-        vars.retain(|(name, _)| a.variant.iter().any(|v| name.contains(v.as_str())));
+        vars.retain(|(name, _)| a.variant.iter().any(|v| v == name));
     }
     let want = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
     let list = match &a.phantom {

@@ -317,9 +317,6 @@ pub struct KeyframeParams {
     /// ...and at least this fraction of the points passed the
     /// forward–backward check on it (only those are kept on it).
     pub min_frac: f64,
-    /// A point that failed from every reference is looked for again from
-    /// the nearest reference that has it (not only from the nearest).
-    pub refind_any: bool,
     /// Each frame is solved from the calibration poses' references first
     /// (nearest first), and only the points that fail from all of them
     /// from the keyframes (nearest first): wherever a pose matches, the
@@ -330,11 +327,10 @@ pub struct KeyframeParams {
 impl Default for KeyframeParams {
     fn default() -> Self {
         Self {
-            ring: 4,
+            ring: 8,
             min_px: 3.0,
             min_frac: 0.6,
-            refind_any: false,
-            poses_first: false,
+            poses_first: true,
         }
     }
 }

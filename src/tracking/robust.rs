@@ -572,34 +572,21 @@ impl AnchoredTracker {
         let passed = acc.iter().flatten().count();
         if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
             let refs: Vec<Point> = self.ref_pts.iter().copied().map(pt).collect();
+            let near = order[0];
+            let idx: Vec<usize> = (0..n)
+                .filter(|&i| acc[i].is_none() && has(self, near, i))
+                .collect();
             let guess2: Vec<Point2f> = (0..n)
                 .map(|i| match acc[i] {
                     Some(p) => pf(p),
                     None => pf(neighbour_guess(&refs, &acc, i, self.rp.neighbour_sigma_px)),
                 })
                 .collect();
-            // From the nearest reference; with `KeyframeParams::refind_any`
-            // each point from the nearest that has it.
-            let any = self.rp.keyframes.is_some_and(|k| k.refind_any);
-            let failed: Vec<usize> = (0..n).filter(|&i| acc[i].is_none()).collect();
-            for (k, &r) in order.iter().enumerate() {
-                let idx: Vec<usize> = failed
-                    .iter()
-                    .copied()
-                    .filter(|&i| has(self, r, i))
-                    .filter(|&i| k == 0 || !order[..k].iter().any(|&q| has(self, q, i)))
-                    .collect();
-                if !idx.is_empty() {
-                    let again = self.anchored_from(r, cur, &idx, &guess2)?;
-                    for (&i, g) in idx.iter().zip(again) {
-                        if g.is_some() {
-                            acc[i] = g;
-                            refound[i] = true;
-                        }
-                    }
-                }
-                if !any {
-                    break;
+            let again = self.anchored_from(near, cur, &idx, &guess2)?;
+            for (&i, g) in idx.iter().zip(again) {
+                if g.is_some() {
+                    acc[i] = g;
+                    refound[i] = true;
                 }
             }
         }
