@@ -67,8 +67,9 @@ fn every_pose_a_reference_cuts_the_fallback_on_the_contraction() {
 }
 
 /// Issue #22's points in use: with the online keyframes
-/// (`RobustParams::keyframes`, their defaults: the poses tried first, a
-/// ring of 8, a keyframe every 3 px) at least 12 of the 18 points are in
+/// (`RobustParams::keyframes`, their defaults: the neutral frame tried
+/// first, then the other poses, then the keyframes, a ring of 8, a
+/// keyframe every 3 px) at least 12 of the 18 points are in
 /// use on every frame, no contraction frame falls back, and the rest,
 /// plateau and after-relaxation figures and the end points are kept. The
 /// ablation around it is printed (fallback frames, fewest points in use,
@@ -98,7 +99,14 @@ fn keyframes_keep_twelve_points_in_use_on_the_real_recording() {
     rows.push(("+ keys (defaults)".into(), keys(&|_| {})));
     rows.push((
         "+ keys nearest first".into(),
-        keys(&|k| k.poses_first = false),
+        keys(&|k| {
+            k.poses_first = false;
+            k.neutral_first = false
+        }),
+    ));
+    rows.push((
+        "+ keys nearest pose first".into(),
+        keys(&|k| k.neutral_first = false),
     ));
     rows.push(("+ keys ring 4".into(), keys(&|k| k.ring = 4)));
     rows.push(("+ keys 2 px".into(), keys(&|k| k.min_px = 2.0)));

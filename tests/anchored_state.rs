@@ -405,6 +405,7 @@ fn a_restored_keyframe_tracker_continues_exactly() {
         keyframes: Some(KeyframeParams {
             ring: 2,
             poses_first: false,
+            neutral_first: false,
             ..KeyframeParams::default()
         }),
         ..RobustParams::default()

@@ -126,11 +126,21 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
         });
         add("anchored fb/px .1", &|p| p.robust.fb_per_px = 0.1);
         // Issue #22's online keyframes (`robust::keyframes`) on top of
-        // every pose a reference and 0.05 px/px.
+        // every pose a reference and 0.05 px/px; `nn`: the neutral frame
+        // not tried first (the nearest pose is); and with the neutral
+        // frame the only pose.
         add("multi-ref .05 keys", &|p| {
             p.robust.multi_reference = true;
             p.robust.fb_per_px = 0.05;
             p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams::default());
+        });
+        add("multi-ref .05 keys nn", &|p| {
+            p.robust.multi_reference = true;
+            p.robust.fb_per_px = 0.05;
+            p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams {
+                neutral_first: false,
+                ..Default::default()
+            });
         });
         add("anchored fb/px .05 keys", &|p| {
             p.robust.fb_per_px = 0.05;

@@ -322,6 +322,11 @@ pub struct KeyframeParams {
     /// from the keyframes (nearest first): wherever a pose matches, the
     /// keyframes' chain adds no drift.
     pub poses_first: bool,
+    /// The neutral frame (the primary reference) is tried before every
+    /// other reference, whatever their distances (on the scanner-like
+    /// sequence the other poses' points carry the calibration's tracking
+    /// error: nearest pose first reads it 0.0035 instead of 0.0033).
+    pub neutral_first: bool,
 }
 
 impl Default for KeyframeParams {
@@ -331,6 +336,7 @@ impl Default for KeyframeParams {
             min_px: 3.0,
             min_frac: 0.6,
             poses_first: true,
+            neutral_first: true,
         }
     }
 }

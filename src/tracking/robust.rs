@@ -506,6 +506,9 @@ impl AnchoredTracker {
                 }
             }
         }
+        if self.rp.keyframes.is_some_and(|k| k.neutral_first) {
+            ds[0].0 = f64::NEG_INFINITY;
+        }
         ds.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         ds.into_iter().map(|(_, r)| r).collect()
     }
