@@ -8,10 +8,12 @@
 //! it for the next frame. Prints `rust NAME frames=N seconds=S fps=F` per
 //! data set (the best of `SMG_BENCH_PASSES` passes, default 7: the least
 //! disturbed by the machine), and `rust anchored-NAME ...` for the default
-//! `anchored` tracker on the same corners and frames and
-//! `rust anchored-predict-NAME ...` for it with the chained guess carried
-//! on from the last motion (both of which `scripts/bench-python` sets
-//! against the Python paper pipeline), then
+//! `anchored` tracker on the same corners and frames, `rust
+//! anchored-lk-NAME ...` and `rust anchored-predict-NAME ...` for it with
+//! the chained guess made by LK and carried on from the last motion, and
+//! `anchored-lk-probe-NAME` and `anchored-predict-probe-NAME` for those
+//! with the fallback probe (`fallback_probe` 5; all of which
+//! `scripts/bench-python` sets against the Python paper pipeline), then
 //! each stage's cost on one thread. Run by
 //! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
 //! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks;
@@ -83,12 +85,41 @@ fn one_pass_anchored(frames: &[Mat]) -> f64 {
     anchored_pass(frames, smg::tracking::TrackingParams::default())
 }
 
+/// As `one_pass_anchored`, with the chained guess made by LK on every
+/// level (`ChainedGuess::Lk`: three solves a frame).
+fn one_pass_lk(frames: &[Mat]) -> f64 {
+    anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 0))
+}
+
 /// As `one_pass_anchored`, with the chained guess carried on from the last
 /// motion (`ChainedGuess::Predict`: two solves a frame, not three).
 fn one_pass_predict(frames: &[Mat]) -> f64 {
+    anchored_pass(
+        frames,
+        with(smg::tracking::robust::ChainedGuess::Predict, 0),
+    )
+}
+
+/// `one_pass_lk` with the fallback probe (`fallback_probe` 5: while the
+/// last frame fell back, every fifth point first).
+fn one_pass_lk_probe(frames: &[Mat]) -> f64 {
+    anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 5))
+}
+
+/// `one_pass_predict` with the fallback probe.
+fn one_pass_predict_probe(frames: &[Mat]) -> f64 {
+    anchored_pass(
+        frames,
+        with(smg::tracking::robust::ChainedGuess::Predict, 5),
+    )
+}
+
+/// The default parameters with this chained guess and fallback probe.
+fn with(chained: smg::tracking::robust::ChainedGuess, probe: u32) -> smg::tracking::TrackingParams {
     let mut params = smg::tracking::TrackingParams::default();
-    params.robust.chained = smg::tracking::robust::ChainedGuess::Predict;
-    anchored_pass(frames, params)
+    params.robust.chained = chained;
+    params.robust.fallback_probe = probe;
+    params
 }
 
 fn anchored_pass(frames: &[Mat], params: smg::tracking::TrackingParams) -> f64 {
@@ -186,7 +217,13 @@ fn main() {
         for (row, pass) in [
             (name.to_string(), one_pass as fn(&[Mat]) -> f64),
             (format!("anchored-{name}"), one_pass_anchored),
+            (format!("anchored-lk-{name}"), one_pass_lk),
             (format!("anchored-predict-{name}"), one_pass_predict),
+            (format!("anchored-lk-probe-{name}"), one_pass_lk_probe),
+            (
+                format!("anchored-predict-probe-{name}"),
+                one_pass_predict_probe,
+            ),
         ] {
             pass(frames); // warm up
                           // Alternating, so that both rows see the same machine.

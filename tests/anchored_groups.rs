@@ -4,7 +4,7 @@
 //! for bit, the same status and the same figures, on the phantom and on a
 //! real recording (skipped, saying so, where `../shared/data/ultrasound`
 //! is absent), with re-finding, the frame-to-frame fallback and the
-//! cheaper chained guesses exercised, batches following one another and
+//! cheaper chained guesses and the fallback probe exercised, batches following one another and
 //! frame-by-frame tracking going on after a batch; and through
 //! `pipeline::track_frames` with the figures `smg track` records.
 
@@ -120,6 +120,17 @@ fn anchored_groups_match_frame_by_frame_on_the_phantom() {
         refound > 0 && fallback > 0,
         "refound {refound}, fallback {fallback}: not exercised"
     );
+    // The fallback probe (issue 26): the groups solve the probed points,
+    // then the others where the frame could pass.
+    for chained in [ChainedGuess::Lk, ChainedGuess::Predict] {
+        let rp = RobustParams {
+            chained,
+            fallback_probe: 3,
+            ..strict()
+        };
+        let (_, _, f) = compare(&frames, &rp, &format!("phantom, {chained:?}, probe 3"));
+        assert!(f > 0, "probe: no fallback");
+    }
 }
 
 #[test]
@@ -145,6 +156,14 @@ fn anchored_groups_match_frame_by_frame_on_a_real_recording() {
         ..RobustParams::default()
     };
     compare(&frames, &rp, "recording, fb_per_px 0.05");
+    for chained in [ChainedGuess::Lk, ChainedGuess::Predict] {
+        let rp = RobustParams {
+            chained,
+            fallback_probe: 5,
+            ..RobustParams::default()
+        };
+        compare(&frames, &rp, &format!("recording, {chained:?}, probe 5"));
+    }
     // Few points pass the default check during the contraction: looser
     // ones, so that points are re-found on some frames.
     let (mut refound, mut fallback) = (0, 0);

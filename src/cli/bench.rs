@@ -1,4 +1,5 @@
-//! `smg bench accuracy [--full] [--ablation] [--tracker NAME]... [--data DIR]`:
+//! `smg bench accuracy [--full] [--ablation] [--tracker NAME]... [--variant NAME]...
+//! [--data DIR]`:
 //! the accuracy benchmark (`tracking::accuracy`). By default a short set
 //! (one 2-minute scanner-like phantom sequence, issue #22's held large
 //! slide and strong contractions, and the real isometric recording, about
@@ -47,6 +48,10 @@ pub struct AccuracyArgs {
     /// Only sequences whose name contains this.
     #[arg(long, value_name = "TEXT")]
     pub only: Option<String>,
+    /// Only the configurations of these names, as printed (e.g.
+    /// `--variant anchored --variant "anchored predict"` with `--ablation`).
+    #[arg(long, value_name = "NAME")]
+    pub variant: Vec<String>,
 }
 
 pub fn run(c: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -97,18 +102,38 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
                 d_cutoff_hz: 1.0,
             })
         });
-        // Cheaper guesses for the reference solve (step 1): the chained
+        // Other guesses for the reference solve (step 1): the chained
         // frame-to-frame solve on the full-size level alone, on two levels,
-        // or no solve (the last motion carried on).
+        // on every level (`lk`, the default before issue 26) or no solve
+        // (`"predict"`: the last motion carried on).
         add("anchored chain L1", &|p| {
             p.robust.chained = crate::tracking::robust::ChainedGuess::Levels(1)
         });
         add("anchored chain L2", &|p| {
             p.robust.chained = crate::tracking::robust::ChainedGuess::Levels(2)
         });
+        add("anchored lk guess", &|p| {
+            p.robust.chained = crate::tracking::robust::ChainedGuess::Lk
+        });
         add("anchored predict", &|p| {
             p.robust.chained = crate::tracking::robust::ChainedGuess::Predict
         });
+        // Issue #26: the fallback probe (every k-th point first while the
+        // last frame fell back), with either guess.
+        for (name, chained, k) in [
+            ("lk probe 3", crate::tracking::robust::ChainedGuess::Lk, 3),
+            ("lk probe 5", crate::tracking::robust::ChainedGuess::Lk, 5),
+            (
+                "predict probe 5",
+                crate::tracking::robust::ChainedGuess::Predict,
+                5,
+            ),
+        ] {
+            add(name, &|p| {
+                p.robust.chained = chained;
+                p.robust.fallback_probe = k;
+            });
+        }
         // Issue #22: the forward–backward tolerance widened with the
         // displacement from the reference, with every calibration pose a
         // reference and with the neutral one alone.
@@ -138,7 +163,14 @@ fn data_dir(arg: Option<PathBuf>) -> PathBuf {
 }
 
 fn accuracy(a: AccuracyArgs) -> anyhow::Result<ExitCode> {
-    let vars = variants(&a.tracker, a.ablation);
+    let mut vars = variants(&a.tracker, a.ablation);
+    if !a.variant.is_empty() {
+        vars.retain(|(name, _)| a.variant.contains(name));
+        anyhow::ensure!(
+            !vars.is_empty(),
+            "--variant: no configuration of those names"
+        );
+    }
     let want = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
     let list = match &a.phantom {
         Some(q) => vec![Scenario {

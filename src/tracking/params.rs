@@ -295,6 +295,15 @@ pub struct RobustParams {
     /// ran).
     #[serde(default)]
     pub chained: ChainedGuess,
+    /// The fallback probe (issue #26, `robust::probe`): 0 (the default)
+    /// off; `k` of 2 or more: while the last frame fell back on
+    /// frame-to-frame positions, a frame first solves every `k`-th point
+    /// from the reference, and the others and the re-finding only if
+    /// enough of those pass (otherwise it falls back at once). Changes the
+    /// numbers only where a frame would have left the fallback earlier.
+    /// Absent from manifests written before it existed, and when 0.
+    #[serde(default, skip_serializing_if = "is_zero_u32")]
+    pub fallback_probe: u32,
 }
 
 /// The guess each frame's anchored solve starts from (module docs, step 1).
@@ -330,10 +339,15 @@ impl Default for RobustParams {
             multi_reference: false,
             fb_per_px: 0.0,
             chained: ChainedGuess::Lk,
+            fallback_probe: 0,
         }
     }
 }
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+fn is_zero_u32(v: &u32) -> bool {
+    *v == 0
 }

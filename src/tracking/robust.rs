@@ -47,6 +47,7 @@ use super::params::LkParams;
 pub use super::params::{Aggregate, ChainedGuess, OneEuroParams, RobustParams};
 
 mod groups;
+mod probe;
 mod references;
 
 impl Aggregate {
@@ -141,7 +142,9 @@ impl OneEuro {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FrameStats {
-    /// Points that passed the forward–backward check against the reference.
+    /// Points that passed the forward–backward check against the reference
+    /// (on a frame the fallback probe sent back, `RobustParams::fallback_probe`:
+    /// of the probed points).
     pub anchored: usize,
     /// Of those, found again from their neighbours' motion on this frame.
     pub refound: usize,
@@ -328,6 +331,8 @@ pub struct AnchoredTracker {
     extra: Vec<Reference>,
     /// Each point's motion on the last frame (`ChainedGuess::Predict`).
     motion: Vec<Point>,
+    /// The fallback probe sent the last frame back (`probe`).
+    sent_back: bool,
 }
 
 /// A calibration pose's frame as a further reference: its pyramid and
@@ -395,6 +400,7 @@ impl AnchoredTracker {
             work,
             extra: Vec::new(),
             motion: vec![Point::new(0.0, 0.0); points.len()],
+            sent_back: false,
         })
     }
 
@@ -452,7 +458,6 @@ impl AnchoredTracker {
         };
         let g: Vec<Point2f> = idx.iter().map(|&i| guess[i]).collect();
         let (a, st_a) = Self::solve(&mut self.work, cfg, frame, cur, &pts, Some(&g))?;
-        let (b, st_b) = Self::solve(&mut self.work, cfg, cur, frame, &a, None)?;
         let (w, h) = (self.size.width as f32, self.size.height as f32);
         let inside = |q: Point2f| {
             q.x.is_finite()
@@ -462,18 +467,43 @@ impl AnchoredTracker {
                 && q.x <= w - 1.0
                 && q.y <= h - 1.0
         };
+        let fwd = forward_passed(&a, &st_a, inside);
+        let b = Self::backward(&mut self.work, cfg, cur, frame, &a, &fwd)?;
         Ok((0..a.len())
             .map(|k| {
-                let (ak, bk, rk) = (a[k], b[k], pts[k]);
-                let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
-                let pass = st_a[k]
-                    && st_b[k]
-                    && inside(ak)
-                    && fb.is_finite()
-                    && fb <= self.rp.fb_tolerance(rk, ak);
+                let (ak, rk) = (a[k], pts[k]);
+                let pass = b[k].is_some_and(|bk| {
+                    let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
+                    fb.is_finite() && fb <= self.rp.fb_tolerance(rk, ak)
+                });
                 pass.then(|| Point::new(ak.x as f64, ak.y as f64))
             })
             .collect())
+    }
+
+    /// The backward check's solve from `cur` to `frame` for the points
+    /// `a[k]` whose forward solve can pass (`fwd`, `forward_passed`): per
+    /// point, where it came back to (`None`: not solved, or lost). The
+    /// others fail the check whatever their backward track, so theirs is
+    /// not made (each point's solve is its own: the rest come out the same).
+    fn backward(
+        work: &mut Work,
+        cfg: (&LkParams, TermCriteria, Size),
+        cur: &mut Frame,
+        frame: &Frame,
+        a: &[Point2f],
+        fwd: &[usize],
+    ) -> opencv::Result<Vec<Option<Point2f>>> {
+        let mut out = vec![None; a.len()];
+        if fwd.is_empty() {
+            return Ok(out);
+        }
+        let from: Vec<Point2f> = fwd.iter().map(|&k| a[k]).collect();
+        let (b, st_b) = Self::solve(work, cfg, cur, frame, &from, None)?;
+        for (j, &k) in fwd.iter().enumerate() {
+            out[k] = st_b[j].then_some(b[j]);
+        }
+        Ok(out)
     }
 
     /// The references in the order they are tried: nearest first, by the
@@ -506,7 +536,32 @@ impl AnchoredTracker {
         refs: &[Point],
     ) -> opencv::Result<(Vec<Option<Point>>, Vec<bool>)> {
         let n = guess.len();
-        let mut acc = self.anchored(cur, guess)?;
+        let mut acc = match self.rp.probe_stride(self.stats.fallback) {
+            None => self.anchored(cur, guess)?,
+            Some(k) => {
+                // The fallback probe (`probe`): every k-th point first.
+                let (probed, rest): (Vec<usize>, Vec<usize>) =
+                    (0..n).partition(|&i| probe::probed(i, k));
+                let mut acc = vec![None; n];
+                for (&i, a) in probed
+                    .iter()
+                    .zip(self.anchored_from(0, cur, &probed, guess)?)
+                {
+                    acc[i] = a;
+                }
+                let passed = acc.iter().flatten().count();
+                if !self.rp.probe_could_pass(passed, probed.len(), n) {
+                    self.sent_back = true;
+                    return Ok((acc, vec![false; n]));
+                }
+                if !rest.is_empty() {
+                    for (&i, a) in rest.iter().zip(self.anchored_from(0, cur, &rest, guess)?) {
+                        acc[i] = a;
+                    }
+                }
+                acc
+            }
+        };
         let mut refound = vec![false; n];
         let passed = acc.iter().flatten().count();
         if self.rp.refind && passed >= self.rp.min_anchored && passed < n {
@@ -660,16 +715,15 @@ impl AnchoredTracker {
             &self.ref_pts,
             Some(guess),
         )?;
-        let (b, st_b) = Self::solve(&mut self.work, cfg, cur, &self.reference_frame, &a, None)?;
+        let fwd = forward_passed(&a, &st_a, |q| self.inside(q));
+        let b = Self::backward(&mut self.work, cfg, cur, &self.reference_frame, &a, &fwd)?;
         let mut out = Vec::with_capacity(a.len());
         for i in 0..a.len() {
-            let (ai, bi, r) = (a[i], b[i], self.ref_pts[i]);
-            let fb = ((bi.x - r.x).powi(2) + (bi.y - r.y).powi(2)).sqrt() as f64;
-            let pass = st_a[i]
-                && st_b[i]
-                && self.inside(ai)
-                && fb.is_finite()
-                && fb <= self.rp.fb_tolerance(r, ai);
+            let (ai, r) = (a[i], self.ref_pts[i]);
+            let pass = b[i].is_some_and(|bi| {
+                let fb = ((bi.x - r.x).powi(2) + (bi.y - r.y).powi(2)).sqrt() as f64;
+                fb.is_finite() && fb <= self.rp.fb_tolerance(r, ai)
+            });
             out.push(pass.then(|| Point::new(ai.x as f64, ai.y as f64)));
         }
         Ok(out)
@@ -715,6 +769,7 @@ impl AnchoredTracker {
             Some(self.chained(cur)?)
         };
         let mut stats = FrameStats::default();
+        self.sent_back = false;
         if !self.rp.anchor {
             // Frame-to-frame only (the paper's motion, with re-tracking of
             // points it lost from their last position).
@@ -822,10 +877,23 @@ impl AnchoredTracker {
     pub fn stats(&self) -> FrameStats {
         self.stats
     }
+    /// Whether the fallback probe (`RobustParams::fallback_probe`) sent
+    /// the last frame back to the frame-to-frame positions, only the
+    /// probed points solved from the reference.
+    pub fn sent_back(&self) -> bool {
+        self.sent_back
+    }
     /// Points re-found since the start.
     pub fn refound_total(&self) -> u64 {
         self.refound_total
     }
+}
+
+/// The points of a forward solve from a reference (`a`, `st`) that can
+/// pass the check: tracked, and inside the image. Only these are solved
+/// back (`AnchoredTracker::backward`, `groups`).
+fn forward_passed(a: &[Point2f], st: &[bool], inside: impl Fn(Point2f) -> bool) -> Vec<usize> {
+    (0..a.len()).filter(|&k| st[k] && inside(a[k])).collect()
 }
 
 /// The levels a solve from `from` to `to` uses (`max_levels` at most).

@@ -11,7 +11,10 @@
 //! too few passed (the frame-to-frame fallback), and where a rejected
 //! point starts on the next frame. So a frame is worked in phases: every
 //! group makes its chained, anchored and backward solves on its own
-//! thread; the calling thread gathers them and decides the re-finding;
+//! thread (with the fallback probe, `probe`, only the probed points'
+//! anchored solves, and the others' once the calling thread has seen that
+//! the frame could pass); the calling thread gathers them and decides the
+//! re-finding;
 //! the groups with points to re-find solve those; the calling thread
 //! decides the fallback (asking the groups for their chained solves if
 //! the `"predict"` guess skipped them) and the positions. One more thread
@@ -37,8 +40,8 @@ use opencv::core::{Mat, Point2f, Size, TermCriteria, Vector};
 use super::super::lk::build_pyramid_for;
 use super::super::params::LkParams;
 use super::{
-    lkflow, neighbour_guess, pf, pt, solve_derived, solve_levels_of, AnchoredTracker, ChainedGuess,
-    Frame, FrameStats, RobustParams, Solver, Work,
+    forward_passed, lkflow, neighbour_guess, pf, probe, pt, solve_derived, solve_levels_of,
+    AnchoredTracker, ChainedGuess, Frame, FrameStats, RobustParams, Solver, Work,
 };
 use crate::tracking::lk::BatchFrame;
 use crate::tracking::mapping::Point;
@@ -50,11 +53,14 @@ pub type AnchoredBatchFrame = (BatchFrame, FrameStats, u64);
 /// What a group thread is asked to do.
 enum Cmd {
     /// A new frame: its pyramid (shared), the group's points' last
-    /// positions and, with the `"predict"` guess, their guesses.
+    /// positions and, with the `"predict"` guess, their guesses; with the
+    /// fallback probe's stride, only the probed points are solved from
+    /// the reference (the others are left `None`).
     Step {
         pyr: Vector<Mat>,
         positions: Vec<Point>,
         predicted: Option<Vec<Point2f>>,
+        probe: Option<usize>,
     },
     /// Re-find these of the group's points (indices into the group) from
     /// these guesses.
@@ -119,6 +125,7 @@ impl Group {
                 pyr,
                 positions,
                 predicted,
+                probe,
             } => {
                 if let Some(done) = self.cur.take() {
                     if let Some(old) = self.prev.replace(done) {
@@ -146,8 +153,15 @@ impl Group {
                     (None, Some(g)) => g,
                     (None, None) => unreachable!("one of the two is made above"),
                 };
-                let idx: Vec<usize> = (0..self.range.len()).collect();
-                let acc = self.anchored(sh, &idx, &guess)?;
+                let start = self.range.start;
+                let idx: Vec<usize> = (0..self.range.len())
+                    .filter(|&i| probe.is_none_or(|k| probe::probed(start + i, k)))
+                    .collect();
+                let guess: Vec<Point2f> = idx.iter().map(|&i| guess[i]).collect();
+                let mut acc = vec![None; self.range.len()];
+                for (&i, a) in idx.iter().zip(self.anchored(sh, &idx, &guess)?) {
+                    acc[i] = a;
+                }
                 Ok((f2f, acc))
             }
             Cmd::Refind { idx, guess } => Ok((None, self.anchored(sh, &idx, &guess)?)),
@@ -206,20 +220,35 @@ impl Group {
             Some(guess),
             levels,
         )?;
-        let levels = solve_levels_of(cur, sh.reference, sh.lk, usize::MAX);
-        let w = &mut self.work;
-        cur.derive_around(&a, sh.win, levels, &mut w.regions, &mut w.scharr)?;
-        let (b, st_b) =
-            solve_derived(&mut w.solver, sh.cfg(), cur, sh.reference, &a, None, levels)?;
+        // The backward check only for the points that can pass it (as
+        // `AnchoredTracker::backward`).
+        let fwd = forward_passed(&a, &st_a, |q| sh.inside(q));
+        let mut b: Vec<Option<Point2f>> = vec![None; a.len()];
+        if !fwd.is_empty() {
+            let from: Vec<Point2f> = fwd.iter().map(|&k| a[k]).collect();
+            let levels = solve_levels_of(cur, sh.reference, sh.lk, usize::MAX);
+            let w = &mut self.work;
+            cur.derive_around(&from, sh.win, levels, &mut w.regions, &mut w.scharr)?;
+            let (bb, st_b) = solve_derived(
+                &mut w.solver,
+                sh.cfg(),
+                cur,
+                sh.reference,
+                &from,
+                None,
+                levels,
+            )?;
+            for (j, &k) in fwd.iter().enumerate() {
+                b[k] = st_b[j].then_some(bb[j]);
+            }
+        }
         Ok((0..a.len())
             .map(|k| {
-                let (ak, bk, rk) = (a[k], b[k], pts[k]);
-                let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
-                let pass = st_a[k]
-                    && st_b[k]
-                    && sh.inside(ak)
-                    && fb.is_finite()
-                    && fb <= sh.rp.fb_tolerance(rk, ak);
+                let (ak, rk) = (a[k], pts[k]);
+                let pass = b[k].is_some_and(|bk| {
+                    let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
+                    fb.is_finite() && fb <= sh.rp.fb_tolerance(rk, ak)
+                });
                 pass.then(|| Point::new(ak.x as f64, ak.y as f64))
             })
             .collect())
@@ -331,6 +360,7 @@ impl AnchoredTracker {
         let ok = &mut self.ok;
         let motion = &mut self.motion;
         let (stats_out, refound_total) = (&mut self.stats, &mut self.refound_total);
+        let sent_back_out = &mut self.sent_back;
         let lk = &self.lk;
         let mut out = Vec::with_capacity(frames.len());
         let mut last_pyr: Option<Vector<Mat>> = None;
@@ -408,6 +438,7 @@ impl AnchoredTracker {
                         .map(|(p, m)| pf(Point::new(p.x + m.x, p.y + m.y)))
                         .collect()
                 });
+                let probe = rp.probe_stride(stats_out.fallback);
                 let replies = ask(
                     &mut local,
                     Box::new(|g| {
@@ -416,6 +447,7 @@ impl AnchoredTracker {
                             pyr: pyr.iter().collect(),
                             positions: before[r.clone()].to_vec(),
                             predicted: predicted.as_ref().map(|p| p[r].to_vec()),
+                            probe,
                         })
                     }),
                 )?;
@@ -427,10 +459,50 @@ impl AnchoredTracker {
                     }
                     acc.extend(a);
                 }
+                // The fallback probe (`anchored_single`): the other points
+                // from the same guesses if the probed ones could pass.
+                let mut sent_back = false;
+                if let Some(k) = probe {
+                    let probed = (0..n).filter(|&i| probe::probed(i, k)).count();
+                    if rp.probe_could_pass(acc.iter().flatten().count(), probed, n) {
+                        let guess_of = |i: usize| match (&f2f, &predicted) {
+                            (Some(f), _) => pf(f[i].unwrap_or(before[i])),
+                            (None, Some(p)) => p[i],
+                            (None, None) => unreachable!("one of the two is made"),
+                        };
+                        let mut per: Vec<Option<(Vec<usize>, Vec<Point2f>)>> = ranges
+                            .iter()
+                            .map(|r| {
+                                Some(
+                                    r.clone()
+                                        .filter(|&i| !probe::probed(i, k))
+                                        .map(|i| (i - r.start, guess_of(i)))
+                                        .unzip(),
+                                )
+                            })
+                            .collect();
+                        let replies = ask(
+                            &mut local,
+                            Box::new(|g| {
+                                let (idx, guess) = per[g].take()?;
+                                (!idx.is_empty()).then_some(Cmd::Refind { idx, guess })
+                            }),
+                        )?;
+                        for (g, reply) in replies.into_iter().enumerate() {
+                            let Some((_, got)) = reply else { continue };
+                            let rest = ranges[g].clone().filter(|&i| !probe::probed(i, k));
+                            for (i, a) in rest.zip(got) {
+                                acc[i] = a;
+                            }
+                        }
+                    } else {
+                        sent_back = true;
+                    }
+                }
                 // Re-finding (`anchored_single`), decided on all points.
                 let mut refound = vec![false; n];
                 let passed = acc.iter().flatten().count();
-                if rp.refind && passed >= rp.min_anchored && passed < n {
+                if rp.refind && !sent_back && passed >= rp.min_anchored && passed < n {
                     let sigma = rp.neighbour_sigma_px;
                     let per: Vec<(Vec<usize>, Vec<Point2f>)> = ranges
                         .iter()
@@ -505,6 +577,7 @@ impl AnchoredTracker {
                 }
                 *refound_total += stats.refound as u64;
                 *stats_out = stats;
+                *sent_back_out = sent_back;
                 if predict {
                     for (m, (p, b)) in motion.iter_mut().zip(positions.iter().zip(&before)) {
                         *m = Point::new(p.x - b.x, p.y - b.y);
