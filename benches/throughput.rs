@@ -12,7 +12,7 @@
 //! anchored-lk-NAME ...` and `rust anchored-predict-NAME ...` for it with
 //! the chained guess made by LK and carried on from the last motion, and
 //! `anchored-lk-probe-NAME` and `anchored-predict-probe-NAME` for those
-//! with the fallback probe (`fallback_probe` 5; all of which
+//! with the fallback probe (`fallback_probe` 3; all of which
 //! `scripts/bench-python` sets against the Python paper pipeline), then
 //! each stage's cost on one thread. Run by
 //! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
@@ -100,17 +100,17 @@ fn one_pass_predict(frames: &[Mat]) -> f64 {
     )
 }
 
-/// `one_pass_lk` with the fallback probe (`fallback_probe` 5: while the
-/// last frame fell back, every fifth point first).
+/// `one_pass_lk` with the fallback probe (`fallback_probe` 3: while the
+/// last frame fell back, every third point first).
 fn one_pass_lk_probe(frames: &[Mat]) -> f64 {
-    anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 5))
+    anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 3))
 }
 
 /// `one_pass_predict` with the fallback probe.
 fn one_pass_predict_probe(frames: &[Mat]) -> f64 {
     anchored_pass(
         frames,
-        with(smg::tracking::robust::ChainedGuess::Predict, 5),
+        with(smg::tracking::robust::ChainedGuess::Predict, 3),
     )
 }
 

@@ -59,9 +59,10 @@ fn anchored_on_lkflow_matches_opencv_on_the_phantom() {
     );
 }
 
-/// The cheaper guesses (`ChainedGuess`): the chained solve on fewer levels
-/// is OpenCV's call with a lower `maxLevel`, bit for bit; with `Predict`
-/// the chained solve is made only on a fallback frame, and that one too
+/// The guesses (`ChainedGuess`): the chained solve on fewer levels is
+/// OpenCV's call with a lower `maxLevel`, bit for bit; `Lk` (the default
+/// before issue 26) on every level; with `Predict` (the default) the
+/// chained solve is made only on a fallback frame, and that one too
 /// matches OpenCV's.
 #[test]
 fn cheaper_chained_guesses_match_opencv_on_the_phantom() {
@@ -70,6 +71,7 @@ fn cheaper_chained_guesses_match_opencv_on_the_phantom() {
     for chained in [
         ChainedGuess::Levels(1),
         ChainedGuess::Levels(2),
+        ChainedGuess::Lk,
         ChainedGuess::Predict,
     ] {
         let what = format!("phantom, {chained:?}");

@@ -124,9 +124,9 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
             ("lk probe 3", crate::tracking::robust::ChainedGuess::Lk, 3),
             ("lk probe 5", crate::tracking::robust::ChainedGuess::Lk, 5),
             (
-                "predict probe 5",
+                "predict probe 3",
                 crate::tracking::robust::ChainedGuess::Predict,
-                5,
+                3,
             ),
         ] {
             add(name, &|p| {

@@ -146,8 +146,9 @@ pub struct TrackingParams {
     pub lk: LkParams,
     pub mapping: MappingParams,
     /// The `anchored` configuration's own parameters (unused by `paper`;
-    /// absent from manifests written before it existed).
-    #[serde(default)]
+    /// absent from manifests written before it existed: the defaults with
+    /// the `lk` guess they ran, `RobustParams::before_predict`).
+    #[serde(default = "RobustParams::before_predict")]
     pub robust: RobustParams,
     /// How calibration poses are held and captured (absent from manifests
     /// written before the hold existed: those captured at once).
@@ -313,7 +314,8 @@ pub struct RobustParams {
 #[serde(rename_all = "snake_case")]
 pub enum ChainedGuess {
     /// Frame-to-frame LK from the last accepted positions with the LK
-    /// parameters (every level): the default.
+    /// parameters (every level): the default before issue 26, and what a
+    /// manifest without the field ran (the field's serde default).
     #[default]
     Lk,
     /// Frame-to-frame LK on the finest `n` pyramid levels only (1: the
@@ -322,6 +324,8 @@ pub enum ChainedGuess {
     /// No frame-to-frame solve: the last accepted positions moved on by
     /// their last frame's motion. The frame-to-frame solve is made only
     /// when the frame falls back to it (too few points pass the check).
+    /// The default of `RobustParams` since issue 26 (the same accuracy on
+    /// `smg bench accuracy --full` and the real recordings, README).
     Predict,
 }
 
@@ -338,7 +342,7 @@ impl Default for RobustParams {
             filter: Some(OneEuroParams::default()),
             multi_reference: false,
             fb_per_px: 0.0,
-            chained: ChainedGuess::Lk,
+            chained: ChainedGuess::Predict,
             fallback_probe: 0,
         }
     }
@@ -346,6 +350,17 @@ impl Default for RobustParams {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+impl RobustParams {
+    /// The defaults with the `lk` guess: what manifests written before
+    /// `robust` (or its `chained`) existed ran.
+    pub fn before_predict() -> Self {
+        Self {
+            chained: ChainedGuess::Lk,
+            ..Self::default()
+        }
+    }
 }
 
 fn is_zero_u32(v: &u32) -> bool {
