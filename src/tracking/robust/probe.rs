@@ -47,5 +47,5 @@ impl RobustParams {
 
 /// Whether point `i` is one the probe of stride `k` solves.
 pub(crate) fn probed(i: usize, k: usize) -> bool {
-    i % k == 0
+    i.is_multiple_of(k)
 }
