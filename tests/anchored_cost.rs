@@ -7,7 +7,8 @@
 //! back most of the fallback frames (where the full solve is thrown away).
 //! And the `"predict"` guess against the `lk` one on both real recordings
 //! in `../shared/data/ultrasound` (skipped, saying so, where absent): how
-//! far apart their points end up.
+//! far apart their points end up; and that a manifest without the guess
+//! reads the `lk` one it ran.
 
 mod support;
 
@@ -245,4 +246,31 @@ fn the_predict_guess_tracks_the_real_recordings_as_the_lk_guess_does() {
         assert_eq!(lk.len(), pr.len());
         assert!(ok(&pr) > 0, "{clip}: predict lost every point on a frame");
     }
+}
+
+/// `"predict"` is the default, but what a manifest without the field (or
+/// without `robust`) ran is the `lk` guess, and it reads so: old sessions
+/// replay as they were tracked. The probe off is not written.
+#[test]
+fn manifests_without_the_guess_read_the_lk_guess() {
+    use smg::tracking::TrackingParams;
+    let p = TrackingParams::default();
+    assert_eq!(p.robust.chained, ChainedGuess::Predict);
+    assert_eq!(p.robust.fallback_probe, 0);
+    let mut v = serde_json::to_value(&p).unwrap();
+    assert_eq!(v["robust"]["chained"], "predict");
+    assert!(v["robust"].get("fallback_probe").is_none(), "{v}");
+    v["robust"].as_object_mut().unwrap().remove("chained");
+    let old: TrackingParams = serde_json::from_value(v.clone()).unwrap();
+    assert_eq!(old.robust.chained, ChainedGuess::Lk);
+    v.as_object_mut().unwrap().remove("robust");
+    let older: TrackingParams = serde_json::from_value(v).unwrap();
+    assert_eq!(older.robust, RobustParams::before_predict());
+    assert_eq!(older.robust.chained, ChainedGuess::Lk);
+    let probe = RobustParams {
+        fallback_probe: 3,
+        ..RobustParams::default()
+    };
+    let back: RobustParams = serde_json::from_value(serde_json::to_value(&probe).unwrap()).unwrap();
+    assert_eq!(back, probe);
 }
