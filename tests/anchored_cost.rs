@@ -140,7 +140,7 @@ fn the_fallback_probe_sends_back_most_fallback_frames_of_the_real_recording() {
         return;
     };
     let pts = selected(&frames[0]);
-    let base = run(&frames, &pts, &RobustParams::default());
+    let base = run(&frames, &pts, &RobustParams::one_reference());
     let line: Vec<String> = base
         .iter()
         .map(|s| {
@@ -162,8 +162,13 @@ fn the_fallback_probe_sends_back_most_fallback_frames_of_the_real_recording() {
         line.join(" ")
     );
     for k in [3, 5] {
-        let [sent, _, fallback] =
-            check_probe(&frames, &pts, &RobustParams::default(), k, "recording");
+        let [sent, _, fallback] = check_probe(
+            &frames,
+            &pts,
+            &RobustParams::one_reference(),
+            k,
+            "recording",
+        );
         assert!(
             fallback > base.len() / 2,
             "{fallback} fallback frames of {}",
@@ -207,10 +212,10 @@ fn the_predict_guess_tracks_the_real_recordings_as_the_lk_guess_does() {
         let roi = Roi::parse("210,43,727,578").unwrap();
         let frames = load(&format!("video:{}", path.display()), Some(roi), 2000);
         let pts = selected(&frames[0]);
-        let lk = run(&frames, &pts, &RobustParams::default());
+        let lk = run(&frames, &pts, &RobustParams::one_reference());
         let rp = RobustParams {
             chained: ChainedGuess::Predict,
-            ..RobustParams::default()
+            ..RobustParams::one_reference()
         };
         let pr = run(&frames, &pts, &rp);
         let d: Vec<f64> = lk
@@ -267,9 +272,27 @@ fn manifests_without_the_guess_read_the_lk_guess() {
     let older: TrackingParams = serde_json::from_value(v).unwrap();
     assert_eq!(older.robust, RobustParams::before_predict());
     assert_eq!(older.robust.chained, ChainedGuess::Lk);
+    // Nor issue 22's references, on by default since: the neutral frame
+    // the only reference, as they ran.
+    assert!(!older.robust.multi_reference);
+    assert_eq!(older.robust.fb_per_px, 0.0);
+    assert_eq!(older.robust.keyframes, None);
+    let mut v = serde_json::to_value(&p).unwrap();
+    for k in ["multi_reference", "fb_per_px", "keyframes"] {
+        assert!(v["robust"].get(k).is_some(), "{k} written: {v}");
+        v["robust"].as_object_mut().unwrap().remove(k);
+    }
+    let before_22: TrackingParams = serde_json::from_value(v).unwrap();
+    assert_eq!(
+        before_22.robust,
+        RobustParams {
+            chained: ChainedGuess::Predict,
+            ..RobustParams::one_reference()
+        }
+    );
     let probe = RobustParams {
         fallback_probe: 3,
-        ..RobustParams::default()
+        ..RobustParams::one_reference()
     };
     let back: RobustParams = serde_json::from_value(serde_json::to_value(&probe).unwrap()).unwrap();
     assert_eq!(back, probe);

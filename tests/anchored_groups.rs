@@ -95,7 +95,7 @@ fn compare(frames: &[Mat], rp: &RobustParams, what: &str) -> (usize, usize, usiz
 #[test]
 fn anchored_groups_match_frame_by_frame_on_the_phantom() {
     let frames = load("synthetic:frames=90", None, 90);
-    let (anchored, _, _) = compare(&frames, &RobustParams::default(), "phantom");
+    let (anchored, _, _) = compare(&frames, &RobustParams::one_reference(), "phantom");
     assert!(anchored > 89 * 10, "only {anchored} anchored point-frames");
     let (mut refound, mut fallback) = (0, 0);
     for chained in [
@@ -141,26 +141,27 @@ fn anchored_groups_match_frame_by_frame_on_a_real_recording() {
     ) else {
         return;
     };
-    let (anchored, refound, fallback) = compare(&frames, &RobustParams::default(), "recording");
+    let (anchored, refound, fallback) =
+        compare(&frames, &RobustParams::one_reference(), "recording");
     eprintln!("recording: {anchored} anchored, {refound} re-found, {fallback} fallback");
     assert!(anchored > 0, "no point passed the check on any frame");
     let rp = RobustParams {
         chained: ChainedGuess::Predict,
-        ..RobustParams::default()
+        ..RobustParams::one_reference()
     };
     compare(&frames, &rp, "recording, predict");
     // The tolerance widened with the displacement (issue 22's option): the
     // groups take the same check.
     let rp = RobustParams {
         fb_per_px: 0.05,
-        ..RobustParams::default()
+        ..RobustParams::one_reference()
     };
     compare(&frames, &rp, "recording, fb_per_px 0.05");
     for chained in [ChainedGuess::Lk, ChainedGuess::Predict] {
         let rp = RobustParams {
             chained,
             fallback_probe: 5,
-            ..RobustParams::default()
+            ..RobustParams::one_reference()
         };
         compare(&frames, &rp, &format!("recording, {chained:?}, probe 5"));
     }
@@ -174,7 +175,7 @@ fn anchored_groups_match_frame_by_frame_on_a_real_recording() {
             fb_max_px,
             min_anchored,
             min_anchored_frac,
-            ..RobustParams::default()
+            ..RobustParams::one_reference()
         };
         let (_, r, f) = compare(&frames, &rp, &format!("recording, fb {fb_max_px}"));
         refound += r;

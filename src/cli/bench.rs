@@ -16,7 +16,7 @@ use clap::{Args, Subcommand};
 
 use crate::frames::synthetic::SyntheticParams;
 use crate::tracking::accuracy::{run_isometric, run_scenario, scenarios, Motion, Scenario};
-use crate::tracking::robust::Aggregate;
+use crate::tracking::robust::{Aggregate, RobustParams};
 use crate::tracking::{TrackerConfig, TrackingParams};
 
 #[derive(Debug, Subcommand)]
@@ -71,14 +71,12 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
         .iter()
         .map(|c| (c.to_string(), TrackingParams::for_config(*c)))
         .collect();
-    // Every calibration pose a reference (issue #22), beside the anchored
-    // default while it is not the default.
-    if trackers.contains(&TrackerConfig::Anchored)
-        && !TrackingParams::default().robust.multi_reference
-    {
+    // The anchored default before issue 22 (the neutral frame its only
+    // reference, a fixed tolerance), beside the default.
+    if trackers.contains(&TrackerConfig::Anchored) {
         let mut p = TrackingParams::for_config(TrackerConfig::Anchored);
-        p.robust.multi_reference = true;
-        v.push(("anchored multi-ref".to_string(), p));
+        p.robust = RobustParams::one_reference();
+        v.push(("anchored one-ref".to_string(), p));
     }
     if ablation {
         let a = TrackingParams::for_config(TrackerConfig::Anchored);
@@ -119,7 +117,8 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
             p.robust.chained = crate::tracking::robust::ChainedGuess::Predict
         });
         // Issue #26: the fallback probe (every k-th point first while the
-        // last frame fell back), with either guess.
+        // last frame fell back), with either guess, on the one reference
+        // it applies to.
         for (name, chained, k) in [
             ("lk probe 3", crate::tracking::robust::ChainedGuess::Lk, 3),
             ("lk probe 5", crate::tracking::robust::ChainedGuess::Lk, 5),
@@ -130,42 +129,40 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
             ),
         ] {
             add(name, &|p| {
-                p.robust.chained = chained;
-                p.robust.fallback_probe = k;
+                p.robust = RobustParams {
+                    chained,
+                    fallback_probe: k,
+                    ..RobustParams::one_reference()
+                };
             });
         }
-        // Issue #22: the forward–backward tolerance widened with the
-        // displacement from the reference, with every calibration pose a
-        // reference and with the neutral one alone.
-        add("multi-ref fb/px .05", &|p| {
-            p.robust.multi_reference = true;
-            p.robust.fb_per_px = 0.05;
-        });
-        add("multi-ref fb/px .1", &|p| {
-            p.robust.multi_reference = true;
-            p.robust.fb_per_px = 0.1;
-        });
-        add("anchored fb/px .1", &|p| p.robust.fb_per_px = 0.1);
-        // Issue #22's online keyframes (`robust::keyframes`) on top of
-        // every pose a reference and 0.05 px/px; `nn`: the neutral frame
-        // not tried first (the nearest pose is); and with the neutral
-        // frame the only pose.
-        add("multi-ref .05 keys", &|p| {
-            p.robust.multi_reference = true;
-            p.robust.fb_per_px = 0.05;
-            p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams::default());
-        });
-        add("multi-ref .05 keys nn", &|p| {
-            p.robust.multi_reference = true;
-            p.robust.fb_per_px = 0.05;
+        // Issue #22, from the one-reference tracker: the forward–backward
+        // tolerance widened with the displacement from the reference, with
+        // every calibration pose a reference and with the neutral one
+        // alone; then from the default (every pose a reference, 0.05
+        // px/px, online keyframes): `nn`, the nearest pose tried first
+        // instead of the neutral frame; the neutral frame the only pose.
+        for (name, multi, per_px) in [
+            ("multi-ref fb/px .05", true, 0.05),
+            ("multi-ref fb/px .1", true, 0.1),
+            ("anchored fb/px .1", false, 0.1),
+        ] {
+            add(name, &|p| {
+                p.robust = RobustParams {
+                    multi_reference: multi,
+                    fb_per_px: per_px,
+                    ..RobustParams::one_reference()
+                };
+            });
+        }
+        add("anchored keys nn", &|p| {
             p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams {
                 neutral_first: false,
                 ..Default::default()
             });
         });
-        add("anchored fb/px .05 keys", &|p| {
-            p.robust.fb_per_px = 0.05;
-            p.robust.keyframes = Some(crate::tracking::robust::KeyframeParams::default());
+        add("anchored keys one pose", &|p| {
+            p.robust.multi_reference = false
         });
         add("anchored 2Hz b8", &|p| {
             p.robust.filter = Some(crate::tracking::robust::OneEuroParams {

@@ -275,8 +275,9 @@ pub struct RobustParams {
     /// are references too, with the points where the calibration found
     /// them. Each frame is re-tracked from the reference its points are
     /// nearest first; points that fail the forward–backward check there
-    /// are tried from the others, nearest first. Off by default; absent
-    /// from manifests written before it existed (off). Offline tracking
+    /// are tried from the others, nearest first. On by default since
+    /// issue 22 (`RobustParams::one_reference`: off); absent from
+    /// manifests written before it existed (off: what they ran). Offline tracking
     /// (`offline`) gives the tracker the calibration frames' references; a
     /// live session the accepted calibration's captured poses' frames
     /// (`session::live`), which each recorded trial carries for replay.
@@ -286,9 +287,9 @@ pub struct RobustParams {
     /// point's displacement from the reference it is solved from (issue
     /// #22: real speckle decorrelates as the tissue moves, so a match far
     /// from its reference comes back less exactly): a point passes when
-    /// its backward track lands within `fb_max_px + fb_per_px × d`. 0 (the
-    /// default): `fb_max_px` alone. Absent from manifests written before
-    /// it existed, and when 0.
+    /// its backward track lands within `fb_max_px + fb_per_px × d`. 0:
+    /// `fb_max_px` alone; the default since issue 22 is 0.05. Absent from
+    /// manifests written before it existed (0), and when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub fb_per_px: f64,
     /// How the guess the reference solve starts from is made (step 1).
@@ -300,8 +301,9 @@ pub struct RobustParams {
     /// well whose points have moved away from every held reference become
     /// further references themselves (a bounded ring of the newest), so
     /// that the views between the calibration poses are matched against a
-    /// view of themselves. `None` (the default): none. Absent from
-    /// manifests written before it existed, and when off.
+    /// view of themselves. On by default since issue 22 (`None`: none).
+    /// Absent from manifests written before it existed (off), and when
+    /// off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub keyframes: Option<KeyframeParams>,
     /// The fallback probe (issue #26, `robust::probe`): 0 (the default)
@@ -384,10 +386,10 @@ impl Default for RobustParams {
             min_anchored_frac: 0.3,
             aggregate: Aggregate::Trimmed(0.25),
             filter: Some(OneEuroParams::default()),
-            multi_reference: false,
-            fb_per_px: 0.0,
+            multi_reference: true,
+            fb_per_px: 0.05,
             chained: ChainedGuess::Predict,
-            keyframes: None,
+            keyframes: Some(KeyframeParams::default()),
             fallback_probe: 0,
         }
     }
@@ -398,11 +400,26 @@ fn is_zero(v: &f64) -> bool {
 }
 
 impl RobustParams {
-    /// The defaults with the `lk` guess: what manifests written before
-    /// `robust` (or its `chained`) existed ran.
+    /// What manifests written without `robust` ran: the defaults before
+    /// issue 26's guess and issue 22's references (the `lk` guess, the
+    /// neutral frame the only reference, a fixed tolerance).
     pub fn before_predict() -> Self {
         Self {
             chained: ChainedGuess::Lk,
+            ..Self::one_reference()
+        }
+    }
+
+    /// The default with the neutral frame its only reference (issue 22's
+    /// further references and keyframes off, the forward–backward
+    /// tolerance fixed): the `anchored` default before issue 22, kept for
+    /// the ablation and for the groups-per-core batch, which covers it
+    /// alone.
+    pub fn one_reference() -> Self {
+        Self {
+            multi_reference: false,
+            fb_per_px: 0.0,
+            keyframes: None,
             ..Self::default()
         }
     }

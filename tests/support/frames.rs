@@ -31,7 +31,7 @@ pub fn strict() -> RobustParams {
     RobustParams {
         fb_max_px: 0.02,
         min_anchored_frac: 0.6,
-        ..RobustParams::default()
+        ..RobustParams::one_reference()
     }
 }
 
