@@ -12,7 +12,17 @@
 mod support;
 
 use smg::tracking::accuracy::run_isometric;
+use smg::tracking::robust::RobustParams;
 use smg::tracking::TrackingParams;
+
+/// The anchored tracker before issue 22: the neutral frame its only
+/// reference, a fixed tolerance, no keyframes (`RobustParams::one_reference`).
+fn one_reference() -> TrackingParams {
+    TrackingParams {
+        robust: RobustParams::one_reference(),
+        ..TrackingParams::default()
+    }
+}
 
 #[test]
 fn every_pose_a_reference_cuts_the_fallback_on_the_contraction() {
@@ -21,8 +31,8 @@ fn every_pose_a_reference_cuts_the_fallback_on_the_contraction() {
     ) else {
         return;
     };
-    let one = run_isometric(&dir, &TrackingParams::default()).unwrap();
-    let mut p = TrackingParams::default();
+    let one = run_isometric(&dir, &one_reference()).unwrap();
+    let mut p = one_reference();
     p.robust.multi_reference = true;
     let multi = run_isometric(&dir, &p).unwrap();
     eprintln!("one reference: {one:?}");
@@ -83,7 +93,7 @@ fn keyframes_keep_twelve_points_in_use_on_the_real_recording() {
         return;
     };
     let base = || {
-        let mut p = TrackingParams::default();
+        let mut p = one_reference();
         p.robust.multi_reference = true;
         p.robust.fb_per_px = 0.05;
         p
@@ -134,6 +144,8 @@ fn keyframes_keep_twelve_points_in_use_on_the_real_recording() {
         got.push(f);
     }
     let (before, f) = (got[0], got[1]);
+    // What the anchored default is since issue 22.
+    assert_eq!(rows[1].1, TrackingParams::default(), "the default");
     assert!(before.min_points < 12, "{before:?}");
     assert!(f.min_points >= 12, "{f:?}");
     assert!(f.contraction_fallback * 10 < f.contraction_frames, "{f:?}");

@@ -76,14 +76,17 @@ fn roundtrip(frames: &[Mat], rp: &RobustParams, at: &[usize]) -> Seen {
             let back: AnchoredState = serde_json::from_str(&json).unwrap();
             assert_eq!(back, s.state, "frame {k}: the state through JSON");
             assert_eq!(s.state.previous_is_reference, k == 0);
-            saved.push((k, back, s.reference.to_mat().unwrap()));
+            let extra: Vec<Mat> = s.extra.iter().map(|g| g.to_mat().unwrap()).collect();
+            saved.push((k, back, s.reference.to_mat().unwrap(), extra));
         }
     }
     seen.refound = t.refound_total();
-    for (k, state, reference) in saved {
-        let mut r = AnchoredTracker::from_snapshot(
+    for (k, state, reference, extra) in saved {
+        // With the default's keyframes, the frames of those held then.
+        let mut r = AnchoredTracker::from_snapshot_with(
             &state,
             &reference,
+            &extra,
             (k > 0).then(|| &frames[k]),
             &lk,
             rp,
@@ -98,16 +101,19 @@ fn roundtrip(frames: &[Mat], rp: &RobustParams, at: &[usize]) -> Seen {
     seen
 }
 
-/// Default parameters, and stricter ones under which points fail the
-/// check, are re-found, and the tracker falls back: every path is covered.
+/// Default parameters (keyframes made and restored), and, on the one
+/// reference, stricter ones under which points fail the check, are
+/// re-found, and the tracker falls back: every path is covered.
 fn all_paths(frames: &[Mat], at: &[usize]) {
+    let s = roundtrip(frames, &RobustParams::default(), at);
+    eprintln!("the default: {s:?}");
     let mut total = Seen::default();
     for (fb, min, frac) in [(1.0, 4, 0.3), (0.02, 4, 0.9), (0.02, 1, 0.0), (1.0, 1, 0.0)] {
         let rp = RobustParams {
             fb_max_px: fb,
             min_anchored: min,
             min_anchored_frac: frac,
-            ..RobustParams::default()
+            ..RobustParams::one_reference()
         };
         let s = roundtrip(frames, &rp, at);
         eprintln!("fb_max_px {fb}, min_anchored {min}, min_anchored_frac {frac}: {s:?}");
@@ -185,6 +191,7 @@ fn a_restored_multi_reference_tracker_continues_exactly() {
     let rp = RobustParams {
         multi_reference: true,
         fb_per_px: 0.05,
+        keyframes: None,
         ..RobustParams::default()
     };
     // A first pass finds the frames furthest up and down.

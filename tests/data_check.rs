@@ -177,6 +177,16 @@ fn check_and_collect_real_and_damaged_sessions() {
         .unwrap();
     fs::remove_file(b2.join(&frames)).unwrap();
     fs::write(b2.join("notes.txt"), "x").unwrap();
+    // A recorded trial's further reference (a calibration pose's frame or
+    // a keyframe, `…_reference_<K>.png`) lost, and one that is not its.
+    let extra = fs::read_dir(&b2)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .find(|n| n.contains("place-BIC") && n.ends_with("_reference_1.png"))
+        .expect("the recorded demo's trials carry further references");
+    fs::remove_file(b2.join(&extra)).unwrap();
+    let foreign = extra.replace("_reference_1.png", "_reference_99.png");
+    fs::write(b2.join(&foreign), "x").unwrap();
     let host = fs::read_to_string("/proc/sys/kernel/hostname").unwrap();
     fs::write(
         b1.join(".lock"),
@@ -200,6 +210,8 @@ fn check_and_collect_real_and_damaged_sessions() {
         "sub-P01/ses-01: .lock: stale".to_string(),
         format!("sub-P02/ses-01: {frames}: missing (trials.csv line 3)"),
         "sub-P02/ses-01: notes.txt: no part of smg writes this".to_string(),
+        format!("sub-P02/ses-01: {extra}: missing (named by "),
+        format!("sub-P02/ses-01: {foreign}: no part of smg writes this"),
         "sub-P02/ses-01: protocol.toml: sha256 ".to_string(),
     ] {
         assert!(out.contains(&want), "no {want:?} in:\n{out}");

@@ -120,6 +120,9 @@ pub struct TrialFiles {
     pub video_index: bool,
     pub tracker: bool,
     pub reference: bool,
+    /// The further references' frames present (`<stem>_reference_<K>.png`,
+    /// `tracking.robust.multi_reference` and keyframes), by name.
+    pub extra_references: Vec<String>,
 }
 
 impl TrialFiles {
@@ -495,6 +498,9 @@ const TRIAL_SUFFIXES: &[&str] = &[
     CHECKSUMS_SUFFIX,
 ];
 
+/// Stands for a further reference's file in `list_entries`.
+const EXTRA_REFERENCE: &str = "_reference_<K>.png";
+
 type Entries = (Vec<TrialFiles>, Vec<String>, bool);
 
 fn list_entries(dir: &Path) -> Result<Entries, FolderError> {
@@ -526,11 +532,23 @@ fn list_entries(dir: &Path) -> Result<Entries, FolderError> {
         if name.starts_with('.') && name.ends_with(".tmp") {
             continue;
         }
-        let trial = TRIAL_SUFFIXES.iter().find_map(|suffix| {
-            let stem = name.strip_suffix(suffix)?;
-            let parsed = parse_frames_file_name(&format!("{stem}{FRAMES_SUFFIX}"))?;
-            Some((stem.to_string(), *suffix, parsed))
-        });
+        let trial = TRIAL_SUFFIXES
+            .iter()
+            .find_map(|suffix| {
+                let stem = name.strip_suffix(suffix)?;
+                let parsed = parse_frames_file_name(&format!("{stem}{FRAMES_SUFFIX}"))?;
+                Some((stem.to_string(), *suffix, parsed))
+            })
+            .or_else(|| {
+                // A further reference, `<stem>_reference_<K>.png`.
+                let (base, k) = name.strip_suffix(".png")?.rsplit_once('_')?;
+                let stem = base.strip_suffix("_reference")?;
+                if k.is_empty() || !k.bytes().all(|b| b.is_ascii_digit()) {
+                    return None;
+                }
+                let parsed = parse_frames_file_name(&format!("{stem}{FRAMES_SUFFIX}"))?;
+                Some((stem.to_string(), EXTRA_REFERENCE, parsed))
+            });
         let Some((stem, suffix, parsed)) = trial else {
             stray.push(name);
             continue;
@@ -543,6 +561,7 @@ fn list_entries(dir: &Path) -> Result<Entries, FolderError> {
             video_index: false,
             tracker: false,
             reference: false,
+            extra_references: Vec::new(),
         });
         match suffix {
             s if s == FRAMES_SUFFIX => t.frames = true,
@@ -550,10 +569,14 @@ fn list_entries(dir: &Path) -> Result<Entries, FolderError> {
             s if s == VIDEO_INDEX_SUFFIX => t.video_index = true,
             s if s == TRACKER_SUFFIX => t.tracker = true,
             s if s == CHECKSUMS_SUFFIX => {}
+            s if s == EXTRA_REFERENCE => t.extra_references.push(name),
             _ => t.reference = true,
         }
     }
     stray.sort();
+    for t in trials.values_mut() {
+        t.extra_references.sort();
+    }
     Ok((trials.into_values().collect(), stray, protocol_copy))
 }
 
