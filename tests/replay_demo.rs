@@ -595,9 +595,11 @@ fn replay_of_a_demo_with_every_pose_a_reference_reproduces_every_logged_cursor_v
             serde_json::from_slice(&std::fs::read(dir.join(&n.tracker)).unwrap()).unwrap();
         assert!(start.tracking.robust.multi_reference, "{f}");
         let a = start.anchored.as_ref().expect("the anchored state");
-        // Neutral, up and down: one further reference each.
-        assert_eq!(a.extra_reference_files.len(), 3, "{f}");
-        assert_eq!(a.tracker.extra_references.len(), 3, "{f}");
+        // Neutral, up and down: one further reference each (then the
+        // keyframes held at the trial's start, by default since issue 22).
+        let keys = a.tracker.keyframes;
+        assert_eq!(a.extra_reference_files.len(), 3 + keys, "{f}");
+        assert_eq!(a.tracker.extra_references.len(), 3 + keys, "{f}");
         for (file, pts) in a
             .extra_reference_files
             .iter()

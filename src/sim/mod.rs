@@ -85,11 +85,13 @@ pub struct DemoConfig {
     #[serde(default)]
     pub coupling: f64,
     /// `tracking.robust.multi_reference` (issue #22): every calibration
-    /// pose a reference of the `anchored` tracker.
+    /// pose a reference of the `anchored` tracker (on in its defaults
+    /// since; this turns it on where the parameters had it off).
     #[serde(default)]
     pub multi_reference: bool,
     /// `tracking.robust.keyframes` (issue #22): the `anchored` tracker's
-    /// online keyframes, with their default parameters.
+    /// online keyframes, with their default parameters (on in its
+    /// defaults since; this turns them on where they were off).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub keyframes: bool,
     /// The 2-DOF mapping, where not the tracker configuration's own.
