@@ -4,18 +4,50 @@
 //! the paper protocol reaches them ([`smg::sim::cohort::model_cohort`]);
 //! prints the per-segment and per-placement mean absolute errors to set
 //! against the paper's figures. `cargo run --release --example fit_cohort
-//! [-- SEED]` (the README's table: seed 1).
+//! [-- SEED] [--protocol PATH] [NAME=VALUE...]` (the README's table: seed
+//! 1, `protocols/paper.toml`); `NAME=VALUE` tries another value of one of
+//! the best participant's dynamics ([`smg::sim::cohort::Best`]'s fields,
+//! e.g. `step_reaction_s=0.4`), `PN.amp=X` member N's motion at a full
+//! pose and `PN.BIC=X` its motion range at a placement, without a rebuild.
 
 use smg::protocol::Protocol;
-use smg::sim::cohort::{linear_fit, model_cohort, PLACEMENTS};
+use smg::sim::cohort::{linear_fit, member_with, model_cohort_with, BEST, PLACEMENTS};
 
-fn main() {
-    let seed: u64 = std::env::args()
-        .nth(1)
-        .map_or(1, |s| s.parse().expect("seed"));
-    let protocol = Protocol::from_file("protocols/paper.toml").expect("paper.toml");
+fn main() -> anyhow::Result<()> {
+    let mut seed = 1u64;
+    let mut path = "protocols/paper.toml".to_string();
+    let mut best = BEST;
+    // (member, "amp" or a placement, value)
+    let mut rows: Vec<(usize, String, f64)> = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if a == "--protocol" {
+            path = args.next().expect("--protocol PATH");
+        } else if let Some((name, value)) = a.split_once('=') {
+            let value: f64 = value.parse()?;
+            match name.strip_prefix('P').and_then(|r| r.split_once('.')) {
+                Some((n, what)) => rows.push((n.parse()?, what.to_string(), value)),
+                None => best.set(name, value)?,
+            }
+        } else {
+            seed = a.parse()?;
+        }
+    }
+    let protocol = Protocol::from_file(&path)?;
     let traj = protocol.trajectory_1d(protocol.seed());
-    let cohort = model_cohort(&traj, seed);
+    let make = |n: usize, seed: u64| {
+        let mut m = member_with(&best, n, seed);
+        for (_, what, value) in rows.iter().filter(|(k, _, _)| *k == n) {
+            if what == "amp" {
+                m.amp_px = *value;
+            } else {
+                m.profile.placement_range.insert(what.clone(), *value);
+            }
+        }
+        m
+    };
+    let cohort = model_cohort_with(&make, &traj, seed);
+    println!("{path}; {best:?}; {rows:?}");
     println!("seed {seed}; mean mae % per segment | per placement | mean");
     let ids: Vec<&str> = cohort[0].segments.iter().map(|(s, _)| s.as_str()).collect();
     println!(
@@ -69,4 +101,5 @@ fn main() {
     );
     means.sort_by(|a, b| a.1.total_cmp(&b.1));
     println!("median participant: P{}", means[4].0);
+    Ok(())
 }

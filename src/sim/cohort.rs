@@ -69,7 +69,9 @@ struct Row {
 /// The fitted dynamics of the cohort's best participant (skill 1); a
 /// member of skill `k` has every delay, time constant, overshoot, noise,
 /// speed lag and fatigue times `k`, and `k` times the best's shortfall
-/// from perfect anticipation.
+/// from perfect anticipation; `placement_lag` and `speed_noise` are the
+/// same for all.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Best {
     pub reaction_s: f64,
     pub step_reaction_s: f64,
@@ -81,19 +83,50 @@ pub struct Best {
     pub speed_noise: f64,
     pub speed_lag: f64,
     pub fatigue_per_h: f64,
+    /// [`Profile::placement_lag`].
+    pub placement_lag: f64,
+    /// The spread of skill across the cohort: a member's skill factor is
+    /// `1 + skill_spread * (skill - 1)` (1: the table's own).
+    pub skill_spread: f64,
+}
+
+impl Best {
+    /// Sets the parameter named `name` (a field's name) to `value`, for the
+    /// fit's trials (`examples/fit_cohort`).
+    pub fn set(&mut self, name: &str, value: f64) -> anyhow::Result<()> {
+        let field = match name {
+            "reaction_s" => &mut self.reaction_s,
+            "step_reaction_s" => &mut self.step_reaction_s,
+            "time_constant_s" => &mut self.time_constant_s,
+            "anticipation" => &mut self.anticipation,
+            "overshoot" => &mut self.overshoot,
+            "noise" => &mut self.noise,
+            "tremor" => &mut self.tremor,
+            "speed_noise" => &mut self.speed_noise,
+            "speed_lag" => &mut self.speed_lag,
+            "fatigue_per_h" => &mut self.fatigue_per_h,
+            "placement_lag" => &mut self.placement_lag,
+            "skill_spread" => &mut self.skill_spread,
+            _ => anyhow::bail!("no cohort parameter {name:?}"),
+        };
+        *field = value;
+        Ok(())
+    }
 }
 
 pub const BEST: Best = Best {
     reaction_s: 0.22,
     step_reaction_s: 0.36,
-    time_constant_s: 0.08,
+    time_constant_s: 0.22,
     anticipation: 0.88,
     overshoot: 0.12,
-    noise: 0.03,
+    noise: 0.042,
     tremor: 0.012,
-    speed_noise: 0.3,
+    speed_noise: 1.2,
     speed_lag: 0.05,
     fatigue_per_h: 0.1,
+    placement_lag: 0.6,
+    skill_spread: 1.0,
 };
 
 /// The fitted cohort (README, "Simulated cohort": targets, method, seed).
@@ -117,9 +150,11 @@ pub const BEST: Best = Best {
 /// 2-DOF (figures 6 and 7): P3-P5's horizontal signal picks up 0.8-1.0 of
 /// the vertical one, so the up-and-left part of the workspace is out of
 /// reach and their traversals cover less of it than the SCI survivors';
-/// P6-P8 stop short horizontally (0.35-0.85 of the right pose), P8 least,
-/// so the letter U (0.2-0.8 across) is within her reach at SCM, her best
-/// placement, as the paper's best letter U was at SCM.
+/// P6-P8 stop short horizontally (0.35-0.78 of the right pose), P8 least:
+/// short of the workspace's right fifth, so her traversal covers less of it
+/// than any SCI survivor's (at 0.85 she covered as much as the least of
+/// them), yet the letter U (0.2-0.8 across) is all but within her reach at
+/// SCM, her best placement, as the paper's best letter U was at SCM.
 const ROWS: [Row; 9] = [
     // P1: SCI, C5-7 complete, more arm control than most.
     Row {
@@ -156,7 +191,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.05,
         placement_noise: [0.5, 1.1, 1.0, 1.05, 1.15, 1.2],
-        placement_range: [0.8, 0.5, 0.9, 1.0, 0.6, 0.5],
+        placement_range: [1.0, 0.5, 0.9, 1.0, 0.6, 0.5],
         weak: &[],
         amp_px: 11.0,
         coupling_2d: 0.9,
@@ -168,7 +203,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.0,
         placement_noise: [1.0, 1.2, 1.1, 0.5, 1.05, 1.1],
-        placement_range: [1.2, 0.6, 0.6, 0.7, 0.8, 0.6],
+        placement_range: [1.2, 0.6, 0.6, 1.1, 0.8, 0.6],
         weak: &[],
         amp_px: 12.0,
         coupling_2d: 0.8,
@@ -181,7 +216,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.1,
         placement_noise: [1.05, 1.15, 1.3, 1.1, 0.5, 1.0],
-        placement_range: [1.0, 0.7, 0.7, 0.9, 0.6, 0.8],
+        placement_range: [1.0, 0.7, 0.7, 0.9, 0.9, 0.8],
         weak: &[("TRA.prescribed", Weakness::Recalibrate(2))],
         amp_px: 10.0,
         coupling_2d: 1.0,
@@ -193,7 +228,7 @@ const ROWS: [Row; 9] = [
         cohort: "uninjured",
         skill: 1.05,
         placement_noise: [1.25, 1.2, 1.05, 1.0, 1.1, 0.5],
-        placement_range: [1.1, 0.5, 0.8, 0.9, 0.7, 0.9],
+        placement_range: [1.1, 0.5, 0.8, 0.9, 0.7, 1.1],
         weak: &[],
         amp_px: 11.0,
         coupling_2d: 0.0,
@@ -227,7 +262,7 @@ const ROWS: [Row; 9] = [
         weak: &[],
         amp_px: 11.0,
         coupling_2d: 0.0,
-        reach_2d: Some(0.85),
+        reach_2d: Some(0.78),
         placement_2d: "SCM",
     },
     // P9: SCI, old T4 complete and recent C7 partial; intact arms and
@@ -236,7 +271,7 @@ const ROWS: [Row; 9] = [
         cohort: "sci",
         skill: 1.1,
         placement_noise: [1.0, 1.1, 1.05, 1.4, 0.5, 1.0],
-        placement_range: [1.1, 0.12, 0.7, 0.9, 0.9, 0.9],
+        placement_range: [1.1, 0.12, 0.7, 0.9, 1.1, 0.9],
         weak: &[("DEL.prescribed", Weakness::Recalibrate(1))],
         amp_px: 10.0,
         coupling_2d: 0.0,
@@ -253,9 +288,19 @@ pub const MEDIAN: usize = 9;
 /// Member `number` (1..=9) of the paper-like cohort with `seed` driving
 /// its randomness (noise, the phantom, the investigator).
 pub fn member(number: usize, seed: u64) -> Member {
+    member_with(&BEST, number, seed)
+}
+
+/// Member `number` as [`member`] makes it, on the dynamics `best` instead
+/// of the fitted [`BEST`] (the fit's trials).
+pub fn member_with(best: &Best, number: usize, seed: u64) -> Member {
     assert!((1..=9).contains(&number), "cohort member {number}");
     let r = &ROWS[number - 1];
-    let k = r.skill;
+    let k = if best.skill_spread == 1.0 {
+        r.skill
+    } else {
+        1.0 + best.skill_spread * (r.skill - 1.0)
+    };
     let per = |v: &[f64; 6]| -> BTreeMap<String, f64> {
         PLACEMENTS
             .iter()
@@ -270,17 +315,18 @@ pub fn member(number: usize, seed: u64) -> Member {
         placement_2d: r.placement_2d,
         profile: Profile {
             name: format!("paper-P{number}"),
-            reaction_s: BEST.reaction_s * k,
-            time_constant_s: BEST.time_constant_s * k,
-            anticipation: (1.0 - (1.0 - BEST.anticipation) * k).clamp(0.0, 1.0),
-            overshoot: BEST.overshoot * k,
-            noise: BEST.noise * k,
-            tremor: BEST.tremor * k,
-            step_reaction_s: BEST.step_reaction_s * k,
-            speed_noise: BEST.speed_noise,
-            speed_lag: BEST.speed_lag * k,
-            fatigue_per_h: BEST.fatigue_per_h * k,
+            reaction_s: best.reaction_s * k,
+            time_constant_s: best.time_constant_s * k,
+            anticipation: (1.0 - (1.0 - best.anticipation) * k).clamp(0.0, 1.0),
+            overshoot: best.overshoot * k,
+            noise: best.noise * k,
+            tremor: best.tremor * k,
+            step_reaction_s: best.step_reaction_s * k,
+            speed_noise: best.speed_noise,
+            speed_lag: best.speed_lag * k,
+            fatigue_per_h: best.fatigue_per_h * k,
             placement_noise: per(&r.placement_noise),
+            placement_lag: best.placement_lag,
             placement_range: per(&r.placement_range),
             coupling_2d: r.coupling_2d,
             reach_2d: r.reach_2d,
@@ -404,9 +450,19 @@ pub struct ModelMember {
 /// placement), so fatigue counts; trial `j` of member `n` has its own
 /// seed from `seed`. The fit's figures (README, "Simulated cohort").
 pub fn model_cohort(trajectory: &Trajectory1d, seed: u64) -> Vec<ModelMember> {
+    model_cohort_with(&member, trajectory, seed)
+}
+
+/// [`model_cohort`] on the members `make(number, seed)` makes (the fit's
+/// trials: [`member_with`] and other motion ranges).
+pub fn model_cohort_with(
+    make: &dyn Fn(usize, u64) -> Member,
+    trajectory: &Trajectory1d,
+    seed: u64,
+) -> Vec<ModelMember> {
     (1..=9)
         .map(|n| {
-            let m = member(n, seed);
+            let m = make(n, seed);
             let ids: Vec<String> = trajectory.segments().iter().map(|s| s.id.clone()).collect();
             let mut seg = vec![0.0; ids.len()];
             let mut placements = Vec::new();

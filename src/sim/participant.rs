@@ -99,6 +99,14 @@ pub struct Profile {
     /// person's tissue at that placement serves; 1 where absent).
     #[serde(default)]
     pub placement_noise: BTreeMap<String, f64>,
+    /// How much of the placement's noise factor also slows this person's
+    /// control there: the reaction delays and the movement's time constant
+    /// are times `1 + placement_lag * (f - 1)`, `f` the `placement_noise`
+    /// factor (0: the placement changes only the noise, as before the
+    /// cohort's refit; paper fig. 3-4: a participant's best placement is
+    /// better on every segment, the rapid one included).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub placement_lag: f64,
     /// Placement → factor on the pose there: the size of the motions this
     /// person makes at that placement (1 where absent; the tissue motion at
     /// a full pose is the phantom's `amp` times this).
@@ -170,6 +178,7 @@ impl Profile {
             speed_lag: 0.0,
             fatigue_per_h: 0.0,
             placement_noise: BTreeMap::new(),
+            placement_lag: 0.0,
             placement_range: BTreeMap::new(),
             coupling_2d: 0.0,
             reach_2d: None,
@@ -197,6 +206,10 @@ impl Profile {
         };
         find(&format!("{placement}.{motion}")).or_else(|| find(placement))
     }
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// What the participant is trying to do.
@@ -508,9 +521,22 @@ impl Inner {
         1.0 + self.profile.fatigue_per_h * t.max(0.0) / 3600.0
     }
 
+    /// How much slower than elsewhere the participant's control is at
+    /// the placement on show (exactly 1 without `placement_lag`).
+    fn placement_slowing(&self) -> f64 {
+        let f = Profile::factor(&self.profile.placement_noise, self.placement.as_deref());
+        1.0 + self.profile.placement_lag * (f - 1.0)
+    }
+
+    /// Fatigue's and the placement's factor on the delays and the time
+    /// constant at session time `t`.
+    fn slowing(&self, t: f64) -> f64 {
+        self.fatigue(t) * self.placement_slowing()
+    }
+
     /// The reaction delay at session time `t`.
     fn reaction(&self, t: f64) -> f64 {
-        self.profile.reaction_s * self.fatigue(t)
+        self.profile.reaction_s * self.slowing(t)
     }
 
     /// Speed of the target shown at session time `t`, pose units per s
@@ -571,7 +597,7 @@ impl Inner {
         let anticipation = self.profile.anticipation.clamp(0.0, 1.0)
             / (1.0 + self.profile.speed_lag * self.target_speed(t - d));
         let seen_t = t - d * (1.0 - anticipation);
-        let d_step = d.max(self.profile.step_reaction_s * self.fatigue(t));
+        let d_step = d.max(self.profile.step_reaction_s * self.slowing(t));
         let Some(now) = self.target_at(seen_t) else {
             return seen_late;
         };
@@ -609,7 +635,7 @@ impl Inner {
         let dt = 0.05;
         let before = self.target_at(seen_t - dt).unwrap_or(now);
         // (and by the frame the display is behind)
-        let lag = self.profile.time_constant_s * self.fatigue(t) + 1.0 / 30.0;
+        let lag = self.profile.time_constant_s * self.slowing(t) + 1.0 / 30.0;
         let lead = anticipation * lag / dt;
         PhantomPose {
             p: now.p + lead * (now.p - before.p),
@@ -680,7 +706,7 @@ impl Inner {
             a * self.noise.1 + b * self.rng.normal(),
         );
         // First-order movement towards the aim.
-        let tau = self.profile.time_constant_s * self.fatigue(t);
+        let tau = self.profile.time_constant_s * self.slowing(t);
         let k = 1.0 - (-dt / tau.max(1e-3)).exp();
         self.pose.p += (aim.p + self.kick.0 - self.pose.p) * k;
         self.pose.q += (aim.q + self.kick.1 - self.pose.q) * k;
