@@ -48,13 +48,20 @@ fn the_fitted_cohort_reproduces_the_papers_section_v_figures() {
     let seg = |m: &smg::sim::cohort::ModelMember, id: &str| {
         pct(m.segments.iter().find(|(s, _)| s == id).unwrap().1)
     };
-    // Fig. 4 / V-A-3: the stair segment just over 2 % for the best (the
-    // tracker adds its own on the real pipeline; tolerance 1.2-3 %), the
-    // rapid segment about 10 % even for the best (7-13 %).
+    // Fig. 4 / V-A-3: the stair segment just over 2 % for the best
+    // (1.8-2.8 %), the rapid segment about 10 % even for the best (8.5-13
+    // %: the real pipeline's come out lower, README "Simulated cohort").
     let stair = seg(best, "stair");
-    assert!((1.2..=3.0).contains(&stair), "best stair {stair:.2} %");
+    assert!((1.8..=2.8).contains(&stair), "best stair {stair:.2} %");
     let rapid = seg(best, "rapid");
-    assert!((7.0..=13.0).contains(&rapid), "best rapid {rapid:.2} %");
+    assert!((8.5..=13.0).contains(&rapid), "best rapid {rapid:.2} %");
+    // The trial is the four equal segments' mean, so the best participant's
+    // average trial is well over 4 % (README: over (3 x 2 + 10) / 4); his
+    // best placement is under 4 % only because it is better on every
+    // segment, the rapid one included.
+    let trial = best.segments.iter().map(|(_, e)| pct(*e)).sum::<f64>() / 4.0;
+    let low = best.placements.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(trial > 4.0 && pct(low) < 4.0, "{trial:.2} {:.2}", pct(low));
     for m in &cohort {
         // Every participant's error grew with each segment.
         let e: Vec<f64> = m.segments.iter().map(|(_, e)| *e).collect();
@@ -144,6 +151,32 @@ fn the_fitted_cohort_reproduces_the_papers_section_v_figures() {
         worst.contains(&"TRA") && worst.contains(&"DEL"),
         "P7 worst {worst:?}"
     );
+}
+
+#[test]
+fn a_placements_noise_factor_slows_control_there_only_with_placement_lag() {
+    use smg::sim::cohort::model_trial;
+    use smg::sim::participant::Profile;
+    let protocol = Protocol::from_file(SHORT).unwrap();
+    let traj = protocol.trajectory_1d(protocol.seed());
+    // Noise-free, so what differs between placements is the dynamics.
+    let mut p = member(4, 1).profile;
+    p.noise = 0.0;
+    p.tremor = 0.0;
+    p.placement_noise = [("SCM".to_string(), 0.5)].into_iter().collect();
+    p.placement_range.clear();
+    p.placement_lag = 0.0;
+    let rapid = |p: &Profile, pl: &str| model_trial(p, pl, &traj, 0.0).segments[3].1;
+    assert_eq!(rapid(&p, "SCM"), rapid(&p, "BIC"));
+    p.placement_lag = 0.6;
+    let (good, other) = (rapid(&p, "SCM"), rapid(&p, "BIC"));
+    assert!(good < 0.9 * other, "SCM {good} BIC {other}");
+    // The fixed test profiles have none, and a profile without it is
+    // recorded as before (no new key in the demo's configuration note).
+    let skilled = serde_json::to_value(Profile::skilled(1)).unwrap();
+    assert!(skilled.get("placement_lag").is_none(), "{skilled}");
+    let back: Profile = serde_json::from_value(skilled).unwrap();
+    assert_eq!(back, Profile::skilled(1));
 }
 
 fn frames_files(dir: &Path) -> Vec<(String, Vec<u8>)> {

@@ -116,13 +116,13 @@ impl Best {
 
 pub const BEST: Best = Best {
     reaction_s: 0.22,
-    step_reaction_s: 0.36,
+    step_reaction_s: 0.42,
     time_constant_s: 0.22,
     anticipation: 0.88,
     overshoot: 0.12,
     noise: 0.042,
     tremor: 0.012,
-    speed_noise: 1.2,
+    speed_noise: 1.0,
     speed_lag: 0.05,
     fatigue_per_h: 0.1,
     placement_lag: 0.6,
