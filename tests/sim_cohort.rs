@@ -60,7 +60,11 @@ fn the_fitted_cohort_reproduces_the_papers_section_v_figures() {
     // best placement is under 4 % only because it is better on every
     // segment, the rapid one included.
     let trial = best.segments.iter().map(|(_, e)| pct(*e)).sum::<f64>() / 4.0;
-    let low = best.placements.iter().cloned().fold(f64::INFINITY, f64::min);
+    let low = best
+        .placements
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
     assert!(trial > 4.0 && pct(low) < 4.0, "{trial:.2} {:.2}", pct(low));
     for m in &cohort {
         // Every participant's error grew with each segment.

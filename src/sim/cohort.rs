@@ -66,7 +66,11 @@ struct Row {
     placement_2d: &'static str,
 }
 
-/// The fitted dynamics of the cohort's best participant (skill 1); a
+/// The fitted dynamics of the cohort's best participant (skill 1; README,
+/// "Simulated cohort": refitted in issue 25 so that the real pipeline's
+/// best lands near the paper's stair "just over 2 %" and rapid "≈10 %",
+/// which needs a best placement better on every segment: `placement_lag`);
+/// a
 /// member of skill `k` has every delay, time constant, overshoot, noise,
 /// speed lag and fatigue times `k`, and `k` times the best's shortfall
 /// from perfect anticipation; `placement_lag` and `speed_noise` are the
@@ -137,9 +141,12 @@ pub const BEST: Best = Best {
 ///
 /// Motion ranges (figure 5): chosen nearly independent of how well each
 /// placement goes (P7's painful shoulders still move the tissue; the best
-/// participant and the uninjured have somewhat larger motions), so the
-/// error falls only weakly with the up–down distance (model-only R² 0.048,
-/// the paper's 0.047). The three SCI survivors each have one placement of
+/// participant and the uninjured have somewhat larger motions, and since
+/// issue 25's refit the best placements of P3-P6 and P9 a little more:
+/// with a best placement better on every segment, the tiny-motion best
+/// placements below had made the relation vanish), so the error falls only
+/// weakly with the up–down distance (model-only R² 0.048, the paper's
+/// 0.047). The three SCI survivors each have one placement of
 /// tiny motion (P1 TRA, P2 SCM, P9 SCM: 0.12-0.13 of the full pose, 3-4 px
 /// between up and down in a 512 px image); for P1 and P2 it is their best
 /// placement, so some do well on 5 px or less. At the demo's 512 px the
