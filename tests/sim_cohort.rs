@@ -231,9 +231,11 @@ fn a_cohort_member_on_the_real_pipeline_keeps_the_profile_and_its_seed() {
         order.windows(2).all(|w| e(w[0]) < e(w[1])),
         "segments not in increasing error: {t:?}"
     );
-    // The rapid segment is the hardest by far, a few times the stair's,
-    // and the trial is under the paper's 5.5 %.
-    for s in ["mae_stair", "mae_slow_sine", "mae_fast_sine"] {
+    // The rapid segment is the hardest, a few times the stair's and the
+    // slow sine's (since issue 25's refit the fast sine is about two
+    // thirds of it: above, only under it), and the trial is under the
+    // paper's 5.5 %.
+    for s in ["mae_stair", "mae_slow_sine"] {
         assert!(e("mae_rapid") > 1.8 * e(s), "rapid vs {s}: {t:?}");
     }
     assert!((4.0..=14.0).contains(&e("mae_rapid")), "{t:?}");
