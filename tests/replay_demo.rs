@@ -612,28 +612,22 @@ fn replay_of_a_demo_with_every_pose_a_reference_reproduces_every_logged_cursor_v
     }
     assert_every_trial_matches_bit_for_bit(&dir);
 
-    // The further references are what the replay solves from: a trial's
-    // recording without them (as a recording made before checksums were
-    // kept, else each edit is damage) replays other cursor values.
+    // The further references are part of the recording: a trial whose
+    // reference frames are gone (as in a recording made before checksums
+    // were kept, else it is damage) is not replayed without them.
     let n = recording_names(&files[0]).unwrap();
-    let path = dir.join(&n.tracker);
-    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
-    let a = v["anchored"].as_object_mut().unwrap();
-    let extra = a.remove("extra_reference_files").unwrap();
-    a["tracker"]
-        .as_object_mut()
-        .unwrap()
-        .remove("extra_references")
-        .unwrap();
-    for f in extra.as_array().unwrap() {
-        std::fs::remove_file(dir.join(f.as_str().unwrap())).unwrap();
+    let start: TrackerStart =
+        serde_json::from_slice(&std::fs::read(dir.join(&n.tracker)).unwrap()).unwrap();
+    for f in &start.anchored.as_ref().unwrap().extra_reference_files {
+        std::fs::remove_file(dir.join(f)).unwrap();
     }
-    std::fs::write(&path, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
     std::fs::remove_file(dir.join(&n.checksums)).unwrap();
     let id = files[0].strip_suffix("_frames.csv").unwrap();
-    let replays = replay_session(&dir, None).unwrap();
-    let r = replays.iter().find(|r| r.id == id).unwrap();
-    assert_ne!(r.verdict, Verdict::Identical, "{}", r.summary());
+    let err = format!("{:#}", replay_session(&dir, None).unwrap_err());
+    eprintln!("without its further references: {err}");
+    assert!(err.contains(id), "{err}");
+    let first = &start.anchored.as_ref().unwrap().extra_reference_files[0];
+    assert!(err.contains(first.as_str()), "{err}");
 }
 
 #[test]

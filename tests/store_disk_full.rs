@@ -1,6 +1,6 @@
 //! A disk that fills during a trial stops the session cleanly (issue 15,
-//! storage): the real `smg demo` binary records the quick protocol into a
-//! 3 MB tmpfs (a real full disk, ENOSPC, in a private mount namespace made
+//! storage): the real `smg demo` binary records the quick protocol into
+//! an 8 MB tmpfs (a real full disk, ENOSPC, in a private mount namespace made
 //! by `unshare -rm`, so no privileges are needed), which fills during the
 //! first trial's recording. The run ends with one line that says the disk
 //! is full and how to continue; the trial is in `trials.csv` as
@@ -58,7 +58,7 @@ fn a_disk_that_fills_during_a_trial_stops_the_session_with_the_trial_marked() {
     // The files live only inside the namespace: copy them out before it
     // goes.
     let script = format!(
-        "mount -t tmpfs -o size=3m tmpfs '{mnt}' || exit 99; \
+        "mount -t tmpfs -o size=8m tmpfs '{mnt}' || exit 99; \
          '{smg}' demo --protocol protocols/quick.toml --headless --record --sessions '{mnt}'; \
          rc=$?; cp -a '{mnt}/.' '{copy}/'; exit $rc",
         mnt = mnt.display(),
