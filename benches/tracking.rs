@@ -36,6 +36,19 @@ fn frames(n: usize) -> Vec<opencv::core::Mat> {
         .collect()
 }
 
+/// One tracker's per-frame times (ms, each frame timed on its own): the
+/// median, p95 and p99 line.
+fn print_per_frame(name: &str, points: usize, mut v: Vec<f64>) {
+    v.sort_by(f64::total_cmp);
+    let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+    println!(
+        "{name}_track_frame_512_{points}pts per frame: median {:.3} ms, p95 {:.3} ms, p99 {:.3} ms (2000 frames, alternating)",
+        q(0.5),
+        q(0.95),
+        q(0.99)
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let fr = frames(64);
     let sel = select_points(
@@ -150,7 +163,7 @@ fn bench(c: &mut Criterion) {
         });
     }
     let [per_a, per_p, per_b, per_n, per_c, per_l1, per_pr] = per;
-    for (name, mut v) in [
+    for (name, v) in [
         ("anchored", per_a),
         ("paper", per_p),
         ("anchored-on-opencv-calls", per_b),
@@ -159,15 +172,7 @@ fn bench(c: &mut Criterion) {
         ("anchored-chain-L1", per_l1),
         ("anchored-predict", per_pr),
     ] {
-        v.sort_by(f64::total_cmp);
-        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
-        println!(
-            "{name}_track_frame_512_{}pts per frame: median {:.3} ms, p95 {:.3} ms, p99 {:.3} ms (2000 frames, alternating)",
-            sel.points.len(),
-            q(0.5),
-            q(0.95),
-            q(0.99)
-        );
+        print_per_frame(name, sel.points.len(), v);
     }
     let mut k = 0usize;
     c.bench_function(
@@ -331,16 +336,8 @@ fn bench_multi_reference(c: &mut Criterion) {
             per[j].push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
-    for ((name, _), mut v) in trackers.iter().zip(per) {
-        v.sort_by(f64::total_cmp);
-        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
-        println!(
-            "{name}_track_frame_512_{}pts per frame: median {:.3} ms, p95 {:.3} ms, p99 {:.3} ms (2000 frames, alternating)",
-            sel.points.len(),
-            q(0.5),
-            q(0.95),
-            q(0.99)
-        );
+    for ((name, _), v) in trackers.iter().zip(per) {
+        print_per_frame(name, sel.points.len(), v);
     }
     let mut k = 0usize;
     let t = &mut trackers[2].1;
