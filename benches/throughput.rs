@@ -8,10 +8,12 @@
 //! it for the next frame. Prints `rust NAME frames=N seconds=S fps=F` per
 //! data set (the best of `SMG_BENCH_PASSES` passes, default 7: the least
 //! disturbed by the machine), and `rust anchored-NAME ...` for the default
-//! `anchored` tracker on the same corners and frames, `rust
-//! anchored-lk-NAME ...` and `rust anchored-predict-NAME ...` for it with
-//! the chained guess made by LK and carried on from the last motion, and
-//! `anchored-lk-probe-NAME` and `anchored-predict-probe-NAME` for those
+//! `anchored` tracker on the same corners and frames (every calibration
+//! pose a reference and keyframes, since issue 22), `rust
+//! anchored-lk-NAME ...` and `rust anchored-predict-NAME ...` for the
+//! one-reference tracker it was before (`RobustParams::one_reference`)
+//! with the chained guess made by LK and carried on from the last motion,
+//! and `anchored-lk-probe-NAME` and `anchored-predict-probe-NAME` for those
 //! with the fallback probe (`fallback_probe` 3; all of which
 //! `scripts/bench-python` sets against the Python paper pipeline), then
 //! each stage's cost on one thread. Run by
@@ -85,14 +87,14 @@ fn one_pass_anchored(frames: &[Mat]) -> f64 {
     anchored_pass(frames, smg::tracking::TrackingParams::default())
 }
 
-/// As `one_pass_anchored`, with the chained guess made by LK on every
+/// The one-reference tracker with the chained guess made by LK on every
 /// level (`ChainedGuess::Lk`: three solves a frame).
 fn one_pass_lk(frames: &[Mat]) -> f64 {
     anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 0))
 }
 
-/// As `one_pass_anchored`, with the chained guess carried on from the last
-/// motion (`ChainedGuess::Predict`: two solves a frame, not three).
+/// The one-reference tracker with the chained guess carried on from the
+/// last motion (`ChainedGuess::Predict`: two solves a frame, not three).
 fn one_pass_predict(frames: &[Mat]) -> f64 {
     anchored_pass(
         frames,
@@ -114,12 +116,18 @@ fn one_pass_predict_probe(frames: &[Mat]) -> f64 {
     )
 }
 
-/// The default parameters with this chained guess and fallback probe.
+/// The one-reference tracker (`RobustParams::one_reference`, the default
+/// before issue 22, which the groups-per-core batch and the fallback probe
+/// cover) with this chained guess and fallback probe.
 fn with(chained: smg::tracking::robust::ChainedGuess, probe: u32) -> smg::tracking::TrackingParams {
-    let mut params = smg::tracking::TrackingParams::default();
-    params.robust.chained = chained;
-    params.robust.fallback_probe = probe;
-    params
+    smg::tracking::TrackingParams {
+        robust: smg::tracking::robust::RobustParams {
+            chained,
+            fallback_probe: probe,
+            ..smg::tracking::robust::RobustParams::one_reference()
+        },
+        ..smg::tracking::TrackingParams::default()
+    }
 }
 
 fn anchored_pass(frames: &[Mat], params: smg::tracking::TrackingParams) -> f64 {
