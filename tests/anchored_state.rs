@@ -44,6 +44,36 @@ fn out(t: &AnchoredTracker) -> Out {
     }
 }
 
+/// The tracker rebuilt from `state` (saved after frame `k`, with its
+/// reference frame and further references' frames) gives `outs[k]` and then,
+/// frame by frame, every later output of the tracker it was saved from.
+#[allow(clippy::too_many_arguments)]
+fn assert_continues(
+    frames: &[Mat],
+    outs: &[Out],
+    k: usize,
+    state: &AnchoredState,
+    reference: &Mat,
+    extra: &[Mat],
+    lk: &LkParams,
+    rp: &RobustParams,
+) {
+    let mut r = AnchoredTracker::from_snapshot_with(
+        state,
+        reference,
+        extra,
+        (k > 0).then(|| &frames[k]),
+        lk,
+        rp,
+    )
+    .unwrap();
+    assert_eq!(out(&r), outs[k], "restored at frame {k}");
+    for j in k + 1..frames.len() {
+        r.track(&frames[j]).unwrap();
+        assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
+    }
+}
+
 /// What the paths of the tracker did over the whole run.
 #[derive(Debug, Default)]
 struct Seen {
@@ -83,20 +113,7 @@ fn roundtrip(frames: &[Mat], rp: &RobustParams, at: &[usize]) -> Seen {
     seen.refound = t.refound_total();
     for (k, state, reference, extra) in saved {
         // With the default's keyframes, the frames of those held then.
-        let mut r = AnchoredTracker::from_snapshot_with(
-            &state,
-            &reference,
-            &extra,
-            (k > 0).then(|| &frames[k]),
-            &lk,
-            rp,
-        )
-        .unwrap();
-        assert_eq!(out(&r), outs[k], "restored at frame {k}");
-        for j in k + 1..frames.len() {
-            r.track(&frames[j]).unwrap();
-            assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
-        }
+        assert_continues(frames, &outs, k, &state, &reference, &extra, &lk, rp);
     }
     seen
 }
@@ -241,20 +258,7 @@ fn a_restored_multi_reference_tracker_continues_exactly() {
         }
     }
     for (k, state, extra_back) in &saved {
-        let mut r = AnchoredTracker::from_snapshot_with(
-            state,
-            &frames[0],
-            extra_back,
-            Some(&frames[*k]),
-            &lk,
-            &rp,
-        )
-        .unwrap();
-        assert_eq!(out(&r), outs[*k], "restored at frame {k}");
-        for j in k + 1..frames.len() {
-            r.track(&frames[j]).unwrap();
-            assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
-        }
+        assert_continues(&frames, &outs, *k, state, &frames[0], extra_back, &lk, &rp);
     }
     // The references matter: restored without them, the tracker differs.
     let (k, state, extra_back) = &saved[1];
@@ -440,20 +444,7 @@ fn a_restored_keyframe_tracker_continues_exactly() {
     assert_eq!(most, 2, "keyframes held at most");
     assert!(saved.iter().any(|s| s.1.keyframes > 0));
     for (k, state, extra_back) in &saved {
-        let mut r = AnchoredTracker::from_snapshot_with(
-            state,
-            &frames[0],
-            extra_back,
-            Some(&frames[*k]),
-            &lk,
-            &rp,
-        )
-        .unwrap();
-        assert_eq!(out(&r), outs[*k], "restored at frame {k}");
-        for j in k + 1..frames.len() {
-            r.track(&frames[j]).unwrap();
-            assert_eq!(out(&r), outs[j], "restored at frame {k}, frame {j}");
-        }
+        assert_continues(&frames, &outs, *k, state, &frames[0], extra_back, &lk, &rp);
     }
     // Restored without its keyframes, the tracker differs.
     let (k, state, extra_back) = saved.iter().find(|s| s.1.keyframes > 0).unwrap();

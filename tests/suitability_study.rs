@@ -36,17 +36,6 @@ fn poor_readouts_come_before_bad_trials_and_a_good_one_before_a_good_trial() {
     }
 }
 
-/// The thresholds as first set by hand (before the study).
-fn hand_set() -> SuitabilityParams {
-    SuitabilityParams {
-        points_good: 15,
-        amplitude_poor_px: 2.0,
-        amplitude_good_px: 5.0,
-        coherence_poor: 0.6,
-        ..SuitabilityParams::default()
-    }
-}
-
 #[test]
 #[ignore = "about 5 minutes: the README's calibration figures"]
 fn the_readout_over_many_placements() {
@@ -83,7 +72,7 @@ fn study(placements: &[smg::tracking::accuracy::Scenario]) {
     let old: Vec<_> = rows
         .iter()
         .map(|r| StudyRow {
-            readout: rejudge(&r.readout, &hand_set()),
+            readout: rejudge(&r.readout, &SuitabilityParams::hand_set()),
             ..r.clone()
         })
         .collect();

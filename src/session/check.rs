@@ -256,32 +256,26 @@ fn check_recording(f: &SessionFolder, tf: &super::folder::TrialFiles, p: &mut Ve
             ));
         }
     }
-    let mut listed: Vec<String> = Vec::new();
     if tf.tracker {
         match f.tracker(&tf.tracker_file()) {
             Err(d) => p.push(d.to_string()),
             Ok(t) => {
-                listed = t
+                // The further references (every calibration pose,
+                // keyframes): each file the tracker file names is there,
+                // and no other.
+                let listed = t
                     .anchored
                     .map(|a| a.extra_reference_files)
                     .unwrap_or_default();
-            }
-        }
-    }
-    // The further references (every calibration pose, keyframes): each
-    // file the tracker file names is there, and no other.
-    for name in &listed {
-        if !tf.extra_references.contains(name) {
-            p.push(format!(
-                "{name}: missing (named by {}; `smg replay` cannot restore the tracker)",
-                tf.tracker_file()
-            ));
-        }
-    }
-    if tf.tracker {
-        for name in &tf.extra_references {
-            if !listed.contains(name) {
-                p.push(format!("{name}: no part of smg writes this"));
+                for name in listed.iter().filter(|n| !tf.extra_references.contains(n)) {
+                    p.push(format!(
+                        "{name}: missing (named by {}; `smg replay` cannot restore the tracker)",
+                        tf.tracker_file()
+                    ));
+                }
+                for name in tf.extra_references.iter().filter(|n| !listed.contains(n)) {
+                    p.push(format!("{name}: no part of smg writes this"));
+                }
             }
         }
     }

@@ -462,27 +462,10 @@ impl AnchoredTracker {
         };
         let g: Vec<Point2f> = idx.iter().map(|&i| guess[i]).collect();
         let (a, st_a) = Self::solve(&mut self.work, cfg, frame, cur, &pts, Some(&g))?;
-        let (w, h) = (self.size.width as f32, self.size.height as f32);
-        let inside = |q: Point2f| {
-            q.x.is_finite()
-                && q.y.is_finite()
-                && q.x >= 0.0
-                && q.y >= 0.0
-                && q.x <= w - 1.0
-                && q.y <= h - 1.0
-        };
-        let fwd = forward_passed(&a, &st_a, inside);
+        let size = self.size;
+        let fwd = forward_passed(&a, &st_a, |q| inside_image(size, q));
         let b = Self::backward(&mut self.work, cfg, cur, frame, &a, &fwd)?;
-        Ok((0..a.len())
-            .map(|k| {
-                let (ak, rk) = (a[k], pts[k]);
-                let pass = b[k].is_some_and(|bk| {
-                    let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
-                    fb.is_finite() && fb <= self.rp.fb_tolerance(rk, ak)
-                });
-                pass.then(|| Point::new(ak.x as f64, ak.y as f64))
-            })
-            .collect())
+        Ok(fb_checked(&self.rp, &pts, &a, &b))
     }
 
     /// The backward check's solve from `cur` to `frame` for the points
@@ -705,13 +688,7 @@ impl AnchoredTracker {
     }
 
     fn inside(&self, q: Point2f) -> bool {
-        let (w, h) = (self.size.width as f32, self.size.height as f32);
-        q.x.is_finite()
-            && q.y.is_finite()
-            && q.x >= 0.0
-            && q.y >= 0.0
-            && q.x <= w - 1.0
-            && q.y <= h - 1.0
+        inside_image(self.size, q)
     }
 
     /// Anchored track from the reference starting at `guess`, with the
@@ -732,16 +709,7 @@ impl AnchoredTracker {
         )?;
         let fwd = forward_passed(&a, &st_a, |q| self.inside(q));
         let b = Self::backward(&mut self.work, cfg, cur, &self.reference_frame, &a, &fwd)?;
-        let mut out = Vec::with_capacity(a.len());
-        for i in 0..a.len() {
-            let (ai, r) = (a[i], self.ref_pts[i]);
-            let pass = b[i].is_some_and(|bi| {
-                let fb = ((bi.x - r.x).powi(2) + (bi.y - r.y).powi(2)).sqrt() as f64;
-                fb.is_finite() && fb <= self.rp.fb_tolerance(r, ai)
-            });
-            out.push(pass.then(|| Point::new(ai.x as f64, ai.y as f64)));
-        }
-        Ok(out)
+        Ok(fb_checked(&self.rp, &self.ref_pts, &a, &b))
     }
 
     /// As `track`, with the frame's pyramid built by `lk::build_pyramid_for`
@@ -914,6 +882,39 @@ impl AnchoredTracker {
 /// back (`AnchoredTracker::backward`, `groups`).
 fn forward_passed(a: &[Point2f], st: &[bool], inside: impl Fn(Point2f) -> bool) -> Vec<usize> {
     (0..a.len()).filter(|&k| st[k] && inside(a[k])).collect()
+}
+
+/// Whether `q` is a position inside an image of `size` (finite, within
+/// the first and the last pixel's centre).
+fn inside_image(size: Size, q: Point2f) -> bool {
+    let (w, h) = (size.width as f32, size.height as f32);
+    q.x.is_finite()
+        && q.y.is_finite()
+        && q.x >= 0.0
+        && q.y >= 0.0
+        && q.x <= w - 1.0
+        && q.y <= h - 1.0
+}
+
+/// The forward–backward check (step 3): per point solved from `from[k]`
+/// to `a[k]` and back to `b[k]` (`None`: not solved back, or lost), the
+/// position if it came back within the tolerance.
+fn fb_checked(
+    rp: &RobustParams,
+    from: &[Point2f],
+    a: &[Point2f],
+    b: &[Option<Point2f>],
+) -> Vec<Option<Point>> {
+    (0..a.len())
+        .map(|k| {
+            let (ak, rk) = (a[k], from[k]);
+            let pass = b[k].is_some_and(|bk| {
+                let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
+                fb.is_finite() && fb <= rp.fb_tolerance(rk, ak)
+            });
+            pass.then(|| Point::new(ak.x as f64, ak.y as f64))
+        })
+        .collect()
 }
 
 /// The levels a solve from `from` to `to` uses (`max_levels` at most).
@@ -1144,7 +1145,7 @@ impl AnchoredTracker {
                 motion: (self.rp.chained == ChainedGuess::Predict)
                     .then(|| self.motion.iter().map(|p| [F64(p.x), F64(p.y)]).collect()),
                 extra_references: self.saved_references(),
-                keyframes: self.extra.iter().filter(|r| r.keyframe).count(),
+                keyframes: self.keyframes(),
             },
             extra: self.extra.iter().map(|r| r.gray.clone()).collect(),
         }

@@ -114,6 +114,22 @@ impl Default for SuitabilityParams {
     }
 }
 
+impl SuitabilityParams {
+    /// The thresholds as first set by hand, before issue 20's study
+    /// (`suitability_study`) calibrated the defaults: the baseline the
+    /// study's figures are set against, and what the verdict's unit tests
+    /// were written for.
+    pub fn hand_set() -> Self {
+        Self {
+            points_good: 15,
+            amplitude_poor_px: 2.0,
+            amplitude_good_px: 5.0,
+            coherence_poor: 0.6,
+            ..Self::default()
+        }
+    }
+}
+
 /// The verdict, worst last.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -990,18 +1006,8 @@ impl Probe {
 mod tests {
     use super::*;
 
-    /// The thresholds these tests were written for (before the study
-    /// calibrated the defaults): they test the verdict's logic, not the
-    /// calibrated values.
-    fn hand_set() -> SuitabilityParams {
-        SuitabilityParams {
-            points_good: 15,
-            amplitude_poor_px: 2.0,
-            amplitude_good_px: 5.0,
-            coherence_poor: 0.6,
-            ..SuitabilityParams::default()
-        }
-    }
+    // The verdict's logic is tested on `SuitabilityParams::hand_set`, the
+    // thresholds these tests were written for, not on the calibrated ones.
 
     /// A deterministic noise source for the tests' jitter.
     struct Lcg(u64);
@@ -1071,7 +1077,7 @@ mod tests {
             |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
             |_, _| false,
         );
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert_eq!(r.verdict, Verdict::Good, "{r:?}");
         assert_eq!(r.reason, None);
         assert_eq!(r.points_trackable, 24);
@@ -1094,7 +1100,7 @@ mod tests {
             |_, k| Point::new(0.0, 1.0 * wave(k)),
             |_, _| false,
         );
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Motion), "{r:?}");
         assert!(r.snr < 10.0, "{r:?}");
@@ -1112,7 +1118,7 @@ mod tests {
             |_, k| Point::new(0.0, 1.0 * wave(k)),
             |i, k| i >= 4 && k % 3 != 0,
         );
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert_eq!(r.points_trackable, 4);
         assert_eq!(
             (r.verdict, r.reason),
@@ -1142,7 +1148,7 @@ mod tests {
             |i, k| Point::new(0.0, 10.0 * wave(k)) + slid(i, k),
             |_, _| false,
         );
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert_eq!(r.points_trackable, 24, "{r:?}");
         assert!((r.sliding_share - 1.0 / 3.0).abs() < 1e-9, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Sliding), "{r:?}");
@@ -1156,7 +1162,10 @@ mod tests {
             |_, k| Point::new(0.0, 10.0 * wave(k)),
             |_, _| false,
         );
-        assert_eq!(assess(&obs, &hand_set()).sliding_share, 0.0);
+        assert_eq!(
+            assess(&obs, &SuitabilityParams::hand_set()).sliding_share,
+            0.0
+        );
     }
 
     #[test]
@@ -1173,7 +1182,7 @@ mod tests {
             },
             |_, _| false,
         );
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert!(r.coherence < 0.6, "{r:?}");
         // Their common motion is small too, and motion comes first.
         assert!(r.amplitude_px < 2.0, "{r:?}");
@@ -1193,7 +1202,7 @@ mod tests {
             },
             |_, _| false,
         );
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert!(r.amplitude_px >= 5.0, "{r:?}");
         assert!(r.coherence < 0.85, "{r:?}");
         assert_eq!(r.reason, Some(Reason::Coherence), "{r:?}");
@@ -1212,7 +1221,7 @@ mod tests {
             |_, k| Point::new(8.0 * right(k), 8.0 * up(k)),
             |_, _| false,
         );
-        let r = assess(&distinct, &hand_set());
+        let r = assess(&distinct, &SuitabilityParams::hand_set());
         assert_eq!(r.verdict, Verdict::Good, "{r:?}");
         let sep = r.separability.unwrap();
         assert!(sep > 0.35, "{r:?}");
@@ -1225,7 +1234,7 @@ mod tests {
             |_, k| Point::new(0.0, 8.0 * up(k) + 8.0 * right(k)),
             |_, _| false,
         );
-        let r = assess(&alike, &hand_set());
+        let r = assess(&alike, &SuitabilityParams::hand_set());
         assert!(r.separability.unwrap() < 0.1, "{r:?}");
         assert_eq!(
             (r.verdict, r.reason),
@@ -1235,14 +1244,27 @@ mod tests {
 
     #[test]
     fn no_frames_or_no_points_is_poor_not_a_panic() {
-        let r = assess(&Observation::default(), &hand_set());
+        let r = assess(&Observation::default(), &SuitabilityParams::hand_set());
         assert_eq!(
             (r.verdict, r.reason),
             (Verdict::Poor, Some(Reason::Features))
         );
         let obs = observe(24, 2, 1, 0.05, |_, _| Point::zeros(), |_, _| false);
-        let r = assess(&obs, &hand_set());
+        let r = assess(&obs, &SuitabilityParams::hand_set());
         assert_eq!(r.verdict, Verdict::Poor, "{r:?}");
+    }
+
+    /// 24 points moving together, 300 frames: what the live readout tests
+    /// feed frame by frame.
+    fn moving_placement() -> Observation {
+        observe(
+            24,
+            300,
+            1,
+            0.05,
+            |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
+            |_, _| false,
+        )
     }
 
     /// The live readout fed frame by frame gives what `assess` gives on the
@@ -1251,15 +1273,8 @@ mod tests {
     /// that stops moving reads poor again once its motion leaves the window.
     #[test]
     fn the_live_readout_is_the_assessment_of_its_window() {
-        let moving = observe(
-            24,
-            300,
-            1,
-            0.05,
-            |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
-            |_, _| false,
-        );
-        let params = hand_set();
+        let moving = moving_placement();
+        let params = SuitabilityParams::hand_set();
         let mut live = LiveReadout::new(
             moving.reference.clone(),
             moving.corner_quality.clone(),
@@ -1308,15 +1323,8 @@ mod tests {
     /// caller's thread whatever the worker is doing.
     #[test]
     fn the_worker_assesses_the_same_windows_off_the_thread() {
-        let moving = observe(
-            24,
-            300,
-            1,
-            0.05,
-            |i, k| Point::new(0.0, (8.0 + 0.2 * i as f64) * wave(k)),
-            |_, _| false,
-        );
-        let params = hand_set();
+        let moving = moving_placement();
+        let params = SuitabilityParams::hand_set();
         let worker = AssessWorker::spawn().unwrap();
         let start = || {
             LiveReadout::new(

@@ -41,8 +41,9 @@ use opencv::core::{Mat, Point2f, Size, TermCriteria, Vector};
 use super::super::lk::build_pyramid_for;
 use super::super::params::LkParams;
 use super::{
-    forward_passed, lkflow, neighbour_guess, pf, probe, pt, solve_derived, solve_levels_of,
-    AnchoredTracker, ChainedGuess, Frame, FrameStats, RobustParams, Solver, Work,
+    fb_checked, forward_passed, inside_image, lkflow, neighbour_guess, pf, probe, pt,
+    solve_derived, solve_levels_of, AnchoredTracker, ChainedGuess, Frame, FrameStats, RobustParams,
+    Solver, Work,
 };
 use crate::tracking::lk::BatchFrame;
 use crate::tracking::mapping::Point;
@@ -96,13 +97,7 @@ impl Shared<'_> {
 
     /// As `AnchoredTracker::inside`.
     fn inside(&self, q: Point2f) -> bool {
-        let (w, h) = (self.size.width as f32, self.size.height as f32);
-        q.x.is_finite()
-            && q.y.is_finite()
-            && q.x >= 0.0
-            && q.y >= 0.0
-            && q.x <= w - 1.0
-            && q.y <= h - 1.0
+        inside_image(self.size, q)
     }
 }
 
@@ -243,16 +238,7 @@ impl Group {
                 b[k] = st_b[j].then_some(bb[j]);
             }
         }
-        Ok((0..a.len())
-            .map(|k| {
-                let (ak, rk) = (a[k], pts[k]);
-                let pass = b[k].is_some_and(|bk| {
-                    let fb = ((bk.x - rk.x).powi(2) + (bk.y - rk.y).powi(2)).sqrt() as f64;
-                    fb.is_finite() && fb <= sh.rp.fb_tolerance(rk, ak)
-                });
-                pass.then(|| Point::new(ak.x as f64, ak.y as f64))
-            })
-            .collect())
+        Ok(fb_checked(sh.rp, &pts, &a, &b))
     }
 }
 
@@ -428,6 +414,38 @@ impl AnchoredTracker {
                 }
                 Ok(replies)
             };
+            // The points `pick` takes solved again from the reference, each
+            // from `guess`, every group for its own on its thread: per point
+            // solved, its index and the position if it passed.
+            let refind = |local: &mut Group,
+                          pick: &dyn Fn(usize) -> bool,
+                          guess: &dyn Fn(usize) -> Point2f|
+             -> opencv::Result<Vec<(usize, Option<Point>)>> {
+                let mut per: Vec<Option<(Vec<usize>, Vec<Point2f>)>> = ranges
+                    .iter()
+                    .map(|r| {
+                        Some(
+                            r.clone()
+                                .filter(|&i| pick(i))
+                                .map(|i| (i - r.start, guess(i)))
+                                .unzip(),
+                        )
+                    })
+                    .collect();
+                let replies = ask(
+                    local,
+                    Box::new(|g| {
+                        let (idx, guess) = per[g].take()?;
+                        (!idx.is_empty()).then_some(Cmd::Refind { idx, guess })
+                    }),
+                )?;
+                let mut got = Vec::new();
+                for (g, reply) in replies.into_iter().enumerate() {
+                    let Some((_, again)) = reply else { continue };
+                    got.extend(ranges[g].clone().filter(|&i| pick(i)).zip(again));
+                }
+                Ok(got)
+            };
             for _ in frames {
                 let pyr = pyr_rx.recv().map_err(|_| {
                     opencv::Error::new(opencv::core::StsError, "pyramid thread ended early")
@@ -472,30 +490,9 @@ impl AnchoredTracker {
                             (None, Some(p)) => p[i],
                             (None, None) => unreachable!("one of the two is made"),
                         };
-                        let mut per: Vec<Option<(Vec<usize>, Vec<Point2f>)>> = ranges
-                            .iter()
-                            .map(|r| {
-                                Some(
-                                    r.clone()
-                                        .filter(|&i| !probe::probed(i, k))
-                                        .map(|i| (i - r.start, guess_of(i)))
-                                        .unzip(),
-                                )
-                            })
-                            .collect();
-                        let replies = ask(
-                            &mut local,
-                            Box::new(|g| {
-                                let (idx, guess) = per[g].take()?;
-                                (!idx.is_empty()).then_some(Cmd::Refind { idx, guess })
-                            }),
-                        )?;
-                        for (g, reply) in replies.into_iter().enumerate() {
-                            let Some((_, got)) = reply else { continue };
-                            let rest = ranges[g].clone().filter(|&i| !probe::probed(i, k));
-                            for (i, a) in rest.zip(got) {
-                                acc[i] = a;
-                            }
+                        let rest = |i: usize| !probe::probed(i, k);
+                        for (i, a) in refind(&mut local, &rest, &guess_of)? {
+                            acc[i] = a;
                         }
                     } else {
                         sent_back = true;
@@ -506,32 +503,12 @@ impl AnchoredTracker {
                 let passed = acc.iter().flatten().count();
                 if rp.refind && !sent_back && passed >= rp.min_anchored && passed < n {
                     let sigma = rp.neighbour_sigma_px;
-                    let per: Vec<(Vec<usize>, Vec<Point2f>)> = ranges
-                        .iter()
-                        .map(|r| {
-                            r.clone()
-                                .filter(|&i| acc[i].is_none())
-                                .map(|i| (i - r.start, pf(neighbour_guess(&refs, &acc, i, sigma))))
-                                .unzip()
-                        })
-                        .collect();
-                    let mut per = per.into_iter().map(Some).collect::<Vec<_>>();
-                    let replies = ask(
-                        &mut local,
-                        Box::new(|g| {
-                            let (idx, guess) = per[g].take()?;
-                            (!idx.is_empty()).then_some(Cmd::Refind { idx, guess })
-                        }),
-                    )?;
-                    for (g, reply) in replies.into_iter().enumerate() {
-                        let Some((_, again)) = reply else { continue };
-                        let r = ranges[g].clone();
-                        let failed = r.filter(|&i| acc[i].is_none()).collect::<Vec<_>>();
-                        for (i, a) in failed.into_iter().zip(again) {
-                            if a.is_some() {
-                                acc[i] = a;
-                                refound[i] = true;
-                            }
+                    let failed = |i: usize| acc[i].is_none();
+                    let guess = |i: usize| pf(neighbour_guess(&refs, &acc, i, sigma));
+                    for (i, a) in refind(&mut local, &failed, &guess)? {
+                        if a.is_some() {
+                            acc[i] = a;
+                            refound[i] = true;
                         }
                     }
                 }

@@ -65,7 +65,7 @@ impl AnchoredTracker {
         }
         let image = cur.imgs[0].try_clone()?;
         let pts = acc.iter().map(|a| a.map(pf)).collect();
-        if self.extra.iter().filter(|r| r.keyframe).count() >= kp.ring {
+        if self.keyframes() >= kp.ring {
             if let Some(oldest) = self.extra.iter().position(|r| r.keyframe) {
                 self.extra.remove(oldest);
             }
