@@ -10,18 +10,18 @@
 //! disturbed by the machine), and `rust anchored-NAME ...` for the default
 //! `anchored` tracker on the same corners and frames (every calibration
 //! pose a reference and keyframes, since issue 22), `rust
-//! anchored-lk-NAME ...` and `rust anchored-predict-NAME ...` for the
-//! one-reference tracker it was before (`RobustParams::one_reference`)
-//! with the chained guess made by LK and carried on from the last motion,
-//! and `anchored-lk-probe-NAME` and `anchored-predict-probe-NAME` for those
-//! with the fallback probe (`fallback_probe` 3; all of which
-//! `scripts/bench-python` sets against the Python paper pipeline), then
-//! each stage's cost on one thread. Run by
-//! `scripts/bench-python`, or alone with `cargo bench --bench throughput`
-//! (`SMG_BENCH_SEQUENTIAL=1`: frame by frame, as a live session tracks;
-//! `SMG_BENCH_STAGED=1`: one pyramid thread and one tracking thread;
-//! `SMG_BENCH_GROUPS=N`: the batch with the points in N groups, where the
-//! default takes one group per core).
+//! anchored-probe-NAME ...` for it with the fallback probe
+//! (`fallback_probe` 5), `rust anchored-lk-NAME ...` and `rust
+//! anchored-predict-NAME ...` for the one-reference tracker it was before
+//! (`RobustParams::one_reference`) with the chained guess made by LK and
+//! carried on from the last motion (all of which `scripts/bench-python`
+//! sets against the Python paper pipeline), then each stage's cost on one
+//! thread. Run by `scripts/bench-python`, or alone with `cargo bench
+//! --bench throughput` (`SMG_BENCH_SEQUENTIAL=1`: frame by frame on one
+//! thread, as a live session tracks; `SMG_BENCH_STAGED=1`: one pyramid
+//! thread and one tracking thread, the solves unsplit; `SMG_BENCH_GROUPS=N`:
+//! the paper's tracker with its points in N groups, where the default takes
+//! one group per core).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -79,16 +79,26 @@ fn corners(first: &Mat) -> Vec<Point> {
 }
 
 /// The default `anchored` tracker on the same corners, as `smg track`
-/// runs it in a batch (`pipeline::track_frames`: the points in one group
-/// per core, `AnchoredTracker::track_batch`, and a pyramid thread), frame
-/// by frame with `SMG_BENCH_SEQUENTIAL`, or on one pyramid thread and one
-/// tracking thread (as before the groups) with `SMG_BENCH_STAGED`.
+/// runs it in a batch (`pipeline::track_frames`: frame by frame in a pool
+/// of one thread per core, the next frame's pyramid and the pieces of each
+/// solve on whichever is free), frame by frame on one thread with
+/// `SMG_BENCH_SEQUENTIAL`, or on one pyramid thread and one tracking thread
+/// (as before issue 26's split solves) with `SMG_BENCH_STAGED`.
 fn one_pass_anchored(frames: &[Mat]) -> f64 {
     anchored_pass(frames, smg::tracking::TrackingParams::default())
 }
 
+/// The default with the fallback probe (`fallback_probe` 5: while the last
+/// frame fell back, every fifth point first).
+fn one_pass_probe(frames: &[Mat]) -> f64 {
+    let mut p = smg::tracking::TrackingParams::default();
+    p.robust.fallback_probe = 5;
+    anchored_pass(frames, p)
+}
+
 /// The one-reference tracker with the chained guess made by LK on every
-/// level (`ChainedGuess::Lk`: three solves a frame).
+/// level (`ChainedGuess::Lk`: three solves a frame; the default before
+/// issues 22 and 26).
 fn one_pass_lk(frames: &[Mat]) -> f64 {
     anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 0))
 }
@@ -102,23 +112,8 @@ fn one_pass_predict(frames: &[Mat]) -> f64 {
     )
 }
 
-/// `one_pass_lk` with the fallback probe (`fallback_probe` 3: while the
-/// last frame fell back, every third point first).
-fn one_pass_lk_probe(frames: &[Mat]) -> f64 {
-    anchored_pass(frames, with(smg::tracking::robust::ChainedGuess::Lk, 3))
-}
-
-/// `one_pass_predict` with the fallback probe.
-fn one_pass_predict_probe(frames: &[Mat]) -> f64 {
-    anchored_pass(
-        frames,
-        with(smg::tracking::robust::ChainedGuess::Predict, 3),
-    )
-}
-
 /// The one-reference tracker (`RobustParams::one_reference`, the default
-/// before issue 22, which the groups-per-core batch and the fallback probe
-/// cover) with this chained guess and fallback probe.
+/// before issue 22) with this chained guess and fallback probe.
 fn with(chained: smg::tracking::robust::ChainedGuess, probe: u32) -> smg::tracking::TrackingParams {
     smg::tracking::TrackingParams {
         robust: smg::tracking::robust::RobustParams {
@@ -225,13 +220,9 @@ fn main() {
         for (row, pass) in [
             (name.to_string(), one_pass as fn(&[Mat]) -> f64),
             (format!("anchored-{name}"), one_pass_anchored),
+            (format!("anchored-probe-{name}"), one_pass_probe),
             (format!("anchored-lk-{name}"), one_pass_lk),
             (format!("anchored-predict-{name}"), one_pass_predict),
-            (format!("anchored-lk-probe-{name}"), one_pass_lk_probe),
-            (
-                format!("anchored-predict-probe-{name}"),
-                one_pass_predict_probe,
-            ),
         ] {
             pass(frames); // warm up
                           // Alternating, so that both rows see the same machine.

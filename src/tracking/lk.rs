@@ -521,6 +521,19 @@ pub fn build_pyramid_for(img: &Mat, params: &LkParams) -> opencv::Result<Vector<
     Ok(pyr)
 }
 
+/// As `build_pyramid_for`, into the buffers of `pyr` where they fit (a
+/// pyramid of an earlier frame of the same size that nobody reads any
+/// more: `pyramid::build`).
+pub fn build_pyramid_into(
+    img: &Mat,
+    params: &LkParams,
+    mut pyr: Vector<Mat>,
+) -> opencv::Result<Vector<Mat>> {
+    let win = Size::new(params.win_size, params.win_size);
+    build_pyramid(img, &mut pyr, win, params.max_level)?;
+    Ok(pyr)
+}
+
 fn build_pyramid(
     img: &Mat,
     pyr: &mut Vector<Mat>,

@@ -99,9 +99,6 @@ impl PyramidTracker for Recorder<'_> {
     fn anchored(&mut self) -> Option<&mut crate::tracking::robust::AnchoredTracker> {
         self.t.anchored()
     }
-    fn after_batch_frame(&mut self, stats: FrameStats, refound_total: u64) {
-        self.stats.push((Some(stats), refound_total));
-    }
 }
 
 impl TrackOutput {

@@ -309,10 +309,12 @@ pub struct RobustParams {
     /// The fallback probe (issue #26, `robust::probe`): 0 (the default)
     /// off; `k` of 2 or more: while the last frame fell back on
     /// frame-to-frame positions, a frame first solves every `k`-th point
-    /// from the reference, and the others and the re-finding only if
+    /// from its references, and the others and the re-finding only if
     /// enough of those pass (otherwise it falls back at once). Changes the
     /// numbers only where a frame would have left the fallback earlier.
-    /// Absent from manifests written before it existed, and when 0.
+    /// With further references or keyframes too since the split batch
+    /// (before it, the one-reference tracker only). Absent from manifests
+    /// written before it existed, and when 0.
     #[serde(default, skip_serializing_if = "is_zero_u32")]
     pub fallback_probe: u32,
 }
@@ -413,8 +415,7 @@ impl RobustParams {
     /// The default with the neutral frame its only reference (issue 22's
     /// further references and keyframes off, the forward–backward
     /// tolerance fixed): the `anchored` default before issue 22, kept for
-    /// the ablation and for the groups-per-core batch, which covers it
-    /// alone.
+    /// the ablation and the throughput bench.
     pub fn one_reference() -> Self {
         Self {
             multi_reference: false,

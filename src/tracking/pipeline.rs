@@ -2,11 +2,13 @@
 //! same numbers as tracking frame by frame (tested). The paper's plain
 //! tracker splits its points into groups, one per core, each tracked
 //! through the whole batch on its own thread while another thread builds
-//! each frame's pyramid once for all of them (`LkTracker::track_batch`);
-//! the anchored tracker splits them into groups too, which meet between a
-//! frame's solves (`AnchoredTracker::track_batch`); other trackers take a
-//! pyramid thread and a tracking thread. For offline
-//! tracking and replays; a live session tracks each frame as it arrives.
+//! each frame's pyramid once for all of them (`LkTracker::track_batch`).
+//! The anchored tracker is tracked frame by frame inside a pool of one
+//! thread per core (`track_frames_split`): the next frame's pyramid and the
+//! pieces of each of its solves (`AnchoredTracker::set_parallel`) go to
+//! whichever thread is free. Other trackers take a pyramid thread and a
+//! tracking thread (`track_frames_staged`). For offline tracking and
+//! replays; a live session tracks each frame as it arrives, on one thread.
 
 use std::sync::mpsc::sync_channel;
 
@@ -14,10 +16,10 @@ use opencv::core::Mat;
 
 use opencv::core::Vector;
 
-use super::lk::{build_pyramid_for, BatchFrame, LkTracker};
+use super::lk::{build_pyramid_for, build_pyramid_into, BatchFrame, LkTracker};
 use super::mapping::Point;
 use super::params::LkParams;
-use super::robust::{AnchoredTracker, FrameStats};
+use super::robust::AnchoredTracker;
 use super::tracker::PointTracker;
 
 /// A tracker that takes each frame as a pyramid from `build_pyramid_for`.
@@ -34,17 +36,10 @@ pub trait PyramidTracker {
         None
     }
     /// The anchored tracker inside, if that is what it is: `track_frames`
-    /// then tracks its points in groups on threads of their own where it
-    /// can (`AnchoredTracker::track_batch`). None by default.
+    /// then splits its solves between the cores (`track_frames_split`).
+    /// None by default.
     fn anchored(&mut self) -> Option<&mut AnchoredTracker> {
         None
-    }
-    /// After each frame of a batch the anchored tracker tracked in groups,
-    /// with that frame's figures and the points re-found so far (the
-    /// tracker's own `stats` are the last frame's by then); `after_frame`
-    /// by default.
-    fn after_batch_frame(&mut self, _stats: FrameStats, _refound_total: u64) {
-        self.after_frame();
     }
 }
 
@@ -83,7 +78,7 @@ impl PyramidTracker for PointTracker {
 
 /// Tracks `tracker`'s points through `frames` in order; returns, per frame,
 /// the positions and the per-point status.
-pub fn track_frames<T: PyramidTracker>(
+pub fn track_frames<T: PyramidTracker + Send>(
     tracker: &mut T,
     frames: &[&Mat],
     params: &LkParams,
@@ -104,20 +99,32 @@ pub fn track_frames<T: PyramidTracker>(
                 tracker.after_frame();
             }
         })
-    } else if let Some(a) = tracker.anchored().filter(|a| a.has_groups_mode()) {
-        let groups = std::thread::available_parallelism().map_or(1, |n| n.get());
-        a.track_batch(frames, groups).map(|out| {
-            out.into_iter()
-                .map(|(frame, stats, refound_total)| {
-                    tracker.after_batch_frame(stats, refound_total);
-                    frame
-                })
-                .collect()
-        })
+    } else if let Some(pool) = tracker.anchored().and(batch_pool()) {
+        track_frames_split(tracker, frames, params, pool)
     } else {
         track_frames_staged(tracker, frames, params)
     };
     result
+}
+
+/// The pool of the anchored tracker's batches (`track_frames_split`; one
+/// thread per core): `None` on a machine of one core, or where its threads
+/// cannot be started.
+pub fn batch_pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+        (n >= 2)
+            .then(|| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .thread_name(|i| format!("smg-solve-{i}"))
+                    .build()
+                    .ok()
+            })
+            .flatten()
+    })
+    .as_ref()
 }
 
 /// For a process that only tracks in batches (`smg track`): OpenCV's own
@@ -126,6 +133,64 @@ pub fn track_frames<T: PyramidTracker>(
 /// no other thread uses OpenCV.
 pub fn batch_owns_the_cores() -> opencv::Result<()> {
     opencv::core::set_num_threads(1)
+}
+
+/// The anchored tracker frame by frame inside `pool`: while this thread
+/// tracks a frame, the next frame's pyramid is built by whichever of the
+/// pool's threads takes it up first (this one, after the frame, if nobody
+/// did), and each of the frame's solves is split between them the same
+/// way (`AnchoredTracker::set_parallel`). On a machine of two cores both
+/// stay busy with no third thread competing for them. The same numbers as
+/// frame by frame, bit for bit (`tests/anchored_batch.rs`); a tracker other
+/// than the anchored one is tracked the same way, its solves unsplit.
+pub fn track_frames_split<T: PyramidTracker + Send>(
+    tracker: &mut T,
+    frames: &[&Mat],
+    params: &LkParams,
+    pool: &rayon::ThreadPool,
+) -> opencv::Result<Vec<BatchFrame>> {
+    let parallel = |t: &mut T, on: bool| {
+        if let Some(a) = t.anchored() {
+            a.set_parallel(on);
+        }
+    };
+    // Each frame's pyramid goes into the buffers of the frame before the
+    // one being tracked, which the tracker has retired by then.
+    let spare = |t: &mut T| {
+        t.anchored()
+            .map(|a| a.take_spare_pyramid())
+            .unwrap_or_default()
+    };
+    parallel(tracker, true);
+    let out = pool.install(|| {
+        let mut out = Vec::with_capacity(frames.len());
+        let mut next = match frames.first() {
+            Some(f) => Some(build_pyramid_into(f, params, spare(tracker))?),
+            None => None,
+        };
+        for i in 0..frames.len() {
+            let pyr = next.take().expect("built for this frame");
+            let buffers = spare(tracker);
+            let (tracked, built) = rayon::join(
+                || -> opencv::Result<BatchFrame> {
+                    let p = tracker.track_pyramid(pyr)?.to_vec();
+                    Ok((p, tracker.ok().to_vec()))
+                },
+                || {
+                    frames
+                        .get(i + 1)
+                        .map(|f| build_pyramid_into(f, params, buffers))
+                        .transpose()
+                },
+            );
+            out.push(tracked?);
+            tracker.after_frame();
+            next = built?;
+        }
+        Ok(out)
+    });
+    parallel(tracker, false);
+    out
 }
 
 /// One thread builds pyramids, the other tracks (OpenCV's own threads as

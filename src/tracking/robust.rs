@@ -33,6 +33,11 @@
 //! derivatives only around the windows solved from it: the backward check's
 //! and the next frame's chained step's, mostly the same ones, computed
 //! once. No error figures. It does not change `lk` (the paper path).
+//!
+//! In a batch (`pipeline::track_frames_split`: `smg track`, replays) each
+//! solve's points are split between the cores (`solve_split`): each
+//! point's solve is its own, so the numbers are those of one thread, bit
+//! for bit (`tests/anchored_batch.rs`). A live session solves on one.
 
 use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::{MatTrait, VectorToVec};
@@ -46,7 +51,6 @@ use super::mapping::Point;
 use super::params::LkParams;
 pub use super::params::{Aggregate, ChainedGuess, KeyframeParams, OneEuroParams, RobustParams};
 
-mod groups;
 mod keyframes;
 mod probe;
 mod references;
@@ -303,6 +307,10 @@ impl Frame {
 #[derive(Default)]
 struct Work {
     solver: lkflow::Scratch,
+    /// Split each solve's points between the threads of the rayon pool
+    /// the caller runs in (`solve_split`; `AnchoredTracker::set_parallel`:
+    /// batches only).
+    parallel: bool,
     scharr: ScharrScratch,
     regions: Vec<(i32, i32, i32, i32)>,
     /// A retired frame's pyramid and derivative buffers.
@@ -423,6 +431,26 @@ impl AnchoredTracker {
             .map(|(p, ok)| ok.then(|| pf(*p)))
             .collect();
         self.push_reference(frame, pts, false)
+    }
+
+    /// Whether each solve's points are split between two threads of the
+    /// rayon pool the caller tracks in (`pipeline::track_frames` sets it
+    /// for a batch; the same numbers, bit for bit). Off by default: a live
+    /// session tracks on one thread.
+    pub fn set_parallel(&mut self, on: bool) {
+        self.work.parallel = on;
+    }
+
+    /// A retired frame's pyramid buffers (empty when there are none), for
+    /// the caller to build a later frame's pyramid into
+    /// (`lk::build_pyramid_into`) and give to `track_pyramid`: nobody reads
+    /// them any more (the frame before the previous one). As `track` does.
+    pub fn take_spare_pyramid(&mut self) -> Vector<Mat> {
+        self.work
+            .spare
+            .as_mut()
+            .map(|s| std::mem::take(&mut s.0))
+            .unwrap_or_default()
     }
 
     /// Whether this tracker uses further references.
@@ -597,16 +625,40 @@ impl AnchoredTracker {
         let order = self.reference_order(guess);
         let has = |t: &Self, r: usize, i: usize| r == 0 || t.extra[r - 1].pts[i].is_some();
         let mut acc: Vec<Option<Point>> = vec![None; n];
-        for &r in &order {
-            let idx: Vec<usize> = (0..n)
-                .filter(|&i| acc[i].is_none() && has(self, r, i))
-                .collect();
-            if idx.is_empty() {
-                continue;
+        // Each point from the references in `order` until one passes, for
+        // the points `take` picks.
+        let through = |t: &mut Self,
+                       cur: &mut Frame,
+                       acc: &mut Vec<Option<Point>>,
+                       take: &dyn Fn(usize) -> bool|
+         -> opencv::Result<()> {
+            for &r in &order {
+                let idx: Vec<usize> = (0..n)
+                    .filter(|&i| take(i) && acc[i].is_none() && has(t, r, i))
+                    .collect();
+                if idx.is_empty() {
+                    continue;
+                }
+                let got = t.anchored_from(r, cur, &idx, guess)?;
+                for (&i, g) in idx.iter().zip(got) {
+                    acc[i] = g;
+                }
             }
-            let got = self.anchored_from(r, cur, &idx, guess)?;
-            for (&i, g) in idx.iter().zip(got) {
-                acc[i] = g;
+            Ok(())
+        };
+        match self.rp.probe_stride(self.stats.fallback) {
+            None => through(self, cur, &mut acc, &|_| true)?,
+            Some(k) => {
+                // The fallback probe (`probe`): every k-th point first, each
+                // through the references as it would be with the others.
+                through(self, cur, &mut acc, &|i| probe::probed(i, k))?;
+                let probed = (0..n).filter(|&i| probe::probed(i, k)).count();
+                let passed = acc.iter().flatten().count();
+                if !self.rp.probe_could_pass(passed, probed, n) {
+                    self.sent_back = true;
+                    return Ok((acc, vec![false; n]));
+                }
+                through(self, cur, &mut acc, &|i| !probe::probed(i, k))?;
             }
         }
         let mut refound = vec![false; n];
@@ -637,12 +689,7 @@ impl AnchoredTracker {
     /// Tracks the points into `next`: its pyramid is built into a retired
     /// frame's buffers.
     pub fn track(&mut self, next: &Mat) -> opencv::Result<&[Point]> {
-        let mut pyr = self
-            .work
-            .spare
-            .as_mut()
-            .map(|s| std::mem::take(&mut s.0))
-            .unwrap_or_default();
+        let mut pyr = self.take_spare_pyramid();
         super::pyramid::build(next, self.win, self.lk.max_level, &mut pyr)?;
         self.track_pyramid(pyr)
     }
@@ -684,7 +731,16 @@ impl AnchoredTracker {
         }
         let levels = solve_levels_of(from, to, lk, max_levels);
         from.derive_around(pts, win, levels, &mut work.regions, &mut work.scharr)?;
-        solve_derived(&mut work.solver, solver_cfg, from, to, pts, guess, levels)
+        solve_split(
+            &mut work.solver,
+            work.parallel,
+            solver_cfg,
+            from,
+            to,
+            pts,
+            guess,
+            levels,
+        )
     }
 
     fn inside(&self, q: Point2f) -> bool {
@@ -879,7 +935,7 @@ impl AnchoredTracker {
 
 /// The points of a forward solve from a reference (`a`, `st`) that can
 /// pass the check: tracked, and inside the image. Only these are solved
-/// back (`AnchoredTracker::backward`, `groups`).
+/// back (`AnchoredTracker::backward`).
 fn forward_passed(a: &[Point2f], st: &[bool], inside: impl Fn(Point2f) -> bool) -> Vec<usize> {
     (0..a.len()).filter(|&k| st[k] && inside(a[k])).collect()
 }
@@ -950,6 +1006,50 @@ fn solve_derived(
     );
     let (mut next, mut status) = (Vec::new(), Vec::new());
     lkflow::calc_from(&lv, pts, guess, &mut next, &mut status, &s, scratch)?;
+    Ok((next, status))
+}
+
+/// Points below which a solve is not split (`solve_split`): the hand-over
+/// to another thread costs about what a few points' solves do.
+const MIN_SPLIT: usize = 6;
+
+/// As `solve_derived`; when `parallel` (`Work::parallel`) and inside a
+/// rayon pool, the points are halved, and halved again down to fewer than
+/// `MIN_SPLIT`, each second half left for another of the pool's threads to
+/// take up while this one solves the first (or for this one after its
+/// own, if nobody did): a thread busy elsewhere for part of the solve (the
+/// next frame's pyramid) still takes its share of what is left. Each
+/// point's solve reads nothing of the others, so the pieces put together
+/// are, bit for bit, the whole solved at once.
+#[allow(clippy::too_many_arguments)]
+fn solve_split(
+    scratch: &mut lkflow::Scratch,
+    parallel: bool,
+    solver_cfg: (&LkParams, TermCriteria, Size),
+    from: &Frame,
+    to: &Frame,
+    pts: &[Point2f],
+    guess: Option<&[Point2f]>,
+    levels: usize,
+) -> opencv::Result<Solved> {
+    if !parallel || pts.len() < MIN_SPLIT || rayon::current_thread_index().is_none() {
+        return solve_derived(scratch, solver_cfg, from, to, pts, guess, levels);
+    }
+    let h = pts.len() / 2;
+    let (g1, g2) = match guess {
+        Some(g) => (Some(&g[..h]), Some(&g[h..])),
+        None => (None, None),
+    };
+    let (a, b) = rayon::join(
+        || solve_split(scratch, true, solver_cfg, from, to, &pts[..h], g1, levels),
+        || {
+            let mut own = lkflow::Scratch::default();
+            solve_split(&mut own, true, solver_cfg, from, to, &pts[h..], g2, levels)
+        },
+    );
+    let ((mut next, mut status), (next2, status2)) = (a?, b?);
+    next.extend(next2);
+    status.extend(status2);
     Ok((next, status))
 }
 

@@ -22,8 +22,11 @@
 //! one point does not read the others), so the positions leave the
 //! default's only from a frame the probe sent back on which the full solve
 //! would have passed: a return from fallback comes a frame or more later.
-//! The single-reference tracker has it, frame by frame and in the groups'
-//! batch (`groups`), which give the same numbers with it too.
+//! Both trackers have it: the one-reference tracker solves the probed
+//! points from the neutral frame, the default (further references,
+//! keyframes) takes each probed point through its references in order, as
+//! it would with the others; frame by frame and in the split batch
+//! (`pipeline::track_frames_split`), which gives the same numbers.
 
 use super::RobustParams;
 
