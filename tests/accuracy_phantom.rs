@@ -6,7 +6,8 @@
 //! its filter adds at most one frame of lag. Measured against the cursor an
 //! ideal tracker would give (the phantom's deformation is known exactly).
 
-use smg::tracking::accuracy::{run_scenario, scanner_scenario};
+use smg::tracking::accuracy::{run_scenario, scanner_scenario, Motion, Scenario};
+use smg::tracking::offline::TrackError;
 use smg::tracking::{TrackerConfig, TrackingParams};
 
 #[test]
@@ -64,4 +65,33 @@ fn without_the_filter_the_anchored_tracker_has_no_lag() {
     assert!(g.latency_frames > f.latency_frames + 0.05, "{g:?} vs {f:?}");
     // What the filter buys: less jitter while the tissue holds still.
     assert!(g.jitter < 0.75 * f.jitter, "{g:?} vs {f:?}");
+}
+
+/// A phantom whose tissue moves just enough for the tracked calibration
+/// (tracking noise adds to the span) but not for the ideal one: the bench
+/// says so (`smg bench accuracy --phantom amp=0.8` printed a panic's
+/// backtrace before), and the paper configuration's own calibration
+/// refuses first.
+#[test]
+fn a_phantom_too_still_to_score_is_an_error_not_a_panic() {
+    let s = Scenario {
+        name: "still".into(),
+        params: smg::frames::synthetic::SyntheticParams::parse("amp=0.8,frames=300").unwrap(),
+        motion: Motion::Mixed,
+    };
+    match run_scenario(&s, &TrackingParams::default()) {
+        Err(e @ TrackError::IdealCalibration(_)) => {
+            let msg = e.to_string();
+            assert!(
+                msg.contains("raise `amp`") && msg.contains("0.50 px"),
+                "{msg}"
+            );
+        }
+        other => panic!("expected the ideal calibration's error, got {other:?}"),
+    }
+    let paper = run_scenario(&s, &TrackingParams::for_config(TrackerConfig::Paper));
+    assert!(
+        matches!(paper, Err(TrackError::Calibration { .. })),
+        "{paper:?}"
+    );
 }

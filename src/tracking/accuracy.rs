@@ -390,26 +390,30 @@ pub fn run_scenario(s: &Scenario, params: &TrackingParams) -> Result<Figures, Tr
     let all = vec![true; pts.len()];
     let m = &params.mapping;
     // Ideal (y, x) per row.
+    // A calibrated ideal mapping gives a cursor for every frame, all its
+    // points in use: its points' spans are what it checked.
     let ideal: Vec<(f64, f64)> = if s.params.dof == 2 {
         let im = Mapping2::calibrate(&truth(n), &truth(u), &truth(r), &all, m)
-            .expect("ideal 2-DOF calibration");
+            .map_err(TrackError::IdealCalibration)?;
         out.rows
             .iter()
             .map(|row| {
-                let c = im.cursor(&truth(row.frame), &all).expect("ideal cursor");
+                let c = im
+                    .cursor(&truth(row.frame), &all)
+                    .expect("a calibrated mapping with every point in use");
                 (c.cursor_y, c.cursor_x)
             })
             .collect()
     } else {
         let im = Mapping1::calibrate(&truth(n), &truth(u), &truth(d), &all, m)
-            .expect("ideal 1-DOF calibration");
+            .map_err(TrackError::IdealCalibration)?;
         out.rows
             .iter()
             .map(|row| {
-                (
-                    im.cursor(&truth(row.frame), &all).expect("ideal").cursor_y,
-                    0.0,
-                )
+                let c = im
+                    .cursor(&truth(row.frame), &all)
+                    .expect("a calibrated mapping with every point in use");
+                (c.cursor_y, 0.0)
             })
             .collect()
     };

@@ -140,6 +140,16 @@ pub enum TrackError {
     },
     #[error("tracking failed at frame {frame}: {err}")]
     OpenCv { frame: u64, err: opencv::Error },
+    /// The accuracy bench's ideal cursor (the phantom's own motion of the
+    /// selected points) cannot be calibrated: the sequence's tissue does
+    /// not move enough between the poses (`amp` near 0), so nothing can be
+    /// scored against it.
+    #[error(
+        "the phantom's ideal cursor cannot be calibrated from the points' true motion, so there \
+         is nothing to score against (its tissue moves too little between the poses: raise \
+         `amp`): {0}"
+    )]
+    IdealCalibration(CalibrationError),
 }
 
 /// Frames kept to re-track the calibration sequence with every reference

@@ -7,8 +7,9 @@
 //! thread per core (`track_frames_split`): the next frame's pyramid and the
 //! pieces of each of its solves (`AnchoredTracker::set_parallel`) go to
 //! whichever thread is free. Other trackers take a pyramid thread and a
-//! tracking thread (`track_frames_staged`). For offline tracking and
-//! replays; a live session tracks each frame as it arrives, on one thread.
+//! tracking thread (`track_frames_staged`). For offline tracking (`smg
+//! track`, the accuracy benches); a live session, and `smg replay` after
+//! it, track each frame as it arrives, on one thread.
 
 use std::sync::mpsc::sync_channel;
 
@@ -154,8 +155,8 @@ pub fn track_frames_split<T: PyramidTracker + Send>(
             a.set_parallel(on);
         }
     };
-    // Each frame's pyramid goes into the buffers of the frame before the
-    // one being tracked, which the tracker has retired by then.
+    // Each frame's pyramid goes into the buffers of one the tracker has
+    // retired (the frame before the previous one), which nobody reads.
     let spare = |t: &mut T| {
         t.anchored()
             .map(|a| a.take_spare_pyramid())

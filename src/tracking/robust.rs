@@ -34,7 +34,7 @@
 //! and the next frame's chained step's, mostly the same ones, computed
 //! once. No error figures. It does not change `lk` (the paper path).
 //!
-//! In a batch (`pipeline::track_frames_split`: `smg track`, replays) each
+//! In a batch (`pipeline::track_frames_split`: `smg track`, the benches) each
 //! solve's points are split between the cores (`solve_split`): each
 //! point's solve is its own, so the numbers are those of one thread, bit
 //! for bit (`tests/anchored_batch.rs`). A live session solves on one.

@@ -119,12 +119,11 @@ pub fn readout_of(s: &Scenario, tracking: &TrackingParams, p: &SuitabilityParams
 pub fn run(s: &Scenario, tracking: &TrackingParams, p: &SuitabilityParams) -> StudyRow {
     let readout = readout_of(s, tracking, p);
     // The benchmark's ideal tracker cannot calibrate a motion under its
-    // minimum span either (it panics): then no trial can be run at all.
-    let trial =
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_scenario(s, tracking)));
-    let mae = match trial {
-        Ok(Ok(f)) => Some(f.mae).filter(|m| m.is_finite()),
-        _ => None,
+    // minimum span either (`TrackError::IdealCalibration`): then no trial
+    // can be run at all.
+    let mae = match run_scenario(s, tracking) {
+        Ok(f) => Some(f.mae).filter(|m| m.is_finite()),
+        Err(_) => None,
     };
     StudyRow {
         name: s.name.clone(),
