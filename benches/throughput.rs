@@ -11,7 +11,9 @@
 //! `anchored` tracker on the same corners and frames (every calibration
 //! pose a reference and keyframes, since issue 22), `rust
 //! anchored-probe-NAME ...` for it with the fallback probe
-//! (`fallback_probe` 5), `rust anchored-lk-NAME ...` and `rust
+//! (`fallback_probe` 5), `rust anchored-guess1-NAME ...` for it with the
+//! anchored solve on the finest level only (`guess_levels` 1), `rust
+//! anchored-lk-NAME ...` and `rust
 //! anchored-predict-NAME ...` for the one-reference tracker it was before
 //! (`RobustParams::one_reference`) with the chained guess made by LK and
 //! carried on from the last motion (all of which `scripts/bench-python`
@@ -93,6 +95,14 @@ fn one_pass_anchored(frames: &[Mat]) -> f64 {
 fn one_pass_probe(frames: &[Mat]) -> f64 {
     let mut p = smg::tracking::TrackingParams::default();
     p.robust.fallback_probe = 5;
+    anchored_pass(frames, p)
+}
+
+/// The default with the anchored solve from the predicted guess on the
+/// finest level only (`guess_levels` 1).
+fn one_pass_guess1(frames: &[Mat]) -> f64 {
+    let mut p = smg::tracking::TrackingParams::default();
+    p.robust.guess_levels = 1;
     anchored_pass(frames, p)
 }
 
@@ -221,6 +231,7 @@ fn main() {
             (name.to_string(), one_pass as fn(&[Mat]) -> f64),
             (format!("anchored-{name}"), one_pass_anchored),
             (format!("anchored-probe-{name}"), one_pass_probe),
+            (format!("anchored-guess1-{name}"), one_pass_guess1),
             (format!("anchored-lk-{name}"), one_pass_lk),
             (format!("anchored-predict-{name}"), one_pass_predict),
         ] {

@@ -183,6 +183,12 @@ fn the_default_batch_matches_frame_by_frame_on_the_phantom() {
     );
     // Without the pose, keyframes only (as the throughput bench runs it).
     compare(&frames, &RobustParams::default(), &[], "default, no pose");
+    // The anchored solve on the finest level only (`guess_levels`).
+    let rp = RobustParams {
+        guess_levels: 1,
+        ..RobustParams::default()
+    };
+    compare(&frames, &rp, &pose, "default, guess on one level");
     // The fallback probe on the default: strict enough to fall back.
     let rp = RobustParams {
         fallback_probe: 3,

@@ -262,9 +262,11 @@ fn manifests_without_the_guess_read_the_lk_guess() {
     let p = TrackingParams::default();
     assert_eq!(p.robust.chained, ChainedGuess::Predict);
     assert_eq!(p.robust.fallback_probe, 0);
+    assert_eq!(p.robust.guess_levels, 0);
     let mut v = serde_json::to_value(&p).unwrap();
     assert_eq!(v["robust"]["chained"], "predict");
     assert!(v["robust"].get("fallback_probe").is_none(), "{v}");
+    assert!(v["robust"].get("guess_levels").is_none(), "{v}");
     v["robust"].as_object_mut().unwrap().remove("chained");
     let old: TrackingParams = serde_json::from_value(v.clone()).unwrap();
     assert_eq!(old.robust.chained, ChainedGuess::Lk);
@@ -296,4 +298,12 @@ fn manifests_without_the_guess_read_the_lk_guess() {
     };
     let back: RobustParams = serde_json::from_value(serde_json::to_value(&probe).unwrap()).unwrap();
     assert_eq!(back, probe);
+    let finest = RobustParams {
+        guess_levels: 1,
+        ..RobustParams::default()
+    };
+    let v = serde_json::to_value(&finest).unwrap();
+    assert_eq!(v["guess_levels"], 1);
+    let back: RobustParams = serde_json::from_value(v).unwrap();
+    assert_eq!(back, finest);
 }

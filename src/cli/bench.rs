@@ -164,6 +164,10 @@ pub fn variants(trackers: &[TrackerConfig], ablation: bool) -> Vec<(String, Trac
         add("anchored keys one pose", &|p| {
             p.robust.multi_reference = false
         });
+        // Issue #26: the anchored solve from the predicted guess on the
+        // finest levels only (its coarse levels confirm a good guess).
+        add("anchored guess L2", &|p| p.robust.guess_levels = 2);
+        add("anchored guess L1", &|p| p.robust.guess_levels = 1);
         add("anchored 2Hz b8", &|p| {
             p.robust.filter = Some(crate::tracking::robust::OneEuroParams {
                 min_cutoff_hz: 2.0,

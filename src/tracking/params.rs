@@ -317,6 +317,13 @@ pub struct RobustParams {
     /// written before it existed, and when 0.
     #[serde(default, skip_serializing_if = "is_zero_u32")]
     pub fallback_probe: u32,
+    /// The anchored solve from the frame's guess (not the re-finding's,
+    /// from the neighbours) on the finest this many levels only: 0 (the
+    /// default) every level; with a good guess (`"predict"`) the coarse
+    /// levels only confirm it. Absent from manifests written before it
+    /// existed, and when 0.
+    #[serde(default, skip_serializing_if = "is_zero_u32")]
+    pub guess_levels: u32,
 }
 
 /// When a frame becomes a keyframe (`RobustParams::keyframes`).
@@ -393,6 +400,7 @@ impl Default for RobustParams {
             chained: ChainedGuess::Predict,
             keyframes: Some(KeyframeParams::default()),
             fallback_probe: 0,
+            guess_levels: 0,
         }
     }
 }
@@ -422,6 +430,17 @@ impl RobustParams {
             fb_per_px: 0.0,
             keyframes: None,
             ..Self::default()
+        }
+    }
+}
+
+impl RobustParams {
+    /// The levels the anchored solve from the frame's guess takes
+    /// (`guess_levels`; `usize::MAX`: every level).
+    pub(crate) fn guess_levels(&self) -> usize {
+        match self.guess_levels {
+            0 => usize::MAX,
+            n => n as usize,
         }
     }
 }

@@ -472,6 +472,7 @@ impl AnchoredTracker {
         cur: &mut Frame,
         idx: &[usize],
         guess: &[Point2f],
+        levels: usize,
     ) -> opencv::Result<Vec<Option<Point>>> {
         let cfg = (&self.lk, self.criteria, self.win);
         let (frame, pts): (&mut Frame, Vec<Point2f>) = if r == 0 {
@@ -489,7 +490,8 @@ impl AnchoredTracker {
             )
         };
         let g: Vec<Point2f> = idx.iter().map(|&i| guess[i]).collect();
-        let (a, st_a) = Self::solve(&mut self.work, cfg, frame, cur, &pts, Some(&g))?;
+        let (a, st_a) =
+            Self::solve_levels(&mut self.work, cfg, frame, cur, &pts, Some(&g), levels)?;
         let size = self.size;
         let fwd = forward_passed(&a, &st_a, |q| inside_image(size, q));
         let b = Self::backward(&mut self.work, cfg, cur, frame, &a, &fwd)?;
@@ -561,6 +563,7 @@ impl AnchoredTracker {
         guess: &[Point2f],
         refs: &[Point],
     ) -> opencv::Result<(Vec<Option<Point>>, Vec<bool>)> {
+        let first = self.rp.guess_levels();
         let n = guess.len();
         let mut acc = match self.rp.probe_stride(self.stats.fallback) {
             None => self.anchored(cur, guess)?,
@@ -571,7 +574,7 @@ impl AnchoredTracker {
                 let mut acc = vec![None; n];
                 for (&i, a) in probed
                     .iter()
-                    .zip(self.anchored_from(0, cur, &probed, guess)?)
+                    .zip(self.anchored_from(0, cur, &probed, guess, first)?)
                 {
                     acc[i] = a;
                 }
@@ -581,7 +584,10 @@ impl AnchoredTracker {
                     return Ok((acc, vec![false; n]));
                 }
                 if !rest.is_empty() {
-                    for (&i, a) in rest.iter().zip(self.anchored_from(0, cur, &rest, guess)?) {
+                    for (&i, a) in rest
+                        .iter()
+                        .zip(self.anchored_from(0, cur, &rest, guess, first)?)
+                    {
                         acc[i] = a;
                     }
                 }
@@ -602,7 +608,7 @@ impl AnchoredTracker {
             // on the others), so the passed ones would come out as they
             // are, and are not used anyway.
             let failed: Vec<usize> = (0..n).filter(|&i| acc[i].is_none()).collect();
-            let again = self.anchored_from(0, cur, &failed, &guess2)?;
+            let again = self.anchored_from(0, cur, &failed, &guess2, usize::MAX)?;
             for (&i, g) in failed.iter().zip(again) {
                 if g.is_some() {
                     acc[i] = g;
@@ -639,7 +645,7 @@ impl AnchoredTracker {
                 if idx.is_empty() {
                     continue;
                 }
-                let got = t.anchored_from(r, cur, &idx, guess)?;
+                let got = t.anchored_from(r, cur, &idx, guess, t.rp.guess_levels())?;
                 for (&i, g) in idx.iter().zip(got) {
                     acc[i] = g;
                 }
@@ -675,7 +681,7 @@ impl AnchoredTracker {
                     None => pf(neighbour_guess(&refs, &acc, i, self.rp.neighbour_sigma_px)),
                 })
                 .collect();
-            let again = self.anchored_from(near, cur, &idx, &guess2)?;
+            let again = self.anchored_from(near, cur, &idx, &guess2, usize::MAX)?;
             for (&i, g) in idx.iter().zip(again) {
                 if g.is_some() {
                     acc[i] = g;
@@ -755,13 +761,14 @@ impl AnchoredTracker {
         guess: &[Point2f],
     ) -> opencv::Result<Vec<Option<Point>>> {
         let cfg = (&self.lk, self.criteria, self.win);
-        let (a, st_a) = Self::solve(
+        let (a, st_a) = Self::solve_levels(
             &mut self.work,
             cfg,
             &mut self.reference_frame,
             cur,
             &self.ref_pts,
             Some(guess),
+            self.rp.guess_levels(),
         )?;
         let fwd = forward_passed(&a, &st_a, |q| self.inside(q));
         let b = Self::backward(&mut self.work, cfg, cur, &self.reference_frame, &a, &fwd)?;
