@@ -420,6 +420,15 @@ impl RobustParams {
         }
     }
 
+    /// The levels the anchored solve from the frame's guess takes
+    /// (`guess_levels`; `usize::MAX`: every level).
+    pub(crate) fn guess_levels(&self) -> usize {
+        match self.guess_levels {
+            0 => usize::MAX,
+            n => n as usize,
+        }
+    }
+
     /// The default with the neutral frame its only reference (issue 22's
     /// further references and keyframes off, the forward–backward
     /// tolerance fixed): the `anchored` default before issue 22, kept for
@@ -430,17 +439,6 @@ impl RobustParams {
             fb_per_px: 0.0,
             keyframes: None,
             ..Self::default()
-        }
-    }
-}
-
-impl RobustParams {
-    /// The levels the anchored solve from the frame's guess takes
-    /// (`guess_levels`; `usize::MAX`: every level).
-    pub(crate) fn guess_levels(&self) -> usize {
-        match self.guess_levels {
-            0 => usize::MAX,
-            n => n as usize,
         }
     }
 }

@@ -566,7 +566,7 @@ impl AnchoredTracker {
         let first = self.rp.guess_levels();
         let n = guess.len();
         let mut acc = match self.rp.probe_stride(self.stats.fallback) {
-            None => self.anchored(cur, guess)?,
+            None => self.anchored_from(0, cur, &(0..n).collect::<Vec<_>>(), guess, first)?,
             Some(k) => {
                 // The fallback probe (`probe`): every k-th point first.
                 let (probed, rest): (Vec<usize>, Vec<usize>) =
@@ -751,28 +751,6 @@ impl AnchoredTracker {
 
     fn inside(&self, q: Point2f) -> bool {
         inside_image(self.size, q)
-    }
-
-    /// Anchored track from the reference starting at `guess`, with the
-    /// forward–backward check; per point, the position if it passed.
-    fn anchored(
-        &mut self,
-        cur: &mut Frame,
-        guess: &[Point2f],
-    ) -> opencv::Result<Vec<Option<Point>>> {
-        let cfg = (&self.lk, self.criteria, self.win);
-        let (a, st_a) = Self::solve_levels(
-            &mut self.work,
-            cfg,
-            &mut self.reference_frame,
-            cur,
-            &self.ref_pts,
-            Some(guess),
-            self.rp.guess_levels(),
-        )?;
-        let fwd = forward_passed(&a, &st_a, |q| self.inside(q));
-        let b = Self::backward(&mut self.work, cfg, cur, &self.reference_frame, &a, &fwd)?;
-        Ok(fb_checked(&self.rp, &self.ref_pts, &a, &b))
     }
 
     /// As `track`, with the frame's pyramid built by `lk::build_pyramid_for`
