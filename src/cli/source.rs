@@ -73,7 +73,8 @@ fn check(a: CheckArgs) -> anyhow::Result<ExitCode> {
         a.roi,
         expected_hz,
         Duration::from_secs_f64(a.stall_timeout),
-    );
+    )
+    .stop_after(a.frames);
     let deadline = start + Duration::from_secs_f64(a.seconds);
     let mut next_report = start + Duration::from_secs(1);
     let mut last_reported = 0u64;

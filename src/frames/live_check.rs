@@ -35,9 +35,19 @@ pub struct LiveCheck {
     live: bool,
     status: Option<Arc<Mutex<IgtlStatus>>>,
     spacing_mm: Option<(f64, f64)>,
+    /// Frames after which `poll` reads nothing more (`stop_after`).
+    limit: Option<u64>,
 }
 
 impl LiveCheck {
+    /// Stops taking events once `n` frames have arrived: a sender that
+    /// closes right after its last frame (both read in one `poll`) then
+    /// ends a check asked for `n` frames as done, not as lost.
+    pub fn stop_after(mut self, n: Option<u64>) -> Self {
+        self.limit = n;
+        self
+    }
+
     /// Opens `uri` and starts reading. A source that cannot be opened is a
     /// check that has already ended, `failed` with the reason.
     pub fn start(
@@ -94,6 +104,7 @@ impl LiveCheck {
             live,
             status,
             spacing_mm: None,
+            limit: None,
         }
     }
 
@@ -109,6 +120,7 @@ impl LiveCheck {
             live: true,
             status: None,
             spacing_mm: None,
+            limit: None,
         }
     }
 
@@ -121,7 +133,12 @@ impl LiveCheck {
         let mut timeout = wait;
         loop {
             match rx.recv_timeout(timeout) {
-                Ok(Event::Frame(a)) => self.tally.frame(&a),
+                Ok(Event::Frame(a)) => {
+                    self.tally.frame(&a);
+                    if self.limit.is_some_and(|n| self.tally.frames() >= n) {
+                        return true;
+                    }
+                }
                 Ok(Event::Spacing(x, y)) => self.spacing_mm = Some((x, y)),
                 Ok(Event::Bad) => self.tally.bad_frame(),
                 Ok(Event::End(e)) => {
